@@ -1,0 +1,256 @@
+//! The built-in demonstration scene: a 16 × 12 × 3 m room of axis-aligned boxes (floor, walls,
+//! desks, cupboards) with things that come and go on a daily timetable (people at desks, a
+//! door, a chair pushed in or out), and a synthetic depth sensor that casts a 360° sweep against it
+//! at any time. It needs no external file; it is what `twin demo` maps, and what the benchmarks
+//! integrate. The full office world with its generated office life is `world` (a later module).
+
+use crate::kernel::{SimTime, HOUR_MS};
+use crate::map::{FieldOfView, Ray, Sweep};
+
+/// When a box is present.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Presence {
+    Always,
+    /// On weekdays (Monday..Friday) from `from` to `to` hours of the day.
+    Weekdays {
+        from: f64,
+        to: f64,
+    },
+    /// Every day from `from` to `to` hours of the day.
+    Daily {
+        from: f64,
+        to: f64,
+    },
+    /// Every day outside `from`..`to` hours.
+    DailyExcept {
+        from: f64,
+        to: f64,
+    },
+}
+
+impl Presence {
+    pub fn at(&self, t: SimTime) -> bool {
+        let h = t.hour_of_day();
+        match *self {
+            Presence::Always => true,
+            Presence::Weekdays { from, to } => t.weekday() < 5 && h >= from && h < to,
+            Presence::Daily { from, to } => h >= from && h < to,
+            Presence::DailyExcept { from, to } => !(h >= from && h < to),
+        }
+    }
+}
+
+/// An axis-aligned box of the scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneBox {
+    pub name: String,
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    pub presence: Presence,
+}
+
+/// A scene of boxes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scene {
+    pub boxes: Vec<SceneBox>,
+}
+
+impl Scene {
+    /// The built-in room: floor, four walls with a door gap, six desks with their chairs and
+    /// their occupants' hours, two cupboards, and a door closed at night.
+    pub fn builtin() -> Self {
+        let mut s = Scene::default();
+        let mut add = |name: &str, min: [f64; 3], max: [f64; 3], presence: Presence| {
+            s.boxes.push(SceneBox {
+                name: name.into(),
+                min,
+                max,
+                presence,
+            })
+        };
+        let a = Presence::Always;
+        add("floor", [-1.0, -1.0, -0.5], [17.0, 13.0, 0.05], a);
+        add("wall south", [0.0, 0.0, 0.0], [16.0, 0.15, 3.0], a);
+        add("wall north", [0.0, 11.85, 0.0], [16.0, 12.0, 3.0], a);
+        add("wall west", [0.0, 0.0, 0.0], [0.15, 12.0, 3.0], a);
+        add(
+            "wall east (south part)",
+            [15.85, 0.0, 0.0],
+            [16.0, 5.0, 3.0],
+            a,
+        );
+        add(
+            "wall east (north part)",
+            [15.85, 6.0, 0.0],
+            [16.0, 12.0, 3.0],
+            a,
+        );
+        add(
+            "door",
+            [15.85, 5.0, 0.0],
+            [16.0, 6.0, 2.1],
+            Presence::DailyExcept {
+                from: 8.0,
+                to: 18.0,
+            },
+        );
+        add("cupboard 1", [0.15, 9.0, 0.0], [0.75, 11.0, 2.0], a);
+        add("cupboard 2", [6.0, 11.25, 0.0], [8.0, 11.85, 2.0], a);
+        // Six desks in two rows; each with a chair (always there) and a person with their hours.
+        let hours = [
+            (8.0, 17.0),
+            (9.0, 18.0),
+            (8.5, 12.5),
+            (13.0, 20.0),
+            (7.0, 15.0),
+            (10.0, 16.0),
+        ];
+        for (i, &(from, to)) in hours.iter().enumerate() {
+            let x0 = 3.0 + 4.0 * (i % 3) as f64;
+            let y0 = if i < 3 { 3.0 } else { 7.5 };
+            add(
+                &format!("desk {}", i + 1),
+                [x0, y0, 0.7],
+                [x0 + 1.6, y0 + 0.8, 0.75],
+                a,
+            );
+            add(
+                &format!("desk {} leg", i + 1),
+                [x0, y0, 0.0],
+                [x0 + 0.05, y0 + 0.8, 0.7],
+                a,
+            );
+            add(
+                &format!("chair {}", i + 1),
+                [x0 + 0.55, y0 - 0.6, 0.0],
+                [x0 + 1.05, y0 - 0.1, 0.45],
+                a,
+            );
+            add(
+                &format!("person {}", i + 1),
+                [x0 + 0.55, y0 - 0.6, 0.45],
+                [x0 + 1.05, y0 - 0.15, 1.3],
+                Presence::Weekdays { from, to },
+            );
+        }
+        s
+    }
+
+    /// Boxes present at time `t`.
+    pub fn present(&self, t: SimTime) -> impl Iterator<Item = &SceneBox> {
+        self.boxes.iter().filter(move |b| b.presence.at(t))
+    }
+
+    /// Whether point `p` is inside a box present at `t` (the scene's ground truth).
+    pub fn occupied(&self, p: [f64; 3], t: SimTime) -> bool {
+        self.present(t)
+            .any(|b| (0..3).all(|i| p[i] >= b.min[i] && p[i] < b.max[i]))
+    }
+
+    /// Distance along unit direction `d` from `o` to the first present box, if within `range`.
+    pub fn cast(&self, present: &[&SceneBox], o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
+        let inv = d.map(|v| 1.0 / v);
+        let mut best = range;
+        let mut hit = false;
+        for b in present {
+            let (mut t0, mut t1) = (0.0f64, best);
+            for i in 0..3 {
+                let (mut a, mut c) = ((b.min[i] - o[i]) * inv[i], (b.max[i] - o[i]) * inv[i]);
+                if a > c {
+                    std::mem::swap(&mut a, &mut c);
+                }
+                // NaN (a ray parallel to and on a slab's plane) leaves the interval as it is.
+                t0 = if a > t0 { a } else { t0 };
+                t1 = if c < t1 { c } else { t1 };
+            }
+            if t0 <= t1 && t0 < best {
+                best = t0;
+                hit = true;
+            }
+        }
+        hit.then_some(best)
+    }
+
+    /// A synthetic 360° sweep from `origin` at time `t`: rays along `dirs`, each ending at the first
+    /// surface within the field of view's range (a hit) or at the maximum range.
+    pub fn sweep(
+        &self,
+        origin: [f64; 3],
+        t: SimTime,
+        fov: &FieldOfView,
+        dirs: &[[f64; 3]],
+    ) -> Sweep {
+        let present: Vec<&SceneBox> = self.present(t).collect();
+        let rays = dirs
+            .iter()
+            .map(|d| {
+                let (dist, hit) = match self.cast(&present, origin, *d, fov.range) {
+                    Some(r) => (r, true),
+                    None => (fov.range, false),
+                };
+                Ray {
+                    end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32),
+                    hit,
+                }
+            })
+            .collect();
+        Sweep {
+            time: t,
+            origin,
+            rays,
+        }
+    }
+}
+
+/// The sensor positions of the demo's tours (x, y on the floor).
+pub const DEMO_STOPS: [[f64; 2]; 6] = [
+    [2.0, 2.0],
+    [7.0, 6.0],
+    [11.0, 2.0],
+    [14.0, 9.0],
+    [5.0, 10.5],
+    [10.0, 6.5],
+];
+
+/// The demo's observation times: every two hours from 00:00 to 22:00, on `days` days.
+pub fn demo_times(days: i64) -> Vec<SimTime> {
+    (0..days)
+        .flat_map(|d| {
+            (0..12).map(move |k| SimTime(d * 24 * HOUR_MS + k * 2 * HOUR_MS + 30 * 60_000))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sweep_hits_where_the_geometry_says() {
+        let s = Scene::builtin();
+        let fov = FieldOfView::default();
+        let o = [8.0, 1.0, 1.7];
+        // Straight down: the floor top at z = 0.05.
+        let sw = s.sweep(
+            o,
+            SimTime(0),
+            &fov,
+            &[[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]],
+        );
+        assert!(sw.rays[0].hit && (sw.rays[0].end[2] - 0.05).abs() < 1e-5);
+        // South: the wall's inner face at y = 0.15.
+        assert!(sw.rays[1].hit && (sw.rays[1].end[1] - 0.15).abs() < 1e-5);
+        // East along the room: nothing within 4 m.
+        assert!(!sw.rays[2].hit && (sw.rays[2].end[0] - 12.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn people_come_and_go() {
+        let s = Scene::builtin();
+        let seat = [3.8, 2.7, 1.0];
+        assert!(!s.occupied(seat, SimTime::from_hours(3)));
+        assert!(s.occupied(seat, SimTime::from_hours(10)));
+        // Saturday.
+        assert!(!s.occupied(seat, SimTime::from_hours(5 * 24 + 10)));
+    }
+}

@@ -1,0 +1,9 @@
+//! `twin`: the library of the lifelong spatio-temporal exploration digital twin.
+//!
+//! - [`kernel`]: simulated time.
+//! - [`map`]: the 4D map (FreMEn cells in a 3D grid), ray casting, information gain, storage.
+//! - [`demo`]: the built-in demonstration scene and its synthetic depth sweeps.
+
+pub mod demo;
+pub mod kernel;
+pub mod map;

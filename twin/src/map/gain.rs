@@ -1,0 +1,423 @@
+//! Information gain of a sweep: how much a 360° depth sweep from a given position would tell about
+//! a map (the ST map predicted for a time, or the SO map of last observations).
+//!
+//! The sum of I(p) = H(p) − H(0.95) over every cell the sweep would see once, a ray stopping at
+//! the first cell predicted occupied (p ≥ a threshold, 0.7 by default).
+//!
+//! The ray set is precomputed once per grid as a *ray tree*: every cell of the sensor's field of
+//! view (the 4 m ball cut to the tilt band) is a node, and its parent is the cell before it on the
+//! exact 3D DDA ray from the sensor cell's centre to its centre. Rays sharing their first cells
+//! share nodes, every cell appears once (no "seen" bookkeeping), and an occupied cell prunes the
+//! whole subtree it hides: the tree is stored in depth-first order with, per node, the index just
+//! past its subtree. The sensor position is taken at the centre of the cell that contains it.
+
+use super::fremen::information;
+use super::grid::GridGeometry;
+use super::raycast;
+use super::MapError;
+use serde::{Deserialize, Serialize};
+
+/// The sensor's field of view, for sweeps and for their expected gain.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FieldOfView {
+    /// Height of the pan-tilt unit above the floor, metres.
+    pub height: f64,
+    /// Maximum range, metres.
+    pub range: f64,
+    /// Lowest and highest tilt, degrees from horizontal.
+    pub tilt_min_deg: f64,
+    pub tilt_max_deg: f64,
+    /// A cell predicted at least this likely to be occupied stops a ray (for the gain).
+    pub occupied_threshold: f64,
+}
+
+impl Default for FieldOfView {
+    fn default() -> Self {
+        FieldOfView {
+            height: 1.7,
+            range: 4.0,
+            tilt_min_deg: -45.0,
+            tilt_max_deg: 45.0,
+            occupied_threshold: 0.7,
+        }
+    }
+}
+
+impl FieldOfView {
+    pub fn validate(&self, prefix: &str) -> Result<(), MapError> {
+        let bad = |k: &str, r: &str| {
+            Err(MapError::Config {
+                key: format!("{prefix}.{k}"),
+                reason: r.into(),
+            })
+        };
+        if !(self.range.is_finite() && self.range > 0.0) {
+            return bad("range", "must be a positive number of metres");
+        }
+        if !self.height.is_finite() {
+            return bad("height", "must be finite");
+        }
+        if !(self.tilt_min_deg >= -90.0
+            && self.tilt_min_deg < self.tilt_max_deg
+            && self.tilt_max_deg <= 90.0)
+        {
+            return bad(
+                "tilt_min_deg",
+                "tilt must satisfy -90 <= tilt_min_deg < tilt_max_deg <= 90",
+            );
+        }
+        if !(self.occupied_threshold > 0.0 && self.occupied_threshold <= 1.0) {
+            return bad("occupied_threshold", "must be in (0, 1]");
+        }
+        Ok(())
+    }
+
+    /// Unit ray directions of a sweep: `pan` steps over 360°, `tilt` steps over the tilt band
+    /// (both ends included), pan-major.
+    pub fn directions(&self, pan: usize, tilt: usize) -> Vec<[f64; 3]> {
+        let mut v = Vec::with_capacity(pan * tilt);
+        let (t0, t1) = (
+            self.tilt_min_deg.to_radians(),
+            self.tilt_max_deg.to_radians(),
+        );
+        for i in 0..pan {
+            let a = std::f64::consts::TAU * i as f64 / pan as f64;
+            for j in 0..tilt {
+                let e = if tilt == 1 {
+                    0.0
+                } else {
+                    t0 + (t1 - t0) * j as f64 / (tilt - 1) as f64
+                };
+                v.push([e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]);
+            }
+        }
+        v
+    }
+
+    /// Pan and tilt steps for about `rays` rays with square angular spacing.
+    pub fn steps_for(&self, rays: usize) -> (usize, usize) {
+        let band = self.tilt_max_deg - self.tilt_min_deg;
+        let step = (360.0 * band / rays.max(1) as f64).sqrt();
+        let pan = ((360.0 / step).round() as usize).max(1);
+        let tilt = ((band / step).round() as usize + 1).max(2);
+        (pan, tilt)
+    }
+}
+
+/// A map ready for gain queries: per cell, the probability and the information I(p).
+#[derive(Clone, Debug, Default)]
+pub struct InfoMap {
+    pub prob: Vec<f32>,
+    pub info: Vec<f32>,
+}
+
+impl InfoMap {
+    /// Builds the information of every cell from probabilities (from `Map4D::predict` or
+    /// `Map4D::observed`), reusing this map's buffers.
+    pub fn update_from(&mut self, prob: &[f32]) {
+        self.prob.clear();
+        self.prob.extend_from_slice(prob);
+        self.info.clear();
+        self.info
+            .extend(prob.iter().map(|&p| information(p as f64) as f32));
+    }
+
+    pub fn from_probs(prob: &[f32]) -> Self {
+        let mut m = InfoMap::default();
+        m.update_from(prob);
+        m
+    }
+}
+
+/// The precomputed ray tree of a field of view on one grid.
+#[derive(Clone, Debug)]
+pub struct RayTree {
+    geom: GridGeometry,
+    threshold: f32,
+    /// Per node, in depth-first order: offset from the sensor cell, linear offset, end of subtree.
+    d: Vec<[i16; 3]>,
+    off: Vec<i64>,
+    skip: Vec<u32>,
+}
+
+impl RayTree {
+    pub fn new(geom: &GridGeometry, fov: &FieldOfView) -> Result<Self, MapError> {
+        fov.validate("sensor")?;
+        let r = fov.range / geom.resolution;
+        let ri = r.ceil() as i64;
+        if ri > 4000 {
+            return Err(MapError::Config {
+                key: "sensor.range".into(),
+                reason: "more than 4000 cells of range".into(),
+            });
+        }
+        let side = (2 * ri + 1) as usize;
+        let local = GridGeometry {
+            origin: [0.0; 3],
+            resolution: 1.0,
+            dims: [side as u32; 3],
+        };
+        let id = |d: [i64; 3]| {
+            ((d[0] + ri) as usize) + side * ((d[1] + ri) as usize + side * (d[2] + ri) as usize)
+        };
+        let (s0, s1) = (
+            fov.tilt_min_deg.to_radians().sin(),
+            fov.tilt_max_deg.to_radians().sin(),
+        );
+        // parent[id] = id of the parent cell; usize::MAX for cells not in the tree.
+        let mut parent = vec![usize::MAX; side * side * side];
+        let root = id([0, 0, 0]);
+        parent[root] = root;
+        let mut order = Vec::new();
+        let mut path = Vec::new();
+        for dz in -ri..=ri {
+            for dy in -ri..=ri {
+                for dx in -ri..=ri {
+                    let len2 = (dx * dx + dy * dy + dz * dz) as f64;
+                    if len2 == 0.0 || len2 > r * r {
+                        continue;
+                    }
+                    let sin_e = dz as f64 / len2.sqrt();
+                    if sin_e < s0 - 1e-12 || sin_e > s1 + 1e-12 {
+                        continue;
+                    }
+                    let c = |v: i64| (v + ri) as f64 + 0.5;
+                    path.clear();
+                    raycast::traverse(&local, [c(0); 3], [c(dx), c(dy), c(dz)], |x, y, z| {
+                        path.push(x as usize + side * (y as usize + side * z as usize))
+                    });
+                    // Link the path into the tree (adding cells a parent needs even if they lie
+                    // just outside the band).
+                    for w in path.windows(2) {
+                        if parent[w[1]] == usize::MAX {
+                            parent[w[1]] = w[0];
+                            order.push(w[1]);
+                        }
+                    }
+                }
+            }
+        }
+        // Children lists, then an iterative depth-first walk.
+        let n = order.len() + 1;
+        let mut index = vec![u32::MAX; side * side * side];
+        index[root] = 0;
+        let mut cells = vec![root];
+        for &c in &order {
+            index[c] = cells.len() as u32;
+            cells.push(c);
+        }
+        let mut first_child = vec![u32::MAX; n];
+        let mut next_sibling = vec![u32::MAX; n];
+        for i in (1..n).rev() {
+            let p = index[parent[cells[i]]] as usize;
+            next_sibling[i] = first_child[p];
+            first_child[p] = i as u32;
+        }
+        let (nx, ny) = (geom.dims[0] as i64, geom.dims[1] as i64);
+        let mut t = RayTree {
+            geom: *geom,
+            threshold: fov.occupied_threshold as f32,
+            d: Vec::with_capacity(n),
+            off: Vec::with_capacity(n),
+            skip: vec![0; n],
+        };
+        let mut stack: Vec<(u32, bool)> = vec![(0, false)];
+        let mut pos_of = vec![0u32; n];
+        while let Some((i, done)) = stack.pop() {
+            let i = i as usize;
+            if done {
+                t.skip[pos_of[i] as usize] = t.d.len() as u32;
+                continue;
+            }
+            pos_of[i] = t.d.len() as u32;
+            let c = cells[i];
+            let d = [
+                (c % side) as i64 - ri,
+                ((c / side) % side) as i64 - ri,
+                (c / (side * side)) as i64 - ri,
+            ];
+            t.d.push(d.map(|v| v as i16));
+            t.off.push(d[0] + nx * (d[1] + ny * d[2]));
+            stack.push((i as u32, true));
+            // Push children in reverse so they are visited in list order.
+            let mut kids = Vec::new();
+            let mut ch = first_child[i];
+            while ch != u32::MAX {
+                kids.push(ch);
+                ch = next_sibling[ch as usize];
+            }
+            for &k in kids.iter().rev() {
+                stack.push((k, false));
+            }
+        }
+        Ok(t)
+    }
+
+    /// Nodes (cells of the field of view).
+    pub fn len(&self) -> usize {
+        self.d.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.d.is_empty()
+    }
+
+    /// The expected information (bits) of a sweep from `sensor` (world coordinates of the pan-tilt
+    /// unit) on `map`. A sensor outside the grid sees nothing of it and gains 0.
+    pub fn gain(&self, map: &InfoMap, sensor: [f64; 3]) -> f64 {
+        self.visit(map, sensor, |_| {})
+    }
+
+    /// Like `gain`, also calling `seen(linear index)` for every cell the sweep would see.
+    pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], mut seen: impl FnMut(usize)) -> f64 {
+        debug_assert_eq!(map.prob.len(), self.geom.len());
+        let Some(c) = self.geom.cell_of(sensor) else {
+            return 0.0;
+        };
+        let [nx, ny, nz] = self.geom.dims;
+        let base = self.geom.index(c[0], c[1], c[2]) as i64;
+        let (cx, cy, cz) = (c[0] as i32, c[1] as i32, c[2] as i32);
+        let mut sum = 0.0f64;
+        let mut i = 0usize;
+        let n = self.d.len();
+        while i < n {
+            let d = self.d[i];
+            let inside = ((cx + d[0] as i32) as u32) < nx
+                && ((cy + d[1] as i32) as u32) < ny
+                && ((cz + d[2] as i32) as u32) < nz;
+            if !inside {
+                // The grid is convex: a ray that has left it never comes back.
+                i = self.skip[i] as usize;
+                continue;
+            }
+            let idx = (base + self.off[i]) as usize;
+            sum += map.info[idx] as f64;
+            seen(idx);
+            if map.prob[idx] >= self.threshold {
+                i = self.skip[i] as usize;
+            } else {
+                i += 1;
+            }
+        }
+        sum
+    }
+}
+
+/// The straightforward gain, for comparison: cast every ray of `dirs` with the DDA, compute
+/// I(p) of each cell the first time any ray sees it, stop each ray at the first occupied cell.
+pub fn gain_naive(
+    geom: &GridGeometry,
+    prob: &[f32],
+    fov: &FieldOfView,
+    dirs: &[[f64; 3]],
+    sensor: [f64; 3],
+    stamp: &mut Vec<u32>,
+    epoch: u32,
+) -> f64 {
+    stamp.resize(geom.len(), 0);
+    let mut sum = 0.0;
+    let thr = fov.occupied_threshold as f32;
+    for d in dirs {
+        let to = [0, 1, 2].map(|i| sensor[i] + d[i] * fov.range);
+        let mut stopped = false;
+        raycast::traverse(geom, sensor, to, |x, y, z| {
+            if stopped {
+                return;
+            }
+            let i = geom.index(x, y, z);
+            if stamp[i] != epoch {
+                stamp[i] = epoch;
+                sum += information(prob[i] as f64);
+            }
+            if prob[i] >= thr {
+                stopped = true;
+            }
+        });
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn geom() -> GridGeometry {
+        GridGeometry::new([0.0; 3], 0.1, [100, 100, 40]).unwrap()
+    }
+
+    #[test]
+    fn tree_covers_the_field_of_view_once() {
+        let fov = FieldOfView {
+            range: 1.0,
+            ..Default::default()
+        };
+        let t = RayTree::new(&geom(), &fov).unwrap();
+        let mut seen = std::collections::BTreeSet::new();
+        for d in &t.d {
+            assert!(seen.insert(*d), "cell {d:?} twice");
+            let len =
+                ((d[0] as f64).powi(2) + (d[1] as f64).powi(2) + (d[2] as f64).powi(2)).sqrt();
+            assert!(len <= 10.0 + 1e-9);
+        }
+        // Every cell in the band within range is there.
+        for dz in -10i16..=10 {
+            for dy in -10i16..=10 {
+                for dx in -10i16..=10 {
+                    let l2 = (dx as f64).powi(2) + (dy as f64).powi(2) + (dz as f64).powi(2);
+                    let h = ((dx as f64).powi(2) + (dy as f64).powi(2)).sqrt();
+                    if l2 <= 100.0 && (dz as f64).abs() <= h {
+                        assert!(seen.contains(&[dx, dy, dz]), "{dx} {dy} {dz} missing");
+                    }
+                }
+            }
+        }
+        // Subtree ends are consistent with depth-first order.
+        assert_eq!(t.skip[0] as usize, t.len());
+        for i in 0..t.len() {
+            assert!(t.skip[i] as usize > i && t.skip[i] as usize <= t.len());
+        }
+    }
+
+    #[test]
+    fn unknown_map_gains_the_information_of_every_visible_cell_and_walls_block() {
+        let g = geom();
+        let fov = FieldOfView {
+            range: 2.0,
+            ..Default::default()
+        };
+        let t = RayTree::new(&g, &fov).unwrap();
+        let mut prob = vec![0.5f32; g.len()];
+        let sensor = [5.05, 5.05, 2.05];
+        let open = t.gain(&InfoMap::from_probs(&prob), sensor);
+        let per_cell = information(0.5);
+        assert!((open - per_cell * t.len() as f64).abs() < 1e-6 * open);
+        // A certain wall 0.5 m away on +x hides what is behind it.
+        for z in 0..40 {
+            for y in 0..100 {
+                prob[g.index(55, y, z)] = 0.95;
+            }
+        }
+        let walled = t.gain(&InfoMap::from_probs(&prob), sensor);
+        assert!(walled < open * 0.75, "{walled} vs {open}");
+        // And the naive caster agrees on what the wall hides (to within its sampling).
+        // The naive caster counts every cell its rays touch, a slightly larger set than the
+        // cells whose centres lie in the field of view; the share the wall hides must agree.
+        let dirs = fov.directions(360, 91);
+        let mut stamp = Vec::new();
+        let naive_open = gain_naive(
+            &g,
+            &vec![0.5f32; g.len()],
+            &fov,
+            &dirs,
+            sensor,
+            &mut stamp,
+            1,
+        );
+        let naive = gain_naive(&g, &prob, &fov, &dirs, sensor, &mut stamp, 2);
+        let (rn, rt) = (naive / naive_open, walled / open);
+        assert!((rn - rt).abs() < 0.02, "hidden share: naive {rn} tree {rt}");
+        // A sensor outside the grid gains nothing.
+        assert_eq!(t.gain(&InfoMap::from_probs(&prob), [-1.0, 0.0, 0.0]), 0.0);
+    }
+}

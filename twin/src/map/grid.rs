@@ -1,0 +1,971 @@
+//! The 4D map: a uniform 3D grid whose every observed cell carries a FreMEn model of its
+//! occupancy, so the map predicts the probability that a cell is occupied at any time.
+//!
+//! Layout, designed for the two hot paths:
+//! - Storage is lazy, in blocks of 8×8×8 cells: a never-observed block costs one `u32` in the block
+//!   table (and the two scratch bits per cell the sweep integration needs), nothing else.
+//! - Each observed cell has a learning record in a pool: its counts and, per candidate period, the
+//!   two sums Σ s·e^(−jωt) and Σ e^(−jωt) (f32), so the mean is removed exactly at any time.
+//! - After every update the cell's *prediction record* is refreshed in its block: α0 and, for each
+//!   of the n chosen components, the candidate index and 2γ. Predicting the whole grid then streams
+//!   these compact arrays and evaluates cos/sin of each candidate period once per call.
+//! - Cells are addressed inside the map in block-major order (block, then x, y, z inside the block);
+//!   every buffer handed to or filled for a caller is in the usual linear order,
+//!   `x + nx·(y + ny·z)`.
+
+use super::fremen::{self, Period, P_MAX, P_MIN};
+use super::raycast::{self, Clip};
+use super::MapError;
+use crate::kernel::SimTime;
+use serde::{Deserialize, Serialize};
+
+/// Cells per block edge, and per block.
+pub const BLOCK: usize = 8;
+pub const BLOCK_CELLS: usize = BLOCK * BLOCK * BLOCK;
+const NONE: u32 = u32::MAX;
+
+/// The placement and size of the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GridGeometry {
+    /// World coordinates of the grid's minimum corner, metres.
+    pub origin: [f64; 3],
+    /// Edge of a cell, metres.
+    pub resolution: f64,
+    /// Cells along x, y, z.
+    pub dims: [u32; 3],
+}
+
+impl GridGeometry {
+    pub fn new(origin: [f64; 3], resolution: f64, dims: [u32; 3]) -> Result<Self, MapError> {
+        if !(resolution.is_finite() && resolution > 0.0) {
+            return Err(MapError::Config {
+                key: "map.resolution".into(),
+                reason: "must be a positive number of metres".into(),
+            });
+        }
+        if origin.iter().any(|v| !v.is_finite()) {
+            return Err(MapError::Config {
+                key: "map.origin".into(),
+                reason: "must be finite".into(),
+            });
+        }
+        if dims.iter().any(|&d| d == 0 || d > 1 << 16) {
+            return Err(MapError::Config {
+                key: "map.size".into(),
+                reason: "each dimension must be 1..=65536 cells".into(),
+            });
+        }
+        if dims.iter().map(|&d| d as u64).product::<u64>() > (1u64 << 32) - 1 {
+            return Err(MapError::Config {
+                key: "map.size".into(),
+                reason: "more than 2³² − 1 cells".into(),
+            });
+        }
+        Ok(GridGeometry {
+            origin,
+            resolution,
+            dims,
+        })
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Linear index `x + nx·(y + ny·z)`.
+    pub fn index(&self, x: u32, y: u32, z: u32) -> usize {
+        x as usize + self.dims[0] as usize * (y as usize + self.dims[1] as usize * z as usize)
+    }
+
+    /// Cell coordinates of a linear index.
+    pub fn coords(&self, i: usize) -> [u32; 3] {
+        let nx = self.dims[0] as usize;
+        let ny = self.dims[1] as usize;
+        [
+            (i % nx) as u32,
+            ((i / nx) % ny) as u32,
+            (i / (nx * ny)) as u32,
+        ]
+    }
+
+    /// The cell containing a world point, if it is in the grid.
+    pub fn cell_of(&self, p: [f64; 3]) -> Option<[u32; 3]> {
+        let mut c = [0u32; 3];
+        for i in 0..3 {
+            let v = ((p[i] - self.origin[i]) / self.resolution).floor();
+            if !(v >= 0.0 && v < self.dims[i] as f64) {
+                return None;
+            }
+            c[i] = v as u32;
+        }
+        Some(c)
+    }
+
+    /// World coordinates of a cell's centre.
+    pub fn center(&self, c: [u32; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|i| self.origin[i] + (c[i] as f64 + 0.5) * self.resolution)
+    }
+
+    /// The world box the grid covers: (min, max).
+    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        (
+            self.origin,
+            [0, 1, 2].map(|i| self.origin[i] + self.dims[i] as f64 * self.resolution),
+        )
+    }
+
+    /// Whether a point in grid units (cells) lies inside.
+    pub(crate) fn contains_grid(&self, g: [f64; 3]) -> bool {
+        (0..3).all(|i| g[i] >= 0.0 && g[i] < self.dims[i] as f64)
+    }
+
+    /// Blocks along each axis.
+    pub fn blocks(&self) -> [usize; 3] {
+        self.dims.map(|d| (d as usize).div_ceil(BLOCK))
+    }
+}
+
+/// The last state a cell was observed in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum CellState {
+    Unknown = 0,
+    Free = 1,
+    Occupied = 2,
+}
+
+impl CellState {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            0 => Some(CellState::Unknown),
+            1 => Some(CellState::Free),
+            2 => Some(CellState::Occupied),
+            _ => None,
+        }
+    }
+}
+
+/// One ray of a sweep: where it ended, and whether it ended on a surface (`hit`) or at the
+/// sensor's maximum range.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ray {
+    pub end: [f32; 3],
+    pub hit: bool,
+}
+
+/// A depth sweep: all rays share the sensor origin and the time of observation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sweep {
+    pub time: SimTime,
+    pub origin: [f64; 3],
+    pub rays: Vec<Ray>,
+}
+
+/// What one `integrate` did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct IntegrateStats {
+    pub rays: u64,
+    /// Rays dropped because their end point was NaN or infinite.
+    pub dropped_nonfinite: u64,
+    /// Rays whose end point lay outside the grid: the cells they cross inside are still
+    /// observed free, the end point is dropped.
+    pub end_outside: u64,
+    /// Rays that never cross the grid.
+    pub missed: u64,
+    pub cells_free: u64,
+    pub cells_occupied: u64,
+    /// Cells observed for the first time.
+    pub cells_new: u64,
+    /// Cells whose observed state differs from their previous observation.
+    pub cells_changed: u64,
+}
+
+/// A block of 8×8×8 cells: the per-cell prediction records and last states.
+#[derive(Clone, Debug)]
+pub(crate) struct Block {
+    /// Index of the cell's learning record in the pool, `NONE` if never observed.
+    pub(crate) slot: Box<[u32]>,
+    pub(crate) state: Box<[u8]>,
+    pub(crate) alpha0: Box<[f32]>,
+    /// Component `i` of cell `l` at `i * BLOCK_CELLS + l`.
+    pub(crate) comp: Box<[u16]>,
+    pub(crate) re: Box<[f32]>,
+    pub(crate) im: Box<[f32]>,
+}
+
+impl Block {
+    fn new(order: usize) -> Self {
+        Block {
+            slot: vec![NONE; BLOCK_CELLS].into(),
+            state: vec![0; BLOCK_CELLS].into(),
+            alpha0: vec![0.5; BLOCK_CELLS].into(),
+            comp: vec![0; BLOCK_CELLS * order].into(),
+            re: vec![0.0; BLOCK_CELLS * order].into(),
+            im: vec![0.0; BLOCK_CELLS * order].into(),
+        }
+    }
+
+    fn bytes(order: usize) -> usize {
+        BLOCK_CELLS * (4 + 1 + 4 + order * (2 + 4 + 4)) + std::mem::size_of::<Block>()
+    }
+}
+
+/// The spatio-temporal occupancy grid (the paper's 4D map).
+#[derive(Clone, Debug)]
+pub struct Map4D {
+    geom: GridGeometry,
+    periods: Vec<Period>,
+    order: usize,
+    /// Block table: index into `blocks`, or `NONE`.
+    block_of: Vec<u32>,
+    /// Allocated blocks, with their index in the block table.
+    pub(crate) blocks: Vec<(u32, Block)>,
+    /// Per observed cell: observations and occupied observations.
+    pub(crate) counts: Vec<[u32; 2]>,
+    /// Per observed cell, `4K` floats: Re Σe, Im Σe, Re Σs·e, Im Σs·e, each over the K candidates.
+    pub(crate) sums: Vec<f32>,
+    /// Per-sweep scratch, block-major bits: cell seen in this sweep, seen occupied.
+    seen: Vec<u64>,
+    occ: Vec<u64>,
+    touched: Vec<u32>,
+    block_touched: Vec<bool>,
+}
+
+impl Map4D {
+    /// An empty map (every cell unknown) over `geom`, with these candidate periods and order.
+    pub fn new(geom: GridGeometry, periods: Vec<Period>, order: usize) -> Result<Self, MapError> {
+        if periods.is_empty() {
+            return Err(MapError::Config {
+                key: "map.periods".into(),
+                reason: "no candidate periods".into(),
+            });
+        }
+        if periods.len() > u16::MAX as usize {
+            return Err(MapError::Config {
+                key: "map.periods".into(),
+                reason: "at most 65535 candidates".into(),
+            });
+        }
+        if order > periods.len() {
+            return Err(MapError::Config {
+                key: "map.order".into(),
+                reason: format!(
+                    "order {order} is more than the {} candidate periods",
+                    periods.len()
+                ),
+            });
+        }
+        let nb: usize = geom.blocks().iter().product();
+        let words = nb * BLOCK_CELLS / 64;
+        Ok(Map4D {
+            geom,
+            periods,
+            order,
+            block_of: vec![NONE; nb],
+            blocks: Vec::new(),
+            counts: Vec::new(),
+            sums: Vec::new(),
+            seen: vec![0; words],
+            occ: vec![0; words],
+            touched: Vec::new(),
+            block_touched: vec![false; nb],
+        })
+    }
+
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geom
+    }
+
+    pub fn periods(&self) -> &[Period] {
+        &self.periods
+    }
+
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// Cells observed at least once.
+    pub fn observed_cells(&self) -> usize {
+        self.counts.len()
+    }
+
+    /// Heap bytes the map holds (tables, blocks, learning records and scratch).
+    pub fn memory_bytes(&self) -> usize {
+        let k = self.periods.len();
+        self.block_of.len() * 4
+            + self.block_touched.len()
+            + (self.seen.len() + self.occ.len()) * 8
+            + self.touched.capacity() * 4
+            + self.blocks.len() * (Block::bytes(self.order) + 4)
+            + self.counts.len() * 8
+            + self.counts.len() * 4 * k * 4
+            + self.periods.len() * std::mem::size_of::<Period>()
+    }
+
+    /// Block-table index and index inside the block of cell (x, y, z).
+    #[inline]
+    fn locate(&self, x: u32, y: u32, z: u32) -> (usize, usize) {
+        let [bx, by, _] = self.geom.blocks();
+        let b = (x as usize / BLOCK) + bx * ((y as usize / BLOCK) + by * (z as usize / BLOCK));
+        let l = (x as usize % BLOCK) | (y as usize % BLOCK) << 3 | (z as usize % BLOCK) << 6;
+        (b, l)
+    }
+
+    /// The last observed state of a cell (the SO map's value).
+    pub fn state(&self, c: [u32; 3]) -> CellState {
+        let (b, l) = self.locate(c[0], c[1], c[2]);
+        match self.block_of[b] {
+            NONE => CellState::Unknown,
+            i => {
+                CellState::from_u8(self.blocks[i as usize].1.state[l]).unwrap_or(CellState::Unknown)
+            }
+        }
+    }
+
+    /// Observations of a cell so far: (all, occupied).
+    pub fn cell_counts(&self, c: [u32; 3]) -> (u32, u32) {
+        let (b, l) = self.locate(c[0], c[1], c[2]);
+        match self.block_of[b] {
+            NONE => (0, 0),
+            i => match self.blocks[i as usize].1.slot[l] {
+                NONE => (0, 0),
+                s => {
+                    let [n, o] = self.counts[s as usize];
+                    (n, o)
+                }
+            },
+        }
+    }
+
+    /// Integrates one sweep: the cells each ray crosses are observed free, the end cell of a ray
+    /// that hit a surface is observed occupied; each cell counts once per sweep, occupied winning.
+    /// Non-finite end points are dropped and counted; only a non-finite origin is an error.
+    pub fn integrate(&mut self, sweep: &Sweep) -> Result<IntegrateStats, MapError> {
+        if sweep.origin.iter().any(|v| !v.is_finite()) {
+            return Err(MapError::BadSweep {
+                time: sweep.time,
+                reason: format!("sensor origin {:?} is not finite", sweep.origin),
+            });
+        }
+        let mut st = IntegrateStats {
+            rays: sweep.rays.len() as u64,
+            ..Default::default()
+        };
+        let geom = self.geom;
+        let [bx, by, _] = geom.blocks();
+        let (seen, occ, touched, block_touched) = (
+            &mut self.seen,
+            &mut self.occ,
+            &mut self.touched,
+            &mut self.block_touched,
+        );
+        let mut mark = |x: u32, y: u32, z: u32| -> usize {
+            let b = (x as usize >> 3) + bx * ((y as usize >> 3) + by * (z as usize >> 3));
+            let l = (x as usize & 7) | (y as usize & 7) << 3 | (z as usize & 7) << 6;
+            let key = b * BLOCK_CELLS + l;
+            seen[key >> 6] |= 1u64 << (key & 63);
+            if !block_touched[b] {
+                block_touched[b] = true;
+                touched.push(b as u32);
+            }
+            key
+        };
+        for ray in &sweep.rays {
+            let end = ray.end.map(|v| v as f64);
+            if end.iter().any(|v| !v.is_finite()) {
+                st.dropped_nonfinite += 1;
+                continue;
+            }
+            let mut last = usize::MAX;
+            match raycast::traverse(&geom, sweep.origin, end, |x, y, z| last = mark(x, y, z)) {
+                Clip::Inside => {
+                    if ray.hit {
+                        occ[last >> 6] |= 1u64 << (last & 63);
+                    }
+                }
+                Clip::EndOutside => st.end_outside += 1,
+                Clip::Missed => st.missed += 1,
+            }
+        }
+
+        // e^(−jωt) of every candidate, once for the whole sweep.
+        let k = self.periods.len();
+        let mut e = vec![0.0f32; 2 * k];
+        for (i, p) in self.periods.iter().enumerate() {
+            let u = p.unit(sweep.time);
+            e[i] = u[0] as f32;
+            e[k + i] = u[1] as f32;
+        }
+        let mut scratch = CellScratch::new(k);
+        let mut touched = std::mem::take(&mut self.touched);
+        touched.sort_unstable();
+        for &b in &touched {
+            let b = b as usize;
+            self.block_touched[b] = false;
+            for w in 0..BLOCK_CELLS / 64 {
+                let word = b * (BLOCK_CELLS / 64) + w;
+                let (mut bits, occ_bits) = (self.seen[word], self.occ[word]);
+                self.seen[word] = 0;
+                self.occ[word] = 0;
+                while bits != 0 {
+                    let j = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let occupied = occ_bits >> j & 1 == 1;
+                    self.observe(b, w * 64 + j, occupied, &e, &mut scratch, &mut st);
+                }
+            }
+        }
+        touched.clear();
+        self.touched = touched;
+        Ok(st)
+    }
+
+    /// One observation of cell `l` of block `b`, with the sweep's unit vectors `e`.
+    fn observe(
+        &mut self,
+        b: usize,
+        l: usize,
+        occupied: bool,
+        e: &[f32],
+        sc: &mut CellScratch,
+        st: &mut IntegrateStats,
+    ) {
+        let k = self.periods.len();
+        if self.block_of[b] == NONE {
+            self.block_of[b] = self.blocks.len() as u32;
+            self.blocks.push((b as u32, Block::new(self.order)));
+        }
+        let bi = self.block_of[b] as usize;
+        let block = &mut self.blocks[bi].1;
+        let mut slot = block.slot[l];
+        if slot == NONE {
+            slot = self.counts.len() as u32;
+            block.slot[l] = slot;
+            self.counts.push([0, 0]);
+            self.sums.resize(self.sums.len() + 4 * k, 0.0);
+            st.cells_new += 1;
+        }
+        let new_state = if occupied {
+            CellState::Occupied
+        } else {
+            CellState::Free
+        } as u8;
+        if block.state[l] != 0 && block.state[l] != new_state {
+            st.cells_changed += 1;
+        }
+        block.state[l] = new_state;
+        if occupied {
+            st.cells_occupied += 1;
+        } else {
+            st.cells_free += 1;
+        }
+        let s = slot as usize;
+        let c = &mut self.counts[s];
+        c[0] += 1;
+        c[1] += occupied as u32;
+        let (n, o) = (c[0], c[1]);
+        let sums = &mut self.sums[s * 4 * k..(s + 1) * 4 * k];
+        let (bal, st_sums) = sums.split_at_mut(2 * k);
+        for (x, y) in bal.iter_mut().zip(e) {
+            *x += *y;
+        }
+        if occupied {
+            for (x, y) in st_sums.iter_mut().zip(e) {
+                *x += *y;
+            }
+        }
+        refresh_record(block, l, self.order, n, o, sums, sc);
+    }
+
+    /// Predicts the occupancy probability of every cell at time `t` into `out` (linear order,
+    /// length `geometry().len()`): the ST map. Never-observed cells are 0.5.
+    pub fn predict(&self, t: SimTime, out: &mut [f32]) -> Result<(), MapError> {
+        self.check_len(out.len())?;
+        let k = self.periods.len();
+        let mut cs = vec![0.0f32; 2 * k];
+        for (i, p) in self.periods.iter().enumerate() {
+            let (s, c) = p.phase(t).sin_cos();
+            cs[i] = c as f32;
+            cs[k + i] = s as f32;
+        }
+        let (cos_t, sin_t) = cs.split_at(k);
+        match self.order {
+            0 => self.predict_with::<0>(out, cos_t, sin_t),
+            1 => self.predict_with::<1>(out, cos_t, sin_t),
+            2 => self.predict_with::<2>(out, cos_t, sin_t),
+            3 => self.predict_with::<3>(out, cos_t, sin_t),
+            4 => self.predict_with::<4>(out, cos_t, sin_t),
+            _ => self.predict_generic(out, cos_t, sin_t),
+        }
+        Ok(())
+    }
+
+    fn check_len(&self, n: usize) -> Result<(), MapError> {
+        if n != self.geom.len() {
+            return Err(MapError::BufferSize {
+                expected: self.geom.len(),
+                got: n,
+            });
+        }
+        Ok(())
+    }
+
+    /// Calls `f(block, x0, y0, z0, l0, width, out_row_start)` for every row of 8 cells (fewer at
+    /// the grid's edge) of every block, allocated or not.
+    fn for_each_row(&self, mut f: impl FnMut(Option<&Block>, usize, usize, usize)) {
+        let [nx, ny, nz] = self.geom.dims.map(|d| d as usize);
+        let [bx, by, bz] = self.geom.blocks();
+        for kb in 0..bz {
+            for jb in 0..by {
+                for ib in 0..bx {
+                    let b = ib + bx * (jb + by * kb);
+                    let block = match self.block_of[b] {
+                        NONE => None,
+                        i => Some(&self.blocks[i as usize].1),
+                    };
+                    let x0 = ib * BLOCK;
+                    let w = BLOCK.min(nx - x0);
+                    for dz in 0..BLOCK.min(nz - kb * BLOCK) {
+                        for dy in 0..BLOCK.min(ny - jb * BLOCK) {
+                            let (y, z) = (jb * BLOCK + dy, kb * BLOCK + dz);
+                            let start = x0 + nx * (y + ny * z);
+                            f(block, (dy << 3) | (dz << 6), start, w);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn predict_with<const N: usize>(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
+        self.for_each_row(|block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            let Some(b) = block else {
+                row.fill(0.5);
+                return;
+            };
+            for (dx, o) in row.iter_mut().enumerate() {
+                let l = l0 + dx;
+                let mut v = b.alpha0[l];
+                for i in 0..N {
+                    let j = i * BLOCK_CELLS + l;
+                    let c = b.comp[j] as usize;
+                    v += b.re[j] * cos_t[c] - b.im[j] * sin_t[c];
+                }
+                *o = clamp_p(v, b.slot[l] != NONE);
+            }
+        });
+    }
+
+    fn predict_generic(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
+        let n = self.order;
+        self.for_each_row(|block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            let Some(b) = block else {
+                row.fill(0.5);
+                return;
+            };
+            for (dx, o) in row.iter_mut().enumerate() {
+                let l = l0 + dx;
+                let mut v = b.alpha0[l];
+                for i in 0..n {
+                    let j = i * BLOCK_CELLS + l;
+                    let c = b.comp[j] as usize;
+                    v += b.re[j] * cos_t[c] - b.im[j] * sin_t[c];
+                }
+                *o = clamp_p(v, b.slot[l] != NONE);
+            }
+        });
+    }
+
+    /// The last observed map (the SO map) as probabilities: occupied 0.95, free 0.05, never
+    /// observed 0.5.
+    pub fn observed(&self, out: &mut [f32]) -> Result<(), MapError> {
+        self.check_len(out.len())?;
+        const P: [f32; 3] = [0.5, P_MIN as f32, P_MAX as f32];
+        self.for_each_row(|block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            match block {
+                None => row.fill(0.5),
+                Some(b) => {
+                    for (dx, o) in row.iter_mut().enumerate() {
+                        *o = P[b.state[l0 + dx] as usize];
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// The last observed state of every cell, in linear order.
+    pub fn states(&self, out: &mut [CellState]) -> Result<(), MapError> {
+        self.check_len(out.len())?;
+        self.for_each_row(|block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            match block {
+                None => row.fill(CellState::Unknown),
+                Some(b) => {
+                    for (dx, o) in row.iter_mut().enumerate() {
+                        *o = CellState::from_u8(b.state[l0 + dx]).unwrap_or(CellState::Unknown);
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// The FreMEn model of one cell, in full f64 form (for inspection and reports), or `None`
+    /// for a cell never observed.
+    pub fn cell_model(&self, c: [u32; 3]) -> Option<fremen::Model> {
+        let (b, l) = self.locate(c[0], c[1], c[2]);
+        let block = &self.blocks[*self.block_of.get(b).filter(|&&i| i != NONE)? as usize].1;
+        if block.slot[l] == NONE {
+            return None;
+        }
+        let comps = (0..self.order)
+            .map(|i| {
+                let j = i * BLOCK_CELLS + l;
+                let (re, im) = (block.re[j] as f64, block.im[j] as f64);
+                fremen::Component {
+                    period: self.periods[block.comp[j] as usize],
+                    amplitude: re.hypot(im),
+                    phase: im.atan2(re),
+                }
+            })
+            .filter(|c| c.amplitude > 0.0)
+            .collect();
+        Some(fremen::Model {
+            alpha0: block.alpha0[l] as f64,
+            components: comps,
+        })
+    }
+
+    /// A digest of the map's whole learned state (FNV-1a over the block table order, the counts
+    /// and the sums' bits): equal digests mean equal maps.
+    pub fn digest(&self) -> u64 {
+        let mut h = Fnv::new();
+        h.bytes(
+            &(self.geom.dims.map(|d| d as u64))
+                .map(u64::to_le_bytes)
+                .concat(),
+        );
+        h.bytes(&self.order.to_le_bytes());
+        for (bi, b) in self.ordered_blocks() {
+            h.bytes(&bi.to_le_bytes());
+            for l in 0..BLOCK_CELLS {
+                h.bytes(&[b.state[l]]);
+                if b.slot[l] != NONE {
+                    let s = b.slot[l] as usize;
+                    h.bytes(&self.counts[s][0].to_le_bytes());
+                    h.bytes(&self.counts[s][1].to_le_bytes());
+                    for v in self.cell_sums(s) {
+                        h.bytes(&v.to_bits().to_le_bytes());
+                    }
+                }
+            }
+        }
+        h.finish()
+    }
+
+    /// Allocated blocks in block-table order (independent of the order they were allocated in).
+    pub(crate) fn ordered_blocks(&self) -> impl Iterator<Item = (u32, &Block)> {
+        self.block_of.iter().filter(|&&i| i != NONE).map(|&i| {
+            let (b, block) = &self.blocks[i as usize];
+            (*b, block)
+        })
+    }
+
+    pub(crate) fn cell_sums(&self, slot: usize) -> &[f32] {
+        let k4 = 4 * self.periods.len();
+        &self.sums[slot * k4..(slot + 1) * k4]
+    }
+
+    /// Restores one observed cell (used by `store::load`): block `b`, local `l`.
+    pub(crate) fn restore_cell(
+        &mut self,
+        b: usize,
+        l: usize,
+        state: u8,
+        counts: [u32; 2],
+        sums: &[f32],
+    ) {
+        let k = self.periods.len();
+        if self.block_of[b] == NONE {
+            self.block_of[b] = self.blocks.len() as u32;
+            self.blocks.push((b as u32, Block::new(self.order)));
+        }
+        let block = &mut self.blocks[self.block_of[b] as usize].1;
+        block.state[l] = state;
+        if counts[0] == 0 {
+            return;
+        }
+        let slot = self.counts.len() as u32;
+        block.slot[l] = slot;
+        self.counts.push(counts);
+        self.sums.extend_from_slice(sums);
+        let mut sc = CellScratch::new(k);
+        let sums = &self.sums[slot as usize * 4 * k..];
+        refresh_record(block, l, self.order, counts[0], counts[1], sums, &mut sc);
+    }
+
+    pub(crate) fn block_count(&self) -> usize {
+        self.block_of.len()
+    }
+}
+
+#[inline]
+fn clamp_p(v: f32, observed: bool) -> f32 {
+    if observed {
+        v.clamp(P_MIN as f32, P_MAX as f32)
+    } else {
+        0.5
+    }
+}
+
+/// Scratch space for refreshing a cell's prediction record.
+struct CellScratch {
+    mags: Vec<f32>,
+    gre: Vec<f32>,
+    gim: Vec<f32>,
+    top: Vec<usize>,
+}
+
+impl CellScratch {
+    fn new(k: usize) -> Self {
+        CellScratch {
+            mags: vec![0.0; k],
+            gre: vec![0.0; k],
+            gim: vec![0.0; k],
+            top: Vec::new(),
+        }
+    }
+}
+
+/// Recomputes α0 and the `order` strongest components of one cell from its exact sums.
+fn refresh_record(
+    block: &mut Block,
+    l: usize,
+    order: usize,
+    n: u32,
+    o: u32,
+    sums: &[f32],
+    sc: &mut CellScratch,
+) {
+    let k = sums.len() / 4;
+    let inv_n = 1.0 / n as f32;
+    let a0 = o as f32 * inv_n;
+    block.alpha0[l] = a0;
+    if order == 0 {
+        return;
+    }
+    let (b_re, rest) = sums.split_at(k);
+    let (b_im, rest) = rest.split_at(k);
+    let (s_re, s_im) = rest.split_at(k);
+    for i in 0..k {
+        let gr = (s_re[i] - a0 * b_re[i]) * inv_n;
+        let gi = (s_im[i] - a0 * b_im[i]) * inv_n;
+        sc.gre[i] = gr;
+        sc.gim[i] = gi;
+        sc.mags[i] = gr * gr + gi * gi;
+    }
+    fremen::top_n(&sc.mags, order, &mut sc.top);
+    for i in 0..order {
+        let j = i * BLOCK_CELLS + l;
+        match sc.top.get(i) {
+            // A static cell (all observations alike) has γ = 0 exactly; its zero components
+            // still predict its mean.
+            Some(&c) => {
+                block.comp[j] = c as u16;
+                block.re[j] = 2.0 * sc.gre[c];
+                block.im[j] = 2.0 * sc.gim[c];
+            }
+            None => {
+                block.comp[j] = 0;
+                block.re[j] = 0.0;
+                block.im[j] = 0.0;
+            }
+        }
+    }
+}
+
+/// FNV-1a, 64 bit: a small, stable digest (not for security).
+pub(crate) struct Fnv(u64);
+
+impl Fnv {
+    pub(crate) fn new() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+    pub(crate) fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    pub(crate) fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::{DAY_MS, HOUR_MS};
+    use crate::map::fremen::{preset_day, Fremen};
+
+    fn map() -> Map4D {
+        Map4D::new(
+            GridGeometry::new([0.0; 3], 0.1, [40, 30, 20]).unwrap(),
+            preset_day(),
+            2,
+        )
+        .unwrap()
+    }
+
+    fn ray(end: [f32; 3], hit: bool) -> Ray {
+        Ray { end, hit }
+    }
+
+    #[test]
+    fn a_ray_frees_what_it_crosses_and_occupies_where_it_hits() {
+        let mut m = map();
+        let sw = Sweep {
+            time: SimTime(0),
+            origin: [0.05, 0.05, 0.05],
+            rays: vec![ray([0.95, 0.05, 0.05], true)],
+        };
+        let st = m.integrate(&sw).unwrap();
+        assert_eq!((st.cells_free, st.cells_occupied, st.cells_new), (9, 1, 10));
+        for x in 0..9 {
+            assert_eq!(m.state([x, 0, 0]), CellState::Free);
+        }
+        assert_eq!(m.state([9, 0, 0]), CellState::Occupied);
+        assert_eq!(m.state([10, 0, 0]), CellState::Unknown);
+        assert_eq!(m.observed_cells(), 10);
+    }
+
+    #[test]
+    fn each_cell_counts_once_per_sweep_and_occupied_wins() {
+        let mut m = map();
+        // The first ray ends in cell (5,0,0); the second passes through it; a third repeats the first.
+        let sw = Sweep {
+            time: SimTime(0),
+            origin: [0.05, 0.05, 0.05],
+            rays: vec![
+                ray([0.55, 0.05, 0.05], true),
+                ray([0.95, 0.05, 0.05], false),
+                ray([0.55, 0.05, 0.05], true),
+            ],
+        };
+        m.integrate(&sw).unwrap();
+        assert_eq!(m.state([5, 0, 0]), CellState::Occupied);
+        assert_eq!(m.cell_counts([5, 0, 0]), (1, 1));
+        assert_eq!(m.cell_counts([2, 0, 0]), (1, 0));
+        assert_eq!(m.state([9, 0, 0]), CellState::Free);
+    }
+
+    #[test]
+    fn bad_points_are_dropped_and_counted() {
+        let mut m = map();
+        let sw = Sweep {
+            time: SimTime(0),
+            origin: [1.05, 1.05, 1.05],
+            rays: vec![
+                ray([f32::NAN, 0.0, 0.0], true),
+                ray([f32::INFINITY, 1.0, 1.0], true),
+                ray([9.0, 1.05, 1.05], true),
+                ray([1.55, 1.05, 1.05], true),
+            ],
+        };
+        let st = m.integrate(&sw).unwrap();
+        assert_eq!((st.dropped_nonfinite, st.end_outside, st.missed), (2, 1, 0));
+        // The ray that left the grid still freed the cells it crossed, without occupying any.
+        assert_eq!(m.state([39, 10, 10]), CellState::Free);
+        assert_eq!(m.state([15, 10, 10]), CellState::Occupied);
+        let bad = Sweep {
+            origin: [f64::NAN, 0.0, 0.0],
+            ..sw
+        };
+        assert!(matches!(m.integrate(&bad), Err(MapError::BadSweep { .. })));
+    }
+
+    #[test]
+    fn storage_is_lazy() {
+        let mut m = map();
+        let empty = m.memory_bytes();
+        assert!(
+            empty as f64 / m.geometry().len() as f64 <= 1.0,
+            "{empty} bytes"
+        );
+        let sw = Sweep {
+            time: SimTime(0),
+            origin: [0.05, 0.05, 0.05],
+            rays: vec![ray([0.35, 0.05, 0.05], true)],
+        };
+        m.integrate(&sw).unwrap();
+        assert_eq!(m.blocks.len(), 1);
+        let mut p = vec![0.0; m.geometry().len()];
+        m.predict(SimTime(0), &mut p).unwrap();
+        assert_eq!(p.iter().filter(|&&v| v != 0.5).count(), 4);
+        assert_eq!(
+            m.predict(SimTime(0), &mut p[1..]).unwrap_err().to_string(),
+            "buffer of 23999 cells for a grid of 24000"
+        );
+    }
+
+    /// A cell occupied 09:00-17:00 every day, observed every 90 minutes: the grid's prediction
+    /// must follow the f64 reference model of the same observations.
+    #[test]
+    fn grid_prediction_matches_the_reference_model() {
+        let mut m = map();
+        let mut f = Fremen::new(preset_day()).unwrap();
+        let origin = [0.05, 1.05, 1.05];
+        let mut t = 7 * 60_000;
+        while t < 10 * DAY_MS {
+            let h = SimTime(t).hour_of_day();
+            let busy = (9.0..17.0).contains(&h);
+            let end = if busy {
+                [2.05f32, 1.05, 1.05]
+            } else {
+                [3.95, 1.05, 1.05]
+            };
+            m.integrate(&Sweep {
+                time: SimTime(t),
+                origin,
+                rays: vec![ray(end, true)],
+            })
+            .unwrap();
+            f.add(SimTime(t), busy as u8 as f64);
+            t += 90 * 60_000 + 1234;
+        }
+        let reference = f.model(2).unwrap();
+        let mut p = vec![0.0; m.geometry().len()];
+        let i = m.geometry().index(20, 10, 10);
+        for h in 0..48 {
+            let t = SimTime(10 * DAY_MS + h * HOUR_MS / 2);
+            m.predict(t, &mut p).unwrap();
+            assert!(
+                (p[i] as f64 - reference.predict(t)).abs() < 1e-4,
+                "at {t}: {} vs {}",
+                p[i],
+                reference.predict(t)
+            );
+        }
+        m.predict(SimTime(10 * DAY_MS + 12 * HOUR_MS), &mut p)
+            .unwrap();
+        assert!(p[i] > 0.8);
+        m.predict(SimTime(10 * DAY_MS + 2 * HOUR_MS), &mut p)
+            .unwrap();
+        assert!(p[i] < 0.2);
+        // The SO map holds the last observation; the cell model is the reference's.
+        let mut so = vec![0.0; m.geometry().len()];
+        m.observed(&mut so).unwrap();
+        assert!(so[i] == 0.05 || so[i] == 0.95);
+        let cm = m.cell_model([20, 10, 10]).unwrap();
+        assert_eq!(cm.components[0].period, reference.components[0].period);
+    }
+}

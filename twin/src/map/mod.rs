@@ -1,0 +1,86 @@
+//! The 4D map: a 3D occupancy grid whose cells each carry a FreMEn model, so the map predicts
+//! occupancy at any time.
+//!
+//! - [`fremen`]: the per-state spectral model (incremental, exact mean removal).
+//! - [`grid`]: the spatio-temporal grid [`Map4D`]: lazy blocks, `integrate`, `predict`, the SO map.
+//! - [`raycast`]: the exact 3D DDA that walks a ray through the grid.
+//! - [`gain`]: the information a sweep from a position would bring ([`RayTree`]).
+//! - [`store`]: saving and loading a whole map.
+
+pub mod fremen;
+pub mod gain;
+pub mod grid;
+pub mod raycast;
+pub mod store;
+
+pub use gain::{FieldOfView, InfoMap, RayTree};
+pub use grid::{CellState, GridGeometry, IntegrateStats, Map4D, Ray, Sweep};
+
+use crate::kernel::SimTime;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Errors of the map, each naming what it is about.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    #[error("config key `{key}`: {reason}")]
+    Config { key: String, reason: String },
+    #[error("sweep at {time}: {reason}")]
+    BadSweep { time: SimTime, reason: String },
+    #[error("buffer of {got} cells for a grid of {expected}")]
+    BufferSize { expected: usize, got: usize },
+    #[error("{}: {reason}", path.display())]
+    File { path: PathBuf, reason: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// The map's configuration (`[map]` in a config file).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapConfig {
+    /// World coordinates of the grid's minimum corner, metres.
+    pub origin: [f64; 3],
+    /// Grid size in cells along x, y, z.
+    pub size: [u32; 3],
+    /// Cell edge, metres.
+    pub resolution: f64,
+    /// Candidate periods: `day`, `week`, `day+week`, or a list such as `"1d, 1d/2, 8h"`.
+    pub periods: String,
+    /// FreMEn order n (0 = static model).
+    pub order: usize,
+}
+
+impl Default for MapConfig {
+    /// The real deployment's size: 16 × 12 × 3 m at 0.1 m.
+    fn default() -> Self {
+        MapConfig {
+            origin: [0.0; 3],
+            size: [160, 120, 30],
+            resolution: 0.1,
+            periods: "day".into(),
+            order: 2,
+        }
+    }
+}
+
+impl MapConfig {
+    pub fn geometry(&self) -> Result<GridGeometry, MapError> {
+        GridGeometry::new(self.origin, self.resolution, self.size)
+    }
+
+    pub fn candidate_periods(&self) -> Result<Vec<fremen::Period>, MapError> {
+        fremen::parse_periods(&self.periods).map_err(|e| MapError::Config {
+            key: "map.periods".into(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// An empty map of this configuration (validating every key).
+    pub fn build(&self) -> Result<Map4D, MapError> {
+        Map4D::new(self.geometry()?, self.candidate_periods()?, self.order)
+    }
+}

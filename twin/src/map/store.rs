@@ -1,0 +1,302 @@
+//! Saving and loading a whole 4D map, so a lifelong robot keeps its map across restarts.
+//!
+//! Format (little endian), version 1:
+//! `b"TWIN4DM\0"`, version `u32`, the grid (origin 3×f64, resolution f64, size 3×u32), the order
+//! `u32`, the candidate periods (`u32` count, then base ms `u64` and divisor `u32` each), the
+//! allocated blocks (`u32` count; per block: its index `u32`, 512 state bytes, the number of
+//! observed cells `u32`, and per observed cell its index in the block `u16`, its two counts `u32`
+//! and its 4K sums `f32`), and last a CRC-32 of everything before it.
+//! Prediction records are not stored: they are recomputed from the sums on load with the same
+//! code as after an update, so a loaded map predicts bit for bit what the saved one did.
+
+use super::fremen::Period;
+use super::grid::{GridGeometry, Map4D, BLOCK_CELLS};
+use super::MapError;
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"TWIN4DM\0";
+pub const VERSION: u32 = 1;
+
+/// Serialises the map to bytes.
+pub fn to_bytes(map: &Map4D) -> Vec<u8> {
+    let mut w = Vec::new();
+    w.extend_from_slice(MAGIC);
+    w.extend_from_slice(&VERSION.to_le_bytes());
+    let g = map.geometry();
+    for v in g.origin {
+        w.extend_from_slice(&v.to_le_bytes());
+    }
+    w.extend_from_slice(&g.resolution.to_le_bytes());
+    for d in g.dims {
+        w.extend_from_slice(&d.to_le_bytes());
+    }
+    w.extend_from_slice(&(map.order() as u32).to_le_bytes());
+    w.extend_from_slice(&(map.periods().len() as u32).to_le_bytes());
+    for p in map.periods() {
+        w.extend_from_slice(&p.base_ms.to_le_bytes());
+        w.extend_from_slice(&p.divisor.to_le_bytes());
+    }
+    let blocks: Vec<_> = map.ordered_blocks().collect();
+    w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
+    for (bi, b) in blocks {
+        w.extend_from_slice(&bi.to_le_bytes());
+        w.extend_from_slice(&b.state);
+        let observed: Vec<usize> = (0..BLOCK_CELLS)
+            .filter(|&l| b.slot[l] != u32::MAX)
+            .collect();
+        w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
+        for l in observed {
+            let s = b.slot[l] as usize;
+            w.extend_from_slice(&(l as u16).to_le_bytes());
+            w.extend_from_slice(&map.counts[s][0].to_le_bytes());
+            w.extend_from_slice(&map.counts[s][1].to_le_bytes());
+            for v in map.cell_sums(s) {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    let crc = crc32fast::hash(&w);
+    w.extend_from_slice(&crc.to_le_bytes());
+    w
+}
+
+/// Saves the map to `path`, atomically: it is written to a temporary file beside it and renamed,
+/// so an interrupted save never destroys the previous map.
+pub fn save(map: &Map4D, path: &Path) -> Result<(), MapError> {
+    let io = |source| MapError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let bytes = to_bytes(map);
+    let tmp = path.with_extension("tmp-save");
+    std::fs::write(&tmp, &bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Loads a map saved by [`save`].
+pub fn load(path: &Path) -> Result<Map4D, MapError> {
+    let bytes = std::fs::read(path).map_err(|source| MapError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    from_bytes(&bytes).map_err(|reason| MapError::File {
+        path: path.to_path_buf(),
+        reason,
+    })
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+        if self.b.len() - self.pos < n {
+            return Err(format!(
+                "truncated at byte {} while reading {what}",
+                self.b.len()
+            ));
+        }
+        let s = &self.b[self.pos..self.pos + n];
+        self.pos += n;
+        Ok(s)
+    }
+    fn u16(&mut self, what: &str) -> Result<u16, String> {
+        Ok(u16::from_le_bytes(self.take(2, what)?.try_into().unwrap()))
+    }
+    fn u32(&mut self, what: &str) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(self.take(4, what)?.try_into().unwrap()))
+    }
+    fn u64(&mut self, what: &str) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8, what)?.try_into().unwrap()))
+    }
+    fn f64(&mut self, what: &str) -> Result<f64, String> {
+        Ok(f64::from_bits(self.u64(what)?))
+    }
+}
+
+/// Parses bytes written by [`to_bytes`]; the error says what is wrong and where.
+pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        return Err("not a twin 4D map file (bad magic)".into());
+    }
+    if bytes.len() < MAGIC.len() + 8 {
+        return Err(format!("truncated at byte {} in the header", bytes.len()));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+    if version != VERSION {
+        return Err(format!(
+            "format version {version}, this program reads version {VERSION}"
+        ));
+    }
+    let (body, crc) = bytes.split_at(bytes.len() - 4);
+    let mut r = Reader { b: body, pos: 12 };
+    let origin = [
+        r.f64("the origin")?,
+        r.f64("the origin")?,
+        r.f64("the origin")?,
+    ];
+    let resolution = r.f64("the resolution")?;
+    let dims = [r.u32("the size")?, r.u32("the size")?, r.u32("the size")?];
+    let order = r.u32("the order")? as usize;
+    let k = r.u32("the period count")? as usize;
+    if k > u16::MAX as usize {
+        return Err(format!("{k} candidate periods is more than any map has"));
+    }
+    let mut periods = Vec::with_capacity(k);
+    for _ in 0..k {
+        let base = r.u64("a period")?;
+        let div = r.u32("a period")?;
+        periods.push(Period::new(base, div).map_err(|e| e.to_string())?);
+    }
+    // The checksum is checked only once the header looks sane, so that a truncated file is
+    // reported as truncated rather than as corrupt.
+    let stored = u32::from_le_bytes(crc.try_into().unwrap());
+    let geom = GridGeometry::new(origin, resolution, dims).map_err(|e| e.to_string())?;
+    let mut map = Map4D::new(geom, periods, order).map_err(|e| e.to_string())?;
+    let nblocks = r.u32("the block count")? as usize;
+    if nblocks > map.block_count() {
+        return Err(format!(
+            "{nblocks} blocks in a grid of {}",
+            map.block_count()
+        ));
+    }
+    let mut sums = vec![0.0f32; 4 * k];
+    for _ in 0..nblocks {
+        let bi = r.u32("a block index")? as usize;
+        if bi >= map.block_count() {
+            return Err(format!(
+                "block index {bi} at byte {} outside the grid",
+                r.pos - 4
+            ));
+        }
+        let states = r.take(BLOCK_CELLS, "block states")?.to_vec();
+        if let Some(s) = states.iter().find(|&&s| s > 2) {
+            return Err(format!("cell state {s} in block {bi}"));
+        }
+        let nobs = r.u32("an observed-cell count")? as usize;
+        if nobs > BLOCK_CELLS {
+            return Err(format!("{nobs} observed cells in block {bi}"));
+        }
+        let mut observed = [false; BLOCK_CELLS];
+        for _ in 0..nobs {
+            let l = r.u16("a cell index")? as usize;
+            if l >= BLOCK_CELLS || observed[l] {
+                return Err(format!(
+                    "cell index {l} in block {bi} out of range or repeated"
+                ));
+            }
+            observed[l] = true;
+            let n = r.u32("a cell's counts")?;
+            let o = r.u32("a cell's counts")?;
+            if n == 0 || o > n {
+                return Err(format!(
+                    "cell {l} of block {bi}: {o} occupied of {n} observations"
+                ));
+            }
+            let raw = r.take(16 * k, "a cell's sums")?;
+            for (v, c) in sums.iter_mut().zip(raw.chunks_exact(4)) {
+                *v = f32::from_le_bytes(c.try_into().unwrap());
+            }
+            if sums.iter().any(|v| !v.is_finite()) {
+                return Err(format!("cell {l} of block {bi}: a sum is not finite"));
+            }
+            map.restore_cell(bi, l, states[l], [n, o], &sums);
+        }
+        for (l, &s) in states.iter().enumerate() {
+            if !observed[l] && s != 0 {
+                map.restore_cell(bi, l, s, [0, 0], &[]);
+            }
+        }
+    }
+    if r.pos != body.len() {
+        return Err(format!(
+            "{} bytes of unexpected data after the last block",
+            body.len() - r.pos
+        ));
+    }
+    if crc32fast::hash(body) != stored {
+        return Err("checksum mismatch: the file is corrupt".into());
+    }
+    Ok(map)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::demo::{demo_times, Scene, DEMO_STOPS};
+    use crate::kernel::SimTime;
+    use crate::map::{FieldOfView, MapConfig};
+
+    fn learned() -> Map4D {
+        let cfg = MapConfig {
+            size: [80, 60, 30],
+            resolution: 0.2,
+            ..Default::default()
+        };
+        let mut m = cfg.build().unwrap();
+        let scene = Scene::builtin();
+        let fov = FieldOfView::default();
+        let dirs = fov.directions(180, 46);
+        for (i, t) in demo_times(2).into_iter().enumerate() {
+            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+            m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs))
+                .unwrap();
+        }
+        m
+    }
+
+    #[test]
+    fn load_gives_identical_predictions_bit_for_bit() {
+        let m = learned();
+        let dir = std::env::temp_dir().join(format!("twin-store-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("map.t4d");
+        save(&m, &path).unwrap();
+        let l = load(&path).unwrap();
+        assert_eq!(m.digest(), l.digest());
+        assert_eq!(m.observed_cells(), l.observed_cells());
+        let n = m.geometry().len();
+        let (mut a, mut b) = (vec![0.0f32; n], vec![0.0f32; n]);
+        for h in [0, 7, 13, 100, 1_000_000] {
+            m.predict(SimTime::from_hours(h), &mut a).unwrap();
+            l.predict(SimTime::from_hours(h), &mut b).unwrap();
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn truncated_foreign_and_corrupt_files_are_errors() {
+        let bytes = to_bytes(&learned());
+        for cut in [3, 20, 100, bytes.len() / 2, bytes.len() - 1] {
+            let e = from_bytes(&bytes[..cut]).unwrap_err();
+            assert!(
+                e.contains("truncated") || e.contains("magic") || e.contains("checksum"),
+                "cut {cut}: {e}"
+            );
+        }
+        assert!(from_bytes(b"PK\x03\x04 a zip file")
+            .unwrap_err()
+            .contains("bad magic"));
+        let mut bad = bytes.clone();
+        let mid = bad.len() - 100;
+        bad[mid] ^= 0x40;
+        assert!(from_bytes(&bad).is_err());
+        let err = load(std::path::Path::new("/nonexistent/map.t4d"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("/nonexistent/map.t4d"), "{err}");
+        let dir = std::env::temp_dir().join(format!("twin-store-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("cut.t4d");
+        std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+        let err = load(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("cut.t4d") && err.contains("truncated"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
