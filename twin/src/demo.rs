@@ -61,71 +61,26 @@ impl Scene {
     pub fn builtin() -> Self {
         let mut s = Scene::default();
         let mut add = |name: &str, min: [f64; 3], max: [f64; 3], presence: Presence| {
-            s.boxes.push(SceneBox {
-                name: name.into(),
-                min,
-                max,
-                presence,
-            })
+            s.boxes.push(SceneBox { name: name.into(), min, max, presence })
         };
         let a = Presence::Always;
         add("floor", [-1.0, -1.0, -0.5], [17.0, 13.0, 0.05], a);
         add("wall south", [0.0, 0.0, 0.0], [16.0, 0.15, 3.0], a);
         add("wall north", [0.0, 11.85, 0.0], [16.0, 12.0, 3.0], a);
         add("wall west", [0.0, 0.0, 0.0], [0.15, 12.0, 3.0], a);
-        add(
-            "wall east (south part)",
-            [15.85, 0.0, 0.0],
-            [16.0, 5.0, 3.0],
-            a,
-        );
-        add(
-            "wall east (north part)",
-            [15.85, 6.0, 0.0],
-            [16.0, 12.0, 3.0],
-            a,
-        );
-        add(
-            "door",
-            [15.85, 5.0, 0.0],
-            [16.0, 6.0, 2.1],
-            Presence::DailyExcept {
-                from: 8.0,
-                to: 18.0,
-            },
-        );
+        add("wall east (south part)", [15.85, 0.0, 0.0], [16.0, 5.0, 3.0], a);
+        add("wall east (north part)", [15.85, 6.0, 0.0], [16.0, 12.0, 3.0], a);
+        add("door", [15.85, 5.0, 0.0], [16.0, 6.0, 2.1], Presence::DailyExcept { from: 8.0, to: 18.0 });
         add("cupboard 1", [0.15, 9.0, 0.0], [0.75, 11.0, 2.0], a);
         add("cupboard 2", [6.0, 11.25, 0.0], [8.0, 11.85, 2.0], a);
         // Six desks in two rows; each with a chair (always there) and a person with their hours.
-        let hours = [
-            (8.0, 17.0),
-            (9.0, 18.0),
-            (8.5, 12.5),
-            (13.0, 20.0),
-            (7.0, 15.0),
-            (10.0, 16.0),
-        ];
+        let hours = [(8.0, 17.0), (9.0, 18.0), (8.5, 12.5), (13.0, 20.0), (7.0, 15.0), (10.0, 16.0)];
         for (i, &(from, to)) in hours.iter().enumerate() {
             let x0 = 3.0 + 4.0 * (i % 3) as f64;
             let y0 = if i < 3 { 3.0 } else { 7.5 };
-            add(
-                &format!("desk {}", i + 1),
-                [x0, y0, 0.7],
-                [x0 + 1.6, y0 + 0.8, 0.75],
-                a,
-            );
-            add(
-                &format!("desk {} leg", i + 1),
-                [x0, y0, 0.0],
-                [x0 + 0.05, y0 + 0.8, 0.7],
-                a,
-            );
-            add(
-                &format!("chair {}", i + 1),
-                [x0 + 0.55, y0 - 0.6, 0.0],
-                [x0 + 1.05, y0 - 0.1, 0.45],
-                a,
-            );
+            add(&format!("desk {}", i + 1), [x0, y0, 0.7], [x0 + 1.6, y0 + 0.8, 0.75], a);
+            add(&format!("desk {} leg", i + 1), [x0, y0, 0.0], [x0 + 0.05, y0 + 0.8, 0.7], a);
+            add(&format!("chair {}", i + 1), [x0 + 0.55, y0 - 0.6, 0.0], [x0 + 1.05, y0 - 0.1, 0.45], a);
             add(
                 &format!("person {}", i + 1),
                 [x0 + 0.55, y0 - 0.6, 0.45],
@@ -143,8 +98,7 @@ impl Scene {
 
     /// Whether point `p` is inside a box present at `t` (the scene's ground truth).
     pub fn occupied(&self, p: [f64; 3], t: SimTime) -> bool {
-        self.present(t)
-            .any(|b| (0..3).all(|i| p[i] >= b.min[i] && p[i] < b.max[i]))
+        self.present(t).any(|b| (0..3).all(|i| p[i] >= b.min[i] && p[i] < b.max[i]))
     }
 
     /// Distance along unit direction `d` from `o` to the first present box, if within `range`.
@@ -173,13 +127,7 @@ impl Scene {
 
     /// A synthetic 360° sweep from `origin` at time `t`: rays along `dirs`, each ending at the first
     /// surface within the field of view's range (a hit) or at the maximum range.
-    pub fn sweep(
-        &self,
-        origin: [f64; 3],
-        t: SimTime,
-        fov: &FieldOfView,
-        dirs: &[[f64; 3]],
-    ) -> Sweep {
+    pub fn sweep(&self, origin: [f64; 3], t: SimTime, fov: &FieldOfView, dirs: &[[f64; 3]]) -> Sweep {
         let present: Vec<&SceneBox> = self.present(t).collect();
         let rays = dirs
             .iter()
@@ -188,37 +136,19 @@ impl Scene {
                     Some(r) => (r, true),
                     None => (fov.range, false),
                 };
-                Ray {
-                    end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32),
-                    hit,
-                }
+                Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
             })
             .collect();
-        Sweep {
-            time: t,
-            origin,
-            rays,
-        }
+        Sweep { time: t, origin, rays }
     }
 }
 
 /// The sensor positions of the demo's tours (x, y on the floor).
-pub const DEMO_STOPS: [[f64; 2]; 6] = [
-    [2.0, 2.0],
-    [7.0, 6.0],
-    [11.0, 2.0],
-    [14.0, 9.0],
-    [5.0, 10.5],
-    [10.0, 6.5],
-];
+pub const DEMO_STOPS: [[f64; 2]; 6] = [[2.0, 2.0], [7.0, 6.0], [11.0, 2.0], [14.0, 9.0], [5.0, 10.5], [10.0, 6.5]];
 
 /// The demo's observation times: every two hours from 00:00 to 22:00, on `days` days.
 pub fn demo_times(days: i64) -> Vec<SimTime> {
-    (0..days)
-        .flat_map(|d| {
-            (0..12).map(move |k| SimTime(d * 24 * HOUR_MS + k * 2 * HOUR_MS + 30 * 60_000))
-        })
-        .collect()
+    (0..days).flat_map(|d| (0..12).map(move |k| SimTime(d * 24 * HOUR_MS + k * 2 * HOUR_MS + 30 * 60_000))).collect()
 }
 
 #[cfg(test)]
@@ -231,12 +161,7 @@ mod tests {
         let fov = FieldOfView::default();
         let o = [8.0, 1.0, 1.7];
         // Straight down: the floor top at z = 0.05.
-        let sw = s.sweep(
-            o,
-            SimTime(0),
-            &fov,
-            &[[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]],
-        );
+        let sw = s.sweep(o, SimTime(0), &fov, &[[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]]);
         assert!(sw.rays[0].hit && (sw.rays[0].end[2] - 0.05).abs() < 1e-5);
         // South: the wall's inner face at y = 0.15.
         assert!(sw.rays[1].hit && (sw.rays[1].end[1] - 0.15).abs() < 1e-5);

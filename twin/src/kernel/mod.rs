@@ -14,9 +14,7 @@ pub const WEEK_MS: i64 = 7 * DAY_MS;
 
 /// Simulated time: integer milliseconds since the epoch (Monday 00:00). Negative values are
 /// allowed (times before the epoch) so that arithmetic never wraps silently.
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct SimTime(pub i64);
 

@@ -53,18 +53,12 @@ impl Period {
 
     /// One day divided by `i`.
     pub fn day_over(i: u32) -> Self {
-        Period {
-            base_ms: DAY_MS as u64,
-            divisor: i,
-        }
+        Period { base_ms: DAY_MS as u64, divisor: i }
     }
 
     /// One week divided by `i`.
     pub fn week_over(i: u32) -> Self {
-        Period {
-            base_ms: WEEK_MS as u64,
-            divisor: i,
-        }
+        Period { base_ms: WEEK_MS as u64, divisor: i }
     }
 
     pub fn seconds(&self) -> f64 {
@@ -130,18 +124,12 @@ pub fn parse_periods(text: &str) -> Result<Vec<Period>, FremenError> {
         "day+week" | "week+day" => return Ok(preset_day_week()),
         _ => {}
     }
-    let bad = |item: &str, reason: &str| FremenError::BadPeriod {
-        text: item.to_string(),
-        reason: reason.to_string(),
-    };
+    let bad = |item: &str, reason: &str| FremenError::BadPeriod { text: item.to_string(), reason: reason.to_string() };
     let mut out = Vec::new();
     for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let (dur, div) = match item.split_once('/') {
             Some((d, k)) => {
-                let k: u32 = k
-                    .trim()
-                    .parse()
-                    .map_err(|_| bad(item, "the divisor must be a positive integer"))?;
+                let k: u32 = k.trim().parse().map_err(|_| bad(item, "the divisor must be a positive integer"))?;
                 (d.trim(), k)
             }
             None => (item, 1),
@@ -154,12 +142,8 @@ pub fn parse_periods(text: &str) -> Result<Vec<Period>, FremenError> {
             Some((i, 's')) => (&dur[..i], SECOND_MS),
             _ => (dur, SECOND_MS),
         };
-        let n: f64 = if num.is_empty() { Ok(1.0) } else { num.parse() }.map_err(|_| {
-            bad(
-                item,
-                "expected a duration like 1d, 8h, 90m or 3600 (seconds)",
-            )
-        })?;
+        let n: f64 = if num.is_empty() { Ok(1.0) } else { num.parse() }
+            .map_err(|_| bad(item, "expected a duration like 1d, 8h, 90m or 3600 (seconds)"))?;
         let ms = (n * unit_ms as f64).round();
         if !(ms.is_finite() && ms >= 1.0 && ms < 1e15) {
             return Err(bad(item, "a period must be at least 1 ms and finite"));
@@ -261,13 +245,7 @@ impl Fremen {
             return Err(FremenError::NoPeriods);
         }
         let k = periods.len();
-        Ok(Fremen {
-            periods,
-            n: 0,
-            sum: 0.0,
-            states: vec![[0.0; 2]; k],
-            balance: vec![[0.0; 2]; k],
-        })
+        Ok(Fremen { periods, n: 0, sum: 0.0, states: vec![[0.0; 2]; k], balance: vec![[0.0; 2]; k] })
     }
 
     pub fn periods(&self) -> &[Period] {
@@ -329,11 +307,7 @@ impl Fremen {
         }
         let a0 = self.mean();
         let n = self.n as f64;
-        self.states
-            .iter()
-            .zip(&self.balance)
-            .map(|(s, b)| [(s[0] - a0 * b[0]) / n, (s[1] - a0 * b[1]) / n])
-            .collect()
+        self.states.iter().zip(&self.balance).map(|(s, b)| [(s[0] - a0 * b[0]) / n, (s[1] - a0 * b[1]) / n]).collect()
     }
 
     /// The whole spectrum: one component per candidate, in candidate order.
@@ -341,38 +315,24 @@ impl Fremen {
         self.gamma()
             .iter()
             .zip(&self.periods)
-            .map(|(g, p)| Component {
-                period: *p,
-                amplitude: 2.0 * g[0].hypot(g[1]),
-                phase: g[1].atan2(g[0]),
-            })
+            .map(|(g, p)| Component { period: *p, amplitude: 2.0 * g[0].hypot(g[1]), phase: g[1].atan2(g[0]) })
             .collect()
     }
 
     /// The model of order `order`: the mean and the `order` strongest components.
     pub fn model(&self, order: usize) -> Result<Model, FremenError> {
         if order > self.periods.len() {
-            return Err(FremenError::OrderTooHigh {
-                order,
-                candidates: self.periods.len(),
-            });
+            return Err(FremenError::OrderTooHigh { order, candidates: self.periods.len() });
         }
         let spec = self.spectrum();
         let mags: Vec<f64> = spec.iter().map(|c| c.amplitude).collect();
         let mut idx = Vec::new();
         top_n(&mags, order, &mut idx);
-        Ok(Model {
-            alpha0: self.mean(),
-            components: idx.iter().map(|&i| spec[i]).collect(),
-        })
+        Ok(Model { alpha0: self.mean(), components: idx.iter().map(|&i| spec[i]).collect() })
     }
 
     /// Scores each order on held-back observations `test` (error rate and Brier score).
-    pub fn evaluate(
-        &self,
-        test: &[(SimTime, f64)],
-        orders: &[usize],
-    ) -> Result<Vec<OrderScore>, FremenError> {
+    pub fn evaluate(&self, test: &[(SimTime, f64)], orders: &[usize]) -> Result<Vec<OrderScore>, FremenError> {
         let mut out = Vec::with_capacity(orders.len());
         for &order in orders {
             let model = self.model(order)?;
@@ -383,21 +343,13 @@ impl Fremen {
                 sq += (p - s) * (p - s);
             }
             let n = test.len().max(1) as f64;
-            out.push(OrderScore {
-                order,
-                error: wrong as f64 / n,
-                brier: sq / n,
-            });
+            out.push(OrderScore { order, error: wrong as f64 / n, brier: sq / n });
         }
         Ok(out)
     }
 
     /// The order with the lowest Brier score on `test` among 0..=max_order (ties: the lower order).
-    pub fn best_order(
-        &self,
-        test: &[(SimTime, f64)],
-        max_order: usize,
-    ) -> Result<usize, FremenError> {
+    pub fn best_order(&self, test: &[(SimTime, f64)], max_order: usize) -> Result<usize, FremenError> {
         let orders: Vec<usize> = (0..=max_order.min(self.periods.len())).collect();
         let scores = self.evaluate(test, &orders)?;
         let mut best = scores[0];
@@ -417,9 +369,7 @@ mod tests {
 
     /// A deterministic pseudo-random sequence for irregular sampling (no RNG crate needed).
     fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (*seed >> 11) as f64 / (1u64 << 53) as f64
     }
 
@@ -450,11 +400,7 @@ mod tests {
         // (2/π) sin(π/3), maximum at noon, so ω·12h + φ = 0 (mod 2π), φ = −π.
         let c = m.components[0];
         let expected_amp = 2.0 / std::f64::consts::PI * (std::f64::consts::PI / 3.0).sin();
-        assert!(
-            (c.amplitude - expected_amp).abs() < 0.03,
-            "amplitude {}",
-            c.amplitude
-        );
+        assert!((c.amplitude - expected_amp).abs() < 0.03, "amplitude {}", c.amplitude);
         let peak = (c.period.phase(SimTime(12 * HOUR_MS)) + c.phase).rem_euclid(TAU);
         assert!(peak.min(TAU - peak) < 0.05, "phase off by {peak}");
         // And the model predicts the wave: high at noon, low at midnight, every day.
@@ -555,18 +501,9 @@ mod tests {
         assert_eq!(v[2], Period::day_over(2));
         assert_eq!(v[3].seconds(), 5400.0);
         assert_eq!(v[4], Period::week_over(1));
-        assert!(matches!(
-            parse_periods("1d/0"),
-            Err(FremenError::BadPeriod { .. })
-        ));
-        assert!(matches!(
-            parse_periods("-5h"),
-            Err(FremenError::BadPeriod { .. })
-        ));
-        assert!(matches!(
-            parse_periods("soon"),
-            Err(FremenError::BadPeriod { .. })
-        ));
+        assert!(matches!(parse_periods("1d/0"), Err(FremenError::BadPeriod { .. })));
+        assert!(matches!(parse_periods("-5h"), Err(FremenError::BadPeriod { .. })));
+        assert!(matches!(parse_periods("soon"), Err(FremenError::BadPeriod { .. })));
         assert_eq!(parse_periods(" , "), Err(FremenError::NoPeriods));
         assert_eq!(Period::day_over(3).to_string(), "1d/3");
     }
@@ -574,13 +511,7 @@ mod tests {
     #[test]
     fn order_above_candidates_is_an_error() {
         let f = Fremen::new(parse_periods("1d, 1d/2").unwrap()).unwrap();
-        assert_eq!(
-            f.model(3),
-            Err(FremenError::OrderTooHigh {
-                order: 3,
-                candidates: 2
-            })
-        );
+        assert_eq!(f.model(3), Err(FremenError::OrderTooHigh { order: 3, candidates: 2 }));
     }
 
     #[test]

@@ -34,38 +34,21 @@ pub struct FieldOfView {
 
 impl Default for FieldOfView {
     fn default() -> Self {
-        FieldOfView {
-            height: 1.7,
-            range: 4.0,
-            tilt_min_deg: -45.0,
-            tilt_max_deg: 45.0,
-            occupied_threshold: 0.7,
-        }
+        FieldOfView { height: 1.7, range: 4.0, tilt_min_deg: -45.0, tilt_max_deg: 45.0, occupied_threshold: 0.7 }
     }
 }
 
 impl FieldOfView {
     pub fn validate(&self, prefix: &str) -> Result<(), MapError> {
-        let bad = |k: &str, r: &str| {
-            Err(MapError::Config {
-                key: format!("{prefix}.{k}"),
-                reason: r.into(),
-            })
-        };
+        let bad = |k: &str, r: &str| Err(MapError::Config { key: format!("{prefix}.{k}"), reason: r.into() });
         if !(self.range.is_finite() && self.range > 0.0) {
             return bad("range", "must be a positive number of metres");
         }
         if !self.height.is_finite() {
             return bad("height", "must be finite");
         }
-        if !(self.tilt_min_deg >= -90.0
-            && self.tilt_min_deg < self.tilt_max_deg
-            && self.tilt_max_deg <= 90.0)
-        {
-            return bad(
-                "tilt_min_deg",
-                "tilt must satisfy -90 <= tilt_min_deg < tilt_max_deg <= 90",
-            );
+        if !(self.tilt_min_deg >= -90.0 && self.tilt_min_deg < self.tilt_max_deg && self.tilt_max_deg <= 90.0) {
+            return bad("tilt_min_deg", "tilt must satisfy -90 <= tilt_min_deg < tilt_max_deg <= 90");
         }
         if !(self.occupied_threshold > 0.0 && self.occupied_threshold <= 1.0) {
             return bad("occupied_threshold", "must be in (0, 1]");
@@ -77,18 +60,11 @@ impl FieldOfView {
     /// (both ends included), pan-major.
     pub fn directions(&self, pan: usize, tilt: usize) -> Vec<[f64; 3]> {
         let mut v = Vec::with_capacity(pan * tilt);
-        let (t0, t1) = (
-            self.tilt_min_deg.to_radians(),
-            self.tilt_max_deg.to_radians(),
-        );
+        let (t0, t1) = (self.tilt_min_deg.to_radians(), self.tilt_max_deg.to_radians());
         for i in 0..pan {
             let a = std::f64::consts::TAU * i as f64 / pan as f64;
             for j in 0..tilt {
-                let e = if tilt == 1 {
-                    0.0
-                } else {
-                    t0 + (t1 - t0) * j as f64 / (tilt - 1) as f64
-                };
+                let e = if tilt == 1 { 0.0 } else { t0 + (t1 - t0) * j as f64 / (tilt - 1) as f64 };
                 v.push([e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]);
             }
         }
@@ -119,8 +95,7 @@ impl InfoMap {
         self.prob.clear();
         self.prob.extend_from_slice(prob);
         self.info.clear();
-        self.info
-            .extend(prob.iter().map(|&p| information(p as f64) as f32));
+        self.info.extend(prob.iter().map(|&p| information(p as f64) as f32));
     }
 
     pub fn from_probs(prob: &[f32]) -> Self {
@@ -153,18 +128,9 @@ impl RayTree {
             });
         }
         let side = (2 * ri + 1) as usize;
-        let local = GridGeometry {
-            origin: [0.0; 3],
-            resolution: 1.0,
-            dims: [side as u32; 3],
-        };
-        let id = |d: [i64; 3]| {
-            ((d[0] + ri) as usize) + side * ((d[1] + ri) as usize + side * (d[2] + ri) as usize)
-        };
-        let (s0, s1) = (
-            fov.tilt_min_deg.to_radians().sin(),
-            fov.tilt_max_deg.to_radians().sin(),
-        );
+        let local = GridGeometry { origin: [0.0; 3], resolution: 1.0, dims: [side as u32; 3] };
+        let id = |d: [i64; 3]| ((d[0] + ri) as usize) + side * ((d[1] + ri) as usize + side * (d[2] + ri) as usize);
+        let (s0, s1) = (fov.tilt_min_deg.to_radians().sin(), fov.tilt_max_deg.to_radians().sin());
         // parent[id] = id of the parent cell; usize::MAX for cells not in the tree.
         let mut parent = vec![usize::MAX; side * side * side];
         let root = id([0, 0, 0]);
@@ -232,11 +198,7 @@ impl RayTree {
             }
             pos_of[i] = t.d.len() as u32;
             let c = cells[i];
-            let d = [
-                (c % side) as i64 - ri,
-                ((c / side) % side) as i64 - ri,
-                (c / (side * side)) as i64 - ri,
-            ];
+            let d = [(c % side) as i64 - ri, ((c / side) % side) as i64 - ri, (c / (side * side)) as i64 - ri];
             t.d.push(d.map(|v| v as i16));
             t.off.push(d[0] + nx * (d[1] + ny * d[2]));
             stack.push((i as u32, true));
@@ -348,16 +310,12 @@ mod tests {
 
     #[test]
     fn tree_covers_the_field_of_view_once() {
-        let fov = FieldOfView {
-            range: 1.0,
-            ..Default::default()
-        };
+        let fov = FieldOfView { range: 1.0, ..Default::default() };
         let t = RayTree::new(&geom(), &fov).unwrap();
         let mut seen = std::collections::BTreeSet::new();
         for d in &t.d {
             assert!(seen.insert(*d), "cell {d:?} twice");
-            let len =
-                ((d[0] as f64).powi(2) + (d[1] as f64).powi(2) + (d[2] as f64).powi(2)).sqrt();
+            let len = ((d[0] as f64).powi(2) + (d[1] as f64).powi(2) + (d[2] as f64).powi(2)).sqrt();
             assert!(len <= 10.0 + 1e-9);
         }
         // Every cell in the band within range is there.
@@ -382,10 +340,7 @@ mod tests {
     #[test]
     fn unknown_map_gains_the_information_of_every_visible_cell_and_walls_block() {
         let g = geom();
-        let fov = FieldOfView {
-            range: 2.0,
-            ..Default::default()
-        };
+        let fov = FieldOfView { range: 2.0, ..Default::default() };
         let t = RayTree::new(&g, &fov).unwrap();
         let mut prob = vec![0.5f32; g.len()];
         let sensor = [5.05, 5.05, 2.05];
@@ -405,15 +360,7 @@ mod tests {
         // cells whose centres lie in the field of view; the share the wall hides must agree.
         let dirs = fov.directions(360, 91);
         let mut stamp = Vec::new();
-        let naive_open = gain_naive(
-            &g,
-            &vec![0.5f32; g.len()],
-            &fov,
-            &dirs,
-            sensor,
-            &mut stamp,
-            1,
-        );
+        let naive_open = gain_naive(&g, &vec![0.5f32; g.len()], &fov, &dirs, sensor, &mut stamp, 1);
         let naive = gain_naive(&g, &prob, &fov, &dirs, sensor, &mut stamp, 2);
         let (rn, rt) = (naive / naive_open, walled / open);
         assert!((rn - rt).abs() < 0.02, "hidden share: naive {rn} tree {rt}");

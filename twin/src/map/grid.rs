@@ -44,10 +44,7 @@ impl GridGeometry {
             });
         }
         if origin.iter().any(|v| !v.is_finite()) {
-            return Err(MapError::Config {
-                key: "map.origin".into(),
-                reason: "must be finite".into(),
-            });
+            return Err(MapError::Config { key: "map.origin".into(), reason: "must be finite".into() });
         }
         if dims.iter().any(|&d| d == 0 || d > 1 << 16) {
             return Err(MapError::Config {
@@ -56,16 +53,9 @@ impl GridGeometry {
             });
         }
         if dims.iter().map(|&d| d as u64).product::<u64>() > (1u64 << 32) - 1 {
-            return Err(MapError::Config {
-                key: "map.size".into(),
-                reason: "more than 2³² − 1 cells".into(),
-            });
+            return Err(MapError::Config { key: "map.size".into(), reason: "more than 2³² − 1 cells".into() });
         }
-        Ok(GridGeometry {
-            origin,
-            resolution,
-            dims,
-        })
+        Ok(GridGeometry { origin, resolution, dims })
     }
 
     /// Number of cells.
@@ -86,11 +76,7 @@ impl GridGeometry {
     pub fn coords(&self, i: usize) -> [u32; 3] {
         let nx = self.dims[0] as usize;
         let ny = self.dims[1] as usize;
-        [
-            (i % nx) as u32,
-            ((i / nx) % ny) as u32,
-            (i / (nx * ny)) as u32,
-        ]
+        [(i % nx) as u32, ((i / nx) % ny) as u32, (i / (nx * ny)) as u32]
     }
 
     /// The cell containing a world point, if it is in the grid.
@@ -113,10 +99,7 @@ impl GridGeometry {
 
     /// The world box the grid covers: (min, max).
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        (
-            self.origin,
-            [0, 1, 2].map(|i| self.origin[i] + self.dims[i] as f64 * self.resolution),
-        )
+        (self.origin, [0, 1, 2].map(|i| self.origin[i] + self.dims[i] as f64 * self.resolution))
     }
 
     /// Whether a point in grid units (cells) lies inside.
@@ -240,24 +223,15 @@ impl Map4D {
     /// An empty map (every cell unknown) over `geom`, with these candidate periods and order.
     pub fn new(geom: GridGeometry, periods: Vec<Period>, order: usize) -> Result<Self, MapError> {
         if periods.is_empty() {
-            return Err(MapError::Config {
-                key: "map.periods".into(),
-                reason: "no candidate periods".into(),
-            });
+            return Err(MapError::Config { key: "map.periods".into(), reason: "no candidate periods".into() });
         }
         if periods.len() > u16::MAX as usize {
-            return Err(MapError::Config {
-                key: "map.periods".into(),
-                reason: "at most 65535 candidates".into(),
-            });
+            return Err(MapError::Config { key: "map.periods".into(), reason: "at most 65535 candidates".into() });
         }
         if order > periods.len() {
             return Err(MapError::Config {
                 key: "map.order".into(),
-                reason: format!(
-                    "order {order} is more than the {} candidate periods",
-                    periods.len()
-                ),
+                reason: format!("order {order} is more than the {} candidate periods", periods.len()),
             });
         }
         let nb: usize = geom.blocks().iter().product();
@@ -321,9 +295,7 @@ impl Map4D {
         let (b, l) = self.locate(c[0], c[1], c[2]);
         match self.block_of[b] {
             NONE => CellState::Unknown,
-            i => {
-                CellState::from_u8(self.blocks[i as usize].1.state[l]).unwrap_or(CellState::Unknown)
-            }
+            i => CellState::from_u8(self.blocks[i as usize].1.state[l]).unwrap_or(CellState::Unknown),
         }
     }
 
@@ -352,18 +324,11 @@ impl Map4D {
                 reason: format!("sensor origin {:?} is not finite", sweep.origin),
             });
         }
-        let mut st = IntegrateStats {
-            rays: sweep.rays.len() as u64,
-            ..Default::default()
-        };
+        let mut st = IntegrateStats { rays: sweep.rays.len() as u64, ..Default::default() };
         let geom = self.geom;
         let [bx, by, _] = geom.blocks();
-        let (seen, occ, touched, block_touched) = (
-            &mut self.seen,
-            &mut self.occ,
-            &mut self.touched,
-            &mut self.block_touched,
-        );
+        let (seen, occ, touched, block_touched) =
+            (&mut self.seen, &mut self.occ, &mut self.touched, &mut self.block_touched);
         let mut mark = |x: u32, y: u32, z: u32| -> usize {
             let b = (x as usize >> 3) + bx * ((y as usize >> 3) + by * (z as usize >> 3));
             let l = (x as usize & 7) | (y as usize & 7) << 3 | (z as usize & 7) << 6;
@@ -450,11 +415,7 @@ impl Map4D {
             self.sums.resize(self.sums.len() + 4 * k, 0.0);
             st.cells_new += 1;
         }
-        let new_state = if occupied {
-            CellState::Occupied
-        } else {
-            CellState::Free
-        } as u8;
+        let new_state = if occupied { CellState::Occupied } else { CellState::Free } as u8;
         if block.state[l] != 0 && block.state[l] != new_state {
             st.cells_changed += 1;
         }
@@ -507,10 +468,7 @@ impl Map4D {
 
     fn check_len(&self, n: usize) -> Result<(), MapError> {
         if n != self.geom.len() {
-            return Err(MapError::BufferSize {
-                expected: self.geom.len(),
-                got: n,
-            });
+            return Err(MapError::BufferSize { expected: self.geom.len(), got: n });
         }
         Ok(())
     }
@@ -639,21 +597,14 @@ impl Map4D {
             })
             .filter(|c| c.amplitude > 0.0)
             .collect();
-        Some(fremen::Model {
-            alpha0: block.alpha0[l] as f64,
-            components: comps,
-        })
+        Some(fremen::Model { alpha0: block.alpha0[l] as f64, components: comps })
     }
 
     /// A digest of the map's whole learned state (FNV-1a over the block table order, the counts
     /// and the sums' bits): equal digests mean equal maps.
     pub fn digest(&self) -> u64 {
         let mut h = Fnv::new();
-        h.bytes(
-            &(self.geom.dims.map(|d| d as u64))
-                .map(u64::to_le_bytes)
-                .concat(),
-        );
+        h.bytes(&(self.geom.dims.map(|d| d as u64)).map(u64::to_le_bytes).concat());
         h.bytes(&self.order.to_le_bytes());
         for (bi, b) in self.ordered_blocks() {
             h.bytes(&bi.to_le_bytes());
@@ -686,14 +637,7 @@ impl Map4D {
     }
 
     /// Restores one observed cell (used by `store::load`): block `b`, local `l`.
-    pub(crate) fn restore_cell(
-        &mut self,
-        b: usize,
-        l: usize,
-        state: u8,
-        counts: [u32; 2],
-        sums: &[f32],
-    ) {
+    pub(crate) fn restore_cell(&mut self, b: usize, l: usize, state: u8, counts: [u32; 2], sums: &[f32]) {
         let k = self.periods.len();
         if self.block_of[b] == NONE {
             self.block_of[b] = self.blocks.len() as u32;
@@ -737,25 +681,12 @@ struct CellScratch {
 
 impl CellScratch {
     fn new(k: usize) -> Self {
-        CellScratch {
-            mags: vec![0.0; k],
-            gre: vec![0.0; k],
-            gim: vec![0.0; k],
-            top: Vec::new(),
-        }
+        CellScratch { mags: vec![0.0; k], gre: vec![0.0; k], gim: vec![0.0; k], top: Vec::new() }
     }
 }
 
 /// Recomputes α0 and the `order` strongest components of one cell from its exact sums.
-fn refresh_record(
-    block: &mut Block,
-    l: usize,
-    order: usize,
-    n: u32,
-    o: u32,
-    sums: &[f32],
-    sc: &mut CellScratch,
-) {
+fn refresh_record(block: &mut Block, l: usize, order: usize, n: u32, o: u32, sums: &[f32], sc: &mut CellScratch) {
     let k = sums.len() / 4;
     let inv_n = 1.0 / n as f32;
     let a0 = o as f32 * inv_n;
@@ -818,12 +749,7 @@ mod tests {
     use crate::map::fremen::{preset_day, Fremen};
 
     fn map() -> Map4D {
-        Map4D::new(
-            GridGeometry::new([0.0; 3], 0.1, [40, 30, 20]).unwrap(),
-            preset_day(),
-            2,
-        )
-        .unwrap()
+        Map4D::new(GridGeometry::new([0.0; 3], 0.1, [40, 30, 20]).unwrap(), preset_day(), 2).unwrap()
     }
 
     fn ray(end: [f32; 3], hit: bool) -> Ray {
@@ -833,11 +759,7 @@ mod tests {
     #[test]
     fn a_ray_frees_what_it_crosses_and_occupies_where_it_hits() {
         let mut m = map();
-        let sw = Sweep {
-            time: SimTime(0),
-            origin: [0.05, 0.05, 0.05],
-            rays: vec![ray([0.95, 0.05, 0.05], true)],
-        };
+        let sw = Sweep { time: SimTime(0), origin: [0.05, 0.05, 0.05], rays: vec![ray([0.95, 0.05, 0.05], true)] };
         let st = m.integrate(&sw).unwrap();
         assert_eq!((st.cells_free, st.cells_occupied, st.cells_new), (9, 1, 10));
         for x in 0..9 {
@@ -855,11 +777,7 @@ mod tests {
         let sw = Sweep {
             time: SimTime(0),
             origin: [0.05, 0.05, 0.05],
-            rays: vec![
-                ray([0.55, 0.05, 0.05], true),
-                ray([0.95, 0.05, 0.05], false),
-                ray([0.55, 0.05, 0.05], true),
-            ],
+            rays: vec![ray([0.55, 0.05, 0.05], true), ray([0.95, 0.05, 0.05], false), ray([0.55, 0.05, 0.05], true)],
         };
         m.integrate(&sw).unwrap();
         assert_eq!(m.state([5, 0, 0]), CellState::Occupied);
@@ -886,10 +804,7 @@ mod tests {
         // The ray that left the grid still freed the cells it crossed, without occupying any.
         assert_eq!(m.state([39, 10, 10]), CellState::Free);
         assert_eq!(m.state([15, 10, 10]), CellState::Occupied);
-        let bad = Sweep {
-            origin: [f64::NAN, 0.0, 0.0],
-            ..sw
-        };
+        let bad = Sweep { origin: [f64::NAN, 0.0, 0.0], ..sw };
         assert!(matches!(m.integrate(&bad), Err(MapError::BadSweep { .. })));
     }
 
@@ -897,15 +812,8 @@ mod tests {
     fn storage_is_lazy() {
         let mut m = map();
         let empty = m.memory_bytes();
-        assert!(
-            empty as f64 / m.geometry().len() as f64 <= 1.0,
-            "{empty} bytes"
-        );
-        let sw = Sweep {
-            time: SimTime(0),
-            origin: [0.05, 0.05, 0.05],
-            rays: vec![ray([0.35, 0.05, 0.05], true)],
-        };
+        assert!(empty as f64 / m.geometry().len() as f64 <= 1.0, "{empty} bytes");
+        let sw = Sweep { time: SimTime(0), origin: [0.05, 0.05, 0.05], rays: vec![ray([0.35, 0.05, 0.05], true)] };
         m.integrate(&sw).unwrap();
         assert_eq!(m.blocks.len(), 1);
         let mut p = vec![0.0; m.geometry().len()];
@@ -928,17 +836,8 @@ mod tests {
         while t < 10 * DAY_MS {
             let h = SimTime(t).hour_of_day();
             let busy = (9.0..17.0).contains(&h);
-            let end = if busy {
-                [2.05f32, 1.05, 1.05]
-            } else {
-                [3.95, 1.05, 1.05]
-            };
-            m.integrate(&Sweep {
-                time: SimTime(t),
-                origin,
-                rays: vec![ray(end, true)],
-            })
-            .unwrap();
+            let end = if busy { [2.05f32, 1.05, 1.05] } else { [3.95, 1.05, 1.05] };
+            m.integrate(&Sweep { time: SimTime(t), origin, rays: vec![ray(end, true)] }).unwrap();
             f.add(SimTime(t), busy as u8 as f64);
             t += 90 * 60_000 + 1234;
         }
@@ -948,18 +847,11 @@ mod tests {
         for h in 0..48 {
             let t = SimTime(10 * DAY_MS + h * HOUR_MS / 2);
             m.predict(t, &mut p).unwrap();
-            assert!(
-                (p[i] as f64 - reference.predict(t)).abs() < 1e-4,
-                "at {t}: {} vs {}",
-                p[i],
-                reference.predict(t)
-            );
+            assert!((p[i] as f64 - reference.predict(t)).abs() < 1e-4, "at {t}: {} vs {}", p[i], reference.predict(t));
         }
-        m.predict(SimTime(10 * DAY_MS + 12 * HOUR_MS), &mut p)
-            .unwrap();
+        m.predict(SimTime(10 * DAY_MS + 12 * HOUR_MS), &mut p).unwrap();
         assert!(p[i] > 0.8);
-        m.predict(SimTime(10 * DAY_MS + 2 * HOUR_MS), &mut p)
-            .unwrap();
+        m.predict(SimTime(10 * DAY_MS + 2 * HOUR_MS), &mut p).unwrap();
         assert!(p[i] < 0.2);
         // The SO map holds the last observation; the cell model is the reference's.
         let mut so = vec![0.0; m.geometry().len()];

@@ -32,10 +32,7 @@ pub enum MapError {
     #[error("{}: {reason}", path.display())]
     File { path: PathBuf, reason: String },
     #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
 }
 
 /// The map's configuration (`[map]` in a config file).
@@ -57,13 +54,7 @@ pub struct MapConfig {
 impl Default for MapConfig {
     /// The real deployment's size: 16 × 12 × 3 m at 0.1 m.
     fn default() -> Self {
-        MapConfig {
-            origin: [0.0; 3],
-            size: [160, 120, 30],
-            resolution: 0.1,
-            periods: "day".into(),
-            order: 2,
-        }
+        MapConfig { origin: [0.0; 3], size: [160, 120, 30], resolution: 0.1, periods: "day".into(), order: 2 }
     }
 }
 
@@ -73,10 +64,8 @@ impl MapConfig {
     }
 
     pub fn candidate_periods(&self) -> Result<Vec<fremen::Period>, MapError> {
-        fremen::parse_periods(&self.periods).map_err(|e| MapError::Config {
-            key: "map.periods".into(),
-            reason: e.to_string(),
-        })
+        fremen::parse_periods(&self.periods)
+            .map_err(|e| MapError::Config { key: "map.periods".into(), reason: e.to_string() })
     }
 
     /// An empty map of this configuration (validating every key).

@@ -19,24 +19,11 @@ pub enum Clip {
 
 /// Walks the cells crossed by the segment `from → to` (world coordinates, metres), calling
 /// `visit(x, y, z)` for each, in order from `from`. Both points must be finite.
-pub fn traverse(
-    g: &GridGeometry,
-    from: [f64; 3],
-    to: [f64; 3],
-    mut visit: impl FnMut(u32, u32, u32),
-) -> Clip {
+pub fn traverse(g: &GridGeometry, from: [f64; 3], to: [f64; 3], mut visit: impl FnMut(u32, u32, u32)) -> Clip {
     // Grid coordinates: one unit per cell, the grid occupies [0, dims).
     let inv = 1.0 / g.resolution;
-    let a = [
-        (from[0] - g.origin[0]) * inv,
-        (from[1] - g.origin[1]) * inv,
-        (from[2] - g.origin[2]) * inv,
-    ];
-    let b = [
-        (to[0] - g.origin[0]) * inv,
-        (to[1] - g.origin[1]) * inv,
-        (to[2] - g.origin[2]) * inv,
-    ];
+    let a = [(from[0] - g.origin[0]) * inv, (from[1] - g.origin[1]) * inv, (from[2] - g.origin[2]) * inv];
+    let b = [(to[0] - g.origin[0]) * inv, (to[1] - g.origin[1]) * inv, (to[2] - g.origin[2]) * inv];
     let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let dims = [g.dims[0] as f64, g.dims[1] as f64, g.dims[2] as f64];
 
@@ -60,11 +47,7 @@ pub fn traverse(
         return Clip::Missed;
     }
     let end_inside = t1 >= 1.0 && g.contains_grid(b);
-    let clip = if end_inside {
-        Clip::Inside
-    } else {
-        Clip::EndOutside
-    };
+    let clip = if end_inside { Clip::Inside } else { Clip::EndOutside };
 
     let cell_at = |t: f64| -> [i64; 3] {
         let mut c = [0i64; 3];
@@ -75,11 +58,7 @@ pub fn traverse(
         c
     };
     let start = if t0 == 0.0 { cell_at(0.0) } else { cell_at(t0) };
-    let end = if end_inside {
-        cell_at(1.0)
-    } else {
-        cell_at(t1)
-    };
+    let end = if end_inside { cell_at(1.0) } else { cell_at(t1) };
 
     let mut cur = start;
     let mut step = [0i64; 3];
@@ -96,11 +75,7 @@ pub fn traverse(
             t_max[i] = (cur[i] as f64 - a[i]) / d[i];
         }
     }
-    let mut remaining = [
-        (end[0] - cur[0]) * step[0],
-        (end[1] - cur[1]) * step[1],
-        (end[2] - cur[2]) * step[2],
-    ];
+    let mut remaining = [(end[0] - cur[0]) * step[0], (end[1] - cur[1]) * step[1], (end[2] - cur[2]) * step[2]];
     // Rounding at a clipped start can put the start cell a step beyond the end on one axis;
     // such an axis then has nothing left to walk.
     for r in &mut remaining {
@@ -156,18 +131,14 @@ mod tests {
         assert_eq!(*v.last().unwrap(), [8, 6, 0]);
         assert_eq!(v.len(), 1 + 8 + 6 + 3);
         for w in v.windows(2) {
-            let dist: i64 = (0..3)
-                .map(|i| (w[0][i] as i64 - w[1][i] as i64).abs())
-                .sum();
+            let dist: i64 = (0..3).map(|i| (w[0][i] as i64 - w[1][i] as i64).abs()).sum();
             assert_eq!(dist, 1, "{:?} -> {:?}", w[0], w[1]);
         }
         // Each crossed cell really meets the segment: check the cell of a dense sample.
         let (a, b) = ([0.05, 0.02, 0.31], [0.87, 0.66, 0.04]);
         for k in 0..=1000 {
             let t = k as f64 / 1000.0;
-            let p: Vec<u32> = (0..3)
-                .map(|i| ((a[i] + t * (b[i] - a[i])) / 0.1).floor() as u32)
-                .collect();
+            let p: Vec<u32> = (0..3).map(|i| ((a[i] + t * (b[i] - a[i])) / 0.1).floor() as u32).collect();
             assert!(v.contains(&[p[0], p[1], p[2]]), "sample {p:?} not visited");
         }
     }

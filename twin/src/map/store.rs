@@ -41,9 +41,7 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
     for (bi, b) in blocks {
         w.extend_from_slice(&bi.to_le_bytes());
         w.extend_from_slice(&b.state);
-        let observed: Vec<usize> = (0..BLOCK_CELLS)
-            .filter(|&l| b.slot[l] != u32::MAX)
-            .collect();
+        let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
         w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
         for l in observed {
             let s = b.slot[l] as usize;
@@ -63,10 +61,7 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
 /// Saves the map to `path`, atomically: it is written to a temporary file beside it and renamed,
 /// so an interrupted save never destroys the previous map.
 pub fn save(map: &Map4D, path: &Path) -> Result<(), MapError> {
-    let io = |source| MapError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
+    let io = |source| MapError::Io { path: path.to_path_buf(), source };
     let bytes = to_bytes(map);
     let tmp = path.with_extension("tmp-save");
     std::fs::write(&tmp, &bytes).map_err(io)?;
@@ -75,14 +70,8 @@ pub fn save(map: &Map4D, path: &Path) -> Result<(), MapError> {
 
 /// Loads a map saved by [`save`].
 pub fn load(path: &Path) -> Result<Map4D, MapError> {
-    let bytes = std::fs::read(path).map_err(|source| MapError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    from_bytes(&bytes).map_err(|reason| MapError::File {
-        path: path.to_path_buf(),
-        reason,
-    })
+    let bytes = std::fs::read(path).map_err(|source| MapError::Io { path: path.to_path_buf(), source })?;
+    from_bytes(&bytes).map_err(|reason| MapError::File { path: path.to_path_buf(), reason })
 }
 
 struct Reader<'a> {
@@ -93,10 +82,7 @@ struct Reader<'a> {
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
         if self.b.len() - self.pos < n {
-            return Err(format!(
-                "truncated at byte {} while reading {what}",
-                self.b.len()
-            ));
+            return Err(format!("truncated at byte {} while reading {what}", self.b.len()));
         }
         let s = &self.b[self.pos..self.pos + n];
         self.pos += n;
@@ -126,17 +112,11 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
     if version != VERSION {
-        return Err(format!(
-            "format version {version}, this program reads version {VERSION}"
-        ));
+        return Err(format!("format version {version}, this program reads version {VERSION}"));
     }
     let (body, crc) = bytes.split_at(bytes.len() - 4);
     let mut r = Reader { b: body, pos: 12 };
-    let origin = [
-        r.f64("the origin")?,
-        r.f64("the origin")?,
-        r.f64("the origin")?,
-    ];
+    let origin = [r.f64("the origin")?, r.f64("the origin")?, r.f64("the origin")?];
     let resolution = r.f64("the resolution")?;
     let dims = [r.u32("the size")?, r.u32("the size")?, r.u32("the size")?];
     let order = r.u32("the order")? as usize;
@@ -157,19 +137,13 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     let mut map = Map4D::new(geom, periods, order).map_err(|e| e.to_string())?;
     let nblocks = r.u32("the block count")? as usize;
     if nblocks > map.block_count() {
-        return Err(format!(
-            "{nblocks} blocks in a grid of {}",
-            map.block_count()
-        ));
+        return Err(format!("{nblocks} blocks in a grid of {}", map.block_count()));
     }
     let mut sums = vec![0.0f32; 4 * k];
     for _ in 0..nblocks {
         let bi = r.u32("a block index")? as usize;
         if bi >= map.block_count() {
-            return Err(format!(
-                "block index {bi} at byte {} outside the grid",
-                r.pos - 4
-            ));
+            return Err(format!("block index {bi} at byte {} outside the grid", r.pos - 4));
         }
         let states = r.take(BLOCK_CELLS, "block states")?.to_vec();
         if let Some(s) = states.iter().find(|&&s| s > 2) {
@@ -183,17 +157,13 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         for _ in 0..nobs {
             let l = r.u16("a cell index")? as usize;
             if l >= BLOCK_CELLS || observed[l] {
-                return Err(format!(
-                    "cell index {l} in block {bi} out of range or repeated"
-                ));
+                return Err(format!("cell index {l} in block {bi} out of range or repeated"));
             }
             observed[l] = true;
             let n = r.u32("a cell's counts")?;
             let o = r.u32("a cell's counts")?;
             if n == 0 || o > n {
-                return Err(format!(
-                    "cell {l} of block {bi}: {o} occupied of {n} observations"
-                ));
+                return Err(format!("cell {l} of block {bi}: {o} occupied of {n} observations"));
             }
             let raw = r.take(16 * k, "a cell's sums")?;
             for (v, c) in sums.iter_mut().zip(raw.chunks_exact(4)) {
@@ -211,10 +181,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         }
     }
     if r.pos != body.len() {
-        return Err(format!(
-            "{} bytes of unexpected data after the last block",
-            body.len() - r.pos
-        ));
+        return Err(format!("{} bytes of unexpected data after the last block", body.len() - r.pos));
     }
     if crc32fast::hash(body) != stored {
         return Err("checksum mismatch: the file is corrupt".into());
@@ -230,19 +197,14 @@ mod tests {
     use crate::map::{FieldOfView, MapConfig};
 
     fn learned() -> Map4D {
-        let cfg = MapConfig {
-            size: [80, 60, 30],
-            resolution: 0.2,
-            ..Default::default()
-        };
+        let cfg = MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() };
         let mut m = cfg.build().unwrap();
         let scene = Scene::builtin();
         let fov = FieldOfView::default();
         let dirs = fov.directions(180, 46);
         for (i, t) in demo_times(2).into_iter().enumerate() {
             let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-            m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs))
-                .unwrap();
+            m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
         }
         m
     }
@@ -272,31 +234,21 @@ mod tests {
         let bytes = to_bytes(&learned());
         for cut in [3, 20, 100, bytes.len() / 2, bytes.len() - 1] {
             let e = from_bytes(&bytes[..cut]).unwrap_err();
-            assert!(
-                e.contains("truncated") || e.contains("magic") || e.contains("checksum"),
-                "cut {cut}: {e}"
-            );
+            assert!(e.contains("truncated") || e.contains("magic") || e.contains("checksum"), "cut {cut}: {e}");
         }
-        assert!(from_bytes(b"PK\x03\x04 a zip file")
-            .unwrap_err()
-            .contains("bad magic"));
+        assert!(from_bytes(b"PK\x03\x04 a zip file").unwrap_err().contains("bad magic"));
         let mut bad = bytes.clone();
         let mid = bad.len() - 100;
         bad[mid] ^= 0x40;
         assert!(from_bytes(&bad).is_err());
-        let err = load(std::path::Path::new("/nonexistent/map.t4d"))
-            .unwrap_err()
-            .to_string();
+        let err = load(std::path::Path::new("/nonexistent/map.t4d")).unwrap_err().to_string();
         assert!(err.starts_with("/nonexistent/map.t4d"), "{err}");
         let dir = std::env::temp_dir().join(format!("twin-store-bad-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("cut.t4d");
         std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
         let err = load(&p).unwrap_err().to_string();
-        assert!(
-            err.contains("cut.t4d") && err.contains("truncated"),
-            "{err}"
-        );
+        assert!(err.contains("cut.t4d") && err.contains("truncated"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
