@@ -1,1 +1,67 @@
-fn main() {}
+//! `twin`: the command-line program of the lifelong-exploration digital twin.
+//!
+//! - `twin demo`: build a 4D map from synthetic sweeps of the built-in scene and show what it
+//!   predicts (the main job for now, `make run`).
+//! - `twin fremen eval`: score FreMEn orders on binary time series.
+//! - `twin bench`: the 4D map's speed and memory figures beside their baselines (`make bench`).
+
+mod bench;
+mod demo_cmd;
+mod fremen_cmd;
+mod series;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "twin", version, about = "Lifelong information-driven spatio-temporal exploration: the digital twin")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Build a 4D map from synthetic sweeps of the built-in scene and print its predictions.
+    Demo(demo_cmd::DemoArgs),
+    /// FreMEn on binary time series.
+    Fremen {
+        #[command(subcommand)]
+        command: FremenCommand,
+    },
+    /// Print the benchmark figures of the 4D map (build with --release).
+    Bench {
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Timed runs per figure (the median is reported).
+        #[arg(long, default_value_t = 15)]
+        runs: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum FremenCommand {
+    /// Learn from a training series and score each order on test series.
+    Eval(fremen_cmd::EvalArgs),
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Demo(a) => demo_cmd::run(&a),
+        Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),
+        Command::Bench { json, runs } => {
+            if cfg!(debug_assertions) {
+                eprintln!("warning: a debug build; benchmark figures mean little (use make bench)");
+            }
+            let f = bench::run(runs);
+            if json {
+                println!("{}", serde_json::to_string(&f)?);
+            } else {
+                bench::print_table(&f);
+            }
+            Ok(())
+        }
+    }
+}

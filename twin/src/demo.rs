@@ -7,6 +7,9 @@
 use crate::kernel::{SimTime, HOUR_MS};
 use crate::map::{FieldOfView, Ray, Sweep};
 
+/// How far inside a surface a synthetic hit point lies, metres.
+pub const SURFACE_DEPTH: f64 = 1e-3;
+
 /// When a box is present.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Presence {
@@ -125,15 +128,23 @@ impl Scene {
         hit.then_some(best)
     }
 
+    /// Whether any box present at `t` overlaps the cell `[min, max)` (the scene's ground truth
+    /// for a grid cell: a cell holding part of a surface is occupied).
+    pub fn cell_occupied(&self, min: [f64; 3], max: [f64; 3], t: SimTime) -> bool {
+        self.present(t).any(|b| (0..3).all(|i| b.min[i] < max[i] && b.max[i] > min[i]))
+    }
+
     /// A synthetic 360° sweep from `origin` at time `t`: rays along `dirs`, each ending at the first
-    /// surface within the field of view's range (a hit) or at the maximum range.
+    /// surface within the field of view's range (a hit) or at the maximum range. A hit point lies
+    /// `SURFACE_DEPTH` inside the surface, so the cell that holds the surface is the one observed
+    /// occupied even where a face lies exactly on a cell boundary.
     pub fn sweep(&self, origin: [f64; 3], t: SimTime, fov: &FieldOfView, dirs: &[[f64; 3]]) -> Sweep {
         let present: Vec<&SceneBox> = self.present(t).collect();
         let rays = dirs
             .iter()
             .map(|d| {
                 let (dist, hit) = match self.cast(&present, origin, *d, fov.range) {
-                    Some(r) => (r, true),
+                    Some(r) => (r + SURFACE_DEPTH, true),
                     None => (fov.range, false),
                 };
                 Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
@@ -146,9 +157,18 @@ impl Scene {
 /// The sensor positions of the demo's tours (x, y on the floor).
 pub const DEMO_STOPS: [[f64; 2]; 6] = [[2.0, 2.0], [7.0, 6.0], [11.0, 2.0], [14.0, 9.0], [5.0, 10.5], [10.0, 6.5]];
 
-/// The demo's observation times: every two hours from 00:00 to 22:00, on `days` days.
+/// The demo's observation times: twelve a day, one in each two-hour window, at a varying minute
+/// (a fixed, scrambled sequence). Regular sampling would alias: at one sample every 2 h, a period
+/// of 1 day and one of 1 day / 11 fit the same samples, and the model could not tell them apart.
 pub fn demo_times(days: i64) -> Vec<SimTime> {
-    (0..days).flat_map(|d| (0..12).map(move |k| SimTime(d * 24 * HOUR_MS + k * 2 * HOUR_MS + 30 * 60_000))).collect()
+    (0..days)
+        .flat_map(|d| {
+            (0..12).map(move |k| {
+                let minute = ((d * 12 + k) * 7919 + 13).rem_euclid(110) + 5;
+                SimTime(d * 24 * HOUR_MS + k * 2 * HOUR_MS + minute * 60_000)
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -162,9 +182,9 @@ mod tests {
         let o = [8.0, 1.0, 1.7];
         // Straight down: the floor top at z = 0.05.
         let sw = s.sweep(o, SimTime(0), &fov, &[[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]]);
-        assert!(sw.rays[0].hit && (sw.rays[0].end[2] - 0.05).abs() < 1e-5);
+        assert!(sw.rays[0].hit && (sw.rays[0].end[2] as f64 - (0.05 - SURFACE_DEPTH)).abs() < 1e-5);
         // South: the wall's inner face at y = 0.15.
-        assert!(sw.rays[1].hit && (sw.rays[1].end[1] - 0.15).abs() < 1e-5);
+        assert!(sw.rays[1].hit && (sw.rays[1].end[1] as f64 - (0.15 - SURFACE_DEPTH)).abs() < 1e-5);
         // East along the room: nothing within 4 m.
         assert!(!sw.rays[2].hit && (sw.rays[2].end[0] - 12.0).abs() < 1e-5);
     }

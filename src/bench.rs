@@ -1,0 +1,267 @@
+//! `twin bench`: the speed and memory figures of the 4D map, each beside a straightforward
+//! baseline run in the same process, so every figure is also a ratio. Each time is the median of
+//! repeated runs. Wall-clock time is measured here, in the command-line program, never in the
+//! library.
+
+use serde::Serialize;
+use std::time::Instant;
+use twin::demo::{demo_times, Scene, DEMO_STOPS};
+use twin::kernel::{SimTime, HOUR_MS};
+use twin::map::fremen::{preset_day, Fremen, Period};
+use twin::map::gain::gain_naive;
+use twin::map::{FieldOfView, GridGeometry, InfoMap, Map4D, MapConfig, Ray, RayTree, Sweep};
+
+#[derive(Serialize, Debug)]
+pub struct Figures {
+    pub predict_ms: f64,
+    pub predict_naive_ms: f64,
+    pub integrate_ms: f64,
+    pub integrate_naive_ms: f64,
+    pub integrate_rays: usize,
+    pub gain_ms: f64,
+    pub gain_naive_ms: f64,
+    pub gain_naive_rays: usize,
+    pub gain_tree_nodes: usize,
+    pub info_map_ms: f64,
+    pub bytes_per_observed_cell: f64,
+    pub bytes_per_unobserved_cell: f64,
+    pub bytes_per_observed_cell_naive: f64,
+    pub cells: usize,
+    pub candidates: usize,
+    pub order: usize,
+    pub runs: usize,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+fn time_ms(runs: usize, mut f: impl FnMut(usize)) -> f64 {
+    f(0); // warm-up
+    median(
+        (0..runs)
+            .map(|i| {
+                let t = Instant::now();
+                f(i + 1);
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
+}
+
+/// A deterministic pseudo-random stream for the synthetic map (benchmarks only).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The deployment-sized map with every cell observed: rays along x, one per row, each ending at
+/// a random cell, at random times, so cells see both states.
+fn full_map(cfg: &MapConfig, sweeps: usize) -> Map4D {
+    let mut m = cfg.build().expect("bench config");
+    let g = *m.geometry();
+    let [nx, ny, nz] = g.dims;
+    let mut rng = Lcg(42);
+    for k in 0..sweeps {
+        let t = SimTime((rng.next() * 7.0 * 24.0 * HOUR_MS as f64) as i64);
+        // Each row is its own one-ray sweep from the row's first cell.
+        for z in 0..nz {
+            for y in 0..ny {
+                let o = g.center([0, y, z]);
+                // The first pass reaches the far end so every cell is observed at least once.
+                let x_end = if k == 0 { nx - 1 } else { (rng.next() * nx as f64) as u32 };
+                let e = g.center([x_end, y, z]);
+                let ray = Ray { end: e.map(|v| v as f32), hit: rng.next() < 0.7 };
+                m.integrate(&Sweep { time: t, origin: o, rays: vec![ray] }).expect("bench sweep");
+            }
+        }
+    }
+    m
+}
+
+/// The reference's way to predict: per cell, α0 + Σ a·cos(ωt + φ), with ω·t computed per cell.
+struct NaiveCell {
+    alpha0: f32,
+    comps: [(f32, f32, f32); 2], // (ω in rad/s, amplitude, phase)
+}
+
+pub fn run(runs: usize) -> Figures {
+    let cfg = MapConfig::default();
+    let geom = cfg.geometry().expect("default geometry");
+    let n = geom.len();
+    let runs = runs.max(3);
+
+    // Memory, and the map for `predict`.
+    let empty = cfg.build().expect("default map").memory_bytes();
+    let full = full_map(&cfg, 4);
+    assert_eq!(full.observed_cells(), n);
+    let bytes_per_observed_cell = (full.memory_bytes() - empty) as f64 / n as f64;
+    let bytes_per_unobserved_cell = empty as f64 / n as f64;
+    // The naive layout: a dense array of f64 learners, one per cell (sums of both kinds).
+    let k = full.periods().len();
+    let bytes_per_observed_cell_naive = (std::mem::size_of::<Fremen>() + 2 * k * 16) as f64;
+
+    let mut out = vec![0.0f32; n];
+    let predict_ms = time_ms(runs, |i| {
+        full.predict(SimTime(i as i64 * 977 * 1000), &mut out).unwrap();
+        std::hint::black_box(&out);
+    });
+    let naive: Vec<NaiveCell> = (0..n)
+        .map(|i| {
+            let m = full.cell_model(geom.coords(i)).expect("every cell observed");
+            let mut comps = [(0.0f32, 0.0f32, 0.0f32); 2];
+            for (c, slot) in m.components.iter().zip(comps.iter_mut()) {
+                *slot = ((std::f64::consts::TAU / c.period.seconds()) as f32, c.amplitude as f32, c.phase as f32);
+            }
+            NaiveCell { alpha0: m.alpha0 as f32, comps }
+        })
+        .collect();
+    let predict_naive_ms = time_ms(runs, |i| {
+        let t = (i as f64 * 977.0) as f32;
+        for (o, c) in out.iter_mut().zip(&naive) {
+            let mut v = c.alpha0;
+            for &(w, a, ph) in &c.comps {
+                v += a * (w * t + ph).cos();
+            }
+            *o = v.clamp(0.05, 0.95);
+        }
+        std::hint::black_box(&out);
+    });
+
+    // Integrate: one 100,000-ray sweep of the demo scene into the full map.
+    let scene = Scene::builtin();
+    let fov = FieldOfView::default();
+    let (pan, tilt) = fov.steps_for(100_000);
+    let dirs = fov.directions(pan, tilt);
+    let origin = [7.0, 6.0, fov.height];
+    let sweep = scene.sweep(origin, SimTime::from_hours(10), &fov, &dirs);
+    let mut m = full.clone();
+    let integrate_ms = time_ms(runs, |i| {
+        let mut s = sweep.clone();
+        s.time = SimTime::from_hours(10 + i as i64);
+        std::hint::black_box(m.integrate(&s).unwrap());
+    });
+    let integrate_naive_ms = time_ms(runs.min(5), |i| {
+        std::hint::black_box(naive_integrate(&geom, &sweep, SimTime::from_hours(10 + i as i64)));
+    });
+
+    // Gain: one location on the predicted map of the demo scene, learned over two days.
+    let mut demo = cfg.build().unwrap();
+    let ddirs = fov.directions(240, 61);
+    for (i, t) in demo_times(2).into_iter().enumerate() {
+        for (j, s) in DEMO_STOPS.iter().enumerate() {
+            if (i + j) % 2 == 0 {
+                demo.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &ddirs)).unwrap();
+            }
+        }
+    }
+    demo.predict(SimTime::from_hours(24 * 3 + 11), &mut out).unwrap();
+    let mut info = InfoMap::default();
+    let info_map_ms = time_ms(runs, |_| info.update_from(&out));
+    let tree = RayTree::new(&geom, &fov).unwrap();
+    let gain_ms = time_ms(runs * 3, |i| {
+        let x = 5.0 + (i % 5) as f64 * 0.5;
+        std::hint::black_box(tree.gain(&info, [x, 6.0, fov.height]));
+    });
+    let gdirs = fov.directions(360, 91);
+    let mut stamp = Vec::new();
+    let gain_naive_ms = time_ms(runs, |i| {
+        let x = 5.0 + (i % 5) as f64 * 0.5;
+        std::hint::black_box(gain_naive(&geom, &out, &fov, &gdirs, [x, 6.0, fov.height], &mut stamp, i as u32 + 1));
+    });
+
+    Figures {
+        predict_ms,
+        predict_naive_ms,
+        integrate_ms,
+        integrate_naive_ms,
+        integrate_rays: sweep.rays.len(),
+        gain_ms,
+        gain_naive_ms,
+        gain_naive_rays: gdirs.len(),
+        gain_tree_nodes: tree.len(),
+        info_map_ms,
+        bytes_per_observed_cell,
+        bytes_per_unobserved_cell,
+        bytes_per_observed_cell_naive,
+        cells: n,
+        candidates: k,
+        order: full.order(),
+        runs,
+    }
+}
+
+/// The straightforward integration: walk each ray, and update each cell's own f64 learner the
+/// first time the sweep sees it, computing e^(−jωt) per cell (dense array of learners).
+fn naive_integrate(geom: &GridGeometry, sweep: &Sweep, t: SimTime) -> usize {
+    let n = geom.len();
+    let mut cells: Vec<Option<Box<Fremen>>> = (0..n).map(|_| None).collect();
+    let mut stamp = vec![0u8; n];
+    let periods: Vec<Period> = preset_day();
+    let mut updates = 0;
+    for r in &sweep.rays {
+        let end = r.end.map(|v| v as f64);
+        let mut path = Vec::new();
+        twin::map::raycast::traverse(geom, sweep.origin, end, |x, y, z| path.push(geom.index(x, y, z)));
+        for (j, &i) in path.iter().enumerate() {
+            let occupied = r.hit && j + 1 == path.len();
+            if stamp[i] == 2 || (stamp[i] == 1 && !occupied) {
+                continue;
+            }
+            stamp[i] = 1 + occupied as u8;
+            cells[i]
+                .get_or_insert_with(|| Box::new(Fremen::new(periods.clone()).unwrap()))
+                .add(t, occupied as u8 as f64);
+            updates += 1;
+        }
+    }
+    updates
+}
+
+pub fn print_table(f: &Figures) {
+    let ratio = |a: f64, b: f64| if a > 0.0 { b / a } else { f64::NAN };
+    println!("| figure | ours | baseline | baseline / ours | target |");
+    println!("|---|---:|---:|---:|---:|");
+    println!(
+        "| predict, {} cells, order {}, {} candidates (ms) | {:.3} | {:.3} | {:.1}× | ≤ 2 |",
+        f.cells,
+        f.order,
+        f.candidates,
+        f.predict_ms,
+        f.predict_naive_ms,
+        ratio(f.predict_ms, f.predict_naive_ms)
+    );
+    println!(
+        "| integrate, one sweep of {} rays (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
+        f.integrate_rays,
+        f.integrate_ms,
+        f.integrate_naive_ms,
+        ratio(f.integrate_ms, f.integrate_naive_ms)
+    );
+    println!(
+        "| gain, one location ({} tree nodes; baseline {} rays) (ms) | {:.4} | {:.3} | {:.1}× | ≤ 0.3 |",
+        f.gain_tree_nodes,
+        f.gain_naive_rays,
+        f.gain_ms,
+        f.gain_naive_ms,
+        ratio(f.gain_ms, f.gain_naive_ms)
+    );
+    println!("| information map of a predicted grid, once per plan (ms) | {:.3} | | | |", f.info_map_ms);
+    println!(
+        "| bytes per observed cell | {:.1} | {:.1} | {:.1}× | ≤ 200 |",
+        f.bytes_per_observed_cell,
+        f.bytes_per_observed_cell_naive,
+        ratio(f.bytes_per_observed_cell, f.bytes_per_observed_cell_naive)
+    );
+    println!("| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell);
+    println!("(median of {} runs each; release build)", f.runs);
+}
