@@ -174,14 +174,19 @@ pub fn information(p: f64) -> f64 {
 /// the choice is deterministic. `out` receives min(n, mags.len()) indices.
 pub fn top_n<T: PartialOrd + Copy>(mags: &[T], n: usize, out: &mut Vec<usize>) {
     out.clear();
+    if n == 0 {
+        return;
+    }
     for (i, &m) in mags.iter().enumerate() {
-        let pos = out.iter().position(|&j| m > mags[j]).unwrap_or(out.len());
-        if pos < n {
-            if out.len() == n {
-                out.pop();
-            }
-            out.insert(pos, i);
+        // Most candidates are no better than the weakest kept: reject them at once.
+        if out.len() == n && !(m > mags[out[n - 1]]) {
+            continue;
         }
+        let pos = out.iter().position(|&j| m > mags[j]).unwrap_or(out.len());
+        if out.len() == n {
+            out.pop();
+        }
+        out.insert(pos, i);
     }
 }
 

@@ -212,11 +212,10 @@ pub struct Map4D {
     pub(crate) counts: Vec<[u32; 2]>,
     /// Per observed cell, `4K` floats: Re Σe, Im Σe, Re Σs·e, Im Σs·e, each over the K candidates.
     pub(crate) sums: Vec<f32>,
-    /// Per-sweep scratch, block-major bits: cell seen in this sweep, seen occupied.
-    seen: Vec<u64>,
-    occ: Vec<u64>,
-    touched: Vec<u32>,
-    block_touched: Vec<bool>,
+    /// Per-sweep scratch over the box of the cells a sweep can touch: 0 unseen, 1 seen free,
+    /// 2 seen occupied; and the cells where rays hit.
+    marks: Vec<u8>,
+    hits: Vec<u32>,
 }
 
 impl Map4D {
@@ -235,7 +234,6 @@ impl Map4D {
             });
         }
         let nb: usize = geom.blocks().iter().product();
-        let words = nb * BLOCK_CELLS / 64;
         Ok(Map4D {
             geom,
             periods,
@@ -244,10 +242,8 @@ impl Map4D {
             blocks: Vec::new(),
             counts: Vec::new(),
             sums: Vec::new(),
-            seen: vec![0; words],
-            occ: vec![0; words],
-            touched: Vec::new(),
-            block_touched: vec![false; nb],
+            marks: Vec::new(),
+            hits: Vec::new(),
         })
     }
 
@@ -272,9 +268,8 @@ impl Map4D {
     pub fn memory_bytes(&self) -> usize {
         let k = self.periods.len();
         self.block_of.len() * 4
-            + self.block_touched.len()
-            + (self.seen.len() + self.occ.len()) * 8
-            + self.touched.capacity() * 4
+            + self.marks.capacity()
+            + self.hits.capacity() * 4
             + self.blocks.len() * (Block::bytes(self.order) + 4)
             + self.counts.len() * 8
             + self.counts.len() * 4 * k * 4
@@ -326,36 +321,65 @@ impl Map4D {
         }
         let mut st = IntegrateStats { rays: sweep.rays.len() as u64, ..Default::default() };
         let geom = self.geom;
-        let [bx, by, _] = geom.blocks();
-        let (seen, occ, touched, block_touched) =
-            (&mut self.seen, &mut self.occ, &mut self.touched, &mut self.block_touched);
-        let mut mark = |x: u32, y: u32, z: u32| -> usize {
-            let b = (x as usize >> 3) + bx * ((y as usize >> 3) + by * (z as usize >> 3));
-            let l = (x as usize & 7) | (y as usize & 7) << 3 | (z as usize & 7) << 6;
-            let key = b * BLOCK_CELLS + l;
-            seen[key >> 6] |= 1u64 << (key & 63);
-            if !block_touched[b] {
-                block_touched[b] = true;
-                touched.push(b as u32);
-            }
-            key
+        // The box of cells this sweep can touch: a segment's cells lie in the box of its two
+        // end points (clamped to the grid).
+        let clamp_cell = |p: [f64; 3]| -> [u32; 3] {
+            [0, 1, 2].map(|i| {
+                let v = ((p[i] - geom.origin[i]) / geom.resolution).floor();
+                v.clamp(0.0, geom.dims[i] as f64 - 1.0) as u32
+            })
         };
+        let o = clamp_cell(sweep.origin);
+        let (mut lo, mut hi) = (o, o);
+        for ray in &sweep.rays {
+            let end = ray.end.map(|v| v as f64);
+            if end.iter().all(|v| v.is_finite()) {
+                let c = clamp_cell(end);
+                for a in 0..3 {
+                    lo[a] = lo[a].min(c[a]);
+                    hi[a] = hi[a].max(c[a]);
+                }
+            }
+        }
+        let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
+        let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
+        let mut marks = std::mem::take(&mut self.marks);
+        marks.clear();
+        marks.resize(w[0] * w[1] * w[2], 0);
+        let mut hits = std::mem::take(&mut self.hits);
+        hits.clear();
         for ray in &sweep.rays {
             let end = ray.end.map(|v| v as f64);
             if end.iter().any(|v| !v.is_finite()) {
                 st.dropped_nonfinite += 1;
                 continue;
             }
-            let mut last = usize::MAX;
-            match raycast::traverse(&geom, sweep.origin, end, |x, y, z| last = mark(x, y, z)) {
+            let Some(mut walk) = raycast::Walk::new(&geom, sweep.origin, end) else {
+                st.missed += 1;
+                continue;
+            };
+            let deltas = [0, 1, 2].map(|a| walk.step[a] as isize * stride[a]);
+            let s = walk.start;
+            let mut idx = (s[0] - lo[0]) as usize + w[0] * ((s[1] - lo[1]) as usize + w[1] * (s[2] - lo[2]) as usize);
+            // Plain stores of the same value: no read-modify-write chain from step to step.
+            marks[idx] = 1;
+            for _ in 0..walk.len() {
+                idx = idx.wrapping_add_signed(walk.next_delta(deltas));
+                marks[idx] = 1;
+            }
+            match walk.clip {
                 Clip::Inside => {
                     if ray.hit {
-                        occ[last >> 6] |= 1u64 << (last & 63);
+                        hits.push(idx as u32);
                     }
                 }
                 Clip::EndOutside => st.end_outside += 1,
                 Clip::Missed => st.missed += 1,
             }
+        }
+        // Occupied wins over free within the sweep.
+        for &h in &hits {
+            marks[h as usize] = 2;
         }
 
         // e^(−jωt) of every candidate, once for the whole sweep.
@@ -366,27 +390,19 @@ impl Map4D {
             e[i] = u[0] as f32;
             e[k + i] = u[1] as f32;
         }
+        // Update every marked cell once, in linear order.
         let mut scratch = CellScratch::new(k);
-        let mut touched = std::mem::take(&mut self.touched);
-        touched.sort_unstable();
-        for &b in &touched {
-            let b = b as usize;
-            self.block_touched[b] = false;
-            for w in 0..BLOCK_CELLS / 64 {
-                let word = b * (BLOCK_CELLS / 64) + w;
-                let (mut bits, occ_bits) = (self.seen[word], self.occ[word]);
-                self.seen[word] = 0;
-                self.occ[word] = 0;
-                while bits != 0 {
-                    let j = bits.trailing_zeros() as usize;
-                    bits &= bits - 1;
-                    let occupied = occ_bits >> j & 1 == 1;
-                    self.observe(b, w * 64 + j, occupied, &e, &mut scratch, &mut st);
+        for (r, row) in marks.chunks_exact(w[0]).enumerate() {
+            let (y, z) = (lo[1] + (r % w[1]) as u32, lo[2] + (r / w[1]) as u32);
+            for (dx, &m) in row.iter().enumerate() {
+                if m != 0 {
+                    let (b, l) = self.locate(lo[0] + dx as u32, y, z);
+                    self.observe(b, l, m == 2, &e, &mut scratch, &mut st);
                 }
             }
         }
-        touched.clear();
-        self.touched = touched;
+        self.marks = marks;
+        self.hits = hits;
         Ok(st)
     }
 

@@ -17,90 +17,171 @@ pub enum Clip {
     Missed,
 }
 
+/// Parameter values along a segment are fixed-point integers, `2^-40` of the segment per unit,
+/// so that the walk's inner loop is integer compares and conditional moves.
+const T_ONE: f64 = (1u64 << 40) as f64;
+const T_NEVER: u64 = u64::MAX;
+
+/// A prepared walk along a segment: the first cell, and per axis the step direction, the
+/// parameter of the next boundary, the parameter between boundaries, and the steps left.
+#[derive(Clone, Copy, Debug)]
+pub struct Walk {
+    pub start: [u32; 3],
+    /// The last cell of the walk.
+    pub end: [u32; 3],
+    pub step: [i32; 3],
+    pub clip: Clip,
+    tx: u64,
+    ty: u64,
+    tz: u64,
+    dx: u64,
+    dy: u64,
+    dz: u64,
+    rx: u32,
+    ry: u32,
+    rz: u32,
+}
+
+impl Walk {
+    /// Prepares the walk of the segment `from → to` (world coordinates, metres, both finite),
+    /// or returns `None` if it misses the grid.
+    #[inline]
+    pub fn new(g: &GridGeometry, from: [f64; 3], to: [f64; 3]) -> Option<Walk> {
+        // Grid coordinates: one unit per cell, the grid occupies [0, dims).
+        let inv = 1.0 / g.resolution;
+        let a = [0, 1, 2].map(|i| (from[i] - g.origin[i]) * inv);
+        let b = [0, 1, 2].map(|i| (to[i] - g.origin[i]) * inv);
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let dims = g.dims.map(|v| v as f64);
+
+        // Clip the parameter range [0, 1] to the box (slab method).
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for i in 0..3 {
+            if d[i] == 0.0 {
+                if a[i] < 0.0 || a[i] >= dims[i] {
+                    return None;
+                }
+            } else {
+                let (mut lo, mut hi) = ((0.0 - a[i]) / d[i], (dims[i] - a[i]) / d[i]);
+                if lo > hi {
+                    std::mem::swap(&mut lo, &mut hi);
+                }
+                t0 = t0.max(lo);
+                t1 = t1.min(hi);
+            }
+        }
+        if t0 > t1 {
+            return None;
+        }
+        let end_inside = t1 >= 1.0 && g.contains_grid(b);
+        let cell_at = |t: f64| -> [i64; 3] {
+            [0, 1, 2].map(|i| ((a[i] + t * d[i]).floor() as i64).clamp(0, g.dims[i] as i64 - 1))
+        };
+        let start = cell_at(t0);
+        let end = if end_inside { cell_at(1.0) } else { cell_at(t1) };
+        let mut step = [0i32; 3];
+        let mut t_max = [T_NEVER; 3];
+        let mut t_delta = [T_NEVER; 3];
+        let mut remaining = [0u32; 3];
+        // Fixed point, saturating far beyond any value the walk can reach.
+        let fix = |t: f64| (t.max(0.0) * T_ONE).min((1u64 << 62) as f64) as u64;
+        for i in 0..3 {
+            if d[i] > 0.0 {
+                step[i] = 1;
+                t_delta[i] = fix(1.0 / d[i]);
+                t_max[i] = fix(((start[i] + 1) as f64 - a[i]) / d[i]);
+            } else if d[i] < 0.0 {
+                step[i] = -1;
+                t_delta[i] = fix(-1.0 / d[i]);
+                t_max[i] = fix((start[i] as f64 - a[i]) / d[i]);
+            }
+            // Rounding at a clipped start can put the start cell a step beyond the end on one
+            // axis; such an axis then has nothing left to walk.
+            remaining[i] = ((end[i] - start[i]) * step[i] as i64).max(0) as u32;
+            if remaining[i] == 0 {
+                t_max[i] = T_NEVER;
+            }
+        }
+        Some(Walk {
+            start: start.map(|v| v as u32),
+            end: [0, 1, 2].map(|i| (start[i] + remaining[i] as i64 * step[i] as i64) as u32),
+            step,
+            clip: if end_inside { Clip::Inside } else { Clip::EndOutside },
+            tx: t_max[0],
+            ty: t_max[1],
+            tz: t_max[2],
+            dx: t_delta[0],
+            dy: t_delta[1],
+            dz: t_delta[2],
+            rx: remaining[0],
+            ry: remaining[1],
+            rz: remaining[2],
+        })
+    }
+
+    /// Steps left in all.
+    #[inline]
+    pub fn len(&self) -> u32 {
+        self.rx + self.ry + self.rz
+    }
+
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The axis of the next step (the one whose next boundary comes first among those with
+    /// steps left; ties to the lower axis). Call only while `len() > 0`. Written with selects,
+    /// not branches: the choice is data-dependent and would defeat branch prediction.
+    #[inline(always)]
+    pub fn next_axis(&mut self) -> usize {
+        let axis = if self.tx <= self.ty {
+            if self.tx <= self.tz {
+                0
+            } else {
+                2
+            }
+        } else if self.ty <= self.tz {
+            1
+        } else {
+            2
+        };
+        match axis {
+            0 => {
+                self.rx -= 1;
+                self.tx = if self.rx == 0 { T_NEVER } else { self.tx + self.dx };
+            }
+            1 => {
+                self.ry -= 1;
+                self.ty = if self.ry == 0 { T_NEVER } else { self.ty + self.dy };
+            }
+            _ => {
+                self.rz -= 1;
+                self.tz = if self.rz == 0 { T_NEVER } else { self.tz + self.dz };
+            }
+        }
+        axis
+    }
+
+    /// Like `next_axis`, returning the value of `deltas` for the axis stepped.
+    #[inline(always)]
+    pub fn next_delta(&mut self, deltas: [isize; 3]) -> isize {
+        deltas[self.next_axis()]
+    }
+}
+
 /// Walks the cells crossed by the segment `from → to` (world coordinates, metres), calling
 /// `visit(x, y, z)` for each, in order from `from`. Both points must be finite.
 pub fn traverse(g: &GridGeometry, from: [f64; 3], to: [f64; 3], mut visit: impl FnMut(u32, u32, u32)) -> Clip {
-    // Grid coordinates: one unit per cell, the grid occupies [0, dims).
-    let inv = 1.0 / g.resolution;
-    let a = [(from[0] - g.origin[0]) * inv, (from[1] - g.origin[1]) * inv, (from[2] - g.origin[2]) * inv];
-    let b = [(to[0] - g.origin[0]) * inv, (to[1] - g.origin[1]) * inv, (to[2] - g.origin[2]) * inv];
-    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let dims = [g.dims[0] as f64, g.dims[1] as f64, g.dims[2] as f64];
-
-    // Clip the parameter range [0, 1] to the box (slab method).
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for i in 0..3 {
-        if d[i] == 0.0 {
-            if a[i] < 0.0 || a[i] >= dims[i] {
-                return Clip::Missed;
-            }
-        } else {
-            let (mut lo, mut hi) = ((0.0 - a[i]) / d[i], (dims[i] - a[i]) / d[i]);
-            if lo > hi {
-                std::mem::swap(&mut lo, &mut hi);
-            }
-            t0 = t0.max(lo);
-            t1 = t1.min(hi);
-        }
-    }
-    if t0 > t1 {
-        return Clip::Missed;
-    }
-    let end_inside = t1 >= 1.0 && g.contains_grid(b);
-    let clip = if end_inside { Clip::Inside } else { Clip::EndOutside };
-
-    let cell_at = |t: f64| -> [i64; 3] {
-        let mut c = [0i64; 3];
-        for i in 0..3 {
-            let v = (a[i] + t * d[i]).floor() as i64;
-            c[i] = v.clamp(0, g.dims[i] as i64 - 1);
-        }
-        c
-    };
-    let start = if t0 == 0.0 { cell_at(0.0) } else { cell_at(t0) };
-    let end = if end_inside { cell_at(1.0) } else { cell_at(t1) };
-
-    let mut cur = start;
-    let mut step = [0i64; 3];
-    let mut t_max = [f64::INFINITY; 3];
-    let mut t_delta = [f64::INFINITY; 3];
-    for i in 0..3 {
-        if d[i] > 0.0 {
-            step[i] = 1;
-            t_delta[i] = 1.0 / d[i];
-            t_max[i] = ((cur[i] + 1) as f64 - a[i]) / d[i];
-        } else if d[i] < 0.0 {
-            step[i] = -1;
-            t_delta[i] = -1.0 / d[i];
-            t_max[i] = (cur[i] as f64 - a[i]) / d[i];
-        }
-    }
-    let mut remaining = [(end[0] - cur[0]) * step[0], (end[1] - cur[1]) * step[1], (end[2] - cur[2]) * step[2]];
-    // Rounding at a clipped start can put the start cell a step beyond the end on one axis;
-    // such an axis then has nothing left to walk.
-    for r in &mut remaining {
-        *r = (*r).max(0);
-    }
+    let Some(mut w) = Walk::new(g, from, to) else { return Clip::Missed };
+    let mut cur = w.start.map(|v| v as i32);
     visit(cur[0] as u32, cur[1] as u32, cur[2] as u32);
-    loop {
-        // The axis whose next boundary comes first, among those with steps left.
-        let mut axis = 3;
-        let mut best = f64::INFINITY;
-        for i in 0..3 {
-            if remaining[i] > 0 && (axis == 3 || t_max[i] < best) {
-                axis = i;
-                best = t_max[i];
-            }
-        }
-        if axis == 3 {
-            break;
-        }
-        cur[axis] += step[axis];
-        t_max[axis] += t_delta[axis];
-        remaining[axis] -= 1;
+    for _ in 0..w.len() {
+        let axis = w.next_axis();
+        cur[axis] += w.step[axis];
         visit(cur[0] as u32, cur[1] as u32, cur[2] as u32);
     }
-    clip
+    w.clip
 }
 
 #[cfg(test)]
