@@ -90,8 +90,8 @@ fn full_map(cfg: &MapConfig, sweeps: usize) -> Map4D {
 
 /// The reference's way to predict: per cell, α0 + Σ a·cos(ωt + φ), with ω·t computed per cell.
 struct NaiveCell {
-    alpha0: f32,
-    comps: [(f32, f32, f32); 2], // (ω in rad/s, amplitude, phase)
+    alpha0: f64,
+    comps: [(f64, f64, f64); 2], // (ω in rad/s, amplitude, phase)
 }
 
 pub fn run(runs: usize) -> Figures {
@@ -118,21 +118,21 @@ pub fn run(runs: usize) -> Figures {
     let naive: Vec<NaiveCell> = (0..n)
         .map(|i| {
             let m = full.cell_model(geom.coords(i)).expect("every cell observed");
-            let mut comps = [(0.0f32, 0.0f32, 0.0f32); 2];
+            let mut comps = [(0.0, 0.0, 0.0); 2];
             for (c, slot) in m.components.iter().zip(comps.iter_mut()) {
-                *slot = ((std::f64::consts::TAU / c.period.seconds()) as f32, c.amplitude as f32, c.phase as f32);
+                *slot = (std::f64::consts::TAU / c.period.seconds(), c.amplitude, c.phase);
             }
-            NaiveCell { alpha0: m.alpha0 as f32, comps }
+            NaiveCell { alpha0: m.alpha0, comps }
         })
         .collect();
     let predict_naive_ms = time_ms(runs, |i| {
-        let t = (i as f64 * 977.0) as f32;
+        let t = i as f64 * 977.0;
         for (o, c) in out.iter_mut().zip(&naive) {
             let mut v = c.alpha0;
             for &(w, a, ph) in &c.comps {
                 v += a * (w * t + ph).cos();
             }
-            *o = v.clamp(0.05, 0.95);
+            *o = v.clamp(0.05, 0.95) as f32;
         }
         std::hint::black_box(&out);
     });

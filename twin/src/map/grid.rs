@@ -531,7 +531,8 @@ impl Map4D {
                     let c = b.comp[j] as usize;
                     v += b.re[j] * cos_t[c] - b.im[j] * sin_t[c];
                 }
-                *o = clamp_p(v, b.slot[l] != NONE);
+                // A never-observed cell of an allocated block has α0 = 0.5 and no components.
+                *o = v.clamp(P_MIN as f32, P_MAX as f32);
             }
         });
     }
@@ -552,7 +553,7 @@ impl Map4D {
                     let c = b.comp[j] as usize;
                     v += b.re[j] * cos_t[c] - b.im[j] * sin_t[c];
                 }
-                *o = clamp_p(v, b.slot[l] != NONE);
+                *o = v.clamp(P_MIN as f32, P_MAX as f32);
             }
         });
     }
@@ -675,15 +676,6 @@ impl Map4D {
 
     pub(crate) fn block_count(&self) -> usize {
         self.block_of.len()
-    }
-}
-
-#[inline]
-fn clamp_p(v: f32, observed: bool) -> f32 {
-    if observed {
-        v.clamp(P_MIN as f32, P_MAX as f32)
-    } else {
-        0.5
     }
 }
 
