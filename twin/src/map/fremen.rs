@@ -145,7 +145,7 @@ pub fn parse_periods(text: &str) -> Result<Vec<Period>, FremenError> {
         let n: f64 = if num.is_empty() { Ok(1.0) } else { num.parse() }
             .map_err(|_| bad(item, "expected a duration like 1d, 8h, 90m or 3600 (seconds)"))?;
         let ms = (n * unit_ms as f64).round();
-        if !(ms.is_finite() && ms >= 1.0 && ms < 1e15) {
+        if !(1.0..1e15).contains(&ms) {
             return Err(bad(item, "a period must be at least 1 ms and finite"));
         }
         out.push(Period::new(ms as u64, div).map_err(|e| bad(item, &e.to_string()))?);
@@ -179,7 +179,7 @@ pub fn top_n<T: PartialOrd + Copy>(mags: &[T], n: usize, out: &mut Vec<usize>) {
     }
     for (i, &m) in mags.iter().enumerate() {
         // Most candidates are no better than the weakest kept: reject them at once.
-        if out.len() == n && !(m > mags[out[n - 1]]) {
+        if out.len() == n && m.partial_cmp(&mags[out[n - 1]]) != Some(std::cmp::Ordering::Greater) {
             continue;
         }
         let pos = out.iter().position(|&j| m > mags[j]).unwrap_or(out.len());
