@@ -702,6 +702,17 @@ fn refresh_record(block: &mut Block, l: usize, order: usize, n: u32, o: u32, sum
     if order == 0 {
         return;
     }
+    if o == 0 || o == n {
+        // Every observation alike: Σ s·e is 0 or exactly Σ e (the same additions in the same
+        // order), so γ = 0 for every period and the model is its mean.
+        for i in 0..order {
+            let j = i * BLOCK_CELLS + l;
+            block.comp[j] = 0;
+            block.re[j] = 0.0;
+            block.im[j] = 0.0;
+        }
+        return;
+    }
     let (b_re, rest) = sums.split_at(k);
     let (b_im, rest) = rest.split_at(k);
     let (s_re, s_im) = rest.split_at(k);
