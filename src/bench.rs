@@ -17,6 +17,8 @@ pub struct Figures {
     pub predict_naive_ms: f64,
     pub integrate_ms: f64,
     pub integrate_naive_ms: f64,
+    pub integrate_1thread_ms: f64,
+    pub integrate_threads: usize,
     pub integrate_rays: usize,
     pub gain_ms: f64,
     pub gain_naive_ms: f64,
@@ -150,6 +152,13 @@ pub fn run(runs: usize) -> Figures {
         s.time = SimTime::from_hours(10 + i as i64);
         std::hint::black_box(m.integrate(&s).unwrap());
     });
+    let integrate_threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    m.set_threads(1);
+    let integrate_1thread_ms = time_ms(runs, |i| {
+        let mut s = sweep.clone();
+        s.time = SimTime::from_hours(100 + i as i64);
+        std::hint::black_box(m.integrate(&s).unwrap());
+    });
     let integrate_naive_ms = time_ms(runs.min(5), |i| {
         std::hint::black_box(naive_integrate(&geom, &sweep, SimTime::from_hours(10 + i as i64)));
     });
@@ -184,6 +193,8 @@ pub fn run(runs: usize) -> Figures {
         predict_naive_ms,
         integrate_ms,
         integrate_naive_ms,
+        integrate_1thread_ms,
+        integrate_threads,
         integrate_rays: sweep.rays.len(),
         gain_ms,
         gain_naive_ms,
@@ -241,11 +252,18 @@ pub fn print_table(f: &Figures) {
         ratio(f.predict_ms, f.predict_naive_ms)
     );
     println!(
-        "| integrate, one sweep of {} rays (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
+        "| integrate, one sweep of {} rays, {} threads (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
         f.integrate_rays,
+        f.integrate_threads,
         f.integrate_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_ms, f.integrate_naive_ms)
+    );
+    println!(
+        "| integrate, the same on one thread (ms) | {:.3} | {:.3} | {:.1}× | |",
+        f.integrate_1thread_ms,
+        f.integrate_naive_ms,
+        ratio(f.integrate_1thread_ms, f.integrate_naive_ms)
     );
     println!(
         "| gain, one location ({} tree nodes; baseline {} rays) (ms) | {:.4} | {:.3} | {:.1}× | ≤ 0.3 |",

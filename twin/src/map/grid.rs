@@ -18,6 +18,7 @@ use super::raycast::{self, Clip};
 use super::MapError;
 use crate::kernel::SimTime;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 /// Cells per block edge, and per block.
 pub const BLOCK: usize = 8;
@@ -214,8 +215,10 @@ pub struct Map4D {
     pub(crate) sums: Vec<f32>,
     /// Per-sweep scratch over the box of the cells a sweep can touch: 0 unseen, 1 seen free,
     /// 2 seen occupied; and the cells where rays hit.
-    marks: Vec<u8>,
+    marks: Marks,
     hits: Vec<u32>,
+    /// Threads that walk a sweep's rays (results do not depend on it).
+    threads: usize,
 }
 
 impl Map4D {
@@ -242,8 +245,9 @@ impl Map4D {
             blocks: Vec::new(),
             counts: Vec::new(),
             sums: Vec::new(),
-            marks: Vec::new(),
+            marks: Marks::default(),
             hits: Vec::new(),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
         })
     }
 
@@ -264,11 +268,17 @@ impl Map4D {
         self.counts.len()
     }
 
+    /// Sets the number of threads that walk a sweep's rays (at least 1). The map's state after an
+    /// integration does not depend on it.
+    pub fn set_threads(&mut self, n: usize) {
+        self.threads = n.max(1);
+    }
+
     /// Heap bytes the map holds (tables, blocks, learning records and scratch).
     pub fn memory_bytes(&self) -> usize {
         let k = self.periods.len();
         self.block_of.len() * 4
-            + self.marks.capacity()
+            + self.marks.0.capacity()
             + self.hits.capacity() * 4
             + self.blocks.len() * (Block::bytes(self.order) + 4)
             + self.counts.len() * 8
@@ -343,43 +353,42 @@ impl Map4D {
         }
         let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
         let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
-        let mut marks = std::mem::take(&mut self.marks);
+        let mut marks = std::mem::take(&mut self.marks.0);
         marks.clear();
-        marks.resize(w[0] * w[1] * w[2], 0);
+        marks.resize_with(w[0] * w[1] * w[2], || AtomicU8::new(0));
         let mut hits = std::mem::take(&mut self.hits);
         hits.clear();
-        for ray in &sweep.rays {
-            let end = ray.end.map(|v| v as f64);
-            if end.iter().any(|v| !v.is_finite()) {
-                st.dropped_nonfinite += 1;
-                continue;
+        let mbox = MarkBox { lo, w, stride };
+        // Rays are walked on several threads: every walk only ever stores 1 into the marks, so the
+        // marks are the same whatever the number of threads or their interleaving.
+        let threads = if sweep.rays.len() >= 8192 { self.threads.max(1) } else { 1 };
+        let chunk = sweep.rays.len().div_ceil(threads).max(1);
+        let parts: Vec<(IntegrateStats, Vec<u32>)> = if threads == 1 {
+            vec![mark_rays(&geom, sweep.origin, &sweep.rays, &mbox, &marks, std::mem::take(&mut hits))]
+        } else {
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = sweep
+                    .rays
+                    .chunks(chunk)
+                    .map(|rays| {
+                        let (marks, mbox) = (&marks, &mbox);
+                        scope.spawn(move || mark_rays(&geom, sweep.origin, rays, mbox, marks, Vec::new()))
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().expect("ray-walking thread panicked")).collect()
+            })
+        };
+        for (part, part_hits) in parts {
+            st.dropped_nonfinite += part.dropped_nonfinite;
+            st.end_outside += part.end_outside;
+            st.missed += part.missed;
+            // Occupied wins over free within the sweep.
+            for &h in &part_hits {
+                *marks[h as usize].get_mut() = 2;
             }
-            let Some(mut walk) = raycast::Walk::new(&geom, sweep.origin, end) else {
-                st.missed += 1;
-                continue;
-            };
-            let deltas = [0, 1, 2].map(|a| walk.step[a] as isize * stride[a]);
-            let s = walk.start;
-            let mut idx = (s[0] - lo[0]) as usize + w[0] * ((s[1] - lo[1]) as usize + w[1] * (s[2] - lo[2]) as usize);
-            // Plain stores of the same value: no read-modify-write chain from step to step.
-            marks[idx] = 1;
-            for _ in 0..walk.len() {
-                idx = idx.wrapping_add_signed(walk.next_delta(deltas));
-                marks[idx] = 1;
+            if hits.capacity() < part_hits.capacity() {
+                hits = part_hits;
             }
-            match walk.clip {
-                Clip::Inside => {
-                    if ray.hit {
-                        hits.push(idx as u32);
-                    }
-                }
-                Clip::EndOutside => st.end_outside += 1,
-                Clip::Missed => st.missed += 1,
-            }
-        }
-        // Occupied wins over free within the sweep.
-        for &h in &hits {
-            marks[h as usize] = 2;
         }
 
         // e^(−jωt) of every candidate, once for the whole sweep.
@@ -392,16 +401,17 @@ impl Map4D {
         }
         // Update every marked cell once, in linear order.
         let mut scratch = CellScratch::new(k);
-        for (r, row) in marks.chunks_exact(w[0]).enumerate() {
+        for (r, row) in marks.chunks_exact_mut(w[0]).enumerate() {
             let (y, z) = (lo[1] + (r % w[1]) as u32, lo[2] + (r / w[1]) as u32);
-            for (dx, &m) in row.iter().enumerate() {
+            for (dx, m) in row.iter_mut().enumerate() {
+                let m = *m.get_mut();
                 if m != 0 {
                     let (b, l) = self.locate(lo[0] + dx as u32, y, z);
                     self.observe(b, l, m == 2, &e, &mut scratch, &mut st);
                 }
             }
         }
-        self.marks = marks;
+        self.marks.0 = marks;
         self.hits = hits;
         Ok(st)
     }
@@ -679,6 +689,67 @@ impl Map4D {
     }
 }
 
+/// Per-sweep marks (scratch: a clone of the map starts without them).
+#[derive(Debug, Default)]
+struct Marks(Vec<AtomicU8>);
+
+impl Clone for Marks {
+    fn clone(&self) -> Self {
+        Marks::default()
+    }
+}
+
+/// The box of cells a sweep can touch, and its strides.
+struct MarkBox {
+    lo: [u32; 3],
+    w: [usize; 3],
+    stride: [isize; 3],
+}
+
+/// Walks `rays` from `origin`, storing 1 into the mark of every cell crossed; returns the counts
+/// of dropped rays and the marks of the cells where rays hit a surface.
+fn mark_rays(
+    geom: &GridGeometry,
+    origin: [f64; 3],
+    rays: &[Ray],
+    b: &MarkBox,
+    marks: &[AtomicU8],
+    mut hits: Vec<u32>,
+) -> (IntegrateStats, Vec<u32>) {
+    let mut st = IntegrateStats::default();
+    let (lo, w) = (b.lo, b.w);
+    for ray in rays {
+        let end = ray.end.map(|v| v as f64);
+        if end.iter().any(|v| !v.is_finite()) {
+            st.dropped_nonfinite += 1;
+            continue;
+        }
+        let Some(mut walk) = raycast::Walk::new(geom, origin, end) else {
+            st.missed += 1;
+            continue;
+        };
+        let deltas = [0, 1, 2].map(|a| walk.step[a] as isize * b.stride[a]);
+        let s = walk.start;
+        let mut idx = (s[0] - lo[0]) as usize + w[0] * ((s[1] - lo[1]) as usize + w[1] * (s[2] - lo[2]) as usize);
+        // Relaxed stores of the same value: plain stores, no read-modify-write from step to step.
+        marks[idx].store(1, Ordering::Relaxed);
+        for _ in 0..walk.len() {
+            idx = idx.wrapping_add_signed(walk.next_delta(deltas));
+            marks[idx].store(1, Ordering::Relaxed);
+        }
+        match walk.clip {
+            Clip::Inside => {
+                if ray.hit {
+                    hits.push(idx as u32);
+                }
+            }
+            Clip::EndOutside => st.end_outside += 1,
+            Clip::Missed => st.missed += 1,
+        }
+    }
+    (st, hits)
+}
+
 /// Scratch space for refreshing a cell's prediction record.
 struct CellScratch {
     mags: Vec<f32>,
@@ -842,6 +913,33 @@ mod tests {
             m.predict(SimTime(0), &mut p[1..]).unwrap_err().to_string(),
             "buffer of 23999 cells for a grid of 24000"
         );
+    }
+
+    #[test]
+    fn thread_count_does_not_change_the_map() {
+        use crate::demo::{demo_times, Scene, DEMO_STOPS};
+        let fov = crate::map::FieldOfView::default();
+        let dirs = fov.directions(200, 60);
+        let scene = Scene::builtin();
+        let mut maps: Vec<Map4D> = (1..=3)
+            .map(|n| {
+                let mut m = crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() }
+                    .build()
+                    .unwrap();
+                m.set_threads(n);
+                m
+            })
+            .collect();
+        for (i, t) in demo_times(1).into_iter().enumerate() {
+            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+            let sweep = scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs);
+            assert!(sweep.rays.len() >= 8192, "the sweep must be large enough to be walked in parallel");
+            let stats: Vec<IntegrateStats> = maps.iter_mut().map(|m| m.integrate(&sweep).unwrap()).collect();
+            assert!(stats.windows(2).all(|w| w[0] == w[1]));
+        }
+        assert_eq!(maps[0].digest(), maps[1].digest());
+        assert_eq!(maps[0].digest(), maps[2].digest());
+        assert_eq!(crate::map::store::to_bytes(&maps[0]), crate::map::store::to_bytes(&maps[1]));
     }
 
     /// A cell occupied 09:00-17:00 every day, observed every 90 minutes: the grid's prediction
