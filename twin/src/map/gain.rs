@@ -114,6 +114,8 @@ pub struct RayTree {
     d: Vec<[i16; 3]>,
     off: Vec<i64>,
     skip: Vec<u32>,
+    /// The largest |offset| along each axis.
+    reach: [i32; 3],
 }
 
 impl RayTree {
@@ -187,6 +189,7 @@ impl RayTree {
             d: Vec::with_capacity(n),
             off: Vec::with_capacity(n),
             skip: vec![0; n],
+            reach: [0; 3],
         };
         let mut stack: Vec<(u32, bool)> = vec![(0, false)];
         let mut pos_of = vec![0u32; n];
@@ -211,6 +214,11 @@ impl RayTree {
             }
             for &k in kids.iter().rev() {
                 stack.push((k, false));
+            }
+        }
+        for d in &t.d {
+            for a in 0..3 {
+                t.reach[a] = t.reach[a].max((d[a] as i32).abs());
             }
         }
         Ok(t)
@@ -243,6 +251,29 @@ impl RayTree {
         let mut sum = 0.0f64;
         let mut i = 0usize;
         let n = self.d.len();
+        let [rx, ry, _] = self.reach;
+        if cx >= rx && cx + rx < nx as i32 && cy >= ry && cy + ry < ny as i32 {
+            // The field of view fits the grid horizontally (the usual case): only z can leave it.
+            while i < n {
+                if ((cz + self.d[i][2] as i32) as u32) >= nz {
+                    i = self.skip[i] as usize;
+                    continue;
+                }
+                let idx = (base + self.off[i]) as usize;
+                sum += map.info[idx] as f64;
+                seen(idx);
+                i = if map.prob[idx] >= self.threshold { self.skip[i] as usize } else { i + 1 };
+            }
+            return sum;
+        }
+        self.visit_checked(map, base, [cx, cy, cz], seen)
+    }
+
+    /// The traversal with every node checked against the grid's bounds.
+    fn visit_checked(&self, map: &InfoMap, base: i64, c: [i32; 3], mut seen: impl FnMut(usize)) -> f64 {
+        let [nx, ny, nz] = self.geom.dims;
+        let [cx, cy, cz] = c;
+        let (mut sum, mut i, n) = (0.0f64, 0usize, self.d.len());
         while i < n {
             let d = self.d[i];
             let inside = ((cx + d[0] as i32) as u32) < nx
@@ -256,11 +287,7 @@ impl RayTree {
             let idx = (base + self.off[i]) as usize;
             sum += map.info[idx] as f64;
             seen(idx);
-            if map.prob[idx] >= self.threshold {
-                i = self.skip[i] as usize;
-            } else {
-                i += 1;
-            }
+            i = if map.prob[idx] >= self.threshold { self.skip[i] as usize } else { i + 1 };
         }
         sum
     }
@@ -335,6 +362,29 @@ mod tests {
         for i in 0..t.len() {
             assert!(t.skip[i] as usize > i && t.skip[i] as usize <= t.len());
         }
+    }
+
+    #[test]
+    fn the_fast_path_agrees_with_the_checked_one() {
+        let g = geom();
+        let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..Default::default() }).unwrap();
+        let mut seed = 11u64;
+        let prob: Vec<f32> = (0..g.len())
+            .map(|_| {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                [0.05, 0.3, 0.5, 0.75, 0.95][(seed >> 33) as usize % 5]
+            })
+            .collect();
+        let m = InfoMap::from_probs(&prob);
+        let sensor = [5.05, 5.05, 2.05];
+        let c = g.cell_of(sensor).unwrap();
+        let base = g.index(c[0], c[1], c[2]) as i64;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let fast = t.visit(&m, sensor, |i| a.push(i));
+        let checked = t.visit_checked(&m, base, c.map(|v| v as i32), |i| b.push(i));
+        assert_eq!(a, b);
+        assert_eq!(fast, checked);
+        assert!(!a.is_empty());
     }
 
     #[test]
