@@ -217,8 +217,8 @@ impl RayTree {
             }
         }
         for d in &t.d {
-            for a in 0..3 {
-                t.reach[a] = t.reach[a].max((d[a] as i32).abs());
+            for (r, &v) in t.reach.iter_mut().zip(d) {
+                *r = (*r).max((v as i32).abs());
             }
         }
         Ok(t)
