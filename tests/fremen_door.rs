@@ -6,31 +6,18 @@
 mod common;
 use common::*;
 
+/// `twin fremen eval --json`, learning the door's week, with the test arguments given.
+fn eval_door(test_args: &[&str]) -> serde_json::Value {
+    let train = data_dir().join("door_1hz/test_data_0.txt").display().to_string();
+    let mut args = vec!["fremen", "eval", "--json", "--train", &train, "--train-start", "0", "--train-step", "1"];
+    args.extend_from_slice(test_args);
+    serde_json::from_str(&twin_ok(&args)).expect("one JSON object")
+}
+
+/// Day 8, scored at orders 0 to 3 with the given periods.
 fn eval(periods: &str) -> serde_json::Value {
-    let d = data_dir().join("door_1hz");
-    let p = |f: &str| d.join(f).display().to_string();
-    let out = twin_ok(&[
-        "fremen",
-        "eval",
-        "--train",
-        &p("test_data_0.txt"),
-        "--train-start",
-        "0",
-        "--train-step",
-        "1",
-        "--test",
-        &p("test_data_1.txt"),
-        "--test-start",
-        "604800",
-        "--test-step",
-        "1",
-        "--periods",
-        periods,
-        "--orders",
-        "0-3",
-        "--json",
-    ]);
-    serde_json::from_str(&out).expect("one JSON object")
+    let day8 = data_dir().join("door_1hz/test_data_1.txt").display().to_string();
+    eval_door(&["--test", &day8, "--test-start", "604800", "--test-step", "1", "--periods", periods, "--orders", "0-3"])
 }
 
 fn error(v: &serde_json::Value, order: u64) -> f64 {
@@ -72,42 +59,10 @@ fn the_benchmark_times_file_form_gives_the_same_scores() {
         .map(|(k, s)| format!("{}  {s}\n", 604_800 + k))
         .collect();
     std::fs::write(dir.join("pairs_1.txt"), pairs).unwrap();
-    let p = |f: &str| d.join(f).display().to_string();
+    let p = d.join("test_data_1.txt").display().to_string();
     let q = |f: &str| dir.join(f).display().to_string();
-    let a = twin_ok(&[
-        "fremen",
-        "eval",
-        "--train",
-        &p("test_data_0.txt"),
-        "--train-start",
-        "0",
-        "--train-step",
-        "1",
-        "--test",
-        &p("test_data_1.txt"),
-        "--test-times",
-        &q("times_1.txt"),
-        "--orders",
-        "2",
-        "--json",
-    ]);
-    let b = twin_ok(&[
-        "fremen",
-        "eval",
-        "--train",
-        &p("test_data_0.txt"),
-        "--train-start",
-        "0",
-        "--train-step",
-        "1",
-        "--test",
-        &q("pairs_1.txt"),
-        "--orders",
-        "2",
-        "--json",
-    ]);
-    let (a, b): (serde_json::Value, serde_json::Value) =
-        (serde_json::from_str(&a).unwrap(), serde_json::from_str(&b).unwrap());
+    let a = eval_door(&["--test", &p, "--test-times", &q("times_1.txt"), "--orders", "2"]);
+    let b = eval_door(&["--test", &q("pairs_1.txt"), "--orders", "2"]);
     assert_eq!(a["orders"], b["orders"]);
 }
 

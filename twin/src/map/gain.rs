@@ -240,47 +240,42 @@ impl RayTree {
     }
 
     /// Like `gain`, also calling `seen(linear index)` for every cell the sweep would see.
-    pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], mut seen: impl FnMut(usize)) -> f64 {
+    pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], seen: impl FnMut(usize)) -> f64 {
         debug_assert_eq!(map.prob.len(), self.geom.len());
         let Some(c) = self.geom.cell_of(sensor) else {
             return 0.0;
         };
-        let [nx, ny, nz] = self.geom.dims;
+        let [nx, ny, _] = self.geom.dims;
         let base = self.geom.index(c[0], c[1], c[2]) as i64;
-        let (cx, cy, cz) = (c[0] as i32, c[1] as i32, c[2] as i32);
-        let mut sum = 0.0f64;
-        let mut i = 0usize;
-        let n = self.d.len();
+        let c = c.map(|v| v as i32);
         let [rx, ry, _] = self.reach;
-        if cx >= rx && cx + rx < nx as i32 && cy >= ry && cy + ry < ny as i32 {
+        if c[0] >= rx && c[0] + rx < nx as i32 && c[1] >= ry && c[1] + ry < ny as i32 {
             // The field of view fits the grid horizontally (the usual case): only z can leave it.
-            while i < n {
-                if ((cz + self.d[i][2] as i32) as u32) >= nz {
-                    i = self.skip[i] as usize;
-                    continue;
-                }
-                let idx = (base + self.off[i]) as usize;
-                sum += map.info[idx] as f64;
-                seen(idx);
-                i = if map.prob[idx] >= self.threshold { self.skip[i] as usize } else { i + 1 };
-            }
-            return sum;
+            let nz = self.geom.dims[2];
+            self.walk(map, base, seen, |d| ((c[2] + d[2] as i32) as u32) < nz)
+        } else {
+            self.visit_checked(map, base, c, seen)
         }
-        self.visit_checked(map, base, [cx, cy, cz], seen)
     }
 
     /// The traversal with every node checked against the grid's bounds.
-    fn visit_checked(&self, map: &InfoMap, base: i64, c: [i32; 3], mut seen: impl FnMut(usize)) -> f64 {
+    fn visit_checked(&self, map: &InfoMap, base: i64, c: [i32; 3], seen: impl FnMut(usize)) -> f64 {
         let [nx, ny, nz] = self.geom.dims;
-        let [cx, cy, cz] = c;
+        self.walk(map, base, seen, |d| {
+            ((c[0] + d[0] as i32) as u32) < nx
+                && ((c[1] + d[1] as i32) as u32) < ny
+                && ((c[2] + d[2] as i32) as u32) < nz
+        })
+    }
+
+    /// The depth-first walk of the tree from the cell at linear index `base`; `inside(offset)`
+    /// says whether a node lies in the grid (the grid is convex: a ray that has left it never
+    /// comes back, so an outside node skips its subtree).
+    #[inline(always)]
+    fn walk(&self, map: &InfoMap, base: i64, mut seen: impl FnMut(usize), inside: impl Fn([i16; 3]) -> bool) -> f64 {
         let (mut sum, mut i, n) = (0.0f64, 0usize, self.d.len());
         while i < n {
-            let d = self.d[i];
-            let inside = ((cx + d[0] as i32) as u32) < nx
-                && ((cy + d[1] as i32) as u32) < ny
-                && ((cz + d[2] as i32) as u32) < nz;
-            if !inside {
-                // The grid is convex: a ray that has left it never comes back.
+            if !inside(self.d[i]) {
                 i = self.skip[i] as usize;
                 continue;
             }
