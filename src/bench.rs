@@ -18,6 +18,7 @@ pub struct Figures {
     pub integrate_ms: f64,
     pub integrate_naive_ms: f64,
     pub integrate_1thread_ms: f64,
+    pub integrate_all_mixed_ms: f64,
     pub integrate_threads: usize,
     pub integrate_rays: usize,
     pub gain_ms: f64,
@@ -28,6 +29,10 @@ pub struct Figures {
     pub bytes_per_observed_cell: f64,
     pub bytes_per_unobserved_cell: f64,
     pub bytes_per_observed_cell_naive: f64,
+    pub bytes_per_observed_cell_all_mixed: f64,
+    pub learned_observed_cells: usize,
+    pub learned_mixed_cells: usize,
+    pub all_mixed_fraction: f64,
     pub cells: usize,
     pub candidates: usize,
     pub order: usize,
@@ -66,23 +71,28 @@ impl Lcg {
     }
 }
 
-/// The deployment-sized map with every cell observed: rays along x, one per row, each ending at
-/// a random cell, at random times, so cells see both states.
+/// The deployment-sized map with every cell observed in both states: a pass of rays along x
+/// (cells crossed free), one sweep whose rays end in every cell (all occupied), then passes of
+/// rays along x ending at random cells, at random times.
 fn full_map(cfg: &MapConfig, sweeps: usize) -> Map4D {
     let mut m = cfg.build().expect("bench config");
     let g = *m.geometry();
     let [nx, ny, nz] = g.dims;
     let mut rng = Lcg(42);
+    let mut time = || SimTime((rng.next() * 7.0 * 24.0 * HOUR_MS as f64) as i64);
+    let all: Vec<Ray> = (0..g.len()).map(|i| Ray { end: g.center(g.coords(i)).map(|v| v as f32), hit: true }).collect();
+    let t = time();
+    m.integrate(&Sweep { time: t, origin: g.center([0, 0, 0]), rays: all }).expect("bench sweep");
+    let mut rng = Lcg(7);
     for k in 0..sweeps {
         let t = SimTime((rng.next() * 7.0 * 24.0 * HOUR_MS as f64) as i64);
         // Each row is its own one-ray sweep from the row's first cell.
         for z in 0..nz {
             for y in 0..ny {
                 let o = g.center([0, y, z]);
-                // The first pass reaches the far end so every cell is observed at least once.
                 let x_end = if k == 0 { nx - 1 } else { (rng.next() * nx as f64) as u32 };
                 let e = g.center([x_end, y, z]);
-                let ray = Ray { end: e.map(|v| v as f32), hit: rng.next() < 0.7 };
+                let ray = Ray { end: e.map(|v| v as f32), hit: k > 0 && rng.next() < 0.7 };
                 m.integrate(&Sweep { time: t, origin: o, rays: vec![ray] }).expect("bench sweep");
             }
         }
@@ -102,11 +112,23 @@ pub fn run(runs: usize) -> Figures {
     let n = geom.len();
     let runs = runs.max(3);
 
-    // Memory, and the map for `predict`.
+    // Two maps of the deployment's size: `learned`, the demo room observed from its six stops
+    // every two hours for three days (what a robot's map looks like: most cells seen in one
+    // state only); `full`, every cell observed in both states at random (the worst case).
     let empty = cfg.build().expect("default map").memory_bytes();
+    let scene = Scene::builtin();
+    let fov = FieldOfView::default();
+    let mut learned = cfg.build().unwrap();
+    let ldirs = fov.directions(fov.steps_for(40_000).0, fov.steps_for(40_000).1);
+    for t in demo_times(3) {
+        for s in DEMO_STOPS {
+            learned.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &ldirs)).unwrap();
+        }
+    }
     let full = full_map(&cfg, 4);
     assert_eq!(full.observed_cells(), n);
-    let bytes_per_observed_cell = (full.memory_bytes() - empty) as f64 / n as f64;
+    let bytes_per_observed_cell = (learned.memory_bytes() - empty) as f64 / learned.observed_cells() as f64;
+    let bytes_per_observed_cell_all_mixed = (full.memory_bytes() - empty) as f64 / n as f64;
     let bytes_per_unobserved_cell = empty as f64 / n as f64;
     // The naive layout: a dense array of f64 learners, one per cell (sums of both kinds).
     let k = full.periods().len();
@@ -139,14 +161,19 @@ pub fn run(runs: usize) -> Figures {
         std::hint::black_box(&out);
     });
 
-    // Integrate: one 100,000-ray sweep of the demo scene into the full map.
-    let scene = Scene::builtin();
-    let fov = FieldOfView::default();
+    // Integrate: one 100,000-ray sweep of the demo room into the learned map, and into the full one.
     let (pan, tilt) = fov.steps_for(100_000);
     let dirs = fov.directions(pan, tilt);
     let origin = [7.0, 6.0, fov.height];
     let sweep = scene.sweep(origin, SimTime::from_hours(10), &fov, &dirs);
-    let mut m = full.clone();
+    let mut worst = full.clone();
+    let integrate_all_mixed_ms = time_ms(runs, |i| {
+        let mut s = sweep.clone();
+        s.time = SimTime::from_hours(10 + i as i64);
+        std::hint::black_box(worst.integrate(&s).unwrap());
+    });
+    drop(worst);
+    let mut m = learned.clone();
     let integrate_ms = time_ms(runs, |i| {
         let mut s = sweep.clone();
         s.time = SimTime::from_hours(10 + i as i64);
@@ -194,6 +221,7 @@ pub fn run(runs: usize) -> Figures {
         integrate_ms,
         integrate_naive_ms,
         integrate_1thread_ms,
+        integrate_all_mixed_ms,
         integrate_threads,
         integrate_rays: sweep.rays.len(),
         gain_ms,
@@ -204,6 +232,10 @@ pub fn run(runs: usize) -> Figures {
         bytes_per_observed_cell,
         bytes_per_unobserved_cell,
         bytes_per_observed_cell_naive,
+        bytes_per_observed_cell_all_mixed,
+        learned_observed_cells: learned.observed_cells(),
+        learned_mixed_cells: learned.mixed_cells(),
+        all_mixed_fraction: full.mixed_cells() as f64 / n as f64,
         cells: n,
         candidates: k,
         order: full.order(),
@@ -252,7 +284,7 @@ pub fn print_table(f: &Figures) {
         ratio(f.predict_ms, f.predict_naive_ms)
     );
     println!(
-        "| integrate, one sweep of {} rays, {} threads (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
+        "| integrate, one sweep of {} rays into the learned room, {} threads (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
         f.integrate_rays,
         f.integrate_threads,
         f.integrate_ms,
@@ -266,6 +298,12 @@ pub fn print_table(f: &Figures) {
         ratio(f.integrate_1thread_ms, f.integrate_naive_ms)
     );
     println!(
+        "| integrate, the same into a map of cells all seen in both states (ms) | {:.3} | {:.3} | {:.1}× | |",
+        f.integrate_all_mixed_ms,
+        f.integrate_naive_ms,
+        ratio(f.integrate_all_mixed_ms, f.integrate_naive_ms)
+    );
+    println!(
         "| gain, one location ({} tree nodes; baseline {} rays) (ms) | {:.4} | {:.3} | {:.1}× | ≤ 0.3 |",
         f.gain_tree_nodes,
         f.gain_naive_rays,
@@ -275,10 +313,19 @@ pub fn print_table(f: &Figures) {
     );
     println!("| information map of a predicted grid, once per plan (ms) | {:.3} | | | |", f.info_map_ms);
     println!(
-        "| bytes per observed cell | {:.1} | {:.1} | {:.1}× | ≤ 200 |",
+        "| bytes per observed cell, learned room ({} cells, {} seen in both states) | {:.1} | {:.1} | {:.1}× | ≤ 200 |",
+        f.learned_observed_cells,
+        f.learned_mixed_cells,
         f.bytes_per_observed_cell,
         f.bytes_per_observed_cell_naive,
         ratio(f.bytes_per_observed_cell, f.bytes_per_observed_cell_naive)
+    );
+    println!(
+        "| bytes per observed cell, {:.1} % of cells seen in both states | {:.1} | {:.1} | {:.1}× | |",
+        100.0 * f.all_mixed_fraction,
+        f.bytes_per_observed_cell_all_mixed,
+        f.bytes_per_observed_cell_naive,
+        ratio(f.bytes_per_observed_cell_all_mixed, f.bytes_per_observed_cell_naive)
     );
     println!("| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell);
     println!("(median of {} runs each; release build)", f.runs);

@@ -4,8 +4,9 @@
 //! Layout, designed for the two hot paths:
 //! - Storage is lazy, in blocks of 8×8×8 cells: a never-observed block costs one `u32` in the block
 //!   table (and the two scratch bits per cell the sweep integration needs), nothing else.
-//! - Each observed cell has a learning record in a pool: its counts and, per candidate period, the
-//!   two sums Σ s·e^(−jωt) and Σ e^(−jωt) (f32), so the mean is removed exactly at any time.
+//! - Each observed cell has a learning record (`records`): its counts and, per candidate period,
+//!   the two sums Σ s·e^(−jωt) and Σ e^(−jωt) (f32), so the mean is removed exactly at any time;
+//!   a cell whose observations all agree needs, and keeps, only the second.
 //! - After every update the cell's *prediction record* is refreshed in its block: α0 and, for each
 //!   of the n chosen components, the candidate index and 2γ. Predicting the whole grid then streams
 //!   these compact arrays and evaluates cos/sin of each candidate period once per call.
@@ -15,6 +16,7 @@
 
 use super::fremen::{self, Period, P_MAX, P_MIN};
 use super::raycast::{self, Clip};
+use super::records::{Records, NONE};
 use super::MapError;
 use crate::kernel::SimTime;
 use serde::{Deserialize, Serialize};
@@ -23,7 +25,6 @@ use std::sync::atomic::{AtomicU8, Ordering};
 /// Cells per block edge, and per block.
 pub const BLOCK: usize = 8;
 pub const BLOCK_CELLS: usize = BLOCK * BLOCK * BLOCK;
-const NONE: u32 = u32::MAX;
 
 /// The placement and size of the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -209,10 +210,8 @@ pub struct Map4D {
     block_of: Vec<u32>,
     /// Allocated blocks, with their index in the block table.
     pub(crate) blocks: Vec<(u32, Block)>,
-    /// Per observed cell: observations and occupied observations.
-    pub(crate) counts: Vec<[u32; 2]>,
-    /// Per observed cell, `4K` floats: Re Σe, Im Σe, Re Σs·e, Im Σs·e, each over the K candidates.
-    pub(crate) sums: Vec<f32>,
+    /// The learning records of observed cells.
+    records: Records,
     /// Per-sweep scratch over the box of the cells a sweep can touch: 0 unseen, 1 seen free,
     /// 2 seen occupied; and the cells where rays hit.
     marks: Marks,
@@ -239,12 +238,11 @@ impl Map4D {
         let nb: usize = geom.blocks().iter().product();
         Ok(Map4D {
             geom,
+            records: Records::new(periods.len()),
             periods,
             order,
             block_of: vec![NONE; nb],
             blocks: Vec::new(),
-            counts: Vec::new(),
-            sums: Vec::new(),
             marks: Marks::default(),
             hits: Vec::new(),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
@@ -265,7 +263,12 @@ impl Map4D {
 
     /// Cells observed at least once.
     pub fn observed_cells(&self) -> usize {
-        self.counts.len()
+        self.records.len()
+    }
+
+    /// Observed cells that have been seen in both states.
+    pub fn mixed_cells(&self) -> usize {
+        self.records.mixed()
     }
 
     /// Sets the number of threads that walk a sweep's rays (at least 1). The map's state after an
@@ -276,13 +279,11 @@ impl Map4D {
 
     /// Heap bytes the map holds (tables, blocks, learning records and scratch).
     pub fn memory_bytes(&self) -> usize {
-        let k = self.periods.len();
         self.block_of.len() * 4
             + self.marks.0.capacity()
             + self.hits.capacity() * 4
             + self.blocks.len() * (Block::bytes(self.order) + 4)
-            + self.counts.len() * 8
-            + self.counts.len() * 4 * k * 4
+            + self.records.bytes()
             + self.periods.len() * std::mem::size_of::<Period>()
     }
 
@@ -309,13 +310,11 @@ impl Map4D {
         let (b, l) = self.locate(c[0], c[1], c[2]);
         match self.block_of[b] {
             NONE => (0, 0),
-            i => match self.blocks[i as usize].1.slot[l] {
-                NONE => (0, 0),
-                s => {
-                    let [n, o] = self.counts[s as usize];
-                    (n, o)
-                }
-            },
+            i => {
+                let b = &self.blocks[i as usize].1;
+                let [n, o] = self.records.counts(b.slot[l], b.state[l] == CellState::Occupied as u8);
+                (n, o)
+            }
         }
     }
 
@@ -426,47 +425,43 @@ impl Map4D {
         sc: &mut CellScratch,
         st: &mut IntegrateStats,
     ) {
-        let k = self.periods.len();
         if self.block_of[b] == NONE {
             self.block_of[b] = self.blocks.len() as u32;
             self.blocks.push((b as u32, Block::new(self.order)));
         }
         let bi = self.block_of[b] as usize;
         let block = &mut self.blocks[bi].1;
-        let mut slot = block.slot[l];
+        let slot = block.slot[l];
+        let old_state = block.state[l];
         if slot == NONE {
-            slot = self.counts.len() as u32;
-            block.slot[l] = slot;
-            self.counts.push([0, 0]);
-            self.sums.resize(self.sums.len() + 4 * k, 0.0);
             st.cells_new += 1;
         }
         let new_state = if occupied { CellState::Occupied } else { CellState::Free } as u8;
-        if block.state[l] != 0 && block.state[l] != new_state {
+        if old_state != 0 && old_state != new_state {
             st.cells_changed += 1;
         }
-        block.state[l] = new_state;
         if occupied {
             st.cells_occupied += 1;
         } else {
             st.cells_free += 1;
         }
-        let s = slot as usize;
-        let c = &mut self.counts[s];
-        c[0] += 1;
-        c[1] += occupied as u32;
-        let (n, o) = (c[0], c[1]);
-        let sums = &mut self.sums[s * 4 * k..(s + 1) * 4 * k];
-        let (bal, st_sums) = sums.split_at_mut(2 * k);
-        for (x, y) in bal.iter_mut().zip(e) {
-            *x += *y;
+        let was_occupied = old_state == CellState::Occupied as u8;
+        let owner = (b * BLOCK_CELLS + l) as u32;
+        let (slot, moved) = self.records.observe(slot, owner, was_occupied, occupied, e);
+        block.slot[l] = slot;
+        block.state[l] = new_state;
+        if let Some((key, s)) = moved {
+            let (mb, ml) = (key as usize / BLOCK_CELLS, key as usize % BLOCK_CELLS);
+            self.blocks[self.block_of[mb] as usize].1.slot[ml] = s;
         }
-        if occupied {
-            for (x, y) in st_sums.iter_mut().zip(e) {
-                *x += *y;
-            }
+        let block = &mut self.blocks[bi].1;
+        if Records::is_mixed(slot) {
+            let [n, o] = self.records.counts(slot, occupied);
+            refresh_record(block, l, self.order, n, o, self.records.mixed_sums(slot), sc);
+        } else {
+            // A uniform cell: its mean, and no periodic component (they stay zero).
+            block.alpha0[l] = if occupied { 1.0 } else { 0.0 };
         }
-        refresh_record(block, l, self.order, n, o, sums, sc);
     }
 
     /// Predicts the occupancy probability of every cell at time `t` into `out` (linear order,
@@ -631,6 +626,7 @@ impl Map4D {
     /// and the sums' bits): equal digests mean equal maps.
     pub fn digest(&self) -> u64 {
         let mut h = Fnv::new();
+        let mut sums = Vec::new();
         h.bytes(&(self.geom.dims.map(|d| d as u64)).map(u64::to_le_bytes).concat());
         h.bytes(&self.order.to_le_bytes());
         for (bi, b) in self.ordered_blocks() {
@@ -638,10 +634,12 @@ impl Map4D {
             for l in 0..BLOCK_CELLS {
                 h.bytes(&[b.state[l]]);
                 if b.slot[l] != NONE {
-                    let s = b.slot[l] as usize;
-                    h.bytes(&self.counts[s][0].to_le_bytes());
-                    h.bytes(&self.counts[s][1].to_le_bytes());
-                    for v in self.cell_sums(s) {
+                    let occupied = b.state[l] == CellState::Occupied as u8;
+                    let [n, o] = self.records.counts(b.slot[l], occupied);
+                    h.bytes(&n.to_le_bytes());
+                    h.bytes(&o.to_le_bytes());
+                    self.records.sums(b.slot[l], occupied, &mut sums);
+                    for v in &sums {
                         h.bytes(&v.to_bits().to_le_bytes());
                     }
                 }
@@ -658,9 +656,11 @@ impl Map4D {
         })
     }
 
-    pub(crate) fn cell_sums(&self, slot: usize) -> &[f32] {
-        let k4 = 4 * self.periods.len();
-        &self.sums[slot * k4..(slot + 1) * k4]
+    /// The counts and the 4K sums of cell `l` of a block (for saving).
+    pub(crate) fn cell_record(&self, b: &Block, l: usize, sums: &mut Vec<f32>) -> [u32; 2] {
+        let occupied = b.state[l] == CellState::Occupied as u8;
+        self.records.sums(b.slot[l], occupied, sums);
+        self.records.counts(b.slot[l], occupied)
     }
 
     /// Restores one observed cell (used by `store::load`): block `b`, local `l`.
@@ -675,13 +675,14 @@ impl Map4D {
         if counts[0] == 0 {
             return;
         }
-        let slot = self.counts.len() as u32;
+        let slot = self.records.restore(counts, sums, (b * BLOCK_CELLS + l) as u32);
         block.slot[l] = slot;
-        self.counts.push(counts);
-        self.sums.extend_from_slice(sums);
-        let mut sc = CellScratch::new(k);
-        let sums = &self.sums[slot as usize * 4 * k..];
-        refresh_record(block, l, self.order, counts[0], counts[1], sums, &mut sc);
+        if Records::is_mixed(slot) {
+            let mut sc = CellScratch::new(k);
+            refresh_record(block, l, self.order, counts[0], counts[1], self.records.mixed_sums(slot), &mut sc);
+        } else {
+            block.alpha0[l] = if counts[1] == counts[0] { 1.0 } else { 0.0 };
+        }
     }
 
     pub(crate) fn block_count(&self) -> usize {
@@ -913,6 +914,31 @@ mod tests {
             m.predict(SimTime(0), &mut p[1..]).unwrap_err().to_string(),
             "buffer of 23999 cells for a grid of 24000"
         );
+    }
+
+    #[test]
+    fn every_uniform_record_belongs_to_the_cell_that_points_to_it() {
+        use crate::demo::{demo_times, Scene, DEMO_STOPS};
+        let fov = crate::map::FieldOfView::default();
+        let dirs = fov.directions(120, 40);
+        let scene = Scene::builtin();
+        let mut m =
+            crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
+        for (i, t) in demo_times(2).into_iter().enumerate() {
+            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+            m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+        }
+        assert!(m.mixed_cells() > 50, "the scene must make cells change state ({})", m.mixed_cells());
+        let mut seen = 0;
+        for (bi, b) in m.ordered_blocks() {
+            for l in 0..BLOCK_CELLS {
+                if let Some(owner) = m.records.uniform_owner(b.slot[l]) {
+                    assert_eq!(owner as usize, bi as usize * BLOCK_CELLS + l);
+                    seen += 1;
+                }
+            }
+        }
+        assert_eq!(seen + m.mixed_cells(), m.observed_cells());
     }
 
     #[test]

@@ -11,6 +11,7 @@ pub mod fremen;
 pub mod gain;
 pub mod grid;
 pub mod raycast;
+mod records;
 pub mod store;
 
 pub use gain::{FieldOfView, InfoMap, RayTree};

@@ -37,6 +37,7 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
         w.extend_from_slice(&p.divisor.to_le_bytes());
     }
     let blocks: Vec<_> = map.ordered_blocks().collect();
+    let mut sums = Vec::new();
     w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
     for (bi, b) in blocks {
         w.extend_from_slice(&bi.to_le_bytes());
@@ -44,11 +45,11 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
         let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
         w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
         for l in observed {
-            let s = b.slot[l] as usize;
+            let [n, o] = map.cell_record(b, l, &mut sums);
             w.extend_from_slice(&(l as u16).to_le_bytes());
-            w.extend_from_slice(&map.counts[s][0].to_le_bytes());
-            w.extend_from_slice(&map.counts[s][1].to_le_bytes());
-            for v in map.cell_sums(s) {
+            w.extend_from_slice(&n.to_le_bytes());
+            w.extend_from_slice(&o.to_le_bytes());
+            for v in &sums {
                 w.extend_from_slice(&v.to_le_bytes());
             }
         }
@@ -164,6 +165,17 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
             let o = r.u32("a cell's counts")?;
             if n == 0 || o > n {
                 return Err(format!("cell {l} of block {bi}: {o} occupied of {n} observations"));
+            }
+            // A cell seen in one state only has that state as its last.
+            let uniform_state = if o == n {
+                Some(2)
+            } else if o == 0 {
+                Some(1)
+            } else {
+                None
+            };
+            if states[l] == 0 || uniform_state.is_some_and(|s| s != states[l]) {
+                return Err(format!("cell {l} of block {bi}: last state {} does not fit its counts", states[l]));
             }
             let raw = r.take(16 * k, "a cell's sums")?;
             for (v, c) in sums.iter_mut().zip(raw.chunks_exact(4)) {
