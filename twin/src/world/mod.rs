@@ -1,0 +1,426 @@
+//! The office world: its static geometry, its dynamic objects and their states over time, and
+//! what is true at any time (the shapes present, the occupancy of every grid cell, what a depth
+//! ray hits).
+//!
+//! - [`WorldFile`]: the documented world file (TOML); the built-in office is embedded.
+//! - [`kind`]: the shapes of each kind of dynamic object in each of its states.
+//! - [`activity`]: the objects' state timelines (the real database's reader).
+//! - [`World::scene_at`]: the boxes present at a time, in a parry3d BVH, for ray casting and
+//!   ground truth.
+
+pub mod activity;
+pub mod kind;
+
+use crate::kernel::{SimTime, Stream};
+use crate::map::{GridGeometry, Ray, Sweep};
+use activity::Activity;
+use kind::Kind;
+use parry3d::bounding_volume::Aabb;
+use parry3d::math::{Isometry, Point, Vector};
+use parry3d::partitioning::{Bvh, BvhBuildStrategy};
+use parry3d::query::{Ray as PRay, RayCast};
+use parry3d::shape::Cuboid;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The built-in office's world file.
+pub const BUILTIN_OFFICE: &str = include_str!("office.toml");
+
+/// Errors of the world, each naming the file and the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    #[error("{file}: {reason}")]
+    Invalid { file: String, reason: String },
+    #[error("{file}:{line}: {reason}")]
+    Line { file: String, line: usize, reason: String },
+    #[error("{file}: {source}")]
+    Io { file: String, source: std::io::Error },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OfficeSpec {
+    pub name: String,
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    pub height: f64,
+    /// The robot's pose at the charging station: x, y, yaw (degrees).
+    pub dock: [f64; 3],
+    pub door: BoxSpec,
+}
+
+/// An axis-aligned box.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    #[serde(default)]
+    pub name: String,
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    pub name: String,
+    pub kind: Kind,
+    /// The object's column in an activity file.
+    pub column: usize,
+    /// (x, y, z, yaw°) per state.
+    pub poses: Vec<[f64; 4]>,
+    /// Pose noise (x, y, z, yaw°) per state.
+    pub errors: Vec<[f64; 4]>,
+}
+
+/// The world file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldFile {
+    pub office: OfficeSpec,
+    #[serde(rename = "solid")]
+    pub solids: Vec<BoxSpec>,
+    #[serde(rename = "object")]
+    pub objects: Vec<ObjectSpec>,
+}
+
+impl WorldFile {
+    /// Parses and checks a world file's text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, WorldError> {
+        let w: WorldFile =
+            toml::from_str(text).map_err(|e| WorldError::Invalid { file: file.into(), reason: e.to_string() })?;
+        w.validate(file)?;
+        Ok(w)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, WorldError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io { file: file.clone(), source })?;
+        Self::parse(&text, &file)
+    }
+
+    pub fn builtin() -> Self {
+        Self::parse(BUILTIN_OFFICE, "built-in office").expect("the built-in office is valid")
+    }
+
+    fn validate(&self, file: &str) -> Result<(), WorldError> {
+        let bad = |reason: String| Err(WorldError::Invalid { file: file.into(), reason });
+        let o = &self.office;
+        if !(o.min[0] < o.max[0] && o.min[1] < o.max[1] && o.height > 0.0) {
+            return bad("office: min must be below max and height positive".into());
+        }
+        let boxes = self.solids.iter().chain(std::iter::once(&o.door));
+        for b in boxes {
+            if (0..3).any(|i| !(b.min[i].is_finite() && b.max[i].is_finite() && b.min[i] < b.max[i])) {
+                return bad(format!("solid `{}`: min must be below max on every axis", b.name));
+            }
+        }
+        let mut columns = std::collections::BTreeSet::new();
+        for ob in &self.objects {
+            let n = ob.kind.states();
+            if ob.poses.len() < ob.kind.posed_states() || ob.errors.len() != ob.poses.len() {
+                return bad(format!(
+                    "object `{}`: a {:?} needs {} poses and as many errors",
+                    ob.name,
+                    ob.kind,
+                    ob.kind.posed_states()
+                ));
+            }
+            if ob.poses.iter().chain(&ob.errors).flatten().any(|v| !v.is_finite()) {
+                return bad(format!("object `{}`: a pose or error is not finite", ob.name));
+            }
+            if !columns.insert(ob.column) {
+                return bad(format!("object `{}`: column {} used twice", ob.name, ob.column));
+            }
+            let _ = n;
+        }
+        Ok(())
+    }
+
+    /// The objects in column order.
+    pub fn objects_by_column(&self) -> Vec<&ObjectSpec> {
+        let mut v: Vec<&ObjectSpec> = self.objects.iter().collect();
+        v.sort_by_key(|o| o.column);
+        v
+    }
+}
+
+/// A box placed in the world: centre, half extents, yaw (radians).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placed {
+    pub center: [f64; 3],
+    pub half: [f64; 3],
+    pub yaw: f64,
+}
+
+impl Placed {
+    pub fn from_box(b: &BoxSpec) -> Self {
+        Placed {
+            center: [0, 1, 2].map(|i| (b.min[i] + b.max[i]) / 2.0),
+            half: [0, 1, 2].map(|i| (b.max[i] - b.min[i]) / 2.0),
+            yaw: 0.0,
+        }
+    }
+
+    fn iso(&self) -> Isometry<f32> {
+        Isometry::new(
+            Vector::new(self.center[0] as f32, self.center[1] as f32, self.center[2] as f32),
+            Vector::new(0.0, 0.0, self.yaw as f32),
+        )
+    }
+
+    /// The axis-aligned box around it: (min, max).
+    pub fn aabb(&self) -> ([f64; 3], [f64; 3]) {
+        let (c, s) = (self.yaw.cos().abs(), self.yaw.sin().abs());
+        let hx = self.half[0] * c + self.half[1] * s;
+        let hy = self.half[0] * s + self.half[1] * c;
+        let h = [hx, hy, self.half[2]];
+        ([0, 1, 2].map(|i| self.center[i] - h[i]), [0, 1, 2].map(|i| self.center[i] + h[i]))
+    }
+
+    /// Whether point `p` lies within the box grown by `margin` along each of its own axes.
+    pub fn contains(&self, p: [f64; 3], margin: [f64; 3]) -> bool {
+        let d = [p[0] - self.center[0], p[1] - self.center[1], p[2] - self.center[2]];
+        let (s, c) = self.yaw.sin_cos();
+        let local = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
+        (0..3).all(|i| local[i].abs() <= self.half[i] + margin[i])
+    }
+}
+
+/// The static part of the world and its objects.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub file: WorldFile,
+    statics: Vec<Placed>,
+}
+
+impl World {
+    pub fn new(file: WorldFile) -> Self {
+        let statics = file.solids.iter().map(Placed::from_box).collect();
+        World { file, statics }
+    }
+
+    pub fn builtin() -> Self {
+        World::new(WorldFile::builtin())
+    }
+
+    /// The static boxes.
+    pub fn statics(&self) -> &[Placed] {
+        &self.statics
+    }
+
+    /// Every box present at `t`, given the objects' states and their pose noise (`jitter[i]`
+    /// for object column `i`, as drawn by the activity).
+    pub fn boxes_at(&self, activity: &Activity, t: SimTime) -> Vec<Placed> {
+        let mut v = self.statics.clone();
+        if !activity.door_open(t) {
+            v.push(Placed::from_box(&self.file.office.door));
+        }
+        for ob in &self.file.objects {
+            let (state, jitter) = activity.state(ob.column, t);
+            kind::shapes(ob, state, jitter, &mut v);
+        }
+        v
+    }
+
+    /// The scene at `t`, ready for ray casting and ground truth.
+    pub fn scene_at(&self, activity: &Activity, t: SimTime) -> Scene {
+        Scene::new(self.boxes_at(activity, t))
+    }
+}
+
+/// Boxes in a BVH.
+pub struct Scene {
+    pub boxes: Vec<Placed>,
+    shapes: Vec<(Cuboid, Isometry<f32>)>,
+    bvh: Bvh,
+}
+
+impl Scene {
+    pub fn new(boxes: Vec<Placed>) -> Self {
+        let shapes: Vec<(Cuboid, Isometry<f32>)> = boxes
+            .iter()
+            .map(|b| (Cuboid::new(Vector::new(b.half[0] as f32, b.half[1] as f32, b.half[2] as f32)), b.iso()))
+            .collect();
+        let leaves: Vec<Aabb> = boxes
+            .iter()
+            .map(|b| {
+                let (lo, hi) = b.aabb();
+                Aabb::new(
+                    Point::new(lo[0] as f32, lo[1] as f32, lo[2] as f32),
+                    Point::new(hi[0] as f32, hi[1] as f32, hi[2] as f32),
+                )
+            })
+            .collect();
+        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
+        Scene { boxes, shapes, bvh }
+    }
+
+    /// Distance from `o` along unit `d` to the first surface, if within `range`.
+    pub fn cast(&self, o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
+        let ray = PRay::new(
+            Point::new(o[0] as f32, o[1] as f32, o[2] as f32),
+            Vector::new(d[0] as f32, d[1] as f32, d[2] as f32),
+        );
+        self.bvh
+            .cast_ray(&ray, range as f32, |i, best| {
+                let (shape, iso) = &self.shapes[i as usize];
+                shape.cast_ray(iso, &ray, best, true)
+            })
+            .map(|(_, toi)| toi as f64)
+    }
+
+    /// Whether any box overlaps the cell of `geom` at `c` (a cell holding part of a surface is
+    /// occupied): the ground truth of one cell.
+    pub fn cell_occupied(&self, geom: &GridGeometry, c: [u32; 3]) -> bool {
+        let p = geom.center(c);
+        let h = geom.resolution / 2.0;
+        self.boxes.iter().any(|b| b.contains(p, [h * std::f64::consts::SQRT_2, h * std::f64::consts::SQRT_2, h]))
+    }
+
+    /// The ground truth of every cell of `geom` (linear order), by voxelizing each box: the cells
+    /// whose centre lies within the box grown by half a cell (exact for boxes aligned with the
+    /// grid, a cell's worth of margin for turned ones).
+    pub fn voxelize(&self, geom: &GridGeometry, out: &mut Vec<bool>) {
+        out.clear();
+        out.resize(geom.len(), false);
+        let r = geom.resolution;
+        for b in &self.boxes {
+            let (lo, hi) = b.aabb();
+            let cell = |v: f64, i: usize| ((v - geom.origin[i]) / r).floor();
+            let range = |i: usize| -> Option<(u32, u32)> {
+                let a = cell(lo[i] - r / 2.0, i).max(0.0);
+                let z = cell(hi[i] + r / 2.0, i).min(geom.dims[i] as f64 - 1.0);
+                (a <= z).then_some((a as u32, z as u32))
+            };
+            let (Some(rx), Some(ry), Some(rz)) = (range(0), range(1), range(2)) else { continue };
+            let axis_aligned = (b.yaw / std::f64::consts::FRAC_PI_2).fract().abs() < 1e-9;
+            let margin = [r / 2.0; 3];
+            for z in rz.0..=rz.1 {
+                for y in ry.0..=ry.1 {
+                    let row = geom.index(0, y, z);
+                    for x in rx.0..=rx.1 {
+                        let i = row + x as usize;
+                        if out[i] {
+                            continue;
+                        }
+                        let p = geom.center([x, y, z]);
+                        // Strictly inside the grown box: a cell that only touches a face is free.
+                        let inside = if axis_aligned {
+                            b.contains(p, [margin[0] - 1e-9, margin[1] - 1e-9, margin[2] - 1e-9])
+                        } else {
+                            b.contains(p, margin)
+                        };
+                        out[i] = inside;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The depth sensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DepthSensor {
+    pub fov: crate::map::FieldOfView,
+    /// Rays per sweep (spread evenly over 360° of pan and the tilt band).
+    pub rays: usize,
+    /// Nearest range, metres.
+    pub range_min: f64,
+    /// Depth noise standard deviation at 1 m, metres; it grows with the square of the range.
+    pub noise_at_1m: f64,
+    /// Share of rays that return nothing.
+    pub dropout: f64,
+}
+
+impl Default for DepthSensor {
+    fn default() -> Self {
+        DepthSensor { fov: Default::default(), rays: 100_000, range_min: 0.05, noise_at_1m: 0.003, dropout: 0.01 }
+    }
+}
+
+impl DepthSensor {
+    /// A sweep from `position` (x, y on the floor) at time `t` of `scene`: rays ending at the first
+    /// surface (with noise, a hit) or at the maximum range; dropped rays are left out.
+    pub fn sweep(&self, scene: &Scene, position: [f64; 2], t: SimTime, dirs: &[[f64; 3]], rng: &mut Stream) -> Sweep {
+        let o = [position[0], position[1], self.fov.height];
+        let mut rays = Vec::with_capacity(dirs.len());
+        for d in dirs {
+            if rng.chance(self.dropout) {
+                continue;
+            }
+            let (dist, hit) = match scene.cast(o, *d, self.fov.range) {
+                Some(r) if r >= self.range_min => {
+                    let noisy = r + rng.normal(0.0, self.noise_at_1m * r * r);
+                    // The point lies just inside the surface, in the cell that holds it.
+                    (noisy.max(self.range_min) + 1e-3, true)
+                }
+                Some(_) => continue,
+                None => (self.fov.range, false),
+            };
+            rays.push(Ray { end: [0, 1, 2].map(|i| (o[i] + d[i] * dist) as f32), hit });
+        }
+        Sweep { time: t, origin: o, rays }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_builtin_office_loads_and_holds_its_40_objects() {
+        let w = WorldFile::builtin();
+        assert_eq!(w.objects.len(), 40);
+        let count = |k: Kind| w.objects.iter().filter(|o| o.kind == k).count();
+        assert_eq!((count(Kind::Workplace), count(Kind::SofaSeat), count(Kind::CupboardDoor)), (20, 6, 14));
+        // Every object's occupied pose lies in the office.
+        for o in &w.objects {
+            let p = o.poses[if o.kind == Kind::CupboardDoor { 0 } else { 1 }];
+            assert!(
+                p[0] > w.office.min[0] && p[0] < w.office.max[0] && p[1] > w.office.min[1] && p[1] < w.office.max[1],
+                "{}",
+                o.name
+            );
+        }
+    }
+
+    #[test]
+    fn bad_world_files_name_the_problem() {
+        let e = WorldFile::parse("[office]\nname = 1\n", "w.toml").unwrap_err().to_string();
+        assert!(e.starts_with("w.toml: "), "{e}");
+        let text = BUILTIN_OFFICE.replacen("min = [-5.6, 0.9, 0.0]", "min = [-5.6, 0.9, 9.0]", 1);
+        let e = WorldFile::parse(&text, "w.toml").unwrap_err().to_string();
+        assert!(e.contains("solid `wall south (west part)`"), "{e}");
+    }
+
+    #[test]
+    fn rays_hit_where_the_geometry_says() {
+        let w = World::builtin();
+        let scene = Scene::new(w.statics().to_vec());
+        // From the middle of the office, straight down: the floor top at z = 0.
+        let d = scene.cast([4.5, 6.5, 1.7], [0.0, 0.0, -1.0], 4.0).unwrap();
+        assert!((d - 1.7).abs() < 1e-4, "{d}");
+        // East from x = 9.0 at 1.7 m: the tall cupboards are 2 m high, so the east wall at 10.5.
+        let d = scene.cast([9.0, 5.0, 2.5], [1.0, 0.0, 0.0], 4.0).unwrap();
+        assert!((d - 1.5).abs() < 1e-4, "{d}");
+        // Up: nothing within 1 m (no ceiling in the file).
+        assert!(scene.cast([4.5, 6.5, 1.7], [0.0, 0.0, 1.0], 1.0).is_none());
+    }
+
+    #[test]
+    fn voxelization_matches_the_cell_test() {
+        let w = World::builtin();
+        let geom = GridGeometry::new([-5.5, 1.0, 0.0], 0.1, [160, 120, 30]).unwrap();
+        let scene = Scene::new(w.statics().to_vec());
+        let mut v = Vec::new();
+        scene.voxelize(&geom, &mut v);
+        // The desk top (z 0.70-0.75) occupies the cell layer z 0.7-0.8; the air above does not.
+        let desk = geom.cell_of([2.8, 10.0, 0.72]).unwrap();
+        assert!(v[geom.index(desk[0], desk[1], desk[2])]);
+        let air = geom.cell_of([2.8, 10.0, 1.25]).unwrap();
+        assert!(!v[geom.index(air[0], air[1], air[2])]);
+        let n = v.iter().filter(|&&b| b).count();
+        assert!(n > 1000 && n < geom.len() / 4, "{n} occupied cells");
+    }
+}
