@@ -33,6 +33,9 @@ pub struct Figures {
     pub learned_observed_cells: usize,
     pub learned_mixed_cells: usize,
     pub all_mixed_fraction: f64,
+    pub truth_ms: f64,
+    pub sweep_ms: f64,
+    pub sweep_rays: usize,
     pub cells: usize,
     pub candidates: usize,
     pub order: usize,
@@ -215,7 +218,33 @@ pub fn run(runs: usize) -> Figures {
         std::hint::black_box(gain_naive(&geom, &out, &fov, &gdirs, [x, 6.0, fov.height], &mut stamp, i as u32 + 1));
     });
 
+    // The office world: ground truth of the whole grid, and a synthetic 100,000-ray sweep.
+    let world = twin::world::World::builtin();
+    let seeds = twin::kernel::Seeds::new(1);
+    let ww = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/witham_wharf/ww_july.txt");
+    let activity = twin::world::activity::Activity::read_ww(&ww, &world.file, &mut seeds.stream("world.activity"))
+        .unwrap_or_default();
+    let office_geom = twin::map::GridGeometry::new([-5.5, 1.0, -0.1], 0.1, [160, 120, 30]).unwrap();
+    let busy = SimTime(24 * HOUR_MS + 11 * HOUR_MS);
+    let mut truth = Vec::new();
+    let truth_ms = time_ms(runs, |_| {
+        let scene = world.scene_at(&activity, busy);
+        scene.voxelize(&office_geom, &mut truth);
+        std::hint::black_box(&truth);
+    });
+    let sensor = twin::world::DepthSensor::default();
+    let (sp, stt) = sensor.fov.steps_for(sensor.rays);
+    let sdirs = sensor.fov.directions(sp, stt);
+    let scene = world.scene_at(&activity, busy);
+    let mut srng = seeds.stream("robot.sensor");
+    let sweep_ms = time_ms(runs, |_| {
+        std::hint::black_box(sensor.sweep(&scene, [4.5, 6.5], busy, &sdirs, &mut srng));
+    });
+
     Figures {
+        truth_ms,
+        sweep_ms,
+        sweep_rays: sdirs.len(),
         predict_ms,
         predict_naive_ms,
         integrate_ms,
@@ -328,5 +357,7 @@ pub fn print_table(f: &Figures) {
         ratio(f.bytes_per_observed_cell_all_mixed, f.bytes_per_observed_cell_naive)
     );
     println!("| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell);
+    println!("| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms);
+    println!("| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |", f.sweep_rays, f.sweep_ms);
     println!("(median of {} runs each; release build)", f.runs);
 }

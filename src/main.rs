@@ -9,6 +9,7 @@ mod bench;
 mod demo_cmd;
 mod fremen_cmd;
 mod series;
+mod world_cmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -29,6 +30,11 @@ enum Command {
         #[command(subcommand)]
         command: FremenCommand,
     },
+    /// The office world.
+    World {
+        #[command(subcommand)]
+        command: WorldCommand,
+    },
     /// Print the benchmark figures of the 4D map (build with --release).
     Bench {
         /// Print one JSON object instead of a table.
@@ -38,6 +44,12 @@ enum Command {
         #[arg(long, default_value_t = 15)]
         runs: usize,
     },
+}
+
+#[derive(Subcommand)]
+enum WorldCommand {
+    /// The hourly occupancy profile of the generated office life beside the real database's.
+    Profile(world_cmd::ProfileArgs),
 }
 
 #[derive(Subcommand)]
@@ -51,6 +63,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Demo(a) => demo_cmd::run(&a),
         Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),
+        Command::World { command: WorldCommand::Profile(a) } => world_cmd::profile(&a),
         Command::Bench { json, runs } => {
             if cfg!(debug_assertions) {
                 eprintln!("warning: a debug build; benchmark figures mean little (use make bench)");

@@ -70,6 +70,19 @@ impl Stream {
         mean + sd * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
+    /// A fresh seed drawn from this stream, for a batch of work split into sub-streams.
+    pub fn seed(&mut self) -> u64 {
+        self.0.next_u64()
+    }
+
+    /// Sub-stream `index` of a batch seeded by `seed` (see `seed`): the same whatever the order
+    /// or the thread the batch's parts run on.
+    pub fn sub(seed: u64, index: u64) -> Stream {
+        let mut rng = ChaCha12Rng::seed_from_u64(seed);
+        rng.set_stream(index);
+        Stream(rng)
+    }
+
     /// The raw stream, for crates that take an `Rng`.
     pub fn rng(&mut self) -> &mut impl Rng {
         &mut self.0

@@ -48,7 +48,7 @@ impl Activity {
     }
 
     /// Appends a change if it changes something (drawing the pose noise of the new state).
-    fn push(&mut self, world: &WorldFile, column: usize, time: SimTime, state: u8, rng: &mut Stream) {
+    pub(crate) fn push(&mut self, world: &WorldFile, column: usize, time: SimTime, state: u8, rng: &mut Stream) {
         let tl = &mut self.timelines[column];
         let current = tl.last().map_or(0, |c| c.state);
         if current == state && !tl.is_empty() {

@@ -10,6 +10,7 @@
 
 pub mod activity;
 pub mod kind;
+pub mod life;
 
 use crate::kernel::{SimTime, Stream};
 use crate::map::{GridGeometry, Ray, Sweep};
@@ -341,26 +342,54 @@ impl Default for DepthSensor {
 
 impl DepthSensor {
     /// A sweep from `position` (x, y on the floor) at time `t` of `scene`: rays ending at the first
-    /// surface (with noise, a hit) or at the maximum range; dropped rays are left out.
+    /// surface (with noise, a hit) or at the maximum range; dropped rays are left out. The rays
+    /// are cast on several threads, in fixed chunks with their own noise streams, so the sweep is
+    /// the same whatever the number of threads.
     pub fn sweep(&self, scene: &Scene, position: [f64; 2], t: SimTime, dirs: &[[f64; 3]], rng: &mut Stream) -> Sweep {
+        const CHUNK: usize = 4096;
         let o = [position[0], position[1], self.fov.height];
-        let mut rays = Vec::with_capacity(dirs.len());
-        for d in dirs {
-            if rng.chance(self.dropout) {
-                continue;
-            }
-            let (dist, hit) = match scene.cast(o, *d, self.fov.range) {
-                Some(r) if r >= self.range_min => {
-                    let noisy = r + rng.normal(0.0, self.noise_at_1m * r * r);
-                    // The point lies just inside the surface, in the cell that holds it.
-                    (noisy.max(self.range_min) + 1e-3, true)
+        let seed = rng.seed();
+        let chunks: Vec<&[[f64; 3]]> = dirs.chunks(CHUNK).collect();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 4).min(chunks.len().max(1));
+        let cast_chunk = |k: usize| -> Vec<Ray> {
+            let mut r = Stream::sub(seed, k as u64);
+            chunks[k].iter().filter_map(|d| self.ray(scene, o, *d, &mut r)).collect()
+        };
+        let parts: Vec<Vec<Ray>> = if threads <= 1 {
+            (0..chunks.len()).map(cast_chunk).collect()
+        } else {
+            let mut parts: Vec<Vec<Ray>> = vec![Vec::new(); chunks.len()];
+            std::thread::scope(|s| {
+                let per = chunks.len().div_ceil(threads);
+                for (w, out) in parts.chunks_mut(per).enumerate() {
+                    let cast_chunk = &cast_chunk;
+                    s.spawn(move || {
+                        for (j, slot) in out.iter_mut().enumerate() {
+                            *slot = cast_chunk(w * per + j);
+                        }
+                    });
                 }
-                Some(_) => continue,
-                None => (self.fov.range, false),
-            };
-            rays.push(Ray { end: [0, 1, 2].map(|i| (o[i] + d[i] * dist) as f32), hit });
+            });
+            parts
+        };
+        Sweep { time: t, origin: o, rays: parts.concat() }
+    }
+
+    /// One ray along unit `d` from `o`, or `None` if it drops out or returns nothing usable.
+    fn ray(&self, scene: &Scene, o: [f64; 3], d: [f64; 3], rng: &mut Stream) -> Option<Ray> {
+        if rng.chance(self.dropout) {
+            return None;
         }
-        Sweep { time: t, origin: o, rays }
+        let (dist, hit) = match scene.cast(o, d, self.fov.range) {
+            Some(r) if r >= self.range_min => {
+                let noisy = r + rng.normal(0.0, self.noise_at_1m * r * r);
+                // The point lies just inside the surface, in the cell that holds it.
+                (noisy.max(self.range_min) + 1e-3, true)
+            }
+            Some(_) => return None,
+            None => (self.fov.range, false),
+        };
+        Some(Ray { end: [0, 1, 2].map(|i| (o[i] + d[i] * dist) as f32), hit })
     }
 }
 

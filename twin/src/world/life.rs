@@ -1,0 +1,315 @@
+//! A seeded generator of office life, for any number of days: who uses which desk, when they come
+//! and go around their own habits, lunch and short breaks, meetings that empty several desks at
+//! once, colleagues stopping by a desk, visitors on the lounge sofas, cupboard doors opened now and
+//! then, weekends and the odd day off. Changes fall on any minute. It is the default activity, so
+//! the twin needs no external file.
+//!
+//! Every draw comes from streams of the `world.life` family, one per purpose (habits, days,
+//! meetings, lounge, cupboards), so changing one part of the generator leaves the others' draws as
+//! they were.
+
+use super::activity::Activity;
+use super::kind::Kind;
+use super::WorldFile;
+use crate::kernel::{Seeds, SimTime, DAY_MS, MINUTE_MS};
+use serde::{Deserialize, Serialize};
+
+/// The generator's parameters (`[life]` in a config file). Times in hours of the day.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LifeConfig {
+    /// Share of desks that have a regular user (the others stay empty).
+    pub desk_used: f64,
+    /// Mean and spread (between people) of the habitual arrival; spread from day to day.
+    pub arrival_mean: f64,
+    pub arrival_people_sd: f64,
+    pub arrival_day_sd: f64,
+    /// The same for departure.
+    pub departure_mean: f64,
+    pub departure_people_sd: f64,
+    pub departure_day_sd: f64,
+    /// Chance that a regular comes in on a working day, and on a weekend day.
+    pub attendance: f64,
+    pub weekend_attendance: f64,
+    /// Chance of a lunch break, its mean start, and its shortest and longest length (minutes).
+    pub lunch: f64,
+    pub lunch_start: f64,
+    pub lunch_minutes: [f64; 2],
+    /// Short breaks per hour present, and their length (minutes).
+    pub breaks_per_hour: f64,
+    pub break_minutes: [f64; 2],
+    /// Meetings per working day, their length (minutes), and the share of those present who go.
+    pub meetings_per_day: f64,
+    pub meeting_minutes: [f64; 2],
+    pub meeting_share: f64,
+    /// Colleagues stopping by a desk, per hour its user is present, and for how long (minutes).
+    pub visits_per_hour: f64,
+    pub visit_minutes: [f64; 2],
+    /// Lounge sessions per working day, their length (minutes), and people per session (1..=max).
+    pub lounge_per_day: f64,
+    pub lounge_minutes: [f64; 2],
+    pub lounge_people: u32,
+    /// Openings of each cupboard door per working day, and how long it stays open (minutes).
+    pub cupboard_per_day: f64,
+    pub cupboard_minutes: [f64; 2],
+}
+
+impl Default for LifeConfig {
+    fn default() -> Self {
+        LifeConfig {
+            desk_used: 0.6,
+            arrival_mean: 10.0,
+            arrival_people_sd: 0.9,
+            arrival_day_sd: 0.6,
+            departure_mean: 18.5,
+            departure_people_sd: 2.2,
+            departure_day_sd: 0.9,
+            attendance: 0.7,
+            weekend_attendance: 0.03,
+            lunch: 0.75,
+            lunch_start: 12.6,
+            lunch_minutes: [30.0, 75.0],
+            breaks_per_hour: 0.35,
+            break_minutes: [5.0, 25.0],
+            meetings_per_day: 1.2,
+            meeting_minutes: [40.0, 80.0],
+            meeting_share: 0.4,
+            visits_per_hour: 0.12,
+            visit_minutes: [5.0, 20.0],
+            lounge_per_day: 3.0,
+            lounge_minutes: [10.0, 50.0],
+            lounge_people: 4,
+            cupboard_per_day: 0.1,
+            cupboard_minutes: [1.0, 4.0],
+        }
+    }
+}
+
+impl LifeConfig {
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let share = |k: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err((format!("life.{k}"), "must be between 0 and 1".to_string()))
+            }
+        };
+        share("desk_used", self.desk_used)?;
+        share("attendance", self.attendance)?;
+        share("weekend_attendance", self.weekend_attendance)?;
+        share("lunch", self.lunch)?;
+        share("meeting_share", self.meeting_share)?;
+        for (k, v) in [
+            ("arrival_mean", self.arrival_mean),
+            ("departure_mean", self.departure_mean),
+            ("lunch_start", self.lunch_start),
+        ] {
+            if !(0.0..=24.0).contains(&v) {
+                return Err((format!("life.{k}"), "must be an hour of the day (0-24)".into()));
+            }
+        }
+        for (k, v) in [
+            ("arrival_people_sd", self.arrival_people_sd),
+            ("arrival_day_sd", self.arrival_day_sd),
+            ("departure_people_sd", self.departure_people_sd),
+            ("departure_day_sd", self.departure_day_sd),
+            ("breaks_per_hour", self.breaks_per_hour),
+            ("meetings_per_day", self.meetings_per_day),
+            ("visits_per_hour", self.visits_per_hour),
+            ("lounge_per_day", self.lounge_per_day),
+            ("cupboard_per_day", self.cupboard_per_day),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((format!("life.{k}"), "must be zero or more".into()));
+            }
+        }
+        for (k, r) in [
+            ("lunch_minutes", self.lunch_minutes),
+            ("break_minutes", self.break_minutes),
+            ("meeting_minutes", self.meeting_minutes),
+            ("visit_minutes", self.visit_minutes),
+            ("lounge_minutes", self.lounge_minutes),
+            ("cupboard_minutes", self.cupboard_minutes),
+        ] {
+            if !(r[0] > 0.0 && r[0] <= r[1] && r[1].is_finite()) {
+                return Err((
+                    format!("life.{k}"),
+                    "must be [shortest, longest] minutes, 0 < shortest <= longest".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+const MINUTES: usize = 24 * 60;
+
+/// Sets `day[from..to]` (minutes, clamped) to `state`.
+fn paint(day: &mut [u8], from: f64, to: f64, state: u8) {
+    let a = from.round().clamp(0.0, MINUTES as f64) as usize;
+    let b = to.round().clamp(0.0, MINUTES as f64) as usize;
+    if a < b {
+        day[a..b].fill(state);
+    }
+}
+
+/// Generates `days` days of office life in `world`, from `seeds`.
+pub fn generate(world: &WorldFile, cfg: &LifeConfig, days: i64, seeds: &Seeds) -> Activity {
+    let mut habits = seeds.stream("world.life.habits");
+    let mut daily = seeds.stream("world.life.days");
+    let mut meet = seeds.stream("world.life.meetings");
+    let mut lounge = seeds.stream("world.life.lounge");
+    let mut cup = seeds.stream("world.life.cupboards");
+    let objects = world.objects_by_column();
+    let columns = objects.iter().map(|o| o.column).max().map_or(0, |c| c + 1);
+    // Per workplace: whether it has a regular, and their habits (arrival, departure, hours).
+    let people: Vec<Option<(f64, f64)>> = objects
+        .iter()
+        .map(|o| {
+            (o.kind == Kind::Workplace && habits.chance(cfg.desk_used)).then(|| {
+                let a = habits.normal(cfg.arrival_mean, cfg.arrival_people_sd);
+                let d = habits.normal(cfg.departure_mean, cfg.departure_people_sd).max(a + 2.0);
+                (a, d)
+            })
+        })
+        .collect();
+    let mut minute_states: Vec<Vec<u8>> = vec![vec![0; MINUTES * days.max(0) as usize]; columns];
+    let mut door = Vec::new();
+    for day in 0..days.max(0) {
+        let weekday = SimTime(day * DAY_MS).weekday() < 5;
+        let base = day as usize * MINUTES;
+        let mut first_in = f64::INFINITY;
+        let mut last_out = f64::NEG_INFINITY;
+        // Meetings of the day: (start, end) in minutes.
+        let mut meetings = Vec::new();
+        if weekday {
+            let n = poisson(&mut meet, cfg.meetings_per_day);
+            for _ in 0..n {
+                let start = meet.uniform(10.0, 16.5) * 60.0;
+                meetings.push((start, start + meet.uniform(cfg.meeting_minutes[0], cfg.meeting_minutes[1])));
+            }
+        }
+        for (i, o) in objects.iter().enumerate() {
+            let Some((arr, dep)) = people[i] else { continue };
+            let p = if weekday { cfg.attendance } else { cfg.weekend_attendance };
+            if !daily.chance(p) {
+                continue;
+            }
+            let a = daily.normal(arr, cfg.arrival_day_sd).clamp(5.0, 22.0) * 60.0;
+            let d = daily.normal(dep, cfg.departure_day_sd).clamp(a / 60.0 + 1.0, 23.98) * 60.0;
+            first_in = first_in.min(a);
+            last_out = last_out.max(d);
+            let mut v = vec![0u8; MINUTES];
+            paint(&mut v, a, d, 1);
+            // Colleagues stopping by while the user is there.
+            let hours = (d - a) / 60.0;
+            for _ in 0..poisson(&mut daily, cfg.visits_per_hour * hours) {
+                let s = daily.uniform(a, d);
+                let state = if daily.chance(0.1) { 3 } else { 2 };
+                paint(&mut v, s, s + daily.uniform(cfg.visit_minutes[0], cfg.visit_minutes[1]), state);
+            }
+            // Lunch and short breaks empty the desk.
+            if daily.chance(cfg.lunch) {
+                let s = daily.normal(cfg.lunch_start, 0.5) * 60.0;
+                paint(&mut v, s, s + daily.uniform(cfg.lunch_minutes[0], cfg.lunch_minutes[1]), 0);
+            }
+            for _ in 0..poisson(&mut daily, cfg.breaks_per_hour * hours) {
+                let s = daily.uniform(a, d);
+                paint(&mut v, s, s + daily.uniform(cfg.break_minutes[0], cfg.break_minutes[1]), 0);
+            }
+            for &(s, e) in &meetings {
+                if daily.chance(cfg.meeting_share) {
+                    paint(&mut v, s, e, 0);
+                }
+            }
+            minute_states[o.column][base..base + MINUTES].copy_from_slice(&v);
+        }
+        if weekday {
+            // The lounge: sessions of a few people on random seats.
+            let seats: Vec<usize> = objects.iter().filter(|o| o.kind == Kind::SofaSeat).map(|o| o.column).collect();
+            for _ in 0..poisson(&mut lounge, cfg.lounge_per_day) {
+                let s = lounge.uniform(10.0, 17.0) * 60.0;
+                let e = s + lounge.uniform(cfg.lounge_minutes[0], cfg.lounge_minutes[1]);
+                let n = lounge.below(1, cfg.lounge_people.max(1) as i64 + 1) as usize;
+                for _ in 0..n.min(seats.len()) {
+                    let c = seats[lounge.below(0, seats.len() as i64) as usize];
+                    paint(&mut minute_states[c][base..base + MINUTES], s, e, 1);
+                }
+            }
+            // Cupboard doors, opened now and then during the working day.
+            for o in objects.iter().filter(|o| o.kind == Kind::CupboardDoor) {
+                for _ in 0..poisson(&mut cup, cfg.cupboard_per_day) {
+                    let s = cup.uniform(9.0, 18.0) * 60.0;
+                    let e = s + cup.uniform(cfg.cupboard_minutes[0], cfg.cupboard_minutes[1]);
+                    paint(&mut minute_states[o.column][base..base + MINUTES], s, e, 1);
+                }
+            }
+        }
+        // The office door is open from the first arrival to the last departure.
+        if first_in.is_finite() {
+            door.push((SimTime(day * DAY_MS + ((first_in - 10.0).max(0.0) * 60_000.0) as i64), true));
+            door.push((SimTime(day * DAY_MS + ((last_out + 10.0).min(MINUTES as f64 - 1.0) * 60_000.0) as i64), false));
+        }
+    }
+    let mut a = Activity { timelines: vec![Vec::new(); columns], door, end: SimTime(days.max(0) * DAY_MS) };
+    let mut jitter = seeds.stream("world.life.poses");
+    for (c, states) in minute_states.iter().enumerate() {
+        let mut current = 0u8;
+        for (m, &s) in states.iter().enumerate() {
+            if s != current {
+                a.push(world, c, SimTime(m as i64 * MINUTE_MS), s, &mut jitter);
+                current = s;
+            }
+        }
+    }
+    a
+}
+
+/// A Poisson count of mean `mean` (Knuth's method; means here are small).
+fn poisson(rng: &mut crate::kernel::Stream, mean: f64) -> u32 {
+    if mean <= 0.0 {
+        return 0;
+    }
+    let l = (-mean.min(50.0)).exp();
+    let (mut k, mut p) = (0u32, 1.0);
+    loop {
+        p *= rng.unit();
+        if p <= l {
+            return k;
+        }
+        k += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::HOUR_MS;
+
+    #[test]
+    fn a_week_of_life_is_seeded_and_plausible() {
+        let world = WorldFile::builtin();
+        let cfg = LifeConfig::default();
+        let a = generate(&world, &cfg, 7, &Seeds::new(1));
+        assert_eq!(a, generate(&world, &cfg, 7, &Seeds::new(1)));
+        assert_ne!(a, generate(&world, &cfg, 7, &Seeds::new(2)));
+        let weekdays = a.hourly_profile(&world, Kind::Workplace, &[0, 1, 2, 3, 4]);
+        let weekend = a.hourly_profile(&world, Kind::Workplace, &[5, 6]);
+        assert!(weekdays[3] == 0.0 && weekdays[11] > 0.15 && weekdays[15] > 0.15, "{weekdays:?}");
+        assert!(weekend.iter().all(|&p| p < 0.1), "{weekend:?}");
+        // Changes fall on any minute, not only on the half-hour.
+        let off_grid = a.timelines.iter().flatten().filter(|c| c.time.ms() % (30 * MINUTE_MS) != 0).count();
+        assert!(off_grid > 50, "{off_grid}");
+        // The door is open while people are in.
+        assert!(a.door_open(SimTime(11 * HOUR_MS)) && !a.door_open(SimTime(3 * HOUR_MS)));
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let cfg = LifeConfig { lunch_minutes: [40.0, 10.0], ..Default::default() };
+        assert_eq!(cfg.validate().unwrap_err().0, "life.lunch_minutes");
+        let cfg = LifeConfig { attendance: 1.5, ..Default::default() };
+        assert_eq!(cfg.validate().unwrap_err().0, "life.attendance");
+    }
+}
