@@ -8,7 +8,7 @@ ARGS ?=
 .PHONY: run test bench lint fmt clean
 
 run:
-	$(CARGO) run --release --locked --bin twin -- demo $(ARGS)
+	$(CARGO) run --release --locked --bin twin -- run $(ARGS)
 
 test:
 	$(CARGO) test --release --locked --workspace

@@ -1,13 +1,15 @@
 //! `twin`: the command-line program of the lifelong-exploration digital twin.
 //!
-//! - `twin demo`: build a 4D map from synthetic sweeps of the built-in scene and show what it
-//!   predicts (the main job for now, `make run`).
+//! - `twin run`: the robot in the office for a day (the main job, `make run`).
+//! - `twin demo`: build a 4D map from synthetic sweeps of a simple room and show what it predicts.
+//! - `twin world profile`: the generated office life beside the real database.
 //! - `twin fremen eval`: score FreMEn orders on binary time series.
 //! - `twin bench`: the 4D map's speed and memory figures beside their baselines (`make bench`).
 
 mod bench;
 mod demo_cmd;
 mod fremen_cmd;
+mod run_cmd;
 mod series;
 mod world_cmd;
 
@@ -23,6 +25,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the robot in the office (one day by default) and print a summary.
+    Run(run_cmd::RunArgs),
     /// Build a 4D map from synthetic sweeps of the built-in scene and print its predictions.
     Demo(demo_cmd::DemoArgs),
     /// FreMEn on binary time series.
@@ -61,6 +65,7 @@ enum FremenCommand {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Run(a) => run_cmd::run(&a),
         Command::Demo(a) => demo_cmd::run(&a),
         Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),
         Command::World { command: WorldCommand::Profile(a) } => world_cmd::profile(&a),

@@ -4,9 +4,11 @@
 //! - [`map`]: the 4D map (FreMEn cells in a 3D grid), ray casting, information gain, storage.
 //! - [`world`]: the office: its geometry, its objects' states over time, ground truth, the depth sensor.
 //! - [`robot`]: navigation, docking, the battery.
+//! - [`experiment`]: the configuration of a run and the discrete-event runner.
 //! - [`demo`]: the built-in demonstration scene and its synthetic depth sweeps.
 
 pub mod demo;
+pub mod experiment;
 pub mod kernel;
 pub mod map;
 pub mod robot;

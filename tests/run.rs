@@ -1,0 +1,67 @@
+//! `twin run` end to end on a small configuration: deterministic (byte-identical events and maps
+//! for the same seed, different for another), the real activity database accepted, bad
+//! configuration refused with the key named.
+
+mod common;
+use common::*;
+
+const SMALL: &str = "[experiment]\ntour_every_slots = 8\ngoals_per_tour = 3\n\n[robot.sensor]\nrays = 5000\n\n[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\n";
+
+fn run_in(dir: &std::path::Path, config: &str, extra: &[&str]) -> std::process::Output {
+    let cfg = dir.join("config.toml");
+    std::fs::write(&cfg, config).unwrap();
+    let out = dir.join("out");
+    let mut args = vec!["run", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    twin(&args)
+}
+
+#[test]
+fn a_day_is_deterministic_and_depends_on_the_seed() {
+    let (a, b, c) = (scratch("run-a"), scratch("run-b"), scratch("run-c"));
+    for (d, extra) in [(&a, vec![]), (&b, vec![]), (&c, vec!["--seed", "2"])] {
+        let o = run_in(d, SMALL, &extra);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join("out").join(f)).unwrap();
+    assert!(read(&a, "events.json") == read(&b, "events.json"), "same seed, different events");
+    assert!(read(&a, "map.t4d") == read(&b, "map.t4d"), "same seed, different maps");
+    assert!(read(&a, "events.json") != read(&c, "events.json"), "another seed, the same day");
+    let events: serde_json::Value = serde_json::from_slice(&read(&a, "events.json")).unwrap();
+    let n = |kind: &str| events.as_array().unwrap().iter().filter(|e| e["event"] == kind).count();
+    assert_eq!(n("slot_started"), 96);
+    assert!(n("sweep_taken") > 10 && n("docked") == 12, "{} sweeps, {} dockings", n("sweep_taken"), n("docked"));
+}
+
+#[test]
+fn the_real_activity_database_drives_the_office() {
+    let d = scratch("run-ww");
+    let ww = data_dir().join("witham_wharf/ww_july.txt");
+    let o = run_in(&d, SMALL, &["--activity", ww.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ww_july.txt"));
+}
+
+#[test]
+fn bad_configuration_is_refused_with_the_key() {
+    let d = scratch("run-bad");
+    for (cfg, key) in [
+        ("[robot]\ndock_s = -3.0\n", "robot.dock_s"),
+        ("[robot]\nspeed = 0.0\n", "robot.speed"),
+        ("[map]\norigin = [0.0, 0.0, 0.0]\n", "map.size"),
+    ] {
+        let o = run_in(&d, cfg, &[]);
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(key) && err.contains("config.toml"), "{cfg}: {err}");
+    }
+    let bad_ww = d.join("bad.txt");
+    std::fs::write(&bad_ww, "0 0 1\n").unwrap();
+    let o = run_in(&d, SMALL, &["--activity", bad_ww.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("bad.txt:1: 3 values"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

@@ -1,0 +1,437 @@
+//! The experiment: the configuration of a whole run, and the discrete-event runner that moves the
+//! robot through the office slot by slot.
+//!
+//! For now the robot visits a few random reachable locations in each tour slot (the paper's
+//! Planner and Scheduler come next); everything else is the real thing: the office changes with
+//! its activity, the robot undocks, navigates on the map of the obstacles at its departure,
+//! waits at a blocked goal and tries once more, sweeps, folds each sweep into the 4D map, and
+//! docks before the slot ends. Every step is an [`Event`], and a run is a pure function of
+//! (config, seed).
+
+pub mod config;
+
+pub use config::Config;
+
+use crate::kernel::{EventQueue, Seeds, SimTime, Stream, MINUTE_MS, SECOND_MS};
+use crate::map::{IntegrateStats, Map4D};
+use crate::robot::nav::NavMap;
+use crate::robot::{Battery, RobotConfig};
+use crate::world::activity::Activity;
+use crate::world::{Scene, World};
+use serde::{Deserialize, Serialize};
+
+/// What happened, when.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    SlotStarted { time: SimTime, slot: u32, tour: bool, goals: Vec<[f64; 2]> },
+    Undocked { time: SimTime, battery: f64 },
+    NavigationStarted { time: SimTime, goal: usize, from: [f64; 2], to: [f64; 2], length: f64, duration_s: f64 },
+    NavigationEnded { time: SimTime, goal: usize, success: bool },
+    GoalBlocked { time: SimTime, goal: usize, retry: bool },
+    SweepTaken { time: SimTime, goal: usize, position: [f64; 2], rays: usize, hits: usize },
+    MapUpdated { time: SimTime, stats: IntegrateStats },
+    GoalsDropped { time: SimTime, goals: Vec<usize> },
+    Docked { time: SimTime, battery: f64 },
+}
+
+impl Event {
+    pub fn time(&self) -> SimTime {
+        match self {
+            Event::SlotStarted { time, .. }
+            | Event::Undocked { time, .. }
+            | Event::NavigationStarted { time, .. }
+            | Event::NavigationEnded { time, .. }
+            | Event::GoalBlocked { time, .. }
+            | Event::SweepTaken { time, .. }
+            | Event::MapUpdated { time, .. }
+            | Event::GoalsDropped { time, .. }
+            | Event::Docked { time, .. } => *time,
+        }
+    }
+}
+
+/// The kernel's internal events.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Step {
+    Slot(u32),
+    Undocked,
+    Arrived(usize),
+    Retry(usize),
+    SweepDone(usize),
+    AtDock,
+}
+
+/// Counts for the summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub tours: u32,
+    pub sweeps: u32,
+    pub blocked: u32,
+    pub failed_goals: u32,
+    pub dropped_goals: u32,
+    pub driven_m: f64,
+    pub cells_observed: usize,
+    /// Share of observed cells whose predicted state (p > 0.5) differs from the truth at the end.
+    pub st_error: f64,
+    /// The same for the last observed state.
+    pub so_error: f64,
+}
+
+/// One robot in one office, for a run.
+pub struct Run<'a> {
+    cfg: &'a Config,
+    world: &'a World,
+    activity: &'a Activity,
+    pub map: Map4D,
+    pub events: Vec<Event>,
+    queue: EventQueue<Step>,
+    battery: Battery,
+    pos: [f64; 2],
+    goals: Vec<[f64; 2]>,
+    next_goal: usize,
+    slot_end: SimTime,
+    candidates: Vec<[f64; 2]>,
+    goal_rng: Stream,
+    sensor_rng: Stream,
+    dirs: Vec<[f64; 3]>,
+    pending_sweep: Option<crate::map::Sweep>,
+    pub summary: Summary,
+}
+
+impl<'a> Run<'a> {
+    pub fn new(cfg: &'a Config, world: &'a World, activity: &'a Activity) -> Result<Self, crate::map::MapError> {
+        let seeds = Seeds::new(cfg.experiment.seed);
+        let map = cfg.map.build()?;
+        let r = &cfg.robot;
+        let (p, t) = r.sensor.fov.steps_for(r.sensor.rays);
+        let dock = world.file.office.dock;
+        // Candidate locations: a 0.5 m grid over the office, where the static map lets the robot be.
+        let o = &world.file.office;
+        let stat = NavMap::new(world.statics(), o.min, o.max, r.nav_resolution, r.radius);
+        let mut candidates = Vec::new();
+        let mut y = o.min[1] + 0.25;
+        while y < o.max[1] {
+            let mut x = o.min[0] + 0.25;
+            while x < o.max[0] {
+                if stat.is_free([x, y]) {
+                    candidates.push([x, y]);
+                }
+                x += 0.5;
+            }
+            y += 0.5;
+        }
+        Ok(Run {
+            cfg,
+            world,
+            activity,
+            map,
+            events: Vec::new(),
+            queue: EventQueue::new(SimTime::EPOCH),
+            battery: Battery::full(r.battery_wh),
+            pos: [dock[0], dock[1]],
+            goals: Vec::new(),
+            next_goal: 0,
+            slot_end: SimTime::EPOCH,
+            candidates,
+            goal_rng: seeds.stream("explore.goals"),
+            sensor_rng: seeds.stream("robot.sensor"),
+            dirs: r.sensor.fov.directions(p, t),
+            pending_sweep: None,
+            summary: Summary::default(),
+        })
+    }
+
+    fn robot(&self) -> &RobotConfig {
+        &self.cfg.robot
+    }
+
+    fn scene(&self, t: SimTime) -> Scene {
+        self.world.scene_at(self.activity, t)
+    }
+
+    fn nav(&self, t: SimTime) -> NavMap {
+        let o = &self.world.file.office;
+        NavMap::new(&self.scene(t).boxes, o.min, o.max, self.robot().nav_resolution, self.robot().radius)
+    }
+
+    fn secs(s: f64) -> i64 {
+        (s * SECOND_MS as f64).round() as i64
+    }
+
+    /// Runs every slot of the configured days.
+    pub fn run(&mut self) -> Result<(), crate::map::MapError> {
+        let e = &self.cfg.experiment;
+        let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u32;
+        for s in 0..slots {
+            self.queue.schedule(SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS), Step::Slot(s));
+        }
+        while let Some((t, step)) = self.queue.pop() {
+            self.handle(t, step)?;
+        }
+        self.finish();
+        Ok(())
+    }
+
+    fn handle(&mut self, t: SimTime, step: Step) -> Result<(), crate::map::MapError> {
+        match step {
+            Step::Slot(s) => {
+                let e = &self.cfg.experiment;
+                let tour = s % e.tour_every_slots == 0 && self.battery.fraction() > 0.2;
+                self.goals.clear();
+                if tour {
+                    for _ in 0..e.goals_per_tour.min(self.candidates.len()) {
+                        let i = self.goal_rng.below(0, self.candidates.len() as i64) as usize;
+                        self.goals.push(self.candidates[i]);
+                    }
+                }
+                self.next_goal = 0;
+                self.slot_end = t + e.slot_minutes as i64 * MINUTE_MS;
+                self.events.push(Event::SlotStarted { time: t, slot: s, tour, goals: self.goals.clone() });
+                // Charging since the last tour.
+                if let Some(Event::Docked { time, .. }) =
+                    self.events.iter().rev().find(|e| matches!(e, Event::Docked { .. }))
+                {
+                    let since = (t.ms() - time.ms()).max(0) as f64 / 1000.0;
+                    let w = self.robot().charge_w;
+                    self.battery.charge(w, since);
+                }
+                if tour {
+                    self.summary.tours += 1;
+                    let u = self.robot().undock_s;
+                    self.queue.schedule(t + Self::secs(u), Step::Undocked);
+                }
+            }
+            Step::Undocked => {
+                let r = self.robot().clone();
+                self.battery.drain(r.draw_w, r.undock_s);
+                self.events.push(Event::Undocked { time: t, battery: self.battery.fraction() });
+                self.go_on(t);
+            }
+            Step::Retry(g) => {
+                let nav = self.nav(t);
+                match nav.path(self.pos, self.goals[g]) {
+                    Some(p) => self.drive(t, g, p),
+                    None => {
+                        self.events.push(Event::GoalBlocked { time: t, goal: g, retry: false });
+                        self.events.push(Event::NavigationEnded { time: t, goal: g, success: false });
+                        self.summary.failed_goals += 1;
+                        self.next_goal = g + 1;
+                        self.go_on(t);
+                    }
+                }
+            }
+            Step::Arrived(g) => {
+                self.pos = self.goals[g];
+                self.events.push(Event::NavigationEnded { time: t, goal: g, success: true });
+                let scene = self.scene(t);
+                let sweep = self.cfg.robot.sensor.sweep(&scene, self.pos, t, &self.dirs, &mut self.sensor_rng);
+                let hits = sweep.rays.iter().filter(|r| r.hit).count();
+                self.events.push(Event::SweepTaken {
+                    time: t,
+                    goal: g,
+                    position: self.pos,
+                    rays: sweep.rays.len(),
+                    hits,
+                });
+                self.pending_sweep = Some(sweep);
+                let s = self.robot().sweep_s;
+                self.queue.schedule(t + Self::secs(s), Step::SweepDone(g));
+            }
+            Step::SweepDone(g) => {
+                let r = self.robot().clone();
+                self.battery.drain(r.draw_w, r.sweep_s);
+                if let Some(sweep) = self.pending_sweep.take() {
+                    let stats = self.map.integrate(&sweep)?;
+                    self.summary.sweeps += 1;
+                    self.events.push(Event::MapUpdated { time: t, stats });
+                }
+                self.next_goal = g + 1;
+                self.go_on(t);
+            }
+            Step::AtDock => {
+                let d = self.world.file.office.dock;
+                self.pos = [d[0], d[1]];
+                self.events.push(Event::Docked { time: t, battery: self.battery.fraction() });
+            }
+        }
+        Ok(())
+    }
+
+    /// Drives to goal `g` along `p`.
+    fn drive(&mut self, t: SimTime, g: usize, p: crate::robot::nav::Path) {
+        let r = self.robot().clone();
+        let secs = p.length / r.speed;
+        self.battery.drain(r.draw_w, secs);
+        self.summary.driven_m += p.length;
+        self.events.push(Event::NavigationStarted {
+            time: t,
+            goal: g,
+            from: self.pos,
+            to: self.goals[g],
+            length: p.length,
+            duration_s: secs,
+        });
+        self.queue.schedule(t + Self::secs(secs), Step::Arrived(g));
+    }
+
+    /// The next goal that still fits before the slot ends, or home.
+    fn go_on(&mut self, t: SimTime) {
+        let r = self.robot().clone();
+        let dock = self.world.file.office.dock;
+        let home = [dock[0], dock[1]];
+        let nav = self.nav(t);
+        if self.next_goal < self.goals.len() {
+            let g = self.next_goal;
+            // Will it fit: drive there, sweep, drive home, dock (straight lines are lower bounds;
+            // the path there is known).
+            match nav.path(self.pos, self.goals[g]) {
+                Some(p) => {
+                    let back = nav.path(self.goals[g], home).map_or_else(|| dist(self.goals[g], home), |b| b.length);
+                    let need = (p.length + back) / r.speed + r.sweep_s + r.dock_s;
+                    if t + Self::secs(need) <= self.slot_end {
+                        self.drive(t, g, p);
+                        return;
+                    }
+                    let dropped: Vec<usize> = (g..self.goals.len()).collect();
+                    self.summary.dropped_goals += dropped.len() as u32;
+                    self.events.push(Event::GoalsDropped { time: t, goals: dropped });
+                    self.next_goal = self.goals.len();
+                }
+                None => {
+                    self.summary.blocked += 1;
+                    self.events.push(Event::GoalBlocked { time: t, goal: g, retry: true });
+                    self.queue.schedule(t + Self::secs(r.blocked_wait_s), Step::Retry(g));
+                    return;
+                }
+            }
+        }
+        // Home.
+        let len = nav.path(self.pos, home).map_or_else(|| dist(self.pos, home), |p| p.length);
+        let secs = len / r.speed;
+        self.battery.drain(r.draw_w, secs + r.dock_s);
+        self.summary.driven_m += len;
+        self.queue.schedule(t + Self::secs(secs + r.dock_s), Step::AtDock);
+    }
+
+    /// The end-of-run summary: map error against the ground truth at the last event's time.
+    fn finish(&mut self) {
+        let t = self.events.last().map_or(SimTime::EPOCH, |e| e.time());
+        let geom = *self.map.geometry();
+        let mut truth = Vec::new();
+        self.scene(t).voxelize(&geom, &mut truth);
+        let mut pred = vec![0.0f32; geom.len()];
+        let mut states = vec![crate::map::CellState::Unknown; geom.len()];
+        if self.map.predict(t, &mut pred).is_ok() && self.map.states(&mut states).is_ok() {
+            let (mut n, mut st, mut so) = (0usize, 0usize, 0usize);
+            for i in 0..geom.len() {
+                if states[i] == crate::map::CellState::Unknown {
+                    continue;
+                }
+                n += 1;
+                st += usize::from((pred[i] > 0.5) != truth[i]);
+                so += usize::from((states[i] == crate::map::CellState::Occupied) != truth[i]);
+            }
+            self.summary.cells_observed = n;
+            self.summary.st_error = st as f64 / n.max(1) as f64;
+            self.summary.so_error = so as f64 / n.max(1) as f64;
+        }
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Config {
+        let mut c = Config::default();
+        c.experiment.days = 1;
+        c.experiment.tour_every_slots = 8;
+        c.experiment.goals_per_tour = 3;
+        c.robot.sensor.rays = 4000;
+        c.map.resolution = 0.2;
+        c.map.size = [80, 60, 15];
+        c.map.origin = [-5.5, 1.0, -0.2];
+        c
+    }
+
+    fn run(c: &Config) -> (Vec<Event>, Summary) {
+        let world = World::new(c.world_file().unwrap());
+        let activity = c.activity(&world).unwrap();
+        let mut r = Run::new(c, &world, &activity).unwrap();
+        r.run().unwrap();
+        (r.events, r.summary)
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_day_and_another_seed_another() {
+        let c = small();
+        let (a, sa) = run(&c);
+        let (b, _) = run(&c);
+        assert_eq!(a, b);
+        assert!(sa.tours == 12 && sa.sweeps > 20, "{sa:?}");
+        let mut c2 = small();
+        c2.experiment.seed = 2;
+        let (d, _) = run(&c2);
+        assert_ne!(a, d);
+        // Events come in time order.
+        assert!(a.windows(2).all(|w| w[0].time() <= w[1].time()));
+    }
+
+    #[test]
+    fn a_goal_under_a_person_is_blocked_then_reported_failed() {
+        // A bare 10 × 6 m room with one sofa seat in its middle, taken from 01:00.
+        let text = r#"
+            [office]
+            name = "test room"
+            min = [0.0, 0.0]
+            max = [10.0, 6.0]
+            height = 3.0
+            dock = [1.0, 1.0, 0.0]
+            door = { min = [9.0, -0.1, 0.0], max = [9.9, 0.0, 2.0] }
+            [[solid]]
+            name = "floor"
+            min = [0.0, 0.0, -0.1]
+            max = [10.0, 6.0, 0.0]
+            [[object]]
+            name = "seat"
+            kind = "sofa_seat"
+            column = 0
+            poses = [[50.0, 50.0, 0.0, 0.0], [5.0, 3.0, 0.0, 0.0]]
+            errors = [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
+        "#;
+        let world = World::new(crate::world::WorldFile::parse(text, "test").unwrap());
+        let mut activity =
+            Activity { timelines: vec![Vec::new()], door: Vec::new(), end: SimTime(crate::kernel::DAY_MS) };
+        let mut rng = Seeds::new(1).stream("t");
+        activity.push(&world.file, 0, SimTime(crate::kernel::HOUR_MS), 1, &mut rng);
+        let mut c = small();
+        c.map.origin = [0.0, 0.0, -0.2];
+        c.map.size = [50, 30, 15];
+        let goal_run = |t: SimTime| {
+            let mut r = Run::new(&c, &world, &activity).unwrap();
+            r.goals = vec![[5.0, 3.0]];
+            r.slot_end = t + 15 * MINUTE_MS;
+            r.go_on(t);
+            while let Some((t, s)) = r.queue.pop() {
+                r.handle(t, s).unwrap();
+            }
+            (r.events, r.summary)
+        };
+        // Before anyone sits there, the goal is reached and swept.
+        let (events, summary) = goal_run(SimTime(10 * MINUTE_MS));
+        assert_eq!((summary.blocked, summary.failed_goals, summary.sweeps), (0, 0, 1), "{events:?}");
+        // With a person on the seat: blocked, a wait, blocked again, reported failed, home.
+        let (events, summary) = goal_run(SimTime(2 * crate::kernel::HOUR_MS));
+        let blocked: Vec<&Event> = events.iter().filter(|e| matches!(e, Event::GoalBlocked { .. })).collect();
+        assert_eq!(blocked.len(), 2, "{events:?}");
+        assert_eq!(blocked[1].time().ms() - blocked[0].time().ms(), 30_000);
+        assert!(events.iter().any(|e| matches!(e, Event::NavigationEnded { success: false, .. })));
+        assert_eq!((summary.failed_goals, summary.sweeps), (1, 0));
+        assert!(matches!(events.last(), Some(Event::Docked { .. })));
+    }
+}
