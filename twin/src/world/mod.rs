@@ -438,6 +438,38 @@ mod tests {
     }
 
     #[test]
+    fn a_sweep_lands_on_the_surfaces_and_is_seeded() {
+        let w = World::builtin();
+        let scene = Scene::new(w.statics().to_vec());
+        let exact = DepthSensor { noise_at_1m: 0.0, dropout: 0.0, ..Default::default() };
+        let dirs = [[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let mut rng = crate::kernel::Seeds::new(1).stream("robot.sensor");
+        let s = exact.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut rng);
+        assert_eq!(s.origin, [4.5, 6.5, 1.7]);
+        // Down: the floor's top (z = 0), the point 1 mm inside it.
+        assert!(s.rays[0].hit && (s.rays[0].end[2] + 0.001).abs() < 1e-5, "{:?}", s.rays[0]);
+        // +x at 1.7 m: nothing within 4 m; +y: nothing either (the north wall is 6.5 m away).
+        assert!(!s.rays[1].hit && (s.rays[1].end[0] - 8.5).abs() < 1e-5);
+        assert!(!s.rays[2].hit);
+        // With noise and dropouts, the same seed gives the same sweep.
+        let noisy = DepthSensor::default();
+        let dirs = noisy.fov.directions(360, 91);
+        let a = noisy.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(3).stream("s"));
+        let b = noisy.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(3).stream("s"));
+        assert_eq!(a, b);
+        let dropped = dirs.len() - a.rays.len();
+        assert!(dropped > 100 && dropped < 600, "{dropped} of {} dropped", dirs.len());
+    }
+
+    #[test]
+    fn the_dock_is_free() {
+        let w = World::builtin();
+        let o = &w.file.office;
+        let nav = crate::robot::nav::NavMap::new(w.statics(), o.min, o.max, 0.1, 0.35);
+        assert!(nav.is_free([o.dock[0], o.dock[1]]));
+    }
+
+    #[test]
     fn voxelization_matches_the_cell_test() {
         let w = World::builtin();
         let geom = GridGeometry::new([-5.5, 1.0, 0.0], 0.1, [160, 120, 30]).unwrap();
