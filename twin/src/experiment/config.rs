@@ -65,11 +65,13 @@ pub struct Config {
 }
 
 impl Default for Config {
-    /// The built-in office: its 16 × 12 m floor at 0.1 m, from 10 cm below the floor.
+    /// The built-in office: its 16 × 12 m floor at 0.1 m, the grid shifted by half a cell so that
+    /// the floor and the walls lie in the middle of cells, not on their boundaries (a surface on
+    /// a boundary would put half of its noisy points in the cell beside it).
     fn default() -> Self {
         Config {
             experiment: ExperimentConfig::default(),
-            map: MapConfig { origin: [-5.5, 1.0, -0.1], ..MapConfig::default() },
+            map: MapConfig { origin: [-5.55, 0.95, -0.05], size: [161, 121, 30], ..MapConfig::default() },
             robot: RobotConfig::default(),
             life: LifeConfig::default(),
         }

@@ -328,7 +328,8 @@ pub struct DepthSensor {
     pub rays: usize,
     /// Nearest range, metres.
     pub range_min: f64,
-    /// Depth noise standard deviation at 1 m, metres; it grows with the square of the range.
+    /// Depth noise standard deviation at 1 m, metres; it grows with the square of the range (a
+    /// Kinect-like structured-light sensor: 1.5 mm at 1 m, 2.4 cm at 4 m).
     pub noise_at_1m: f64,
     /// Share of rays that return nothing.
     pub dropout: f64,
@@ -336,7 +337,7 @@ pub struct DepthSensor {
 
 impl Default for DepthSensor {
     fn default() -> Self {
-        DepthSensor { fov: Default::default(), rays: 100_000, range_min: 0.05, noise_at_1m: 0.003, dropout: 0.01 }
+        DepthSensor { fov: Default::default(), rays: 100_000, range_min: 0.05, noise_at_1m: 0.0015, dropout: 0.01 }
     }
 }
 
