@@ -43,7 +43,7 @@ impl Default for RobotConfig {
             undock_s: 20.0,
             dock_s: 45.0,
             blocked_wait_s: 30.0,
-            sweep_s: 60.0,
+            sweep_s: 90.0,
             battery_wh: 1200.0,
             draw_w: 200.0,
             charge_w: 400.0,
