@@ -5,10 +5,12 @@
 //! - [`world`]: the office: its geometry, its objects' states over time, ground truth, the depth sensor.
 //! - [`robot`]: navigation, docking, the battery.
 //! - [`experiment`]: the configuration of a run and the discrete-event runner.
+//! - [`explore`]: the reachability map, the planner, the scheduler, 2-opt.
 //! - [`demo`]: the built-in demonstration scene and its synthetic depth sweeps.
 
 pub mod demo;
 pub mod experiment;
+pub mod explore;
 pub mod kernel;
 pub mod map;
 pub mod robot;

@@ -1,0 +1,337 @@
+//! The exploration system of the paper: where and when to look.
+//!
+//! - [`ReachabilityMap`]: per 0.5 m cell, the success rate over its last five attempts.
+//! - [`Planner`]: E = p_reach · I for every candidate location, greedy choice of k goals with
+//!   suppression of the neighbours of each one chosen; E_G, the sum of the chosen E.
+//! - [`schedule`]: exploration slots drawn with probability proportional to their E_G.
+//! - [`two_opt`]: the Executioner's ordering of a tour's goals.
+
+use crate::kernel::Stream;
+use crate::map::{InfoMap, RayTree};
+use crate::robot::nav::NavMap;
+use serde::{Deserialize, Serialize};
+
+/// Attempts remembered per cell.
+const MEMORY: u8 = 5;
+
+/// The reachability map: a 2D grid of 0.5 m cells over the office.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReachabilityMap {
+    pub origin: [f64; 2],
+    pub resolution: f64,
+    pub dims: [usize; 2],
+    /// Per cell: the last attempts as bits (1 = success, newest lowest), and how many there are.
+    history: Vec<(u8, u8)>,
+    /// Per cell: reachable on the static navigation map (the prior of a cell never tried).
+    prior: Vec<bool>,
+}
+
+impl ReachabilityMap {
+    /// A map over `min`..`max` whose untried cells take their reachability from `nav` (the
+    /// static navigation map: a cell is reachable if its centre is free).
+    pub fn new(min: [f64; 2], max: [f64; 2], resolution: f64, nav: &NavMap) -> Self {
+        let dims = [((max[0] - min[0]) / resolution).ceil() as usize, ((max[1] - min[1]) / resolution).ceil() as usize];
+        let prior = (0..dims[0] * dims[1])
+            .map(|i| {
+                let c = [
+                    min[0] + ((i % dims[0]) as f64 + 0.5) * resolution,
+                    min[1] + ((i / dims[0]) as f64 + 0.5) * resolution,
+                ];
+                nav.is_free(c)
+            })
+            .collect();
+        ReachabilityMap { origin: min, resolution, dims, history: vec![(0, 0); dims[0] * dims[1]], prior }
+    }
+
+    pub fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
+        let x = ((p[0] - self.origin[0]) / self.resolution).floor();
+        let y = ((p[1] - self.origin[1]) / self.resolution).floor();
+        (x >= 0.0 && y >= 0.0 && (x as usize) < self.dims[0] && (y as usize) < self.dims[1])
+            .then(|| x as usize + self.dims[0] * y as usize)
+    }
+
+    /// The centre of cell `i`.
+    pub fn center(&self, i: usize) -> [f64; 2] {
+        [
+            self.origin[0] + ((i % self.dims[0]) as f64 + 0.5) * self.resolution,
+            self.origin[1] + ((i / self.dims[0]) as f64 + 0.5) * self.resolution,
+        ]
+    }
+
+    pub fn len(&self) -> usize {
+        self.history.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.history.is_empty()
+    }
+
+    /// Records an attempt to reach `p`.
+    pub fn record(&mut self, p: [f64; 2], success: bool) {
+        if let Some(i) = self.cell_of(p) {
+            let (bits, n) = self.history[i];
+            self.history[i] = (((bits << 1) | success as u8) & ((1 << MEMORY) - 1), (n + 1).min(MEMORY));
+        }
+    }
+
+    /// p_reach of cell `i`: the success rate of its last attempts, or its prior if never tried.
+    pub fn p(&self, i: usize) -> f64 {
+        let (bits, n) = self.history[i];
+        if n == 0 {
+            return if self.prior[i] { 1.0 } else { 0.0 };
+        }
+        (bits & ((1u16 << n) - 1) as u8).count_ones() as f64 / n as f64
+    }
+}
+
+/// The planner's parameters (`[planner]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Goals per plan.
+    pub goals: usize,
+    /// Radius within which a chosen goal lowers its neighbours' E, metres.
+    pub suppression_radius: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig { goals: 6, suppression_radius: 4.0 }
+    }
+}
+
+/// A plan: the goals in the order chosen, their E when chosen, and E_G.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    pub goals: Vec<[f64; 2]>,
+    pub e: Vec<f64>,
+    pub e_g: f64,
+}
+
+/// The greedy choice on an E field: take the maximum (ties: the lower index), add it, set it to
+/// 0, multiply the E of every candidate within `radius` by its distance / `radius`, repeat.
+pub fn choose(points: &[[f64; 2]], mut e: Vec<f64>, k: usize, radius: f64) -> Plan {
+    let mut plan = Plan { goals: Vec::new(), e: Vec::new(), e_g: 0.0 };
+    for _ in 0..k {
+        let mut best = None;
+        for (i, &v) in e.iter().enumerate() {
+            if v > 0.0 && best.is_none_or(|b: usize| v > e[b]) {
+                best = Some(i);
+            }
+        }
+        let Some(b) = best else { break };
+        plan.goals.push(points[b]);
+        plan.e.push(e[b]);
+        plan.e_g += e[b];
+        e[b] = 0.0;
+        for (j, p) in points.iter().enumerate() {
+            let d = (p[0] - points[b][0]).hypot(p[1] - points[b][1]);
+            if d < radius {
+                e[j] *= d / radius;
+            }
+        }
+    }
+    plan
+}
+
+/// The planner: the candidates (reachability cells' centres) and the gain of a sweep from each.
+pub struct Planner<'a> {
+    pub tree: &'a RayTree,
+    pub height: f64,
+    pub config: PlannerConfig,
+}
+
+impl Planner<'_> {
+    /// E = p_reach · I for every candidate with p_reach > 0, on `map` (ST: predicted for the
+    /// slot; SO: the last observations), computed on `threads` threads (the result does not
+    /// depend on it).
+    pub fn field(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> (Vec<[f64; 2]>, Vec<f64>) {
+        let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
+        let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();
+        let gain = |i: usize| {
+            let p = points[i];
+            cands[i].1 * self.tree.gain(map, [p[0], p[1], self.height])
+        };
+        let threads = threads.clamp(1, 8).min(points.len().max(1));
+        let e: Vec<f64> = if threads == 1 {
+            (0..points.len()).map(gain).collect()
+        } else {
+            let mut e = vec![0.0; points.len()];
+            let per = points.len().div_ceil(threads);
+            std::thread::scope(|s| {
+                for (w, out) in e.chunks_mut(per).enumerate() {
+                    let gain = &gain;
+                    s.spawn(move || {
+                        for (j, v) in out.iter_mut().enumerate() {
+                            *v = gain(w * per + j);
+                        }
+                    });
+                }
+            });
+            e
+        };
+        (points, e)
+    }
+
+    /// A plan of `config.goals` goals on `map`.
+    pub fn plan(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> Plan {
+        let (points, e) = self.field(map, reach, threads);
+        choose(&points, e, self.config.goals, self.config.suppression_radius)
+    }
+}
+
+/// Chooses `n` of the slots whose E_G are `e_g`, at random with probability proportional to E_G,
+/// without replacement (slots of zero E_G only once the others are taken, uniformly). Returns the
+/// chosen indices in increasing order.
+pub fn schedule(e_g: &[f64], n: usize, rng: &mut Stream) -> Vec<usize> {
+    let mut left: Vec<usize> = (0..e_g.len()).collect();
+    let mut chosen = Vec::new();
+    while chosen.len() < n && !left.is_empty() {
+        let total: f64 = left.iter().map(|&i| e_g[i].max(0.0)).sum();
+        let k = if total > 0.0 {
+            let mut r = rng.unit() * total;
+            let mut k = left.len() - 1;
+            for (j, &i) in left.iter().enumerate() {
+                let w = e_g[i].max(0.0);
+                if r < w {
+                    k = j;
+                    break;
+                }
+                r -= w;
+            }
+            // Rounding can leave r past the last weight: take the last slot of positive weight.
+            if e_g[left[k]] <= 0.0 {
+                k = left.iter().rposition(|&i| e_g[i] > 0.0).unwrap_or(k);
+            }
+            k
+        } else {
+            rng.below(0, left.len() as i64) as usize
+        };
+        chosen.push(left.remove(k));
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
+/// Length of the closed tour `start → goals in order → start`.
+pub fn tour_length(start: [f64; 2], goals: &[[f64; 2]]) -> f64 {
+    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let mut len = 0.0;
+    let mut at = start;
+    for &g in goals {
+        len += d(at, g);
+        at = g;
+    }
+    len + d(at, start)
+}
+
+/// 2-opt: reverses segments of the tour from and back to `start` while that shortens it.
+pub fn two_opt(start: [f64; 2], goals: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut t = goals.to_vec();
+    let n = t.len();
+    if n < 3 {
+        return t;
+    }
+    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let at = |t: &[[f64; 2]], i: isize| if i < 0 || i as usize >= t.len() { start } else { t[i as usize] };
+    loop {
+        let mut improved = false;
+        for i in 0..n {
+            for j in i + 1..n {
+                // Reverse t[i..=j]: edges (i-1, i) and (j, j+1) become (i-1, j) and (i, j+1).
+                let (a, b, c, e) = (at(&t, i as isize - 1), t[i], t[j], at(&t, j as isize + 1));
+                if d(a, c) + d(b, e) < d(a, b) + d(c, e) - 1e-9 {
+                    t[i..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            return t;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::Seeds;
+
+    #[test]
+    fn the_planner_takes_maxima_and_suppresses_neighbours() {
+        // Five candidates on a line, 1 m apart; E peaks at 2, and the one at 3 is nearly as high.
+        let points: Vec<[f64; 2]> = (0..5).map(|i| [i as f64, 0.0]).collect();
+        let e = vec![1.0, 2.0, 10.0, 9.0, 5.0];
+        let plan = choose(&points, e, 2, 4.0);
+        // 10 first; then 9·(1/4) = 2.25, 5·(2/4) = 2.5, 2·(1/4) = 0.5, 1·(2/4) = 0.5: the one at 4.
+        assert_eq!(plan.goals, vec![[2.0, 0.0], [4.0, 0.0]]);
+        assert_eq!(plan.e, vec![10.0, 2.5]);
+        assert_eq!(plan.e_g, 12.5);
+        // Beyond the radius nothing is lowered.
+        let plan = choose(&points, vec![1.0, 2.0, 10.0, 9.0, 5.0], 2, 0.5);
+        assert_eq!(plan.goals, vec![[2.0, 0.0], [3.0, 0.0]]);
+        // No more goals than positive candidates.
+        assert_eq!(choose(&points, vec![0.0, 0.0, 1.0, 0.0, 0.0], 4, 1.0).goals.len(), 1);
+    }
+
+    #[test]
+    fn two_opt_never_lengthens_a_tour() {
+        let mut rng = Seeds::new(5).stream("t");
+        for _ in 0..200 {
+            let n = rng.below(0, 9) as usize;
+            let goals: Vec<[f64; 2]> = (0..n).map(|_| [rng.uniform(0.0, 16.0), rng.uniform(0.0, 12.0)]).collect();
+            let start = [rng.uniform(0.0, 16.0), rng.uniform(0.0, 12.0)];
+            let t = two_opt(start, &goals);
+            assert!(tour_length(start, &t) <= tour_length(start, &goals) + 1e-9);
+            let mut a = t.clone();
+            let mut b = goals.clone();
+            a.sort_by(|x, y| x.partial_cmp(y).unwrap());
+            b.sort_by(|x, y| x.partial_cmp(y).unwrap());
+            assert_eq!(a, b, "a permutation of the goals");
+        }
+        // A crossed square is uncrossed.
+        let t = two_opt([0.0, 0.0], &[[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]);
+        assert!((tour_length([0.0, 0.0], &t) - 4.0).abs() < 1e-9, "{t:?}");
+    }
+
+    #[test]
+    fn the_schedule_follows_e_g() {
+        // Four slots with E_G 1:2:3:4, one chosen per draw, 20,000 draws from a fixed seed.
+        let e_g = [1.0, 2.0, 3.0, 4.0];
+        let mut rng = Seeds::new(7).stream("explore.schedule");
+        let mut counts = [0usize; 4];
+        let draws = 20_000;
+        for _ in 0..draws {
+            counts[schedule(&e_g, 1, &mut rng)[0]] += 1;
+        }
+        // Chi-square against 0.1, 0.2, 0.3, 0.4 (3 degrees of freedom; 16.27 is p = 0.001).
+        let chi2: f64 = counts
+            .iter()
+            .zip(e_g)
+            .map(|(&c, w)| {
+                let expected = draws as f64 * w / 10.0;
+                (c as f64 - expected).powi(2) / expected
+            })
+            .sum();
+        assert!(chi2 < 16.27, "chi2 {chi2}, counts {counts:?}");
+        // Without replacement: all slots, each once.
+        assert_eq!(schedule(&e_g, 4, &mut rng), vec![0, 1, 2, 3]);
+        assert_eq!(schedule(&[0.0, 0.0, 5.0], 1, &mut rng), vec![2]);
+        assert_eq!(schedule(&[0.0, 0.0], 1, &mut rng).len(), 1);
+    }
+
+    #[test]
+    fn reachability_is_the_rate_of_the_last_five_attempts() {
+        let nav = NavMap::new(&[], [0.0, 0.0], [4.0, 4.0], 0.1, 0.35);
+        let mut r = ReachabilityMap::new([0.0, 0.0], [4.0, 4.0], 0.5, &nav);
+        let c = r.cell_of([1.2, 1.2]).unwrap();
+        assert_eq!(r.p(c), 1.0);
+        for s in [false, false, true, true, true, true, true] {
+            r.record([1.2, 1.2], s);
+        }
+        assert_eq!(r.p(c), 1.0, "only the last five count");
+        r.record([1.2, 1.2], false);
+        r.record([1.2, 1.2], false);
+        assert!((r.p(c) - 0.6).abs() < 1e-12);
+    }
+}
