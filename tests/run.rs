@@ -5,7 +5,7 @@
 mod common;
 use common::*;
 
-const SMALL: &str = "[experiment]\ntour_every_slots = 8\ngoals_per_tour = 3\n\n[robot.sensor]\nrays = 5000\n\n[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\n";
+const SMALL: &str = "[experiment]\nallotted_every_slots = 8\ntours_per_day = 6\n\n[planner]\ngoals = 3\n\n[robot.sensor]\nrays = 5000\n\n[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\n";
 
 fn run_in(dir: &std::path::Path, config: &str, extra: &[&str]) -> std::process::Output {
     let cfg = dir.join("config.toml");
@@ -30,7 +30,8 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
     let events: serde_json::Value = serde_json::from_slice(&read(&a, "events.json")).unwrap();
     let n = |kind: &str| events.as_array().unwrap().iter().filter(|e| e["event"] == kind).count();
     assert_eq!(n("slot_started"), 96);
-    assert!(n("sweep_taken") > 10 && n("docked") == 12, "{} sweeps, {} dockings", n("sweep_taken"), n("docked"));
+    assert!(n("sweep_taken") > 10 && n("docked") == 6, "{} sweeps, {} dockings", n("sweep_taken"), n("docked"));
+    assert_eq!((n("schedule_made"), n("plan_made")), (1, 6));
 }
 
 #[test]

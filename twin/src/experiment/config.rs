@@ -3,7 +3,7 @@
 //! and the key named.
 //!
 //! ```toml
-//! [experiment]      # seed, days, slot_minutes, tour_every_slots, goals_per_tour,
+//! [experiment]      # seed, days, slot_minutes, allotted_every_slots, tours_per_day,
 //!                   # activity (a ww_july.txt-format file; default: the generated office life),
 //!                   # world (a world file; default: the built-in office)
 //! [map]             # origin, size, resolution, periods, order (see twin::map::MapConfig)
@@ -11,9 +11,11 @@
 //!                   # battery_wh, draw_w, charge_w
 //! [robot.sensor]    # rays, range_min, noise_at_1m, dropout
 //! [robot.sensor.fov] # height, range, tilt_min_deg, tilt_max_deg, occupied_threshold
+//! [planner]         # goals, suppression_radius (see twin::explore::PlannerConfig)
 //! [life]            # the office-life generator (see twin::world::life::LifeConfig)
 //! ```
 
+use crate::explore::PlannerConfig;
 use crate::kernel::Seeds;
 use crate::map::{MapConfig, MapError};
 use crate::robot::RobotConfig;
@@ -31,9 +33,10 @@ pub struct ExperimentConfig {
     /// Days to run, from Monday 00:00.
     pub days: i64,
     pub slot_minutes: u32,
-    /// A tour every this many slots (the others charge).
-    pub tour_every_slots: u32,
-    pub goals_per_tour: usize,
+    /// The robot is allotted every this many slots (the paper: 2, so 48 of 96).
+    pub allotted_every_slots: u32,
+    /// Tours a day, among the allotted slots, drawn in proportion to their E_G (the paper: 24).
+    pub tours_per_day: usize,
     /// An activity file in the real database's format; none: the generated office life.
     pub activity: Option<PathBuf>,
     /// A world file; none: the built-in office.
@@ -46,8 +49,8 @@ impl Default for ExperimentConfig {
             seed: 1,
             days: 1,
             slot_minutes: 15,
-            tour_every_slots: 4,
-            goals_per_tour: 6,
+            allotted_every_slots: 2,
+            tours_per_day: 24,
             activity: None,
             world: None,
         }
@@ -61,6 +64,7 @@ pub struct Config {
     pub experiment: ExperimentConfig,
     pub map: MapConfig,
     pub robot: RobotConfig,
+    pub planner: PlannerConfig,
     pub life: LifeConfig,
 }
 
@@ -73,6 +77,7 @@ impl Default for Config {
             experiment: ExperimentConfig::default(),
             map: MapConfig { origin: [-5.55, 0.95, -0.05], size: [161, 121, 30], ..MapConfig::default() },
             robot: RobotConfig::default(),
+            planner: PlannerConfig::default(),
             life: LifeConfig::default(),
         }
     }
@@ -116,8 +121,14 @@ impl Config {
         if e.slot_minutes == 0 || 24 * 60 % e.slot_minutes != 0 {
             return Err(key("experiment.slot_minutes".into(), "must divide a day (15, 30, 60, ...)".into()));
         }
-        if e.tour_every_slots == 0 {
-            return Err(key("experiment.tour_every_slots".into(), "must be at least 1".into()));
+        if e.allotted_every_slots == 0 {
+            return Err(key("experiment.allotted_every_slots".into(), "must be at least 1".into()));
+        }
+        if self.planner.goals == 0 {
+            return Err(key("planner.goals".into(), "must be at least 1".into()));
+        }
+        if !(self.planner.suppression_radius.is_finite() && self.planner.suppression_radius >= 0.0) {
+            return Err(key("planner.suppression_radius".into(), "must be zero or more metres".into()));
         }
         self.robot.validate().map_err(|(k, r)| key(k, r))?;
         self.life.validate().map_err(|(k, r)| key(k, r))?;

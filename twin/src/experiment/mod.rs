@@ -1,19 +1,21 @@
 //! The experiment: the configuration of a whole run, and the discrete-event runner that moves the
 //! robot through the office slot by slot.
 //!
-//! For now the robot visits a few random reachable locations in each tour slot (the paper's
-//! Planner and Scheduler come next); everything else is the real thing: the office changes with
-//! its activity, the robot undocks, navigates on the map of the obstacles at its departure,
-//! waits at a blocked goal and tries once more, sweeps, folds each sweep into the 4D map, and
-//! docks before the slot ends. Every step is an [`Event`], and a run is a pure function of
-//! (config, seed).
+//! At midnight the Scheduler asks the Planner for E_G at the start of every slot allotted to the
+//! robot (on the map predicted for that time) and draws the day's tours in proportion to E_G. At
+//! the start of a tour the Planner makes a fresh plan on the map predicted for now; the
+//! Executioner orders the goals with 2-opt, undocks, navigates on the map of the obstacles at
+//! its departure, waits at a blocked goal and tries once more, sweeps, folds each sweep into the
+//! 4D map, reports every success or failure to the reachability map, and docks before the slot
+//! ends. Every step is an [`Event`], and a run is a pure function of (config, seed).
 
 pub mod config;
 
 pub use config::Config;
 
+use crate::explore::{schedule, two_opt, Plan, Planner, ReachabilityMap};
 use crate::kernel::{EventQueue, Seeds, SimTime, Stream, MINUTE_MS, SECOND_MS};
-use crate::map::{IntegrateStats, Map4D};
+use crate::map::{InfoMap, IntegrateStats, Map4D, RayTree};
 use crate::robot::nav::NavMap;
 use crate::robot::{Battery, RobotConfig};
 use crate::world::activity::Activity;
@@ -24,6 +26,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
+    ScheduleMade { time: SimTime, slots: Vec<u32>, e_g: Vec<f64>, chosen: Vec<u32> },
+    PlanMade { time: SimTime, goals: Vec<[f64; 2]>, e: Vec<f64>, e_g: f64 },
     SlotStarted { time: SimTime, slot: u32, tour: bool, goals: Vec<[f64; 2]> },
     Undocked { time: SimTime, battery: f64 },
     NavigationStarted { time: SimTime, goal: usize, from: [f64; 2], to: [f64; 2], length: f64, duration_s: f64 },
@@ -38,7 +42,9 @@ pub enum Event {
 impl Event {
     pub fn time(&self) -> SimTime {
         match self {
-            Event::SlotStarted { time, .. }
+            Event::ScheduleMade { time, .. }
+            | Event::PlanMade { time, .. }
+            | Event::SlotStarted { time, .. }
             | Event::Undocked { time, .. }
             | Event::NavigationStarted { time, .. }
             | Event::NavigationEnded { time, .. }
@@ -91,8 +97,12 @@ pub struct Run<'a> {
     goals: Vec<[f64; 2]>,
     next_goal: usize,
     slot_end: SimTime,
-    candidates: Vec<[f64; 2]>,
-    goal_rng: Stream,
+    reach: ReachabilityMap,
+    tree: RayTree,
+    tours: Vec<u32>,
+    schedule_rng: Stream,
+    pred: Vec<f32>,
+    info: InfoMap,
     sensor_rng: Stream,
     dirs: Vec<[f64; 3]>,
     pending_sweep: Option<crate::map::Sweep>,
@@ -106,21 +116,12 @@ impl<'a> Run<'a> {
         let r = &cfg.robot;
         let (p, t) = r.sensor.fov.steps_for(r.sensor.rays);
         let dock = world.file.office.dock;
-        // Candidate locations: a 0.5 m grid over the office, where the static map lets the robot be.
+        // Candidate locations: the 0.5 m cells of the reachability map, whose prior is the static map.
         let o = &world.file.office;
         let stat = NavMap::new(world.statics(), o.min, o.max, r.nav_resolution, r.radius);
-        let mut candidates = Vec::new();
-        let mut y = o.min[1] + 0.25;
-        while y < o.max[1] {
-            let mut x = o.min[0] + 0.25;
-            while x < o.max[0] {
-                if stat.is_free([x, y]) {
-                    candidates.push([x, y]);
-                }
-                x += 0.5;
-            }
-            y += 0.5;
-        }
+        let reach = ReachabilityMap::new(o.min, o.max, 0.5, &stat);
+        let tree = RayTree::new(map.geometry(), &r.sensor.fov)?;
+        let n = map.geometry().len();
         Ok(Run {
             cfg,
             world,
@@ -133,8 +134,12 @@ impl<'a> Run<'a> {
             goals: Vec::new(),
             next_goal: 0,
             slot_end: SimTime::EPOCH,
-            candidates,
-            goal_rng: seeds.stream("explore.goals"),
+            reach,
+            tree,
+            tours: Vec::new(),
+            schedule_rng: seeds.stream("explore.schedule"),
+            pred: vec![0.0; n],
+            info: InfoMap::default(),
             sensor_rng: seeds.stream("robot.sensor"),
             dirs: r.sensor.fov.directions(p, t),
             pending_sweep: None,
@@ -177,15 +182,25 @@ impl<'a> Run<'a> {
         match step {
             Step::Slot(s) => {
                 let e = &self.cfg.experiment;
-                let tour = s % e.tour_every_slots == 0 && self.battery.fraction() > 0.2;
+                let per_day = (24 * 60 / e.slot_minutes) as u32;
+                if s % per_day == 0 {
+                    self.make_schedule(t, s, per_day)?;
+                }
+                let tour = self.tours.binary_search(&s).is_ok() && self.battery.fraction() > 0.2;
                 self.goals.clear();
                 if tour {
-                    for _ in 0..e.goals_per_tour.min(self.candidates.len()) {
-                        let i = self.goal_rng.below(0, self.candidates.len() as i64) as usize;
-                        self.goals.push(self.candidates[i]);
-                    }
+                    let plan = self.plan(t)?;
+                    self.events.push(Event::PlanMade {
+                        time: t,
+                        goals: plan.goals.clone(),
+                        e: plan.e.clone(),
+                        e_g: plan.e_g,
+                    });
+                    let d = self.world.file.office.dock;
+                    self.goals = two_opt([d[0], d[1]], &plan.goals);
                 }
                 self.next_goal = 0;
+                let e = &self.cfg.experiment;
                 self.slot_end = t + e.slot_minutes as i64 * MINUTE_MS;
                 self.events.push(Event::SlotStarted { time: t, slot: s, tour, goals: self.goals.clone() });
                 // Charging since the last tour.
@@ -196,7 +211,7 @@ impl<'a> Run<'a> {
                     let w = self.robot().charge_w;
                     self.battery.charge(w, since);
                 }
-                if tour {
+                if tour && !self.goals.is_empty() {
                     self.summary.tours += 1;
                     let u = self.robot().undock_s;
                     self.queue.schedule(t + Self::secs(u), Step::Undocked);
@@ -213,6 +228,7 @@ impl<'a> Run<'a> {
                 match nav.path(self.pos, self.goals[g]) {
                     Some(p) => self.drive(t, g, p),
                     None => {
+                        self.reach.record(self.goals[g], false);
                         self.events.push(Event::GoalBlocked { time: t, goal: g, retry: false });
                         self.events.push(Event::NavigationEnded { time: t, goal: g, success: false });
                         self.summary.failed_goals += 1;
@@ -223,6 +239,7 @@ impl<'a> Run<'a> {
             }
             Step::Arrived(g) => {
                 self.pos = self.goals[g];
+                self.reach.record(self.pos, true);
                 self.events.push(Event::NavigationEnded { time: t, goal: g, success: true });
                 let scene = self.scene(t);
                 let sweep = self.cfg.robot.sensor.sweep(&scene, self.pos, t, &self.dirs, &mut self.sensor_rng);
@@ -255,6 +272,32 @@ impl<'a> Run<'a> {
                 self.events.push(Event::Docked { time: t, battery: self.battery.fraction() });
             }
         }
+        Ok(())
+    }
+
+    /// The plan for time `t`, on the map predicted for `t` (the ST strategy).
+    fn plan(&mut self, t: SimTime) -> Result<Plan, crate::map::MapError> {
+        self.map.predict(t, &mut self.pred)?;
+        self.info.update_from(&self.pred);
+        let planner =
+            Planner { tree: &self.tree, height: self.cfg.robot.sensor.fov.height, config: self.cfg.planner.clone() };
+        Ok(planner.plan(&self.info, &self.reach, self.cfg.robot.threads()))
+    }
+
+    /// At midnight: E_G at the start of each slot allotted today, and the day's tours drawn in
+    /// proportion to it.
+    fn make_schedule(&mut self, t: SimTime, first: u32, per_day: u32) -> Result<(), crate::map::MapError> {
+        let e = self.cfg.experiment.clone();
+        let slots: Vec<u32> = (first..first + per_day).filter(|s| s % e.allotted_every_slots == 0).collect();
+        let mut e_g = Vec::with_capacity(slots.len());
+        for &s in &slots {
+            let at = SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS);
+            e_g.push(self.plan(at)?.e_g);
+        }
+        let chosen: Vec<u32> =
+            schedule(&e_g, e.tours_per_day, &mut self.schedule_rng).into_iter().map(|i| slots[i]).collect();
+        self.events.push(Event::ScheduleMade { time: t, slots, e_g, chosen: chosen.clone() });
+        self.tours = chosen;
         Ok(())
     }
 
@@ -350,8 +393,9 @@ mod tests {
     fn small() -> Config {
         let mut c = Config::default();
         c.experiment.days = 1;
-        c.experiment.tour_every_slots = 8;
-        c.experiment.goals_per_tour = 3;
+        c.experiment.allotted_every_slots = 8;
+        c.experiment.tours_per_day = 6;
+        c.planner.goals = 3;
         c.robot.sensor.rays = 4000;
         c.map.resolution = 0.2;
         c.map.size = [80, 60, 15];
@@ -373,7 +417,7 @@ mod tests {
         let (a, sa) = run(&c);
         let (b, _) = run(&c);
         assert_eq!(a, b);
-        assert!(sa.tours == 12 && sa.sweeps > 20, "{sa:?}");
+        assert!(sa.tours == 6 && sa.sweeps > 10, "{sa:?}");
         let mut c2 = small();
         c2.experiment.seed = 2;
         let (d, _) = run(&c2);

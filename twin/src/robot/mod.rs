@@ -53,6 +53,12 @@ impl Default for RobotConfig {
 }
 
 impl RobotConfig {
+    /// Threads for the robot's parallel work (sweeps, plans): the machine's cores, at most 4.
+    /// Results never depend on it.
+    pub fn threads(&self) -> usize {
+        std::thread::available_parallelism().map_or(1, |n| n.get()).min(4)
+    }
+
     /// Checks every value; the error is (key, reason).
     pub fn validate(&self) -> Result<(), (String, String)> {
         let positive = |k: &str, v: f64| {
