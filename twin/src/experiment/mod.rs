@@ -182,7 +182,7 @@ impl<'a> Run<'a> {
         match step {
             Step::Slot(s) => {
                 let e = &self.cfg.experiment;
-                let per_day = (24 * 60 / e.slot_minutes) as u32;
+                let per_day = 24 * 60 / e.slot_minutes;
                 if s % per_day == 0 {
                     self.make_schedule(t, s, per_day)?;
                 }
