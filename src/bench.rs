@@ -205,7 +205,7 @@ pub fn run(runs: usize) -> Figures {
     }
     demo.predict(SimTime::from_hours(24 * 3 + 11), &mut out).unwrap();
     let mut info = InfoMap::default();
-    let info_map_ms = time_ms(runs, |_| info.update_from(&out));
+    let info_map_ms = time_ms(runs, |_| info.update_from(&out, fov.occupied_threshold));
     let tree = RayTree::new(&geom, &fov).unwrap();
     let gain_ms = time_ms(runs * 3, |i| {
         let x = 5.0 + (i % 5) as f64 * 0.5;

@@ -1,13 +1,24 @@
-//! `twin run`: the main job. Runs the robot in the office for the configured days (one by default)
-//! and prints a summary: tours, sweeps, blocked goals, cells observed, and the error of the 4D map
-//! against the ground truth at the end.
+//! `twin run`: the main job, the paper's experiment. Both strategies (ST plans on the map predicted
+//! for the slot, SO on the last observed map) run in the same office timeline, five business days
+//! by default; the report (`report.md`, `summary.json`, CSVs, PNG plots) goes to `--out`.
 
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
-use twin::experiment::{Config, Run};
+use twin::experiment::report::{day_of, Analysis};
+use twin::experiment::{run_experiment, Config, Strategy};
 use twin::world::World;
+use viewers::{hour_bars, line_plot, Series, SO_COLOR, ST_COLOR};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Which {
+    St,
+    So,
+    Both,
+}
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -17,15 +28,18 @@ pub struct RunArgs {
     /// The master seed (overrides the config).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Days to run (overrides the config).
+    /// Days to run from Monday (overrides the config; weekends included as they fall).
     #[arg(long)]
     pub days: Option<i64>,
+    /// Which strategies to run.
+    #[arg(long, value_enum, default_value = "both")]
+    pub strategy: Which,
     /// An activity file in the real database's format, e.g. ../shared/data/witham_wharf/ww_july.txt.
     #[arg(long)]
     pub activity: Option<PathBuf>,
-    /// Output directory (the saved 4D map and events.json go there).
-    #[arg(long, default_value = "runs/default")]
-    pub out: PathBuf,
+    /// Output directory (default: runs/<config name, or "default">).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -42,49 +56,114 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(p) = &a.activity {
         cfg.experiment.activity = Some(p.clone());
     }
-    cfg.validate(a.config.as_ref().map_or("command line".to_string(), |p| p.display().to_string()).as_str())?;
+    let source = a.config.as_ref().map_or("command line".to_string(), |p| p.display().to_string());
+    cfg.validate(&source)?;
+    let name = a
+        .config
+        .as_ref()
+        .and_then(|p| p.file_stem())
+        .map_or("default".to_string(), |s| s.to_string_lossy().into_owned());
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    let strategies = match a.strategy {
+        Which::St => vec![Strategy::St],
+        Which::So => vec![Strategy::So],
+        Which::Both => vec![Strategy::St, Strategy::So],
+    };
+
     let wall = Instant::now();
     let world = World::new(cfg.world_file()?);
     let activity = cfg.activity(&world)?;
-    let mut run = Run::new(&cfg, &world, &activity)?;
-    run.run()?;
-    let s = run.summary;
-    let e = &cfg.experiment;
-    println!(
-        "{} ({} objects), {} day{} from Monday, seed {}, activity: {}",
+    let bar = ProgressBar::new(1);
+    if std::io::stderr().is_terminal() {
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} slots ({eta} left)").unwrap(),
+        );
+    } else {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    let results = run_experiment(&cfg, &world, &activity, &strategies, |done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
+    })?;
+    bar.finish_and_clear();
+    let wall_s = wall.elapsed().as_secs_f64();
+
+    let analysis = Analysis::new(&results, cfg.experiment.days, wall_s);
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let color = |s: Strategy| if s == Strategy::St { ST_COLOR } else { SO_COLOR };
+    let changes: Vec<Series> = results
+        .iter()
+        .map(|r| Series {
+            name: r.strategy.name(),
+            points: r.record.tours.iter().map(|t| (day_of(t.start), t.changes as f64)).collect(),
+            color: color(r.strategy),
+        })
+        .collect();
+    let errors: Vec<Series> = results
+        .iter()
+        .map(|r| Series {
+            name: r.strategy.name(),
+            points: r.record.errors.iter().map(|e| (day_of(e.time), 100.0 * e.error())).collect(),
+            color: color(r.strategy),
+        })
+        .collect();
+    let by_hour = analysis.tours_by_hour();
+    let bars: Vec<(&str, [usize; 24], _)> = by_hour.iter().map(|(s, h)| (s.name(), *h, color(*s))).collect();
+    line_plot(
+        &out.join("changes_per_tour.png"),
+        "Changes observed per tour (Fig. 3)",
+        "day",
+        "cells changed",
+        &changes,
+    )
+    .map_err(anyhow::Error::msg)?;
+    line_plot(&out.join("model_error.png"), "Model error (Fig. 6)", "day", "error (% of observed cells)", &errors)
+        .map_err(anyhow::Error::msg)?;
+    hour_bars(&out.join("tours_by_hour.png"), "Tours by hour of the day", "tours", &bars)
+        .map_err(anyhow::Error::msg)?;
+    let plots = [
+        ("changes_per_tour.png", "changes observed per tour over time"),
+        ("model_error.png", "model error over time"),
+        ("tours_by_hour.png", "tours by hour of the day"),
+    ];
+    let title = format!(
+        "{}: {} day{}, seed {}, activity {}",
         world.file.office.name,
-        world.file.objects.len(),
-        e.days,
-        if e.days == 1 { "" } else { "s" },
-        e.seed,
-        e.activity.as_ref().map_or("generated office life".to_string(), |p| p.display().to_string())
+        cfg.experiment.days,
+        if cfg.experiment.days == 1 { "" } else { "s" },
+        cfg.experiment.seed,
+        cfg.experiment.activity.as_ref().map_or("generated office life".to_string(), |p| p.display().to_string())
     );
-    println!("| tours | sweeps | goals blocked (then retried) | goals failed | goals dropped | driven (m) | cells observed | ST error | SO error |");
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-    println!(
-        "| {} | {} | {} | {} | {} | {:.0} | {} | {:.2} % | {:.2} % |",
-        s.tours,
-        s.sweeps,
-        s.blocked,
-        s.failed_goals,
-        s.dropped_goals,
-        s.driven_m,
-        s.cells_observed,
-        100.0 * s.st_error,
-        100.0 * s.so_error
-    );
-    println!("(errors: observed cells whose predicted (ST) or last observed (SO) state differs from the ground truth at the end)");
-    std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
-    twin::map::store::save(&run.map, &a.out.join("map.t4d"))?;
-    let events = a.out.join("events.json");
-    std::fs::write(&events, serde_json::to_string_pretty(&run.events)?)
-        .with_context(|| format!("{}: cannot write", events.display()))?;
-    println!(
-        "{} events in {}, the map in {}; {:.1} s",
-        run.events.len(),
-        events.display(),
-        a.out.join("map.t4d").display(),
-        wall.elapsed().as_secs_f64()
-    );
+    analysis.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    if !viewers::fonts_found() {
+        eprintln!("note: no DejaVu Sans font found; the plots have no text");
+    }
+
+    println!("{title}");
+    for d in analysis.day_rows() {
+        let pct = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{:.2} %", 100.0 * v));
+        println!(
+            "day {}: error ST {} SO {} (p = {}), changes ST {} SO {}",
+            d.day,
+            pct(d.st_error),
+            pct(d.so_error),
+            d.p_value.map_or("–".into(), |p| format!("{p:.3}")),
+            d.st_changes.map_or("–".into(), |c| c.to_string()),
+            d.so_changes.map_or("–".into(), |c| c.to_string())
+        );
+    }
+    for r in &results {
+        let s = &r.summary;
+        println!(
+            "{}: {} tours, {} sweeps, {} goals blocked ({} failed), {} cells observed",
+            r.strategy.name(),
+            s.tours,
+            s.sweeps,
+            s.blocked,
+            s.failed_goals,
+            s.cells_observed
+        );
+    }
+    println!("report in {} ({:.1} s)", out.join("report.md").display(), wall_s);
     Ok(())
 }

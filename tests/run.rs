@@ -5,7 +5,7 @@
 mod common;
 use common::*;
 
-const SMALL: &str = "[experiment]\nallotted_every_slots = 8\ntours_per_day = 6\n\n[planner]\ngoals = 3\n\n[robot.sensor]\nrays = 5000\n\n[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\n";
+const SMALL: &str = "[experiment]\ndays = 1\nallotted_every_slots = 8\ntours_per_day = 6\n\n[planner]\ngoals = 3\n\n[robot.sensor]\nrays = 5000\n\n[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\n";
 
 fn run_in(dir: &std::path::Path, config: &str, extra: &[&str]) -> std::process::Output {
     let cfg = dir.join("config.toml");

@@ -47,7 +47,7 @@ impl Default for ExperimentConfig {
     fn default() -> Self {
         ExperimentConfig {
             seed: 1,
-            days: 1,
+            days: 5,
             slot_minutes: 15,
             allotted_every_slots: 2,
             tours_per_day: 24,

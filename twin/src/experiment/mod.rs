@@ -10,8 +10,34 @@
 //! ends. Every step is an [`Event`], and a run is a pure function of (config, seed).
 
 pub mod config;
+pub mod report;
 
 pub use config::Config;
+
+/// Runs each of `strategies` in the same office timeline (each robot in its own copy of the world,
+/// with its own map), ST on the even allotted slots and SO on the odd ones; `progress(done, total)`
+/// is called after every slot of every strategy.
+pub fn run_experiment(
+    cfg: &Config,
+    world: &World,
+    activity: &Activity,
+    strategies: &[Strategy],
+    mut progress: impl FnMut(u64, u64),
+) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
+    let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
+    let total = per_run * strategies.len() as u64;
+    let mut out = Vec::new();
+    for (k, &s) in strategies.iter().enumerate() {
+        let offset = match s {
+            Strategy::St => 0,
+            Strategy::So => 1,
+        };
+        let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
+        run.run_with(|slot| progress(k as u64 * per_run + slot as u64 + 1, total))?;
+        out.push(report::StrategyResult { strategy: s, record: run.record, summary: run.summary });
+    }
+    Ok(out)
+}
 
 use crate::explore::{schedule, two_opt, Plan, Planner, ReachabilityMap};
 use crate::kernel::{EventQueue, Seeds, SimTime, Stream, MINUTE_MS, SECOND_MS};
@@ -57,6 +83,61 @@ impl Event {
     }
 }
 
+/// The two strategies compared, differing only in the map the Planner is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    /// Plans on the 4D map predicted for the slot's time.
+    St,
+    /// Plans on the last observed map (the static state of the art).
+    So,
+}
+
+impl Strategy {
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::St => "ST",
+            Strategy::So => "SO",
+        }
+    }
+}
+
+/// The model error at one slot: observed cells whose state, predicted (ST) or last observed
+/// (SO), differs from the ground truth, over the cells observed so far.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SlotError {
+    pub time: SimTime,
+    pub wrong: u64,
+    pub observed: u64,
+}
+
+impl SlotError {
+    pub fn error(&self) -> f64 {
+        self.wrong as f64 / self.observed.max(1) as f64
+    }
+}
+
+/// One tour: when, what was expected (E_G) and what it brought.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TourRecord {
+    pub start: SimTime,
+    pub e_g: f64,
+    pub sweeps: u32,
+    /// Cells whose observed state differs from their previous observation.
+    pub changes: u64,
+    /// Σ −log₂ p(observed state) under the map's prediction just before each sweep (bits).
+    pub info_bits: f64,
+}
+
+/// What a run measures.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    pub errors: Vec<SlotError>,
+    pub tours: Vec<TourRecord>,
+    /// Per Table I location, every hour: |predicted − true| occupancy of its desk region.
+    pub table1: Vec<Vec<f64>>,
+}
+
 /// The kernel's internal events.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Step {
@@ -86,6 +167,15 @@ pub struct Summary {
 
 /// One robot in one office, for a run.
 pub struct Run<'a> {
+    pub strategy: Strategy,
+    /// The robot is allotted the slots s with s % allotted_every_slots == offset.
+    offset: u32,
+    pub record: Record,
+    tour: Option<TourRecord>,
+    /// Linear cell indices of each Table I desk region.
+    regions: Vec<Vec<usize>>,
+    truth: Vec<bool>,
+    states: Vec<crate::map::CellState>,
     cfg: &'a Config,
     world: &'a World,
     activity: &'a Activity,
@@ -111,7 +201,20 @@ pub struct Run<'a> {
 
 impl<'a> Run<'a> {
     pub fn new(cfg: &'a Config, world: &'a World, activity: &'a Activity) -> Result<Self, crate::map::MapError> {
+        Self::with_strategy(cfg, world, activity, Strategy::St, 0)
+    }
+
+    /// A robot of `strategy`, allotted the slots `offset` modulo `allotted_every_slots`. Its
+    /// random streams are its own (named after the strategy), so two robots never share draws.
+    pub fn with_strategy(
+        cfg: &'a Config,
+        world: &'a World,
+        activity: &'a Activity,
+        strategy: Strategy,
+        offset: u32,
+    ) -> Result<Self, crate::map::MapError> {
         let seeds = Seeds::new(cfg.experiment.seed);
+        let name = strategy.name().to_lowercase();
         let map = cfg.map.build()?;
         let r = &cfg.robot;
         let (p, t) = r.sensor.fov.steps_for(r.sensor.rays);
@@ -122,7 +225,15 @@ impl<'a> Run<'a> {
         let reach = ReachabilityMap::new(o.min, o.max, 0.5, &stat);
         let tree = RayTree::new(map.geometry(), &r.sensor.fov)?;
         let n = map.geometry().len();
+        let regions = table1_regions(world, map.geometry());
         Ok(Run {
+            strategy,
+            offset,
+            record: Record { table1: vec![Vec::new(); regions.len()], ..Default::default() },
+            tour: None,
+            regions,
+            truth: Vec::new(),
+            states: vec![crate::map::CellState::Unknown; n],
             cfg,
             world,
             activity,
@@ -137,10 +248,10 @@ impl<'a> Run<'a> {
             reach,
             tree,
             tours: Vec::new(),
-            schedule_rng: seeds.stream("explore.schedule"),
+            schedule_rng: seeds.stream(&format!("explore.schedule.{name}")),
             pred: vec![0.0; n],
             info: InfoMap::default(),
-            sensor_rng: seeds.stream("robot.sensor"),
+            sensor_rng: seeds.stream(&format!("robot.sensor.{name}")),
             dirs: r.sensor.fov.directions(p, t),
             pending_sweep: None,
             summary: Summary::default(),
@@ -166,12 +277,20 @@ impl<'a> Run<'a> {
 
     /// Runs every slot of the configured days.
     pub fn run(&mut self) -> Result<(), crate::map::MapError> {
+        self.run_with(|_| {})
+    }
+
+    /// Runs every slot, calling `slot_done(slot)` as each slot starts.
+    pub fn run_with(&mut self, mut slot_done: impl FnMut(u32)) -> Result<(), crate::map::MapError> {
         let e = &self.cfg.experiment;
         let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u32;
         for s in 0..slots {
             self.queue.schedule(SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS), Step::Slot(s));
         }
         while let Some((t, step)) = self.queue.pop() {
+            if let Step::Slot(s) = step {
+                slot_done(s);
+            }
             self.handle(t, step)?;
         }
         self.finish();
@@ -183,6 +302,7 @@ impl<'a> Run<'a> {
             Step::Slot(s) => {
                 let e = &self.cfg.experiment;
                 let per_day = 24 * 60 / e.slot_minutes;
+                self.measure(t)?;
                 if s % per_day == 0 {
                     self.make_schedule(t, s, per_day)?;
                 }
@@ -196,6 +316,7 @@ impl<'a> Run<'a> {
                         e: plan.e.clone(),
                         e_g: plan.e_g,
                     });
+                    self.tour = Some(TourRecord { start: t, e_g: plan.e_g, sweeps: 0, changes: 0, info_bits: 0.0 });
                     let d = self.world.file.office.dock;
                     self.goals = two_opt([d[0], d[1]], &plan.goals);
                 }
@@ -259,14 +380,29 @@ impl<'a> Run<'a> {
                 let r = self.robot().clone();
                 self.battery.drain(r.draw_w, r.sweep_s);
                 if let Some(sweep) = self.pending_sweep.take() {
-                    let stats = self.map.integrate(&sweep)?;
+                    // The information the sweep brings, against the map this strategy plans on.
+                    self.strategy_map(sweep.time)?;
+                    let pred = &self.pred;
+                    let mut bits = 0.0f64;
+                    let stats = self.map.integrate_with(&sweep, |i, occupied| {
+                        let p = pred[i] as f64;
+                        bits -= if occupied { p } else { 1.0 - p }.log2();
+                    })?;
                     self.summary.sweeps += 1;
+                    if let Some(tour) = &mut self.tour {
+                        tour.sweeps += 1;
+                        tour.changes += stats.cells_changed;
+                        tour.info_bits += bits;
+                    }
                     self.events.push(Event::MapUpdated { time: t, stats });
                 }
                 self.next_goal = g + 1;
                 self.go_on(t);
             }
             Step::AtDock => {
+                if let Some(tour) = self.tour.take() {
+                    self.record.tours.push(tour);
+                }
                 let d = self.world.file.office.dock;
                 self.pos = [d[0], d[1]];
                 self.events.push(Event::Docked { time: t, battery: self.battery.fraction() });
@@ -275,10 +411,46 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    /// The plan for time `t`, on the map predicted for `t` (the ST strategy).
+    /// Fills `pred` with the map this strategy plans on at `t`: predicted (ST) or last observed (SO).
+    fn strategy_map(&mut self, t: SimTime) -> Result<(), crate::map::MapError> {
+        match self.strategy {
+            Strategy::St => self.map.predict(t, &mut self.pred),
+            Strategy::So => self.map.observed(&mut self.pred),
+        }
+    }
+
+    /// The model error at `t`, and every hour the Table I deviations.
+    fn measure(&mut self, t: SimTime) -> Result<(), crate::map::MapError> {
+        if self.map.observed_cells() == 0 {
+            return Ok(());
+        }
+        let scene = self.scene(t);
+        scene.voxelize(self.map.geometry(), &mut self.truth);
+        self.map.states(&mut self.states)?;
+        self.strategy_map(t)?;
+        let (mut wrong, mut observed) = (0u64, 0u64);
+        for i in 0..self.truth.len() {
+            if self.states[i] != crate::map::CellState::Unknown {
+                observed += 1;
+                wrong += u64::from((self.pred[i] > 0.5) != self.truth[i]);
+            }
+        }
+        self.record.errors.push(SlotError { time: t, wrong, observed });
+        if t.time_of_day_ms() % crate::kernel::HOUR_MS == 0 {
+            for (k, cells) in self.regions.iter().enumerate() {
+                let n = cells.len().max(1) as f64;
+                let p = cells.iter().map(|&i| self.pred[i] as f64).sum::<f64>() / n;
+                let truth = cells.iter().filter(|&&i| self.truth[i]).count() as f64 / n;
+                self.record.table1[k].push((p - truth).abs());
+            }
+        }
+        Ok(())
+    }
+
+    /// The plan for time `t`, on this strategy's map.
     fn plan(&mut self, t: SimTime) -> Result<Plan, crate::map::MapError> {
-        self.map.predict(t, &mut self.pred)?;
-        self.info.update_from(&self.pred);
+        self.strategy_map(t)?;
+        self.info.update_from(&self.pred, self.cfg.robot.sensor.fov.occupied_threshold);
         let planner =
             Planner { tree: &self.tree, height: self.cfg.robot.sensor.fov.height, config: self.cfg.planner.clone() };
         Ok(planner.plan(&self.info, &self.reach, self.cfg.robot.threads()))
@@ -288,7 +460,9 @@ impl<'a> Run<'a> {
     /// proportion to it.
     fn make_schedule(&mut self, t: SimTime, first: u32, per_day: u32) -> Result<(), crate::map::MapError> {
         let e = self.cfg.experiment.clone();
-        let slots: Vec<u32> = (first..first + per_day).filter(|s| s % e.allotted_every_slots == 0).collect();
+        let slots: Vec<u32> = (first..first + per_day)
+            .filter(|s| s % e.allotted_every_slots == self.offset % e.allotted_every_slots)
+            .collect();
         let mut e_g = Vec::with_capacity(slots.len());
         for &s in &slots {
             let at = SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS);
@@ -380,6 +554,28 @@ impl<'a> Run<'a> {
             self.summary.so_error = so as f64 / n.max(1) as f64;
         }
     }
+}
+
+/// The Table I locations: the first six workplaces, each by the cells of the region where its
+/// occupant sits (the seated person's box at the occupied pose).
+fn table1_regions(world: &World, geom: &crate::map::GridGeometry) -> Vec<Vec<usize>> {
+    let mut boxes = Vec::new();
+    world
+        .file
+        .objects_by_column()
+        .into_iter()
+        .filter(|o| o.kind == crate::world::kind::Kind::Workplace)
+        .take(6)
+        .map(|o| {
+            boxes.clear();
+            crate::world::kind::shapes(o, 1, [0.0; 4], &mut boxes);
+            let seated = boxes[boxes.len() - 1];
+            let scene = Scene::new(vec![seated]);
+            let mut v = Vec::new();
+            scene.voxelize(geom, &mut v);
+            v.iter().enumerate().filter(|(_, &b)| b).map(|(i, _)| i).collect()
+        })
+        .collect()
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -11,7 +11,7 @@
 //! whole subtree it hides: the tree is stored in depth-first order with, per node, the index just
 //! past its subtree. The sensor position is taken at the centre of the cell that contains it.
 
-use super::fremen::information;
+use super::fremen::{information, P_MAX, P_MIN};
 use super::grid::GridGeometry;
 use super::raycast;
 use super::MapError;
@@ -81,27 +81,51 @@ impl FieldOfView {
     }
 }
 
-/// A map ready for gain queries: per cell, the probability and the information I(p).
+/// A map ready for gain queries: per cell, the information I(p) of observing it, its sign bit set
+/// when the cell stops a ray (p at or above the occupied threshold): one 4-byte load per cell
+/// visited.
 #[derive(Clone, Debug, Default)]
 pub struct InfoMap {
-    pub prob: Vec<f32>,
-    pub info: Vec<f32>,
+    /// ±I(p) per cell, in linear order (negative, or −0.0, for a cell that stops rays).
+    pub cells: Vec<f32>,
 }
 
 impl InfoMap {
     /// Builds the information of every cell from probabilities (from `Map4D::predict` or
-    /// `Map4D::observed`), reusing this map's buffers.
-    pub fn update_from(&mut self, prob: &[f32]) {
-        self.prob.clear();
-        self.prob.extend_from_slice(prob);
-        self.info.clear();
-        self.info.extend(prob.iter().map(|&p| information(p as f64) as f32));
+    /// `Map4D::observed`) for rays that stop at `p >= occupied_threshold`, reusing the buffer.
+    pub fn update_from(&mut self, prob: &[f32], occupied_threshold: f64) {
+        let thr = occupied_threshold as f32;
+        let half = information(0.5) as f32;
+        self.cells.clear();
+        self.cells.extend(prob.iter().map(|&p| {
+            // Most cells are certain (0.05 or 0.95: no information) or unknown (0.5).
+            let i = if p <= P_MIN as f32 || p >= P_MAX as f32 {
+                0.0
+            } else if p == 0.5 {
+                half
+            } else {
+                information(p as f64) as f32
+            };
+            if p >= thr {
+                -i
+            } else {
+                i
+            }
+        }));
     }
 
-    pub fn from_probs(prob: &[f32]) -> Self {
+    pub fn from_probs(prob: &[f32], occupied_threshold: f64) -> Self {
         let mut m = InfoMap::default();
-        m.update_from(prob);
+        m.update_from(prob, occupied_threshold);
         m
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
     }
 }
 
@@ -109,7 +133,6 @@ impl InfoMap {
 #[derive(Clone, Debug)]
 pub struct RayTree {
     geom: GridGeometry,
-    threshold: f32,
     /// Per node, in depth-first order: offset from the sensor cell, linear offset, end of subtree.
     d: Vec<[i16; 3]>,
     off: Vec<i64>,
@@ -185,7 +208,7 @@ impl RayTree {
         let (nx, ny) = (geom.dims[0] as i64, geom.dims[1] as i64);
         let mut t = RayTree {
             geom: *geom,
-            threshold: fov.occupied_threshold as f32,
+
             d: Vec::with_capacity(n),
             off: Vec::with_capacity(n),
             skip: vec![0; n],
@@ -241,7 +264,7 @@ impl RayTree {
 
     /// Like `gain`, also calling `seen(linear index)` for every cell the sweep would see.
     pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], seen: impl FnMut(usize)) -> f64 {
-        debug_assert_eq!(map.prob.len(), self.geom.len());
+        debug_assert_eq!(map.cells.len(), self.geom.len());
         let Some(c) = self.geom.cell_of(sensor) else {
             return 0.0;
         };
@@ -280,9 +303,10 @@ impl RayTree {
                 continue;
             }
             let idx = (base + self.off[i]) as usize;
-            sum += map.info[idx] as f64;
+            let v = map.cells[idx];
+            sum += v.abs() as f64;
             seen(idx);
-            i = if map.prob[idx] >= self.threshold { self.skip[i] as usize } else { i + 1 };
+            i = if v.is_sign_negative() { self.skip[i] as usize } else { i + 1 };
         }
         sum
     }
@@ -370,7 +394,7 @@ mod tests {
                 [0.05, 0.3, 0.5, 0.75, 0.95][(seed >> 33) as usize % 5]
             })
             .collect();
-        let m = InfoMap::from_probs(&prob);
+        let m = InfoMap::from_probs(&prob, 0.7);
         let sensor = [5.05, 5.05, 2.05];
         let c = g.cell_of(sensor).unwrap();
         let base = g.index(c[0], c[1], c[2]) as i64;
@@ -389,7 +413,7 @@ mod tests {
         let t = RayTree::new(&g, &fov).unwrap();
         let mut prob = vec![0.5f32; g.len()];
         let sensor = [5.05, 5.05, 2.05];
-        let open = t.gain(&InfoMap::from_probs(&prob), sensor);
+        let open = t.gain(&InfoMap::from_probs(&prob, 0.7), sensor);
         let per_cell = information(0.5);
         assert!((open - per_cell * t.len() as f64).abs() < 1e-6 * open);
         // A certain wall 0.5 m away on +x hides what is behind it.
@@ -398,7 +422,7 @@ mod tests {
                 prob[g.index(55, y, z)] = 0.95;
             }
         }
-        let walled = t.gain(&InfoMap::from_probs(&prob), sensor);
+        let walled = t.gain(&InfoMap::from_probs(&prob, 0.7), sensor);
         assert!(walled < open * 0.75, "{walled} vs {open}");
         // And the naive caster agrees on what the wall hides (to within its sampling).
         // The naive caster counts every cell its rays touch, a slightly larger set than the
@@ -410,6 +434,6 @@ mod tests {
         let (rn, rt) = (naive / naive_open, walled / open);
         assert!((rn - rt).abs() < 0.02, "hidden share: naive {rn} tree {rt}");
         // A sensor outside the grid gains nothing.
-        assert_eq!(t.gain(&InfoMap::from_probs(&prob), [-1.0, 0.0, 0.0]), 0.0);
+        assert_eq!(t.gain(&InfoMap::from_probs(&prob, 0.7), [-1.0, 0.0, 0.0]), 0.0);
     }
 }

@@ -322,6 +322,16 @@ impl Map4D {
     /// that hit a surface is observed occupied; each cell counts once per sweep, occupied winning.
     /// Non-finite end points are dropped and counted; only a non-finite origin is an error.
     pub fn integrate(&mut self, sweep: &Sweep) -> Result<IntegrateStats, MapError> {
+        self.integrate_with(sweep, |_, _| {})
+    }
+
+    /// Like `integrate`, calling `seen(linear index, occupied)` for every cell the sweep observes,
+    /// in linear order, before that cell's update.
+    pub fn integrate_with(
+        &mut self,
+        sweep: &Sweep,
+        mut seen: impl FnMut(usize, bool),
+    ) -> Result<IntegrateStats, MapError> {
         if sweep.origin.iter().any(|v| !v.is_finite()) {
             return Err(MapError::BadSweep {
                 time: sweep.time,
@@ -405,7 +415,9 @@ impl Map4D {
             for (dx, m) in row.iter_mut().enumerate() {
                 let m = *m.get_mut();
                 if m != 0 {
-                    let (b, l) = self.locate(lo[0] + dx as u32, y, z);
+                    let x = lo[0] + dx as u32;
+                    seen(geom.index(x, y, z), m == 2);
+                    let (b, l) = self.locate(x, y, z);
                     self.observe(b, l, m == 2, &e, &mut scratch, &mut st);
                 }
             }

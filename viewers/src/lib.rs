@@ -1,0 +1,172 @@
+//! `viewers`: what a person looks at. For now, the PNG plots of an experiment's report (line
+//! plots of series over time, bar charts by hour), drawn with `plotters`.
+//!
+//! Text needs a TrueType font: the DejaVu Sans of the system (Debian's `fonts-dejavu-core`) is
+//! looked for in the usual places; without one, plots are drawn without text and
+//! [`fonts_found`] says so.
+
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::OnceLock;
+
+const FONT_PATHS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+/// Registers a system font for plot text, once; whether one was found.
+pub fn fonts_found() -> bool {
+    static FOUND: OnceLock<bool> = OnceLock::new();
+    *FOUND.get_or_init(|| {
+        for p in FONT_PATHS {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+/// A named series of (x, y) points.
+pub struct Series<'a> {
+    pub name: &'a str,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+}
+
+pub const ST_COLOR: RGBColor = RGBColor(200, 40, 40);
+pub const SO_COLOR: RGBColor = RGBColor(40, 90, 200);
+
+fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
+    let pts = series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        return (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-9);
+    (x0, x1, (y0 - pad).min(0.0f64.max(y0 - pad)), y1 + pad)
+}
+
+/// A line plot of `series` to a PNG at `path`.
+pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<(), String> {
+    let text = fonts_found();
+    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (x0, x1, y0, y1) = bounds(series);
+    let mut b = ChartBuilder::on(&root);
+    b.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 70 } else { 5 });
+    if text {
+        b.caption(title, ("sans-serif", 22));
+    }
+    let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| e.to_string())?;
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc(x_label).y_desc(y_label);
+    } else {
+        mesh.disable_x_axis().disable_y_axis();
+    }
+    mesh.draw().map_err(|e| e.to_string())?;
+    for s in series {
+        let c = s.color;
+        let drawn = chart
+            .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))
+            .map_err(|e| e.to_string())?;
+        if text {
+            drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Bars per hour of the day (0-23), one group per series, to a PNG at `path`.
+pub fn hour_bars(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    series: &[(&str, [usize; 24], RGBColor)],
+) -> Result<(), String> {
+    let text = fonts_found();
+    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let top = series.iter().flat_map(|s| s.1.iter()).copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+    let mut b = ChartBuilder::on(&root);
+    b.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 60 } else { 5 });
+    if text {
+        b.caption(title, ("sans-serif", 22));
+    }
+    let mut chart = b.build_cartesian_2d(0.0..24.0, 0.0..top).map_err(|e| e.to_string())?;
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc("hour of the day").y_desc(y_label);
+    } else {
+        mesh.disable_x_axis().disable_y_axis();
+    }
+    mesh.draw().map_err(|e| e.to_string())?;
+    let k = series.len().max(1) as f64;
+    for (j, (name, counts, color)) in series.iter().enumerate() {
+        let c = *color;
+        let drawn = chart
+            .draw_series(counts.iter().enumerate().map(|(h, &n)| {
+                let x = h as f64 + 0.1 + 0.8 * j as f64 / k;
+                Rectangle::new([(x, 0.0), (x + 0.8 / k, n as f64)], c.filled())
+            }))
+            .map_err(|e| e.to_string())?;
+        if text {
+            drawn.label(*name).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plots_are_written_as_png() {
+        let dir = std::env::temp_dir().join(format!("viewers-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("line.png");
+        let s = Series {
+            name: "a",
+            points: (0..50).map(|i| (i as f64, (i as f64 / 5.0).sin())).collect(),
+            color: ST_COLOR,
+        };
+        line_plot(&p, "t", "x", "y", &[s]).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        let q = dir.join("bars.png");
+        hour_bars(&q, "t", "n", &[("a", [1; 24], ST_COLOR), ("b", [2; 24], SO_COLOR)]).unwrap();
+        assert_eq!(&std::fs::read(&q).unwrap()[1..4], b"PNG");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
