@@ -135,6 +135,15 @@ pub fn run(a: &RunArgs) -> Result<()> {
         cfg.experiment.activity.as_ref().map_or("generated office life".to_string(), |p| p.display().to_string())
     );
     analysis.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    for r in &results {
+        let tag = r.strategy.name().to_lowercase();
+        let events = out.join(format!("events_{tag}.json"));
+        std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
+            .with_context(|| format!("{}: cannot write", events.display()))?;
+        if let Some(map) = &r.map {
+            twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
+        }
+    }
     if !viewers::fonts_found() {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }

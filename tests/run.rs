@@ -24,10 +24,29 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let read = |d: &std::path::Path, f: &str| std::fs::read(d.join("out").join(f)).unwrap();
-    assert!(read(&a, "events.json") == read(&b, "events.json"), "same seed, different events");
-    assert!(read(&a, "map.t4d") == read(&b, "map.t4d"), "same seed, different maps");
-    assert!(read(&a, "events.json") != read(&c, "events.json"), "another seed, the same day");
-    let events: serde_json::Value = serde_json::from_slice(&read(&a, "events.json")).unwrap();
+    for f in ["events_st.json", "events_so.json", "map_st.t4d", "map_so.t4d", "errors.csv", "tours.csv"] {
+        assert!(read(&a, f) == read(&b, f), "same seed, different {f}");
+    }
+    assert!(read(&a, "events_st.json") != read(&c, "events_st.json"), "another seed, the same day");
+    for f in [
+        "report.md",
+        "summary.json",
+        "model_error.png",
+        "changes_per_tour.png",
+        "tours_by_hour.png",
+        "tours_by_hour.csv",
+    ] {
+        assert!(!read(&a, f).is_empty(), "{f} missing");
+    }
+    let summary: serde_json::Value = serde_json::from_slice(&read(&a, "summary.json")).unwrap();
+    assert_eq!(summary["days"].as_array().unwrap().len(), 1);
+    assert!(summary["days"][0]["st_error"].as_f64().unwrap() > 0.0);
+    assert!(
+        summary["tours"]["st"]["morning"].as_u64().unwrap() + summary["tours"]["st"]["afternoon"].as_u64().unwrap()
+            == 6
+    );
+    assert_eq!(summary["table1"]["so"].as_array().unwrap().len(), 6);
+    let events: serde_json::Value = serde_json::from_slice(&read(&a, "events_st.json")).unwrap();
     let n = |kind: &str| events.as_array().unwrap().iter().filter(|e| e["event"] == kind).count();
     assert_eq!(n("slot_started"), 96);
     assert!(n("sweep_taken") > 10 && n("docked") == 6, "{} sweeps, {} dockings", n("sweep_taken"), n("docked"));

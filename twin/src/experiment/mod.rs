@@ -34,7 +34,13 @@ pub fn run_experiment(
         };
         let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
         run.run_with(|slot| progress(k as u64 * per_run + slot as u64 + 1, total))?;
-        out.push(report::StrategyResult { strategy: s, record: run.record, summary: run.summary });
+        out.push(report::StrategyResult {
+            strategy: s,
+            record: run.record,
+            summary: run.summary,
+            events: run.events,
+            map: Some(run.map),
+        });
     }
     Ok(out)
 }
@@ -620,6 +626,27 @@ mod tests {
         assert_ne!(a, d);
         // Events come in time order.
         assert!(a.windows(2).all(|w| w[0].time() <= w[1].time()));
+    }
+
+    #[test]
+    fn a_two_day_experiment_is_deterministic_and_measures_day_two() {
+        let mut c = small();
+        c.experiment.days = 2;
+        let world = World::new(c.world_file().unwrap());
+        let activity = c.activity(&world).unwrap();
+        let go = || run_experiment(&c, &world, &activity, &[Strategy::St, Strategy::So], |_, _| {}).unwrap();
+        let (a, b) = (go(), go());
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.record, y.record);
+            assert_eq!(x.events, y.events);
+        }
+        let analysis = report::Analysis::new(&a, 2, 0.0);
+        let day2 = &analysis.day_rows()[1];
+        let (st, so) = (day2.st_error.unwrap(), day2.so_error.unwrap());
+        assert!(st.is_finite() && so.is_finite() && st > 0.0 && so > 0.0, "{day2:?}");
+        assert!(day2.p_value.is_some_and(|p| (0.0..=1.0).contains(&p)));
+        // The two robots share the office's timeline but not their random draws.
+        assert_ne!(a[0].events, a[1].events);
     }
 
     #[test]

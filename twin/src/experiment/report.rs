@@ -16,6 +16,10 @@ pub struct StrategyResult {
     pub strategy: Strategy,
     pub record: Record,
     pub summary: Summary,
+    #[serde(skip)]
+    pub events: Vec<super::Event>,
+    #[serde(skip)]
+    pub map: Option<crate::map::Map4D>,
 }
 
 /// One day's comparison.
