@@ -13,6 +13,10 @@ use twin::map::{FieldOfView, GridGeometry, InfoMap, Map4D, MapConfig, Ray, RayTr
 
 #[derive(Serialize, Debug)]
 pub struct Figures {
+    pub plan_ms: f64,
+    pub plan_naive_ms: f64,
+    pub plan_candidates: usize,
+    pub schedule_ms: f64,
     pub predict_ms: f64,
     pub predict_naive_ms: f64,
     pub integrate_ms: f64,
@@ -63,6 +67,13 @@ fn time_ms(runs: usize, mut f: impl FnMut(usize)) -> f64 {
             })
             .collect(),
     )
+}
+
+/// One timed run, for figures too slow to repeat.
+fn time_once(f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// A deterministic pseudo-random stream for the synthetic map (benchmarks only).
@@ -241,7 +252,70 @@ pub fn run(runs: usize) -> Figures {
         std::hint::black_box(sensor.sweep(&scene, [4.5, 6.5], busy, &sdirs, &mut srng));
     });
 
+    // Planning in the office: a map from 60 sweeps at random free locations and times, then one
+    // plan (predict, information map, E of every candidate, greedy choice), and a day's schedule
+    // (48 plans). Baseline: the same plan with every candidate's gain cast ray by ray.
+    let ocfg = twin::experiment::Config::default();
+    let omap_geom = ocfg.map.geometry().unwrap();
+    let mut omap = ocfg.map.build().unwrap();
+    let o = &world.file.office;
+    let nav = twin::robot::nav::NavMap::new(world.statics(), o.min, o.max, 0.1, 0.35);
+    let reach = twin::explore::ReachabilityMap::new(o.min, o.max, 0.5, &nav);
+    let free: Vec<usize> = (0..reach.len()).filter(|&i| reach.p(i) > 0.0).collect();
+    let mut prng = seeds.stream("bench.plan");
+    let pdirs = sensor.fov.directions(sensor.fov.steps_for(40_000).0, sensor.fov.steps_for(40_000).1);
+    for _ in 0..60 {
+        let c = reach.center(free[prng.below(0, free.len() as i64) as usize]);
+        let t = SimTime((prng.unit() * 5.0 * 24.0 * HOUR_MS as f64) as i64);
+        let scene = world.scene_at(&activity, t);
+        omap.integrate(&sensor.sweep(&scene, c, t, &pdirs, &mut prng)).unwrap();
+    }
+    let otree = RayTree::new(&omap_geom, &sensor.fov).unwrap();
+    let planner = twin::explore::Planner { tree: &otree, height: sensor.fov.height, config: Default::default() };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    let mut opred = vec![0.0f32; omap_geom.len()];
+    let mut oinfo = InfoMap::default();
+    let mut plan_at = |t: SimTime| {
+        omap.predict(t, &mut opred).unwrap();
+        oinfo.update_from(&opred, sensor.fov.occupied_threshold);
+        planner.plan(&oinfo, &reach, threads)
+    };
+    let plan_ms = time_ms(runs, |i| {
+        std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + i as i64 * 15 * 60_000)));
+    });
+    let schedule_ms = time_once(|| {
+        for s in 0..48 {
+            std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + s * 30 * 60_000)));
+        }
+    });
+    let plan_naive_ms = time_once(|| {
+        let i = 0;
+        let mut stamp = Vec::new();
+        let e: Vec<f64> = free
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| {
+                let p = reach.center(c);
+                gain_naive(
+                    &omap_geom,
+                    &opred,
+                    &sensor.fov,
+                    &gdirs,
+                    [p[0], p[1], sensor.fov.height],
+                    &mut stamp,
+                    (i * free.len() + k) as u32 + 1,
+                )
+            })
+            .collect();
+        let points: Vec<[f64; 2]> = free.iter().map(|&c| reach.center(c)).collect();
+        std::hint::black_box(twin::explore::choose(&points, e, 6, 4.0));
+    });
+
     Figures {
+        plan_ms,
+        plan_naive_ms,
+        plan_candidates: free.len(),
+        schedule_ms,
         truth_ms,
         sweep_ms,
         sweep_rays: sdirs.len(),
@@ -357,6 +431,15 @@ pub fn print_table(f: &Figures) {
         ratio(f.bytes_per_observed_cell_all_mixed, f.bytes_per_observed_cell_naive)
     );
     println!("| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell);
+    println!(
+        "| one plan, {} candidates of the office ({} threads; baseline: one thread, rays cast one by one) (ms) | {:.1} | {:.0} | {:.0}× | ≤ 50 |",
+        f.plan_candidates,
+        std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
+        f.plan_ms,
+        f.plan_naive_ms,
+        ratio(f.plan_ms, f.plan_naive_ms)
+    );
+    println!("| a day's schedule, 48 plans (ms) | {:.0} | | | ≤ 2000 |", f.schedule_ms);
     println!("| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms);
     println!("| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |", f.sweep_rays, f.sweep_ms);
     println!("(median of {} runs each; release build)", f.runs);

@@ -129,6 +129,15 @@ impl InfoMap {
     }
 }
 
+/// A node of a level tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct LevelNode {
+    off: i32,
+    skip: u32,
+    dx: i8,
+    dy: i8,
+}
+
 /// The precomputed ray tree of a field of view on one grid.
 #[derive(Clone, Debug)]
 pub struct RayTree {
@@ -139,6 +148,10 @@ pub struct RayTree {
     skip: Vec<u32>,
     /// The largest |offset| along each axis.
     reach: [i32; 3],
+    /// The tree for a sensor in cell layer `level.0` (the field of view's height, where every
+    /// candidate's sensor is): only the nodes inside the grid's layers, each as its linear offset,
+    /// the end of its subtree and its x, y offsets — 12 bytes a node, no layer check.
+    level: (u32, Vec<LevelNode>),
 }
 
 impl RayTree {
@@ -207,6 +220,7 @@ impl RayTree {
         }
         let (nx, ny) = (geom.dims[0] as i64, geom.dims[1] as i64);
         let mut t = RayTree {
+            level: (0, Vec::new()),
             geom: *geom,
 
             d: Vec::with_capacity(n),
@@ -244,7 +258,43 @@ impl RayTree {
                 *r = (*r).max((v as i32).abs());
             }
         }
+        let cz = ((fov.height - geom.origin[2]) / geom.resolution).floor();
+        if cz >= 0.0 && cz < geom.dims[2] as f64 && t.reach[0] <= 127 && t.reach[1] <= 127 {
+            t.level = (cz as u32, t.level_tree(cz as i32));
+        }
         Ok(t)
+    }
+
+    /// The nodes inside the grid's layers for a sensor in layer `cz`, their subtrees remapped.
+    fn level_tree(&self, cz: i32) -> Vec<LevelNode> {
+        let n = self.d.len();
+        let nz = self.geom.dims[2] as i32;
+        let mut kept = vec![false; n];
+        let mut i = 0;
+        while i < n {
+            let z = cz + self.d[i][2] as i32;
+            if z < 0 || z >= nz {
+                // A ray that has left the grid's layers never comes back.
+                i = self.skip[i] as usize;
+            } else {
+                kept[i] = true;
+                i += 1;
+            }
+        }
+        // New index of every old position (and of the end).
+        let mut new_at = vec![0u32; n + 1];
+        for i in 0..n {
+            new_at[i + 1] = new_at[i] + kept[i] as u32;
+        }
+        (0..n)
+            .filter(|&i| kept[i])
+            .map(|i| LevelNode {
+                off: self.off[i] as i32,
+                skip: new_at[self.skip[i] as usize],
+                dx: self.d[i][0] as i8,
+                dy: self.d[i][1] as i8,
+            })
+            .collect()
     }
 
     /// Nodes (cells of the field of view).
@@ -272,13 +322,50 @@ impl RayTree {
         let base = self.geom.index(c[0], c[1], c[2]) as i64;
         let c = c.map(|v| v as i32);
         let [rx, ry, _] = self.reach;
-        if c[0] >= rx && c[0] + rx < nx as i32 && c[1] >= ry && c[1] + ry < ny as i32 {
-            // The field of view fits the grid horizontally (the usual case): only z can leave it.
+        let fits = c[0] >= rx && c[0] + rx < nx as i32 && c[1] >= ry && c[1] + ry < ny as i32;
+        if c[2] as u32 == self.level.0 && !self.level.1.is_empty() {
+            let nodes = &self.level.1;
+            return if fits {
+                Self::walk_level(nodes, map, base, seen, |_| true)
+            } else {
+                Self::walk_level(nodes, map, base, seen, |n| {
+                    ((c[0] + n.dx as i32) as u32) < nx && ((c[1] + n.dy as i32) as u32) < ny
+                })
+            };
+        }
+        if fits {
+            // The field of view fits the grid horizontally: only z can leave it.
             let nz = self.geom.dims[2];
             self.walk(map, base, seen, |d| ((c[2] + d[2] as i32) as u32) < nz)
         } else {
             self.visit_checked(map, base, c, seen)
         }
+    }
+
+    /// The walk of a level tree; `inside(node)` checks x and y where the view may leave the grid
+    /// (the grid is convex: a ray that has left it never comes back).
+    #[inline(always)]
+    fn walk_level(
+        nodes: &[LevelNode],
+        map: &InfoMap,
+        base: i64,
+        mut seen: impl FnMut(usize),
+        inside: impl Fn(&LevelNode) -> bool,
+    ) -> f64 {
+        let (mut sum, mut i, n) = (0.0f64, 0usize, nodes.len());
+        while i < n {
+            let node = &nodes[i];
+            if !inside(node) {
+                i = node.skip as usize;
+                continue;
+            }
+            let idx = (base + node.off as i64) as usize;
+            let v = map.cells[idx];
+            sum += v.abs() as f64;
+            seen(idx);
+            i = if v.is_sign_negative() { node.skip as usize } else { i + 1 };
+        }
+        sum
     }
 
     /// The traversal with every node checked against the grid's bounds.
@@ -395,15 +482,25 @@ mod tests {
             })
             .collect();
         let m = InfoMap::from_probs(&prob, 0.7);
-        let sensor = [5.05, 5.05, 2.05];
+        let sensor = [5.05, 5.05, 1.75];
         let c = g.cell_of(sensor).unwrap();
         let base = g.index(c[0], c[1], c[2]) as i64;
         let (mut a, mut b) = (Vec::new(), Vec::new());
+        assert_eq!(t.level.0, c[2], "the level tree is for the sensor's layer");
         let fast = t.visit(&m, sensor, |i| a.push(i));
         let checked = t.visit_checked(&m, base, c.map(|v| v as i32), |i| b.push(i));
         assert_eq!(a, b);
         assert_eq!(fast, checked);
         assert!(!a.is_empty());
+        // Near the grid's edge, where the view does not fit: the level walk checks x and y.
+        let edge = [0.35, 9.65, 1.75];
+        let c = g.cell_of(edge).unwrap();
+        let base = g.index(c[0], c[1], c[2]) as i64;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let fast = t.visit(&m, edge, |i| a.push(i));
+        let checked = t.visit_checked(&m, base, c.map(|v| v as i32), |i| b.push(i));
+        assert_eq!(a, b);
+        assert_eq!(fast, checked);
     }
 
     #[test]
