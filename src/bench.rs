@@ -216,8 +216,8 @@ pub fn run(runs: usize) -> Figures {
     }
     demo.predict(SimTime::from_hours(24 * 3 + 11), &mut out).unwrap();
     let mut info = InfoMap::default();
-    let info_map_ms = time_ms(runs, |_| info.update_from(&out, fov.occupied_threshold));
     let tree = RayTree::new(&geom, &fov).unwrap();
+    let info_map_ms = time_ms(runs, |_| tree.info_map(&out, fov.occupied_threshold, &mut info));
     let gain_ms = time_ms(runs * 3, |i| {
         let x = 5.0 + (i % 5) as f64 * 0.5;
         std::hint::black_box(tree.gain(&info, [x, 6.0, fov.height]));
@@ -277,7 +277,7 @@ pub fn run(runs: usize) -> Figures {
     let mut oinfo = InfoMap::default();
     let mut plan_at = |t: SimTime| {
         omap.predict(t, &mut opred).unwrap();
-        oinfo.update_from(&opred, sensor.fov.occupied_threshold);
+        otree.info_map(&opred, sensor.fov.occupied_threshold, &mut oinfo);
         planner.plan(&oinfo, &reach, threads)
     };
     let plan_ms = time_ms(runs, |i| {

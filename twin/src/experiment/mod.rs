@@ -15,34 +15,38 @@ pub mod report;
 pub use config::Config;
 
 /// Runs each of `strategies` in the same office timeline (each robot in its own copy of the world,
-/// with its own map), ST on the even allotted slots and SO on the odd ones; `progress(done, total)`
-/// is called after every slot of every strategy.
+/// with its own map), ST on the even allotted slots and SO on the odd ones, each on its own thread
+/// (the results do not depend on it); `progress(done, total)` is called as slots start.
 pub fn run_experiment(
     cfg: &Config,
     world: &World,
     activity: &Activity,
     strategies: &[Strategy],
-    mut progress: impl FnMut(u64, u64),
+    progress: impl Fn(u64, u64) + Sync,
 ) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
     let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
     let total = per_run * strategies.len() as u64;
-    let mut out = Vec::new();
-    for (k, &s) in strategies.iter().enumerate() {
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let one = |s: Strategy| -> Result<report::StrategyResult, crate::map::MapError> {
         let offset = match s {
             Strategy::St => 0,
             Strategy::So => 1,
         };
         let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
-        run.run_with(|slot| progress(k as u64 * per_run + slot as u64 + 1, total))?;
-        out.push(report::StrategyResult {
+        run.run_with(|_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total))?;
+        Ok(report::StrategyResult {
             strategy: s,
             record: run.record,
             summary: run.summary,
             events: run.events,
             map: Some(run.map),
-        });
-    }
-    Ok(out)
+        })
+    };
+    let results: Vec<Result<report::StrategyResult, crate::map::MapError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = strategies.iter().map(|&s| scope.spawn(move || one(s))).collect();
+        handles.into_iter().map(|h| h.join().expect("a strategy's thread panicked")).collect()
+    });
+    results.into_iter().collect()
 }
 
 use crate::explore::{schedule, two_opt, Plan, Planner, ReachabilityMap};
@@ -456,7 +460,7 @@ impl<'a> Run<'a> {
     /// The plan for time `t`, on this strategy's map.
     fn plan(&mut self, t: SimTime) -> Result<Plan, crate::map::MapError> {
         self.strategy_map(t)?;
-        self.info.update_from(&self.pred, self.cfg.robot.sensor.fov.occupied_threshold);
+        self.tree.info_map(&self.pred, self.cfg.robot.sensor.fov.occupied_threshold, &mut self.info);
         let planner =
             Planner { tree: &self.tree, height: self.cfg.robot.sensor.fov.height, config: self.cfg.planner.clone() };
         Ok(planner.plan(&self.info, &self.reach, self.cfg.robot.threads()))

@@ -83,41 +83,28 @@ impl FieldOfView {
 
 /// A map ready for gain queries: per cell, the information I(p) of observing it, its sign bit set
 /// when the cell stops a ray (p at or above the occupied threshold): one 4-byte load per cell
-/// visited.
+/// visited. The grid is surrounded, in x and y, by a margin as wide as the sensor's range, of
+/// cells that stop rays and hold nothing (−0.0): a ray that leaves the grid stops there, exactly
+/// as if it had been cut off, so the walk needs no bounds check. Built by [`RayTree::info_map`].
 #[derive(Clone, Debug, Default)]
 pub struct InfoMap {
-    /// ±I(p) per cell, in linear order (negative, or −0.0, for a cell that stops rays).
+    /// ±I(p) per cell of the padded grid (x fastest).
     pub cells: Vec<f32>,
+    /// The margin in x and y, and the padded grid's size in x and y.
+    pad: [usize; 2],
+    padded: [usize; 2],
 }
 
 impl InfoMap {
-    /// Builds the information of every cell from probabilities (from `Map4D::predict` or
-    /// `Map4D::observed`) for rays that stop at `p >= occupied_threshold`, reusing the buffer.
-    pub fn update_from(&mut self, prob: &[f32], occupied_threshold: f64) {
-        let thr = occupied_threshold as f32;
-        let half = information(0.5) as f32;
-        self.cells.clear();
-        self.cells.extend(prob.iter().map(|&p| {
-            // Most cells are certain (0.05 or 0.95: no information) or unknown (0.5).
-            let i = if p <= P_MIN as f32 || p >= P_MAX as f32 {
-                0.0
-            } else if p == 0.5 {
-                half
-            } else {
-                information(p as f64) as f32
-            };
-            if p >= thr {
-                -i
-            } else {
-                i
-            }
-        }));
+    /// Index in the padded grid of real cell (x, y, z).
+    #[inline]
+    fn at(&self, x: usize, y: usize, z: usize) -> usize {
+        (x + self.pad[0]) + self.padded[0] * ((y + self.pad[1]) + self.padded[1] * z)
     }
 
-    pub fn from_probs(prob: &[f32], occupied_threshold: f64) -> Self {
-        let mut m = InfoMap::default();
-        m.update_from(prob, occupied_threshold);
-        m
+    /// The ±I value of real cell `c`.
+    pub fn value(&self, c: [u32; 3]) -> f32 {
+        self.cells[self.at(c[0] as usize, c[1] as usize, c[2] as usize)]
     }
 
     pub fn len(&self) -> usize {
@@ -129,13 +116,29 @@ impl InfoMap {
     }
 }
 
-/// A node of a level tree.
+/// ±I(p) of one probability: the information, negative when the cell stops rays.
+#[inline]
+fn signed_information(p: f32, thr: f32, half: f32) -> f32 {
+    // Most cells are certain (0.05 or 0.95: no information) or unknown (0.5).
+    let i = if p <= P_MIN as f32 || p >= P_MAX as f32 {
+        0.0
+    } else if p == 0.5 {
+        half
+    } else {
+        information(p as f64) as f32
+    };
+    if p >= thr {
+        -i
+    } else {
+        i
+    }
+}
+
+/// A node of a level tree: its offset in the padded information map, and the end of its subtree.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct LevelNode {
     off: i32,
     skip: u32,
-    dx: i8,
-    dy: i8,
 }
 
 /// The precomputed ray tree of a field of view on one grid.
@@ -148,9 +151,11 @@ pub struct RayTree {
     skip: Vec<u32>,
     /// The largest |offset| along each axis.
     reach: [i32; 3],
+    /// The information map's margin in x and y (the range in cells).
+    pad: usize,
     /// The tree for a sensor in cell layer `level.0` (the field of view's height, where every
-    /// candidate's sensor is): only the nodes inside the grid's layers, each as its linear offset,
-    /// the end of its subtree and its x, y offsets — 12 bytes a node, no layer check.
+    /// candidate's sensor is): only the nodes inside the grid's layers, each as its offset and the
+    /// end of its subtree — 8 bytes a node, no check at all (x and y are the margin's business).
     level: (u32, Vec<LevelNode>),
 }
 
@@ -218,8 +223,11 @@ impl RayTree {
             next_sibling[i] = first_child[p];
             first_child[p] = i as u32;
         }
-        let (nx, ny) = (geom.dims[0] as i64, geom.dims[1] as i64);
+        // Offsets in the padded grid of the information map (a margin of `ri` cells in x and y).
+        let pad = ri as usize;
+        let (nx, ny) = ((geom.dims[0] as usize + 2 * pad) as i64, (geom.dims[1] as usize + 2 * pad) as i64);
         let mut t = RayTree {
+            pad,
             level: (0, Vec::new()),
             geom: *geom,
 
@@ -259,7 +267,7 @@ impl RayTree {
             }
         }
         let cz = ((fov.height - geom.origin[2]) / geom.resolution).floor();
-        if cz >= 0.0 && cz < geom.dims[2] as f64 && t.reach[0] <= 127 && t.reach[1] <= 127 {
+        if cz >= 0.0 && cz < geom.dims[2] as f64 {
             t.level = (cz as u32, t.level_tree(cz as i32));
         }
         Ok(t)
@@ -288,12 +296,7 @@ impl RayTree {
         }
         (0..n)
             .filter(|&i| kept[i])
-            .map(|i| LevelNode {
-                off: self.off[i] as i32,
-                skip: new_at[self.skip[i] as usize],
-                dx: self.d[i][0] as i8,
-                dy: self.d[i][1] as i8,
-            })
+            .map(|i| LevelNode { off: self.off[i] as i32, skip: new_at[self.skip[i] as usize] })
             .collect()
     }
 
@@ -309,83 +312,61 @@ impl RayTree {
     /// The expected information (bits) of a sweep from `sensor` (world coordinates of the pan-tilt
     /// unit) on `map`. A sensor outside the grid sees nothing of it and gains 0.
     pub fn gain(&self, map: &InfoMap, sensor: [f64; 3]) -> f64 {
-        self.visit(map, sensor, |_| {})
+        self.walk_padded(map, sensor, false, |_| {})
     }
 
-    /// Like `gain`, also calling `seen(linear index)` for every cell the sweep would see.
-    pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], seen: impl FnMut(usize)) -> f64 {
-        debug_assert_eq!(map.cells.len(), self.geom.len());
-        let Some(c) = self.geom.cell_of(sensor) else {
-            return 0.0;
-        };
-        let [nx, ny, _] = self.geom.dims;
-        let base = self.geom.index(c[0], c[1], c[2]) as i64;
-        let c = c.map(|v| v as i32);
-        let [rx, ry, _] = self.reach;
-        let fits = c[0] >= rx && c[0] + rx < nx as i32 && c[1] >= ry && c[1] + ry < ny as i32;
-        if c[2] as u32 == self.level.0 && !self.level.1.is_empty() {
-            let nodes = &self.level.1;
-            return if fits {
-                Self::walk_level(nodes, map, base, seen, |_| true)
-            } else {
-                Self::walk_level(nodes, map, base, seen, |n| {
-                    ((c[0] + n.dx as i32) as u32) < nx && ((c[1] + n.dy as i32) as u32) < ny
-                })
-            };
-        }
-        if fits {
-            // The field of view fits the grid horizontally: only z can leave it.
-            let nz = self.geom.dims[2];
-            self.walk(map, base, seen, |d| ((c[2] + d[2] as i32) as u32) < nz)
-        } else {
-            self.visit_checked(map, base, c, seen)
-        }
-    }
-
-    /// The walk of a level tree; `inside(node)` checks x and y where the view may leave the grid
-    /// (the grid is convex: a ray that has left it never comes back).
-    #[inline(always)]
-    fn walk_level(
-        nodes: &[LevelNode],
-        map: &InfoMap,
-        base: i64,
-        mut seen: impl FnMut(usize),
-        inside: impl Fn(&LevelNode) -> bool,
-    ) -> f64 {
-        let (mut sum, mut i, n) = (0.0f64, 0usize, nodes.len());
-        while i < n {
-            let node = &nodes[i];
-            if !inside(node) {
-                i = node.skip as usize;
-                continue;
+    /// The information map of `prob` (from `Map4D::predict` or `Map4D::observed`) for this tree,
+    /// rays stopping at `p >= occupied_threshold`, reusing `out`'s buffer.
+    pub fn info_map(&self, prob: &[f32], occupied_threshold: f64, out: &mut InfoMap) {
+        let [nx, ny, nz] = self.geom.dims.map(|d| d as usize);
+        let (px, py) = (nx + 2 * self.pad, ny + 2 * self.pad);
+        out.pad = [self.pad, self.pad];
+        out.padded = [px, py];
+        out.cells.clear();
+        out.cells.resize(px * py * nz, -0.0);
+        let (thr, half) = (occupied_threshold as f32, information(0.5) as f32);
+        for z in 0..nz {
+            for y in 0..ny {
+                let src = &prob[nx * (y + ny * z)..nx * (y + ny * z) + nx];
+                let start = out.at(0, y, z);
+                for (o, &p) in out.cells[start..start + nx].iter_mut().zip(src) {
+                    *o = signed_information(p, thr, half);
+                }
             }
-            let idx = (base + node.off as i64) as usize;
-            let v = map.cells[idx];
-            sum += v.abs() as f64;
-            seen(idx);
-            i = if v.is_sign_negative() { node.skip as usize } else { i + 1 };
         }
-        sum
     }
 
-    /// The traversal with every node checked against the grid's bounds.
-    fn visit_checked(&self, map: &InfoMap, base: i64, c: [i32; 3], seen: impl FnMut(usize)) -> f64 {
-        let [nx, ny, nz] = self.geom.dims;
-        self.walk(map, base, seen, |d| {
-            ((c[0] + d[0] as i32) as u32) < nx
-                && ((c[1] + d[1] as i32) as u32) < ny
-                && ((c[2] + d[2] as i32) as u32) < nz
+    /// Like `gain`, also calling `seen(linear index)` for every cell of the grid the sweep would
+    /// see.
+    pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], mut seen: impl FnMut(usize)) -> f64 {
+        let [nx, ny, _] = self.geom.dims.map(|d| d as usize);
+        let [px, py] = map.padded;
+        let pad = self.pad;
+        self.walk_padded(map, sensor, false, |idx| {
+            let (x, y, z) = (idx % px, (idx / px) % py, idx / (px * py));
+            if (pad..pad + nx).contains(&x) && (pad..pad + ny).contains(&y) {
+                seen((x - pad) + nx * ((y - pad) + ny * z));
+            }
         })
     }
 
-    /// The depth-first walk of the tree from the cell at linear index `base`; `inside(offset)`
-    /// says whether a node lies in the grid (the grid is convex: a ray that has left it never
-    /// comes back, so an outside node skips its subtree).
-    #[inline(always)]
-    fn walk(&self, map: &InfoMap, base: i64, mut seen: impl FnMut(usize), inside: impl Fn([i16; 3]) -> bool) -> f64 {
+    /// The walk from the sensor's cell, reporting padded indices; `generic` forces the walk that
+    /// checks layers (for any sensor height) even where the level tree applies.
+    fn walk_padded(&self, map: &InfoMap, sensor: [f64; 3], generic: bool, mut seen: impl FnMut(usize)) -> f64 {
+        debug_assert_eq!(map.pad, [self.pad, self.pad], "an information map built by this tree");
+        let Some(c) = self.geom.cell_of(sensor) else {
+            return 0.0;
+        };
+        let nz = self.geom.dims[2];
+        let base = map.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
+        if !generic && c[2] == self.level.0 && !self.level.1.is_empty() {
+            return Self::walk_level(&self.level.1, map, base, seen);
+        }
+        // Another height: check the layers as we go.
+        let cz = c[2] as i32;
         let (mut sum, mut i, n) = (0.0f64, 0usize, self.d.len());
         while i < n {
-            if !inside(self.d[i]) {
+            if ((cz + self.d[i][2] as i32) as u32) >= nz {
                 i = self.skip[i] as usize;
                 continue;
             }
@@ -394,6 +375,21 @@ impl RayTree {
             sum += v.abs() as f64;
             seen(idx);
             i = if v.is_sign_negative() { self.skip[i] as usize } else { i + 1 };
+        }
+        sum
+    }
+
+    /// The walk of a level tree: a ray stops at a cell that stops rays (the margin's included).
+    #[inline(always)]
+    fn walk_level(nodes: &[LevelNode], map: &InfoMap, base: i64, mut seen: impl FnMut(usize)) -> f64 {
+        let (mut sum, mut i, n) = (0.0f64, 0usize, nodes.len());
+        while i < n {
+            let node = nodes[i];
+            let idx = (base + node.off as i64) as usize;
+            let v = map.cells[idx];
+            sum += v.abs() as f64;
+            seen(idx);
+            i = if v.is_sign_negative() { node.skip as usize } else { i + 1 };
         }
         sum
     }
@@ -471,7 +467,7 @@ mod tests {
     }
 
     #[test]
-    fn the_fast_path_agrees_with_the_checked_one() {
+    fn the_level_walk_agrees_with_the_checked_one() {
         let g = geom();
         let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..Default::default() }).unwrap();
         let mut seed = 11u64;
@@ -481,26 +477,29 @@ mod tests {
                 [0.05, 0.3, 0.5, 0.75, 0.95][(seed >> 33) as usize % 5]
             })
             .collect();
-        let m = InfoMap::from_probs(&prob, 0.7);
-        let sensor = [5.05, 5.05, 1.75];
-        let c = g.cell_of(sensor).unwrap();
-        let base = g.index(c[0], c[1], c[2]) as i64;
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        assert_eq!(t.level.0, c[2], "the level tree is for the sensor's layer");
-        let fast = t.visit(&m, sensor, |i| a.push(i));
-        let checked = t.visit_checked(&m, base, c.map(|v| v as i32), |i| b.push(i));
-        assert_eq!(a, b);
-        assert_eq!(fast, checked);
-        assert!(!a.is_empty());
-        // Near the grid's edge, where the view does not fit: the level walk checks x and y.
-        let edge = [0.35, 9.65, 1.75];
-        let c = g.cell_of(edge).unwrap();
-        let base = g.index(c[0], c[1], c[2]) as i64;
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        let fast = t.visit(&m, edge, |i| a.push(i));
-        let checked = t.visit_checked(&m, base, c.map(|v| v as i32), |i| b.push(i));
-        assert_eq!(a, b);
-        assert_eq!(fast, checked);
+        let mut m = InfoMap::default();
+        t.info_map(&prob, 0.7, &mut m);
+        // In the middle, and near the grid's edge (where the margin stops the rays).
+        for sensor in [[5.05, 5.05, 1.75], [0.35, 9.65, 1.75]] {
+            let c = g.cell_of(sensor).unwrap();
+            assert_eq!(t.level.0, c[2], "the level tree is for the sensor's layer");
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let level = t.walk_padded(&m, sensor, false, |i| a.push(i));
+            let generic = t.walk_padded(&m, sensor, true, |i| b.push(i));
+            assert_eq!(a, b);
+            assert_eq!(level, generic);
+            assert!(!a.is_empty());
+            // `visit` reports real cells only, each once, all within range.
+            let mut cells = Vec::new();
+            t.visit(&m, sensor, |i| cells.push(i));
+            let unique: std::collections::BTreeSet<usize> = cells.iter().copied().collect();
+            assert_eq!(unique.len(), cells.len());
+            for &i in &cells {
+                let q = g.center(g.coords(i));
+                let d = ((q[0] - sensor[0]).powi(2) + (q[1] - sensor[1]).powi(2) + (q[2] - 1.75).powi(2)).sqrt();
+                assert!(d <= 2.0 + 0.15, "{d}");
+            }
+        }
     }
 
     #[test]
@@ -510,7 +509,9 @@ mod tests {
         let t = RayTree::new(&g, &fov).unwrap();
         let mut prob = vec![0.5f32; g.len()];
         let sensor = [5.05, 5.05, 2.05];
-        let open = t.gain(&InfoMap::from_probs(&prob, 0.7), sensor);
+        let mut m = InfoMap::default();
+        t.info_map(&prob, 0.7, &mut m);
+        let open = t.gain(&m, sensor);
         let per_cell = information(0.5);
         assert!((open - per_cell * t.len() as f64).abs() < 1e-6 * open);
         // A certain wall 0.5 m away on +x hides what is behind it.
@@ -519,7 +520,8 @@ mod tests {
                 prob[g.index(55, y, z)] = 0.95;
             }
         }
-        let walled = t.gain(&InfoMap::from_probs(&prob, 0.7), sensor);
+        t.info_map(&prob, 0.7, &mut m);
+        let walled = t.gain(&m, sensor);
         assert!(walled < open * 0.75, "{walled} vs {open}");
         // And the naive caster agrees on what the wall hides (to within its sampling).
         // The naive caster counts every cell its rays touch, a slightly larger set than the
@@ -531,6 +533,6 @@ mod tests {
         let (rn, rt) = (naive / naive_open, walled / open);
         assert!((rn - rt).abs() < 0.02, "hidden share: naive {rn} tree {rt}");
         // A sensor outside the grid gains nothing.
-        assert_eq!(t.gain(&InfoMap::from_probs(&prob, 0.7), [-1.0, 0.0, 0.0]), 0.0);
+        assert_eq!(t.gain(&m, [-1.0, 0.0, 0.0]), 0.0);
     }
 }
