@@ -259,7 +259,7 @@ impl<'a> Analysis<'a> {
                 d.day,
                 pct(d.st_error),
                 pct(d.so_error),
-                d.p_value.map_or("–".into(), |p| format!("{p:.3}")),
+                d.p_value.map_or("–".into(), |p| if p < 0.001 { "< 0.001".into() } else { format!("{p:.3}") }),
                 lower,
                 d.st_changes.map_or("–".into(), |c| c.to_string()),
                 d.so_changes.map_or("–".into(), |c| c.to_string())
@@ -324,6 +324,8 @@ impl<'a> Analysis<'a> {
                 s.cells_observed
             );
         }
+        let _ = writeln!(m, "\n## Against the paper\n");
+        let _ = writeln!(m, "{}", self.findings());
         if !plots.is_empty() {
             let _ = writeln!(m, "\n## Plots\n");
             for (file, caption) in plots {
@@ -332,6 +334,52 @@ impl<'a> Analysis<'a> {
         }
         let _ = writeln!(m, "Wall time: {:.1} s. The CSV behind every plot is beside this report.", self.wall_s);
         m
+    }
+
+    /// What agrees with the paper and what does not, from the numbers, with what is known of why.
+    pub fn findings(&self) -> String {
+        let (Some(st), Some(so)) = (self.st, self.so) else {
+            return "Only one strategy was run: nothing to compare.".into();
+        };
+        let mut f = String::new();
+        let rows = self.day_rows();
+        let lower: Vec<i64> = rows
+            .iter()
+            .filter(|d| matches!((d.st_error, d.so_error, d.p_value), (Some(a), Some(b), Some(p)) if a < b && p < 0.05))
+            .map(|d| d.day)
+            .collect();
+        let _ = writeln!(
+            f,
+            "- Model error: ST significantly lower on day{} {:?} (the paper: days 3-5).",
+            if lower.len() == 1 { "" } else { "s" },
+            lower
+        );
+        let more: Vec<i64> = rows.iter().filter(|d| d.st_changes > d.so_changes).map(|d| d.day).collect();
+        let _ = writeln!(
+            f,
+            "- Changes observed: ST saw more than SO on day{} {:?} (the paper: from day 3 on). Most of the changes counted are not the office's: a sweep re-observes thousands of surface cells, and depth noise and grazing rays flip many of them between free and occupied (about {:.0} changes a tour for ST, {:.0} for SO), so the count says more about how much surface a tour sees than about what changed.",
+            if more.len() == 1 { "" } else { "s" },
+            more,
+            mean(&st.record.tours.iter().map(|t| t.changes as f64).collect::<Vec<_>>()),
+            mean(&so.record.tours.iter().map(|t| t.changes as f64).collect::<Vec<_>>())
+        );
+        let (ts, to) = (Self::table1(st), Self::table1(so));
+        let _ = writeln!(
+            f,
+            "- Table I: ST {:.0} ± {:.0} %, SO {:.0} ± {:.0} % (the paper: ST 20 ± 4 %, SO 28 ± 8 %). The inside of a seated person is never seen (rays stop at the person's surface), so those cells are observed only while the seat is empty and both models learn them as free; the deviation is mostly theirs, for both strategies.",
+            100.0 * mean(&ts),
+            100.0 * sd(&ts),
+            100.0 * mean(&to),
+            100.0 * sd(&to)
+        );
+        let (a, b) = (Self::split(st), Self::split(so));
+        let _ = writeln!(
+            f,
+            "- Tours: afternoon / morning {:.2} for ST and {:.2} for SO (the paper: about 1.3).",
+            a.afternoon as f64 / a.morning.max(1) as f64,
+            b.afternoon as f64 / b.morning.max(1) as f64
+        );
+        f
     }
 
     /// Writes `report.md` (with `plots` already drawn in `dir`), `summary.json` and the CSVs.
