@@ -567,7 +567,9 @@ impl<'a> Run<'a> {
 }
 
 /// The Table I locations: the first six workplaces, each by the cells of the region where its
-/// occupant sits (the seated person's box at the occupied pose).
+/// occupant sits that a sweep can see: the shell of the seated person's box (at the occupied
+/// pose), one cell deep. Its inside is never seen (rays stop at the person's surface), so it is
+/// observed only while the seat is empty and would say nothing of the models.
 fn table1_regions(world: &World, geom: &crate::map::GridGeometry) -> Vec<Vec<usize>> {
     let mut boxes = Vec::new();
     world
@@ -580,10 +582,16 @@ fn table1_regions(world: &World, geom: &crate::map::GridGeometry) -> Vec<Vec<usi
             boxes.clear();
             crate::world::kind::shapes(o, 1, [0.0; 4], &mut boxes);
             let seated = boxes[boxes.len() - 1];
-            let scene = Scene::new(vec![seated]);
-            let mut v = Vec::new();
-            scene.voxelize(geom, &mut v);
-            v.iter().enumerate().filter(|(_, &b)| b).map(|(i, _)| i).collect()
+            let mut inner = seated;
+            inner.half = inner.half.map(|h| (h - geom.resolution).max(0.0));
+            let (mut all, mut core) = (Vec::new(), Vec::new());
+            Scene::new(vec![seated]).voxelize(geom, &mut all);
+            if inner.half.iter().all(|&h| h > 0.0) {
+                Scene::new(vec![inner]).voxelize(geom, &mut core);
+            } else {
+                core = vec![false; all.len()];
+            }
+            (0..all.len()).filter(|&i| all[i] && !core[i]).collect()
         })
         .collect()
 }

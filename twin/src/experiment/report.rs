@@ -289,7 +289,7 @@ impl<'a> Analysis<'a> {
         let _ = writeln!(m, "\n## Table I: predicted occupancy of six workplaces\n");
         let _ = writeln!(
             m,
-            "Every hour, the mean predicted occupancy of each workplace's desk region (the cells where its occupant sits) against the share of those cells truly occupied; the mean absolute deviation per location. The paper: SO 28 ± 8 %, ST 20 ± 4 %.\n"
+            "Every hour, the mean predicted occupancy of each workplace's desk region (the cells a sweep can see of the box where its occupant sits) against the share of those cells truly occupied; the mean absolute deviation per location. The paper: SO 28 ± 8 %, ST 20 ± 4 %.\n"
         );
         let _ = writeln!(m, "| strategy | 1 | 2 | 3 | 4 | 5 | 6 | mean ± sd | the paper |");
         let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
@@ -366,7 +366,7 @@ impl<'a> Analysis<'a> {
         let (ts, to) = (Self::table1(st), Self::table1(so));
         let _ = writeln!(
             f,
-            "- Table I: ST {:.0} ± {:.0} %, SO {:.0} ± {:.0} % (the paper: ST 20 ± 4 %, SO 28 ± 8 %). The inside of a seated person is never seen (rays stop at the person's surface), so those cells are observed only while the seat is empty and both models learn them as free; the deviation is mostly theirs, for both strategies.",
+            "- Table I: ST {:.0} ± {:.0} %, SO {:.0} ± {:.0} % (the paper: ST 20 ± 4 %, SO 28 ± 8 %), over the cells of each desk region a sweep can see (the shell of the seated person's box). Here SO does well: each tour's six sweeps of 4 m cover much of a 16 × 12 m office, so SO's last look at a desk is rarely old, while ST's order-2 model of a desk seen a few dozen times smooths its hours.",
             100.0 * mean(&ts),
             100.0 * sd(&ts),
             100.0 * mean(&to),
