@@ -8,7 +8,7 @@
 
 use crate::kernel::Stream;
 use crate::map::{InfoMap, RayTree};
-use crate::robot::nav::NavMap;
+use crate::robot::nav::{Grid2, NavMap};
 use serde::{Deserialize, Serialize};
 
 /// Attempts remembered per cell.
@@ -17,9 +17,7 @@ const MEMORY: u8 = 5;
 /// The reachability map: a 2D grid of 0.5 m cells over the office.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReachabilityMap {
-    pub origin: [f64; 2],
-    pub resolution: f64,
-    pub dims: [usize; 2],
+    pub grid: Grid2,
     /// Per cell: the last attempts as bits (1 = success, newest lowest), and how many there are.
     history: Vec<(u8, u8)>,
     /// Per cell: reachable on the static navigation map (the prior of a cell never tried).
@@ -30,32 +28,18 @@ impl ReachabilityMap {
     /// A map over `min`..`max` whose untried cells take their reachability from `nav` (the
     /// static navigation map: a cell is reachable if its centre is free).
     pub fn new(min: [f64; 2], max: [f64; 2], resolution: f64, nav: &NavMap) -> Self {
-        let dims = [((max[0] - min[0]) / resolution).ceil() as usize, ((max[1] - min[1]) / resolution).ceil() as usize];
-        let prior = (0..dims[0] * dims[1])
-            .map(|i| {
-                let c = [
-                    min[0] + ((i % dims[0]) as f64 + 0.5) * resolution,
-                    min[1] + ((i / dims[0]) as f64 + 0.5) * resolution,
-                ];
-                nav.is_free(c)
-            })
-            .collect();
-        ReachabilityMap { origin: min, resolution, dims, history: vec![(0, 0); dims[0] * dims[1]], prior }
+        let grid = Grid2::new(min, max, resolution);
+        let prior = (0..grid.len()).map(|i| nav.is_free(grid.center(i))).collect();
+        ReachabilityMap { grid, history: vec![(0, 0); grid.len()], prior }
     }
 
     pub fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
-        let x = ((p[0] - self.origin[0]) / self.resolution).floor();
-        let y = ((p[1] - self.origin[1]) / self.resolution).floor();
-        (x >= 0.0 && y >= 0.0 && (x as usize) < self.dims[0] && (y as usize) < self.dims[1])
-            .then(|| x as usize + self.dims[0] * y as usize)
+        self.grid.cell_of(p)
     }
 
     /// The centre of cell `i`.
     pub fn center(&self, i: usize) -> [f64; 2] {
-        [
-            self.origin[0] + ((i % self.dims[0]) as f64 + 0.5) * self.resolution,
-            self.origin[1] + ((i / self.dims[0]) as f64 + 0.5) * self.resolution,
-        ]
+        self.grid.center(i)
     }
 
     pub fn len(&self) -> usize {

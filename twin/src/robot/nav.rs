@@ -12,12 +12,48 @@ use std::collections::BinaryHeap;
 /// Heights (m) a box must reach into to be an obstacle for the base.
 const BAND: (f64, f64) = (0.02, 1.5);
 
-/// An inflated 2D obstacle grid.
-#[derive(Clone, Debug)]
-pub struct NavMap {
+/// A uniform 2D grid over a rectangle of the floor: cells addressed row-major (x fastest).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grid2 {
     pub origin: [f64; 2],
     pub resolution: f64,
     pub dims: [usize; 2],
+}
+
+impl Grid2 {
+    /// The grid of `resolution` cells covering `min`..`max`.
+    pub fn new(min: [f64; 2], max: [f64; 2], resolution: f64) -> Self {
+        let dims = [((max[0] - min[0]) / resolution).ceil() as usize, ((max[1] - min[1]) / resolution).ceil() as usize];
+        Grid2 { origin: min, resolution, dims }
+    }
+
+    pub fn len(&self) -> usize {
+        self.dims[0] * self.dims[1]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The cell holding `p`, if it is on the grid.
+    pub fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
+        let x = ((p[0] - self.origin[0]) / self.resolution).floor();
+        let y = ((p[1] - self.origin[1]) / self.resolution).floor();
+        (x >= 0.0 && y >= 0.0 && (x as usize) < self.dims[0] && (y as usize) < self.dims[1])
+            .then(|| x as usize + self.dims[0] * y as usize)
+    }
+
+    /// The centre of cell `i`.
+    pub fn center(&self, i: usize) -> [f64; 2] {
+        let (x, y) = (i % self.dims[0], i / self.dims[0]);
+        [self.origin[0] + (x as f64 + 0.5) * self.resolution, self.origin[1] + (y as f64 + 0.5) * self.resolution]
+    }
+}
+
+/// An inflated 2D obstacle grid.
+#[derive(Clone, Debug)]
+pub struct NavMap {
+    pub grid: Grid2,
     /// Blocked cells (obstacles and their inflation), row-major (x fastest).
     pub blocked: Vec<bool>,
 }
@@ -32,8 +68,9 @@ pub struct Path {
 impl NavMap {
     /// Builds the map of `boxes` over the rectangle `min`..`max`, inflated by `radius`.
     pub fn new(boxes: &[Placed], min: [f64; 2], max: [f64; 2], resolution: f64, radius: f64) -> Self {
-        let dims = [((max[0] - min[0]) / resolution).ceil() as usize, ((max[1] - min[1]) / resolution).ceil() as usize];
-        let mut obstacle = vec![false; dims[0] * dims[1]];
+        let grid = Grid2::new(min, max, resolution);
+        let dims = grid.dims;
+        let mut obstacle = vec![false; grid.len()];
         let half = resolution / 2.0;
         for b in boxes {
             let (lo, hi) = b.aabb();
@@ -80,38 +117,27 @@ impl NavMap {
                 }
             }
         }
-        NavMap { origin: min, resolution, dims, blocked }
-    }
-
-    pub fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
-        let x = ((p[0] - self.origin[0]) / self.resolution).floor();
-        let y = ((p[1] - self.origin[1]) / self.resolution).floor();
-        (x >= 0.0 && y >= 0.0 && (x as usize) < self.dims[0] && (y as usize) < self.dims[1])
-            .then(|| x as usize + self.dims[0] * y as usize)
-    }
-
-    pub fn center(&self, i: usize) -> [f64; 2] {
-        let (x, y) = (i % self.dims[0], i / self.dims[0]);
-        [self.origin[0] + (x as f64 + 0.5) * self.resolution, self.origin[1] + (y as f64 + 0.5) * self.resolution]
+        NavMap { grid, blocked }
     }
 
     /// Whether a robot centred at `p` is free of obstacles.
     pub fn is_free(&self, p: [f64; 2]) -> bool {
-        self.cell_of(p).is_some_and(|i| !self.blocked[i])
+        self.grid.cell_of(p).is_some_and(|i| !self.blocked[i])
     }
 
     /// The shortest 8-connected path from `from` to `to`, or `None` if either end is blocked or
     /// no path joins them.
     pub fn path(&self, from: [f64; 2], to: [f64; 2]) -> Option<Path> {
-        let (s, g) = (self.cell_of(from)?, self.cell_of(to)?);
+        let (s, g) = (self.grid.cell_of(from)?, self.grid.cell_of(to)?);
         if self.blocked[s] || self.blocked[g] {
             return None;
         }
-        let w = self.dims[0];
+        let Grid2 { resolution, dims, .. } = self.grid;
+        let w = dims[0];
         let n = self.blocked.len();
         let h = |i: usize| {
             let (dx, dy) = ((i % w).abs_diff(g % w) as f64, (i / w).abs_diff(g / w) as f64);
-            (dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)) * self.resolution
+            (dx.max(dy) + (std::f64::consts::SQRT_2 - 1.0) * dx.min(dy)) * resolution
         };
         // Costs as integer micrometres, so the heap's order is total and exact.
         let um = |v: f64| (v * 1e6).round() as u64;
@@ -120,7 +146,7 @@ impl NavMap {
         let mut open = BinaryHeap::new();
         g_cost[s] = 0;
         open.push(Reverse((um(h(s)), s)));
-        let step = [um(self.resolution), um(self.resolution * std::f64::consts::SQRT_2)];
+        let step = [um(resolution), um(resolution * std::f64::consts::SQRT_2)];
         while let Some(Reverse((_, i))) = open.pop() {
             if i == g {
                 break;
@@ -128,7 +154,7 @@ impl NavMap {
             let (x, y) = ((i % w) as i64, (i / w) as i64);
             for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
                 let (u, v) = (x + dx, y + dy);
-                if u < 0 || v < 0 || u as usize >= w || v as usize >= self.dims[1] {
+                if u < 0 || v < 0 || u as usize >= w || v as usize >= dims[1] {
                     continue;
                 }
                 let j = u as usize + w * v as usize;
@@ -158,7 +184,7 @@ impl NavMap {
             cells.push(came[*cells.last().unwrap()]);
         }
         cells.reverse();
-        let mut points: Vec<[f64; 2]> = cells.iter().map(|&i| self.center(i)).collect();
+        let mut points: Vec<[f64; 2]> = cells.iter().map(|&i| self.grid.center(i)).collect();
         points[0] = from;
         *points.last_mut().unwrap() = to;
         let length = points.windows(2).map(|p| (p[1][0] - p[0][0]).hypot(p[1][1] - p[0][1])).sum();
