@@ -144,6 +144,19 @@ pub fn run(a: &RunArgs) -> Result<()> {
             twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
         }
     }
+    // The MCAP log: every event of every robot, merged in time order (ST before SO at a tie).
+    let mcap_path = out.join("run.mcap");
+    let mut log = events::mcap_log::McapLog::create(&mcap_path)?;
+    let mut merged: Vec<(twin::kernel::SimTime, usize, usize)> = Vec::new();
+    for (k, r) in results.iter().enumerate() {
+        merged.extend(r.events.iter().enumerate().map(|(i, e)| (e.time(), k, i)));
+    }
+    merged.sort();
+    for (_, k, i) in merged {
+        let r = &results[k];
+        log.write(&format!("/{}/events", r.strategy.name().to_lowercase()), &r.events[i])?;
+    }
+    log.finish()?;
     if !viewers::fonts_found() {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }
@@ -173,6 +186,6 @@ pub fn run(a: &RunArgs) -> Result<()> {
             s.cells_observed
         );
     }
-    println!("report in {} ({:.1} s)", out.join("report.md").display(), wall_s);
+    println!("report in {}, every event in {} ({:.1} s)", out.join("report.md").display(), mcap_path.display(), wall_s);
     Ok(())
 }

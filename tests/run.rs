@@ -24,7 +24,7 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let read = |d: &std::path::Path, f: &str| std::fs::read(d.join("out").join(f)).unwrap();
-    for f in ["events_st.json", "events_so.json", "map_st.t4d", "map_so.t4d", "errors.csv", "tours.csv"] {
+    for f in ["run.mcap", "events_st.json", "events_so.json", "map_st.t4d", "map_so.t4d", "errors.csv", "tours.csv"] {
         assert!(read(&a, f) == read(&b, f), "same seed, different {f}");
     }
     assert!(read(&a, "events_st.json") != read(&c, "events_st.json"), "another seed, the same day");
@@ -46,6 +46,13 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
             == 6
     );
     assert_eq!(summary["table1"]["so"].as_array().unwrap().len(), 6);
+    // The MCAP log holds every event of both robots, in time order.
+    let logged = events::mcap_log::read_events(&a.join("out/run.mcap")).unwrap();
+    let st: Vec<events::Event> = logged.iter().filter(|(t, _)| t == "/st/events").map(|(_, e)| e.clone()).collect();
+    let st_json: Vec<events::Event> = serde_json::from_slice(&read(&a, "events_st.json")).unwrap();
+    assert_eq!(st, st_json);
+    assert!(logged.iter().any(|(t, _)| t == "/so/events"));
+    assert!(logged.windows(2).all(|w| w[0].1.time() <= w[1].1.time()));
     let events: serde_json::Value = serde_json::from_slice(&read(&a, "events_st.json")).unwrap();
     let n = |kind: &str| events.as_array().unwrap().iter().filter(|e| e["event"] == kind).count();
     assert_eq!(n("slot_started"), 96);

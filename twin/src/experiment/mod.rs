@@ -51,47 +51,14 @@ pub fn run_experiment(
 
 use crate::explore::{schedule, two_opt, Plan, Planner, ReachabilityMap};
 use crate::kernel::{EventQueue, Seeds, SimTime, Stream, MINUTE_MS, SECOND_MS};
-use crate::map::{InfoMap, IntegrateStats, Map4D, RayTree};
+use crate::map::{InfoMap, Map4D, RayTree};
 use crate::robot::nav::NavMap;
 use crate::robot::{Battery, RobotConfig};
 use crate::world::activity::Activity;
 use crate::world::{Scene, World};
 use serde::{Deserialize, Serialize};
 
-/// What happened, when.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "event", rename_all = "snake_case")]
-pub enum Event {
-    ScheduleMade { time: SimTime, slots: Vec<u32>, e_g: Vec<f64>, chosen: Vec<u32> },
-    PlanMade { time: SimTime, goals: Vec<[f64; 2]>, e: Vec<f64>, e_g: f64 },
-    SlotStarted { time: SimTime, slot: u32, tour: bool, goals: Vec<[f64; 2]> },
-    Undocked { time: SimTime, battery: f64 },
-    NavigationStarted { time: SimTime, goal: usize, from: [f64; 2], to: [f64; 2], length: f64, duration_s: f64 },
-    NavigationEnded { time: SimTime, goal: usize, success: bool },
-    GoalBlocked { time: SimTime, goal: usize, retry: bool },
-    SweepTaken { time: SimTime, goal: usize, position: [f64; 2], rays: usize, hits: usize },
-    MapUpdated { time: SimTime, stats: IntegrateStats },
-    GoalsDropped { time: SimTime, goals: Vec<usize> },
-    Docked { time: SimTime, battery: f64 },
-}
-
-impl Event {
-    pub fn time(&self) -> SimTime {
-        match self {
-            Event::ScheduleMade { time, .. }
-            | Event::PlanMade { time, .. }
-            | Event::SlotStarted { time, .. }
-            | Event::Undocked { time, .. }
-            | Event::NavigationStarted { time, .. }
-            | Event::NavigationEnded { time, .. }
-            | Event::GoalBlocked { time, .. }
-            | Event::SweepTaken { time, .. }
-            | Event::MapUpdated { time, .. }
-            | Event::GoalsDropped { time, .. }
-            | Event::Docked { time, .. } => *time,
-        }
-    }
-}
+pub use events::Event;
 
 /// The two strategies compared, differing only in the map the Planner is given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

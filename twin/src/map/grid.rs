@@ -151,24 +151,7 @@ pub struct Sweep {
     pub rays: Vec<Ray>,
 }
 
-/// What one `integrate` did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct IntegrateStats {
-    pub rays: u64,
-    /// Rays dropped because their end point was NaN or infinite.
-    pub dropped_nonfinite: u64,
-    /// Rays whose end point lay outside the grid: the cells they cross inside are still
-    /// observed free, the end point is dropped.
-    pub end_outside: u64,
-    /// Rays that never cross the grid.
-    pub missed: u64,
-    pub cells_free: u64,
-    pub cells_occupied: u64,
-    /// Cells observed for the first time.
-    pub cells_new: u64,
-    /// Cells whose observed state differs from their previous observation.
-    pub cells_changed: u64,
-}
+pub use events::IntegrateStats;
 
 /// A block of 8×8×8 cells: the per-cell prediction records and last states.
 #[derive(Clone, Debug)]

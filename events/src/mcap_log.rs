@@ -1,0 +1,193 @@
+//! The lossless MCAP log of events: one channel per robot (`/st/events`, `/so/events`), each
+//! message an [`Event`] in JSON (`message_encoding` `json`) with its JSON Schema in the file
+//! (`jsonschema`, schema `twin.Event`), stamped with the simulated time (nanoseconds since the
+//! epoch). The file carries a `twin` metadata record with the vocabulary's version, and no wall
+//! clock: the same events give the same bytes.
+
+use crate::{Event, VERSION};
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Seek, Write};
+use std::path::Path;
+
+/// The writer's library string, pinned so that files do not change with the mcap crate.
+pub const LIBRARY: &str = "lifelong-twin events";
+/// The schema of every event channel.
+pub const SCHEMA_NAME: &str = "twin.Event";
+
+/// The JSON Schema of an event: an object tagged by its `event` field.
+pub fn event_schema() -> String {
+    let kinds = [
+        "schedule_made",
+        "plan_made",
+        "slot_started",
+        "undocked",
+        "navigation_started",
+        "navigation_ended",
+        "goal_blocked",
+        "sweep_taken",
+        "map_updated",
+        "goals_dropped",
+        "docked",
+    ];
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": SCHEMA_NAME,
+        "description": format!("An event of the lifelong-exploration twin (vocabulary version {VERSION}); `time` is milliseconds since the experiment's epoch (a Monday 00:00)."),
+        "type": "object",
+        "required": ["event", "time"],
+        "properties": {
+            "event": { "type": "string", "enum": kinds },
+            "time": { "type": "integer" }
+        }
+    })
+    .to_string()
+}
+
+/// Errors of the log, naming the file and the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{file}: {source}")]
+    Io { file: String, source: std::io::Error },
+    #[error("{file}: {reason}")]
+    Mcap { file: String, reason: String },
+    #[error("{file}: message {index} on {topic}: {reason}")]
+    Decode { file: String, topic: String, index: usize, reason: String },
+}
+
+/// An MCAP writer of events.
+pub struct McapLog<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    file: String,
+    schema: u16,
+    channels: BTreeMap<String, u16>,
+    sequence: u32,
+}
+
+impl McapLog<BufWriter<std::fs::File>> {
+    /// Creates `path` (replacing it).
+    pub fn create(path: &Path) -> Result<Self, LogError> {
+        let file = path.display().to_string();
+        let f = std::fs::File::create(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
+        Self::new(BufWriter::new(f), &file)
+    }
+}
+
+impl<W: Write + Seek> McapLog<W> {
+    /// A log written to `w`; `file` names it in errors.
+    pub fn new(w: W, file: &str) -> Result<Self, LogError> {
+        let err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+        let mut writer = mcap::WriteOptions::new().library(LIBRARY).profile("").create(w).map_err(err)?;
+        let schema = writer.add_schema(SCHEMA_NAME, "jsonschema", event_schema().as_bytes()).map_err(err)?;
+        let metadata = mcap::records::Metadata {
+            name: "twin".into(),
+            metadata: BTreeMap::from([("events_version".to_string(), VERSION.to_string())]),
+        };
+        writer.write_metadata(&metadata).map_err(err)?;
+        Ok(McapLog { writer, file: file.into(), schema, channels: BTreeMap::new(), sequence: 0 })
+    }
+
+    /// Writes `event` on `topic` (the channel is made the first time a topic is used).
+    pub fn write(&mut self, topic: &str, event: &Event) -> Result<(), LogError> {
+        let channel = match self.channels.get(topic) {
+            Some(&c) => c,
+            None => {
+                let c = self
+                    .writer
+                    .add_channel(self.schema, topic, "json", &BTreeMap::new())
+                    .map_err(|e| LogError::Mcap { file: self.file.clone(), reason: e.to_string() })?;
+                self.channels.insert(topic.to_string(), c);
+                c
+            }
+        };
+        let data =
+            serde_json::to_vec(event).map_err(|e| LogError::Mcap { file: self.file.clone(), reason: e.to_string() })?;
+        let t = (event.time().ms().max(0) as u64) * 1_000_000;
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
+        self.sequence += 1;
+        let file = &self.file;
+        self.writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|e| LogError::Mcap { file: file.clone(), reason: e.to_string() })
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<(), LogError> {
+        let file = self.file.clone();
+        self.writer.finish().map_err(|e| LogError::Mcap { file, reason: e.to_string() })?;
+        Ok(())
+    }
+}
+
+/// Reads every event of an MCAP log, in file order, with its topic. A truncated or corrupt file,
+/// a foreign schema or an undecodable message is an error naming the file, the record and the
+/// reason.
+pub fn read_events(path: &Path) -> Result<Vec<(String, Event)>, LogError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
+    read_events_from(&bytes, &file)
+}
+
+pub fn read_events_from(bytes: &[u8], file: &str) -> Result<Vec<(String, Event)>, LogError> {
+    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+    let stream = mcap::MessageStream::new(bytes).map_err(mcap_err)?;
+    let mut out = Vec::new();
+    for (index, m) in stream.enumerate() {
+        let m = m.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })?;
+        let topic = m.channel.topic.clone();
+        let bad = |reason: String| LogError::Decode { file: file.into(), topic: topic.clone(), index, reason };
+        let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
+        if schema != SCHEMA_NAME || m.channel.message_encoding != "json" {
+            return Err(bad(format!(
+                "schema `{schema}`, encoding `{}`: not a twin event channel",
+                m.channel.message_encoding
+            )));
+        }
+        let e: Event = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
+        out.push((topic, e));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SimTime;
+
+    fn sample() -> Vec<Event> {
+        vec![
+            Event::Undocked { time: SimTime(1000), battery: 0.9 },
+            Event::GoalBlocked { time: SimTime(2000), goal: 1, retry: true },
+            Event::Docked { time: SimTime(3000), battery: 0.8 },
+        ]
+    }
+
+    fn write(events: &[Event]) -> Vec<u8> {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut log = McapLog::new(&mut buf, "mem").unwrap();
+        for e in events {
+            log.write("/st/events", e).unwrap();
+        }
+        log.finish().unwrap();
+        buf.into_inner()
+    }
+
+    #[test]
+    fn events_round_trip_and_bytes_are_stable() {
+        let a = write(&sample());
+        assert_eq!(a, write(&sample()), "same events, same bytes");
+        let back = read_events_from(&a, "mem").unwrap();
+        assert_eq!(back.iter().map(|(_, e)| e.clone()).collect::<Vec<_>>(), sample());
+        assert!(back.iter().all(|(t, _)| t == "/st/events"));
+        assert!(a.windows(LIBRARY.len()).any(|w| w == LIBRARY.as_bytes()));
+    }
+
+    #[test]
+    fn truncated_and_foreign_files_are_errors() {
+        let a = write(&sample());
+        let e = read_events_from(&a[..a.len() / 2], "cut.mcap").unwrap_err().to_string();
+        assert!(e.starts_with("cut.mcap: "), "{e}");
+        let e = read_events_from(b"not an mcap file at all", "x.txt").unwrap_err().to_string();
+        assert!(e.starts_with("x.txt: "), "{e}");
+    }
+}
