@@ -5,13 +5,21 @@
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean
+.PHONY: run test bench lint fmt clean clients
 
 run:
 	$(CARGO) run --release --locked --bin twin -- run $(ARGS)
 
 test:
 	$(CARGO) test --release --locked --workspace
+
+# Real third-party clients read our files as users would: the official `mcap` Python package
+# opens a run's MCAP log with CRC validation (a venv in .venv, made on first use).
+clients:
+	$(CARGO) run --release --locked --bin twin -- run --config tests/clients/small.toml --out target-clients/run
+	test -x .venv/bin/python || python3 -m venv .venv
+	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0
+	.venv/bin/python tests/clients/check_mcap.py target-clients/run
 
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)

@@ -1,0 +1,41 @@
+"""Reads a run.mcap of the twin with the official `mcap` Python package, as a user would, with
+CRC validation, and checks its channels, schemas and message counts against events_*.json."""
+import json
+import sys
+from pathlib import Path
+
+from mcap.reader import make_reader
+
+
+def main(run_dir: str) -> int:
+    d = Path(run_dir)
+    with open(d / "run.mcap", "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        header = reader.get_header()
+        assert header.library == "lifelong-twin events", header.library
+        summary = reader.get_summary()
+        topics = {c.topic: c for c in summary.channels.values()}
+        assert set(topics) == {"/st/events", "/so/events"}, topics.keys()
+        for c in topics.values():
+            schema = summary.schemas[c.schema_id]
+            assert (schema.name, schema.encoding, c.message_encoding) == ("twin.Event", "jsonschema", "json"), schema
+            json.loads(schema.data)
+        counts = {t: 0 for t in topics}
+        last = -1
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            counts[channel.topic] += 1
+            event = json.loads(message.data)
+            assert message.log_time == event["time"] * 1_000_000, (message.log_time, event)
+            assert message.log_time >= last
+            last = message.log_time
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert metadata["twin"]["events_version"] == "1", metadata
+    for strategy in ("st", "so"):
+        expected = len(json.loads((d / f"events_{strategy}.json").read_text()))
+        assert counts[f"/{strategy}/events"] == expected, (strategy, counts, expected)
+    print(f"run.mcap: {sum(counts.values())} messages on {len(topics)} channels, CRCs valid, schemas and counts as expected")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1]))
