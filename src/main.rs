@@ -9,6 +9,7 @@
 mod bench;
 mod demo_cmd;
 mod fremen_cmd;
+mod replay_cmd;
 mod run_cmd;
 mod series;
 mod world_cmd;
@@ -27,6 +28,8 @@ struct Cli {
 enum Command {
     /// Run the robot in the office (one day by default) and print a summary.
     Run(run_cmd::RunArgs),
+    /// Replay a recorded run's sweeps into fresh maps and check them against its digests.
+    Replay(replay_cmd::ReplayArgs),
     /// Build a 4D map from synthetic sweeps of the built-in scene and print its predictions.
     Demo(demo_cmd::DemoArgs),
     /// FreMEn on binary time series.
@@ -62,10 +65,21 @@ enum FremenCommand {
     Eval(fremen_cmd::EvalArgs),
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // The chain of causes on one line, without a backtrace: the file and the problem.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(a) => run_cmd::run(&a),
+        Command::Replay(a) => replay_cmd::replay(&a),
         Command::Demo(a) => demo_cmd::run(&a),
         Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),
         Command::World { command: WorldCommand::Profile(a) } => world_cmd::profile(&a),

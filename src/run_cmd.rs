@@ -144,19 +144,10 @@ pub fn run(a: &RunArgs) -> Result<()> {
             twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
         }
     }
-    // The MCAP log: every event of every robot, merged in time order (ST before SO at a tie).
+    // The MCAP log: every event and every sweep of every robot, merged in time order (ST before
+    // SO at a tie, each robot's own order kept), and the map's configuration for replays.
     let mcap_path = out.join("run.mcap");
-    let mut log = events::mcap_log::McapLog::create(&mcap_path)?;
-    let mut merged: Vec<(twin::kernel::SimTime, usize, usize)> = Vec::new();
-    for (k, r) in results.iter().enumerate() {
-        merged.extend(r.events.iter().enumerate().map(|(i, e)| (e.time(), k, i)));
-    }
-    merged.sort();
-    for (_, k, i) in merged {
-        let r = &results[k];
-        log.write(&format!("/{}/events", r.strategy.name().to_lowercase()), &r.events[i])?;
-    }
-    log.finish()?;
+    write_log(&mcap_path, &cfg, &results)?;
     if !viewers::fonts_found() {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }
@@ -187,5 +178,46 @@ pub fn run(a: &RunArgs) -> Result<()> {
         );
     }
     println!("report in {}, every event in {} ({:.1} s)", out.join("report.md").display(), mcap_path.display(), wall_s);
+    Ok(())
+}
+
+/// Writes `run.mcap`: the configuration the replay needs, then every event and sweep.
+fn write_log(path: &std::path::Path, cfg: &Config, results: &[twin::experiment::report::StrategyResult]) -> Result<()> {
+    let mut log = events::mcap_log::McapLog::create(path)?;
+    let config = std::collections::BTreeMap::from([
+        ("map".to_string(), serde_json::to_string(&cfg.map)?),
+        ("sensor_fov".to_string(), serde_json::to_string(&cfg.robot.sensor.fov)?),
+        ("seed".to_string(), cfg.experiment.seed.to_string()),
+        ("days".to_string(), cfg.experiment.days.to_string()),
+    ]);
+    log.write_metadata("twin.config", config)?;
+    // (time, robot, order within the robot, what): an event index or a sweep index.
+    let mut items: Vec<(twin::kernel::SimTime, usize, usize, Result<usize, usize>)> = Vec::new();
+    for (k, r) in results.iter().enumerate() {
+        let mut order = 0;
+        let mut sweeps = r.sweeps.iter().enumerate().peekable();
+        for (i, e) in r.events.iter().enumerate() {
+            while let Some((j, _)) = sweeps.next_if(|(_, s)| s.0 <= i) {
+                items.push((r.sweeps[j].1, k, order, Err(j)));
+                order += 1;
+            }
+            items.push((e.time(), k, order, Ok(i)));
+            order += 1;
+        }
+        for (j, s) in sweeps {
+            items.push((s.1, k, order, Err(j)));
+            order += 1;
+        }
+    }
+    items.sort_by_key(|&(t, k, o, _)| (t, k, o));
+    for (_, k, _, what) in items {
+        let r = &results[k];
+        let robot = r.strategy.name().to_lowercase();
+        match what {
+            Ok(i) => log.write(&format!("/{robot}/events"), &r.events[i])?,
+            Err(j) => log.write_sweep(&format!("/{robot}/sweeps"), r.sweeps[j].1, &r.sweeps[j].2)?,
+        }
+    }
+    log.finish()?;
     Ok(())
 }

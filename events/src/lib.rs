@@ -38,17 +38,72 @@ pub struct IntegrateStats {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    ScheduleMade { time: SimTime, slots: Vec<u32>, e_g: Vec<f64>, chosen: Vec<u32> },
-    PlanMade { time: SimTime, goals: Vec<[f64; 2]>, e: Vec<f64>, e_g: f64 },
-    SlotStarted { time: SimTime, slot: u32, tour: bool, goals: Vec<[f64; 2]> },
-    Undocked { time: SimTime, battery: f64 },
-    NavigationStarted { time: SimTime, goal: usize, from: [f64; 2], to: [f64; 2], length: f64, duration_s: f64 },
-    NavigationEnded { time: SimTime, goal: usize, success: bool },
-    GoalBlocked { time: SimTime, goal: usize, retry: bool },
-    SweepTaken { time: SimTime, goal: usize, position: [f64; 2], rays: usize, hits: usize },
-    MapUpdated { time: SimTime, stats: IntegrateStats },
-    GoalsDropped { time: SimTime, goals: Vec<usize> },
-    Docked { time: SimTime, battery: f64 },
+    ScheduleMade {
+        time: SimTime,
+        slots: Vec<u32>,
+        e_g: Vec<f64>,
+        chosen: Vec<u32>,
+    },
+    PlanMade {
+        time: SimTime,
+        goals: Vec<[f64; 2]>,
+        e: Vec<f64>,
+        e_g: f64,
+    },
+    SlotStarted {
+        time: SimTime,
+        slot: u32,
+        tour: bool,
+        goals: Vec<[f64; 2]>,
+    },
+    Undocked {
+        time: SimTime,
+        battery: f64,
+    },
+    NavigationStarted {
+        time: SimTime,
+        goal: usize,
+        from: [f64; 2],
+        to: [f64; 2],
+        length: f64,
+        duration_s: f64,
+    },
+    NavigationEnded {
+        time: SimTime,
+        goal: usize,
+        success: bool,
+    },
+    GoalBlocked {
+        time: SimTime,
+        goal: usize,
+        retry: bool,
+    },
+    SweepTaken {
+        time: SimTime,
+        goal: usize,
+        position: [f64; 2],
+        rays: usize,
+        hits: usize,
+    },
+    MapUpdated {
+        time: SimTime,
+        stats: IntegrateStats,
+    },
+    GoalsDropped {
+        time: SimTime,
+        goals: Vec<usize>,
+    },
+    Docked {
+        time: SimTime,
+        battery: f64,
+    },
+    /// The digest of the robot's whole 4D map at this time (written at midnight and at the end),
+    /// for replays to check against.
+    MapDigest {
+        time: SimTime,
+        digest: u64,
+        cells_observed: u64,
+    },
 }
 
 impl Event {
@@ -64,7 +119,127 @@ impl Event {
             | Event::SweepTaken { time, .. }
             | Event::MapUpdated { time, .. }
             | Event::GoalsDropped { time, .. }
-            | Event::Docked { time, .. } => *time,
+            | Event::Docked { time, .. }
+            | Event::MapDigest { time, .. } => *time,
         }
+    }
+}
+
+/// One logged depth sweep, compact: the sensor model's direction grid (pan steps over 360°,
+/// tilt steps over the tilt band, pan-major) and one range per direction in millimetres (0: no
+/// return; 65535: nothing within the maximum range). 2 bytes a ray: a 100,000-ray sweep is
+/// 200 kB before compression, against 1.6 MB for its end points, and the twin rebuilds the rays
+/// from it bit for bit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepData {
+    /// When the sweep was taken.
+    pub time: SimTime,
+    pub origin: [f64; 3],
+    pub pan: u32,
+    pub tilt: u32,
+    pub tilt_min_deg: f64,
+    pub tilt_max_deg: f64,
+    /// Maximum range, metres.
+    pub range: f64,
+    pub ranges: Vec<u16>,
+}
+
+const SWEEP_MAGIC: &[u8; 4] = b"TWSW";
+const SWEEP_VERSION: u16 = 1;
+
+impl SweepData {
+    /// The message encoding of a sweep channel.
+    pub const ENCODING: &'static str = "twin.sweep.v1";
+
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = Vec::with_capacity(70 + 2 * self.ranges.len());
+        w.extend_from_slice(SWEEP_MAGIC);
+        w.extend_from_slice(&SWEEP_VERSION.to_le_bytes());
+        w.extend_from_slice(&self.time.ms().to_le_bytes());
+        for v in self.origin {
+            w.extend_from_slice(&v.to_le_bytes());
+        }
+        w.extend_from_slice(&self.pan.to_le_bytes());
+        w.extend_from_slice(&self.tilt.to_le_bytes());
+        for v in [self.tilt_min_deg, self.tilt_max_deg, self.range] {
+            w.extend_from_slice(&v.to_le_bytes());
+        }
+        w.extend_from_slice(&(self.ranges.len() as u32).to_le_bytes());
+        for r in &self.ranges {
+            w.extend_from_slice(&r.to_le_bytes());
+        }
+        w
+    }
+
+    /// Parses `to_bytes`'s layout; the error says what is wrong.
+    pub fn from_bytes(b: &[u8]) -> Result<Self, String> {
+        let mut r = Bytes { b, pos: 0 };
+        if r.take(4, "the magic")? != SWEEP_MAGIC {
+            return Err("not a twin sweep (bad magic)".into());
+        }
+        let version = u16::from_le_bytes(r.array(2, "the version")?);
+        if version != SWEEP_VERSION {
+            return Err(format!("sweep format version {version}, this program reads {SWEEP_VERSION}"));
+        }
+        let time = SimTime(i64::from_le_bytes(r.array(8, "the time")?));
+        let origin = [r.f64("the origin")?, r.f64("the origin")?, r.f64("the origin")?];
+        let pan = u32::from_le_bytes(r.array(4, "the pan steps")?);
+        let tilt = u32::from_le_bytes(r.array(4, "the tilt steps")?);
+        let (tilt_min_deg, tilt_max_deg) = (r.f64("the tilt band")?, r.f64("the tilt band")?);
+        let range = r.f64("the range")?;
+        let n = u32::from_le_bytes(r.array(4, "the ray count")?) as usize;
+        if n as u64 != pan as u64 * tilt as u64 {
+            return Err(format!("{n} ranges for {pan} × {tilt} directions"));
+        }
+        let ranges = r.take(2 * n, "the ranges")?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+        if origin.iter().chain([tilt_min_deg, tilt_max_deg, range].iter()).any(|v| !v.is_finite()) {
+            return Err("a non-finite origin, tilt or range".into());
+        }
+        Ok(SweepData { time, origin, pan, tilt, tilt_min_deg, tilt_max_deg, range, ranges })
+    }
+}
+
+/// A little-endian reader that says what it was reading when the bytes ran out.
+struct Bytes<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Bytes<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+        if self.b.len() - self.pos < n {
+            return Err(format!("truncated sweep ({} bytes) while reading {what}", self.b.len()));
+        }
+        self.pos += n;
+        Ok(&self.b[self.pos - n..self.pos])
+    }
+    fn array<const N: usize>(&mut self, n: usize, what: &str) -> Result<[u8; N], String> {
+        Ok(self.take(n, what)?.try_into().expect("n == N"))
+    }
+    fn f64(&mut self, what: &str) -> Result<f64, String> {
+        Ok(f64::from_le_bytes(self.array(8, what)?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweeps_round_trip_and_bad_bytes_are_errors() {
+        let s = SweepData {
+            time: SimTime(123),
+            origin: [1.0, 2.0, 1.7],
+            pan: 3,
+            tilt: 2,
+            tilt_min_deg: -45.0,
+            tilt_max_deg: 45.0,
+            range: 4.0,
+            ranges: vec![0, 1, 2000, 65535, 7, 8],
+        };
+        let b = s.to_bytes();
+        assert_eq!(SweepData::from_bytes(&b).unwrap(), s);
+        assert!(SweepData::from_bytes(&b[..b.len() - 1]).unwrap_err().contains("truncated"));
+        assert!(SweepData::from_bytes(b"XXXX").unwrap_err().contains("bad magic"));
     }
 }

@@ -1,10 +1,12 @@
-//! The lossless MCAP log of events: one channel per robot (`/st/events`, `/so/events`), each
+//! The lossless MCAP log of a run: per robot an event channel (`/st/events`, `/so/events`), each
 //! message an [`Event`] in JSON (`message_encoding` `json`) with its JSON Schema in the file
-//! (`jsonschema`, schema `twin.Event`), stamped with the simulated time (nanoseconds since the
-//! epoch). The file carries a `twin` metadata record with the vocabulary's version, and no wall
-//! clock: the same events give the same bytes.
+//! (`jsonschema`, schema `twin.Event`), and a sweep channel (`/st/sweeps`, ...) of
+//! [`SweepData`] (`message_encoding` `twin.sweep.v1`, its layout documented there), stamped with
+//! the simulated time (nanoseconds since the epoch). The file carries a `twin` metadata record
+//! with the vocabulary's version, and no wall clock: the same run gives the same bytes. Chunks are
+//! zstd-compressed.
 
-use crate::{Event, VERSION};
+use crate::{Event, SweepData, VERSION};
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
@@ -28,6 +30,7 @@ pub fn event_schema() -> String {
         "map_updated",
         "goals_dropped",
         "docked",
+        "map_digest",
     ];
     serde_json::json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -60,6 +63,7 @@ pub struct McapLog<W: Write + Seek> {
     file: String,
     schema: u16,
     channels: BTreeMap<String, u16>,
+    sweep_channels: BTreeMap<String, u16>,
     sequence: u32,
 }
 
@@ -76,14 +80,26 @@ impl<W: Write + Seek> McapLog<W> {
     /// A log written to `w`; `file` names it in errors.
     pub fn new(w: W, file: &str) -> Result<Self, LogError> {
         let err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
-        let mut writer = mcap::WriteOptions::new().library(LIBRARY).profile("").create(w).map_err(err)?;
+        let mut writer = mcap::WriteOptions::new()
+            .library(LIBRARY)
+            .profile("")
+            .compression(Some(mcap::Compression::Zstd))
+            .create(w)
+            .map_err(err)?;
         let schema = writer.add_schema(SCHEMA_NAME, "jsonschema", event_schema().as_bytes()).map_err(err)?;
         let metadata = mcap::records::Metadata {
             name: "twin".into(),
             metadata: BTreeMap::from([("events_version".to_string(), VERSION.to_string())]),
         };
         writer.write_metadata(&metadata).map_err(err)?;
-        Ok(McapLog { writer, file: file.into(), schema, channels: BTreeMap::new(), sequence: 0 })
+        Ok(McapLog {
+            writer,
+            file: file.into(),
+            schema,
+            channels: BTreeMap::new(),
+            sweep_channels: BTreeMap::new(),
+            sequence: 0,
+        })
     }
 
     /// Writes `event` on `topic` (the channel is made the first time a topic is used).
@@ -111,6 +127,33 @@ impl<W: Write + Seek> McapLog<W> {
             .map_err(|e| LogError::Mcap { file: file.clone(), reason: e.to_string() })
     }
 
+    /// Writes a sweep on `topic`, stamped `at` (when it was folded into the map).
+    pub fn write_sweep(&mut self, topic: &str, at: crate::SimTime, sweep: &SweepData) -> Result<(), LogError> {
+        let file = self.file.clone();
+        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: e.to_string() };
+        let channel = match self.sweep_channels.get(topic) {
+            Some(&c) => c,
+            None => {
+                let c = self.writer.add_channel(0, topic, SweepData::ENCODING, &BTreeMap::new()).map_err(err)?;
+                self.sweep_channels.insert(topic.to_string(), c);
+                c
+            }
+        };
+        let t = (at.ms().max(0) as u64) * 1_000_000;
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
+        self.sequence += 1;
+        self.writer.write_to_known_channel(&header, &sweep.to_bytes()).map_err(err)
+    }
+
+    /// Writes a metadata record.
+    pub fn write_metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> Result<(), LogError> {
+        let file = self.file.clone();
+        self.writer
+            .write_metadata(&mcap::records::Metadata { name: name.into(), metadata: values })
+            .map_err(|e| LogError::Mcap { file, reason: e.to_string() })
+    }
+
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<(), LogError> {
         let file = self.file.clone();
@@ -119,34 +162,78 @@ impl<W: Write + Seek> McapLog<W> {
     }
 }
 
-/// Reads every event of an MCAP log, in file order, with its topic. A truncated or corrupt file,
-/// a foreign schema or an undecodable message is an error naming the file, the record and the
-/// reason.
-pub fn read_events(path: &Path) -> Result<Vec<(String, Event)>, LogError> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
-    read_events_from(&bytes, &file)
+/// One message of a log.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Entry {
+    Event { topic: String, event: Event },
+    Sweep { topic: String, at: crate::SimTime, sweep: SweepData },
 }
 
-pub fn read_events_from(bytes: &[u8], file: &str) -> Result<Vec<(String, Event)>, LogError> {
+/// A whole log: its messages in file order and its metadata records.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Log {
+    pub entries: Vec<Entry>,
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// Reads a whole MCAP log. A truncated or corrupt file, a channel of another schema or encoding,
+/// or an undecodable message is an error naming the file, the record and the reason.
+pub fn read_log(path: &Path) -> Result<Log, LogError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
+    read_log_from(&bytes, &file)
+}
+
+pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
     let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
-    let stream = mcap::MessageStream::new(bytes).map_err(mcap_err)?;
-    let mut out = Vec::new();
-    for (index, m) in stream.enumerate() {
+    let mut log = Log::default();
+    for (index, m) in mcap::MessageStream::new(bytes).map_err(mcap_err)?.enumerate() {
         let m = m.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })?;
         let topic = m.channel.topic.clone();
         let bad = |reason: String| LogError::Decode { file: file.into(), topic: topic.clone(), index, reason };
         let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
-        if schema != SCHEMA_NAME || m.channel.message_encoding != "json" {
-            return Err(bad(format!(
-                "schema `{schema}`, encoding `{}`: not a twin event channel",
-                m.channel.message_encoding
-            )));
+        match (schema, m.channel.message_encoding.as_str()) {
+            (SCHEMA_NAME, "json") => {
+                let event: Event = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
+                log.entries.push(Entry::Event { topic, event });
+            }
+            ("", SweepData::ENCODING) => {
+                let sweep = SweepData::from_bytes(&m.data).map_err(bad)?;
+                let at = crate::SimTime((m.log_time / 1_000_000) as i64);
+                log.entries.push(Entry::Sweep { topic, at, sweep });
+            }
+            (s, e) => return Err(bad(format!("schema `{s}`, encoding `{e}`: not a channel of a twin log"))),
         }
-        let e: Event = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
-        out.push((topic, e));
     }
-    Ok(out)
+    for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
+        if let Ok(mcap::records::Record::Metadata(md)) = record {
+            log.metadata.insert(md.name, md.metadata);
+        }
+    }
+    Ok(log)
+}
+
+/// Reads every event of an MCAP log, in file order, with its topic (sweeps left out).
+pub fn read_events(path: &Path) -> Result<Vec<(String, Event)>, LogError> {
+    Ok(read_log(path)?
+        .entries
+        .into_iter()
+        .filter_map(|e| match e {
+            Entry::Event { topic, event } => Some((topic, event)),
+            Entry::Sweep { .. } => None,
+        })
+        .collect())
+}
+
+pub fn read_events_from(bytes: &[u8], file: &str) -> Result<Vec<(String, Event)>, LogError> {
+    Ok(read_log_from(bytes, file)?
+        .entries
+        .into_iter()
+        .filter_map(|e| match e {
+            Entry::Event { topic, event } => Some((topic, event)),
+            Entry::Sweep { .. } => None,
+        })
+        .collect())
 }
 
 #[cfg(test)]
@@ -180,6 +267,31 @@ mod tests {
         assert_eq!(back.iter().map(|(_, e)| e.clone()).collect::<Vec<_>>(), sample());
         assert!(back.iter().all(|(t, _)| t == "/st/events"));
         assert!(a.windows(LIBRARY.len()).any(|w| w == LIBRARY.as_bytes()));
+    }
+
+    #[test]
+    fn sweeps_and_metadata_round_trip() {
+        let sweep = SweepData {
+            time: SimTime(5000),
+            origin: [1.0, 2.0, 1.7],
+            pan: 2,
+            tilt: 2,
+            tilt_min_deg: -45.0,
+            tilt_max_deg: 45.0,
+            range: 4.0,
+            ranges: vec![0, 1500, 65535, 3999],
+        };
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut log = McapLog::new(&mut buf, "mem").unwrap();
+        log.write_metadata("twin.config", BTreeMap::from([("map".to_string(), "{}".to_string())])).unwrap();
+        log.write("/st/events", &sample()[0]).unwrap();
+        log.write_sweep("/st/sweeps", SimTime(6000), &sweep).unwrap();
+        log.finish().unwrap();
+        let back = read_log_from(&buf.into_inner(), "mem").unwrap();
+        assert_eq!(back.entries.len(), 2);
+        assert_eq!(back.entries[1], Entry::Sweep { topic: "/st/sweeps".into(), at: SimTime(6000), sweep });
+        assert_eq!(back.metadata["twin.config"]["map"], "{}");
+        assert_eq!(back.metadata["twin"]["events_version"], VERSION.to_string());
     }
 
     #[test]

@@ -15,24 +15,32 @@ def main(run_dir: str) -> int:
         assert header.library == "lifelong-twin events", header.library
         summary = reader.get_summary()
         topics = {c.topic: c for c in summary.channels.values()}
-        assert set(topics) == {"/st/events", "/so/events"}, topics.keys()
-        for c in topics.values():
-            schema = summary.schemas[c.schema_id]
-            assert (schema.name, schema.encoding, c.message_encoding) == ("twin.Event", "jsonschema", "json"), schema
-            json.loads(schema.data)
+        assert set(topics) == {"/st/events", "/so/events", "/st/sweeps", "/so/sweeps"}, topics.keys()
+        for t, c in topics.items():
+            if t.endswith("/events"):
+                schema = summary.schemas[c.schema_id]
+                assert (schema.name, schema.encoding, c.message_encoding) == ("twin.Event", "jsonschema", "json"), schema
+                json.loads(schema.data)
+            else:
+                assert (c.schema_id, c.message_encoding) == (0, "twin.sweep.v1"), c
         counts = {t: 0 for t in topics}
         last = -1
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             counts[channel.topic] += 1
-            event = json.loads(message.data)
-            assert message.log_time == event["time"] * 1_000_000, (message.log_time, event)
+            if channel.topic.endswith("/events"):
+                event = json.loads(message.data)
+                assert message.log_time == event["time"] * 1_000_000, (message.log_time, event)
+            else:
+                assert message.data[:4] == b"TWSW", message.data[:4]
             assert message.log_time >= last
             last = message.log_time
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         assert metadata["twin"]["events_version"] == "1", metadata
     for strategy in ("st", "so"):
-        expected = len(json.loads((d / f"events_{strategy}.json").read_text()))
-        assert counts[f"/{strategy}/events"] == expected, (strategy, counts, expected)
+        events = json.loads((d / f"events_{strategy}.json").read_text())
+        assert counts[f"/{strategy}/events"] == len(events), (strategy, counts, len(events))
+        updates = sum(1 for e in events if e["event"] == "map_updated")
+        assert counts[f"/{strategy}/sweeps"] == updates, (strategy, counts, updates)
     print(f"run.mcap: {sum(counts.values())} messages on {len(topics)} channels, CRCs valid, schemas and counts as expected")
     return 0
 

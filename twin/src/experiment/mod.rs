@@ -39,6 +39,7 @@ pub fn run_experiment(
             record: run.record,
             summary: run.summary,
             events: run.events,
+            sweeps: run.sweeps,
             map: Some(run.map),
         })
     };
@@ -172,7 +173,12 @@ pub struct Run<'a> {
     info: InfoMap,
     sensor_rng: Stream,
     dirs: Vec<[f64; 3]>,
-    pending_sweep: Option<crate::map::Sweep>,
+    pending_sweep: Option<(crate::map::Sweep, Vec<u16>)>,
+    /// The sensor's direction grid (pan, tilt steps).
+    steps: (usize, usize),
+    /// Every sweep folded into the map, compact, with when it was folded in and how many events
+    /// came before it (for the log).
+    pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
     pub summary: Summary,
 }
 
@@ -231,6 +237,8 @@ impl<'a> Run<'a> {
             sensor_rng: seeds.stream(&format!("robot.sensor.{name}")),
             dirs: r.sensor.fov.directions(p, t),
             pending_sweep: None,
+            steps: (p, t),
+            sweeps: Vec::new(),
             summary: Summary::default(),
         })
     }
@@ -280,6 +288,9 @@ impl<'a> Run<'a> {
                 let e = &self.cfg.experiment;
                 let per_day = 24 * 60 / e.slot_minutes;
                 self.measure(t)?;
+                if s % per_day == 0 && s > 0 {
+                    self.log_digest(t);
+                }
                 if s % per_day == 0 {
                     self.make_schedule(t, s, per_day)?;
                 }
@@ -340,7 +351,11 @@ impl<'a> Run<'a> {
                 self.reach.record(self.pos, true);
                 self.events.push(Event::NavigationEnded { time: t, goal: g, success: true });
                 let scene = self.scene(t);
-                let sweep = self.cfg.robot.sensor.sweep(&scene, self.pos, t, &self.dirs, &mut self.sensor_rng);
+                let sensor = &self.cfg.robot.sensor;
+                let ranges = sensor.ranges(&scene, self.pos, &self.dirs, &mut self.sensor_rng);
+                let origin = sensor.origin(self.pos);
+                let rays = crate::world::rays_from_ranges(origin, &self.dirs, &ranges, sensor.fov.range);
+                let sweep = crate::map::Sweep { time: t, origin, rays };
                 let hits = sweep.rays.iter().filter(|r| r.hit).count();
                 self.events.push(Event::SweepTaken {
                     time: t,
@@ -349,14 +364,14 @@ impl<'a> Run<'a> {
                     rays: sweep.rays.len(),
                     hits,
                 });
-                self.pending_sweep = Some(sweep);
+                self.pending_sweep = Some((sweep, ranges));
                 let s = self.robot().sweep_s;
                 self.queue.schedule(t + Self::secs(s), Step::SweepDone(g));
             }
             Step::SweepDone(g) => {
                 let r = self.robot().clone();
                 self.battery.drain(r.draw_w, r.sweep_s);
-                if let Some(sweep) = self.pending_sweep.take() {
+                if let Some((sweep, ranges)) = self.pending_sweep.take() {
                     // The information the sweep brings, against the map this strategy plans on.
                     self.strategy_map(sweep.time)?;
                     let pred = &self.pred;
@@ -372,6 +387,18 @@ impl<'a> Run<'a> {
                         tour.info_bits += bits;
                     }
                     self.events.push(Event::MapUpdated { time: t, stats });
+                    let fov = &self.cfg.robot.sensor.fov;
+                    let data = events::SweepData {
+                        time: sweep.time,
+                        origin: sweep.origin,
+                        pan: self.steps.0 as u32,
+                        tilt: self.steps.1 as u32,
+                        tilt_min_deg: fov.tilt_min_deg,
+                        tilt_max_deg: fov.tilt_max_deg,
+                        range: fov.range,
+                        ranges,
+                    };
+                    self.sweeps.push((self.events.len(), t, data));
                 }
                 self.next_goal = g + 1;
                 self.go_on(t);
@@ -508,9 +535,16 @@ impl<'a> Run<'a> {
         self.queue.schedule(t + Self::secs(secs + r.dock_s), Step::AtDock);
     }
 
+    /// A `MapDigest` event: the map's digest now, for replays to check against.
+    fn log_digest(&mut self, t: SimTime) {
+        let (digest, cells_observed) = (self.map.digest(), self.map.observed_cells() as u64);
+        self.events.push(Event::MapDigest { time: t, digest, cells_observed });
+    }
+
     /// The end-of-run summary: map error against the ground truth at the last event's time.
     fn finish(&mut self) {
         let t = self.events.last().map_or(SimTime::EPOCH, |e| e.time());
+        self.log_digest(t);
         let geom = *self.map.geometry();
         let mut truth = Vec::new();
         self.scene(t).voxelize(&geom, &mut truth);

@@ -18,6 +18,9 @@ pub struct StrategyResult {
     pub summary: Summary,
     #[serde(skip)]
     pub events: Vec<super::Event>,
+    /// Every sweep folded into the map, with when and after how many events.
+    #[serde(skip)]
+    pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
     #[serde(skip)]
     pub map: Option<crate::map::Map4D>,
 }

@@ -617,8 +617,8 @@ impl Map4D {
         Some(fremen::Model { alpha0: block.alpha0[l] as f64, components: comps })
     }
 
-    /// A digest of the map's whole learned state (FNV-1a over the block table order, the counts
-    /// and the sums' bits): equal digests mean equal maps.
+    /// A digest of the map's whole learned state (FNV-1a over 32-bit words, in block-table order:
+    /// states, counts and the sums' bits): equal digests mean equal maps.
     pub fn digest(&self) -> u64 {
         let mut h = Fnv::new();
         let mut sums = Vec::new();
@@ -627,15 +627,15 @@ impl Map4D {
         for (bi, b) in self.ordered_blocks() {
             h.bytes(&bi.to_le_bytes());
             for l in 0..BLOCK_CELLS {
-                h.bytes(&[b.state[l]]);
+                h.word(b.state[l] as u32);
                 if b.slot[l] != NONE {
                     let occupied = b.state[l] == CellState::Occupied as u8;
                     let [n, o] = self.records.counts(b.slot[l], occupied);
-                    h.bytes(&n.to_le_bytes());
-                    h.bytes(&o.to_le_bytes());
+                    h.word(n);
+                    h.word(o);
                     self.records.sums(b.slot[l], occupied, &mut sums);
                     for v in &sums {
-                        h.bytes(&v.to_bits().to_le_bytes());
+                        h.word(v.to_bits());
                     }
                 }
             }
@@ -823,8 +823,17 @@ impl Fnv {
             self.0 = self.0.wrapping_mul(0x100_0000_01b3);
         }
     }
+    /// One 32-bit word at a time (FNV-1a over words, with a final avalanche in `finish`).
+    #[inline]
+    pub(crate) fn word(&mut self, w: u32) {
+        self.0 ^= w as u64;
+        self.0 = self.0.wrapping_mul(0x100_0000_01b3);
+    }
     pub(crate) fn finish(&self) -> u64 {
-        self.0
+        let mut h = self.0;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^ (h >> 33)
     }
 }
 

@@ -343,23 +343,38 @@ impl Default for DepthSensor {
 
 impl DepthSensor {
     /// A sweep from `position` (x, y on the floor) at time `t` of `scene`: rays ending at the first
-    /// surface (with noise, a hit) or at the maximum range; dropped rays are left out. The rays
-    /// are cast on several threads, in fixed chunks with their own noise streams, so the sweep is
-    /// the same whatever the number of threads.
+    /// surface (with noise, a hit) or at the maximum range; dropped rays are left out. The ranges
+    /// are whole millimetres, as a depth camera gives them ([`Self::ranges`]), so a sweep is
+    /// rebuilt exactly from its logged ranges ([`rays_from_ranges`]).
     pub fn sweep(&self, scene: &Scene, position: [f64; 2], t: SimTime, dirs: &[[f64; 3]], rng: &mut Stream) -> Sweep {
+        let o = self.origin(position);
+        let ranges = self.ranges(scene, position, dirs, rng);
+        Sweep { time: t, origin: o, rays: rays_from_ranges(o, dirs, &ranges, self.fov.range) }
+    }
+
+    /// The sensor's position for a robot at `position`.
+    pub fn origin(&self, position: [f64; 2]) -> [f64; 3] {
+        [position[0], position[1], self.fov.height]
+    }
+
+    /// The range of every direction in millimetres: [`RANGE_DROPPED`] for a ray that returned
+    /// nothing, [`RANGE_MAX`] for one that reached the maximum range. The rays are cast on several
+    /// threads, in fixed chunks with their own noise streams, so the result is the same whatever
+    /// the number of threads.
+    pub fn ranges(&self, scene: &Scene, position: [f64; 2], dirs: &[[f64; 3]], rng: &mut Stream) -> Vec<u16> {
         const CHUNK: usize = 4096;
-        let o = [position[0], position[1], self.fov.height];
+        let o = self.origin(position);
         let seed = rng.seed();
         let chunks: Vec<&[[f64; 3]]> = dirs.chunks(CHUNK).collect();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 4).min(chunks.len().max(1));
-        let cast_chunk = |k: usize| -> Vec<Ray> {
+        let cast_chunk = |k: usize| -> Vec<u16> {
             let mut r = Stream::sub(seed, k as u64);
-            chunks[k].iter().filter_map(|d| self.ray(scene, o, *d, &mut r)).collect()
+            chunks[k].iter().map(|d| self.range(scene, o, *d, &mut r)).collect()
         };
-        let parts: Vec<Vec<Ray>> = if threads <= 1 {
+        let parts: Vec<Vec<u16>> = if threads <= 1 {
             (0..chunks.len()).map(cast_chunk).collect()
         } else {
-            let mut parts: Vec<Vec<Ray>> = vec![Vec::new(); chunks.len()];
+            let mut parts: Vec<Vec<u16>> = vec![Vec::new(); chunks.len()];
             std::thread::scope(|s| {
                 let per = chunks.len().div_ceil(threads);
                 for (w, out) in parts.chunks_mut(per).enumerate() {
@@ -373,25 +388,43 @@ impl DepthSensor {
             });
             parts
         };
-        Sweep { time: t, origin: o, rays: parts.concat() }
+        parts.concat()
     }
 
-    /// One ray along unit `d` from `o`, or `None` if it drops out or returns nothing usable.
-    fn ray(&self, scene: &Scene, o: [f64; 3], d: [f64; 3], rng: &mut Stream) -> Option<Ray> {
+    /// The range of one ray along unit `d` from `o`, in millimetres.
+    fn range(&self, scene: &Scene, o: [f64; 3], d: [f64; 3], rng: &mut Stream) -> u16 {
         if rng.chance(self.dropout) {
-            return None;
+            return RANGE_DROPPED;
         }
-        let (dist, hit) = match scene.cast(o, d, self.fov.range) {
+        match scene.cast(o, d, self.fov.range) {
             Some(r) if r >= self.range_min => {
                 let noisy = r + rng.normal(0.0, self.noise_at_1m * r * r);
                 // The point lies just inside the surface, in the cell that holds it.
-                (noisy.max(self.range_min) + 1e-3, true)
+                let mm = ((noisy.max(self.range_min) + 1e-3) * 1000.0).round();
+                mm.clamp(1.0, (RANGE_MAX - 1) as f64) as u16
             }
-            Some(_) => return None,
-            None => (self.fov.range, false),
-        };
-        Some(Ray { end: [0, 1, 2].map(|i| (o[i] + d[i] * dist) as f32), hit })
+            Some(_) => RANGE_DROPPED,
+            None => RANGE_MAX,
+        }
     }
+}
+
+/// A logged range: the ray returned nothing.
+pub const RANGE_DROPPED: u16 = 0;
+/// A logged range: the ray reached the maximum range without a hit.
+pub const RANGE_MAX: u16 = u16::MAX;
+
+/// The rays of a sweep from `origin` along `dirs` with `ranges` (millimetres, see
+/// [`DepthSensor::ranges`]), `range` the maximum range in metres.
+pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], range: f64) -> Vec<Ray> {
+    dirs.iter()
+        .zip(ranges)
+        .filter(|(_, &r)| r != RANGE_DROPPED)
+        .map(|(d, &r)| {
+            let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
+            Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -447,8 +480,12 @@ mod tests {
         let mut rng = crate::kernel::Seeds::new(1).stream("robot.sensor");
         let s = exact.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut rng);
         assert_eq!(s.origin, [4.5, 6.5, 1.7]);
-        // Down: the floor's top (z = 0), the point 1 mm inside it.
+        // Down: the floor's top (z = 0), the point 1 mm inside it (ranges are whole millimetres).
         assert!(s.rays[0].hit && (s.rays[0].end[2] + 0.001).abs() < 1e-5, "{:?}", s.rays[0]);
+        // The sweep is rebuilt exactly from its ranges.
+        let mut rng = crate::kernel::Seeds::new(1).stream("robot.sensor");
+        let ranges = exact.ranges(&scene, [4.5, 6.5], &dirs, &mut rng);
+        assert_eq!(rays_from_ranges(s.origin, &dirs, &ranges, exact.fov.range), s.rays);
         // +x at 1.7 m: nothing within 4 m; +y: nothing either (the north wall is 6.5 m away).
         assert!(!s.rays[1].hit && (s.rays[1].end[0] - 8.5).abs() < 1e-5);
         assert!(!s.rays[2].hit);
