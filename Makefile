@@ -5,7 +5,7 @@
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients
+.PHONY: run test bench lint fmt clean clients golden
 
 run:
 	$(CARGO) run --release --locked --bin twin -- run $(ARGS)
@@ -16,10 +16,15 @@ test:
 # Real third-party clients read our files as users would: the official `mcap` Python package
 # opens a run's MCAP log with CRC validation (a venv in .venv, made on first use).
 clients:
-	$(CARGO) run --release --locked --bin twin -- run --config tests/clients/small.toml --out target-clients/run
+	$(CARGO) run --release --locked --bin twin -- run --config recordings/small.toml --out target-clients/run
 	test -x .venv/bin/python || python3 -m venv .venv
 	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0
 	.venv/bin/python tests/clients/check_mcap.py target-clients/run
+
+# Regenerate the golden recording on purpose (after a change of behaviour), then commit it.
+golden:
+	$(CARGO) run --release --locked --bin twin -- run --config recordings/small.toml --out target-golden/small
+	cp target-golden/small/run.mcap recordings/small/run.mcap
 
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)

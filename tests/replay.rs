@@ -6,7 +6,7 @@ use common::*;
 
 fn recorded(name: &str) -> std::path::PathBuf {
     let d = scratch(name);
-    let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/clients/small.toml");
+    let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/small.toml");
     let out = d.join("run");
     twin_ok(&["run", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     out.join("run.mcap")
