@@ -92,3 +92,14 @@ fn bad_configuration_is_refused_with_the_key() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+#[test]
+fn the_log_is_the_same_on_one_thread_and_on_two() {
+    let (a, b) = (scratch("threads-1"), scratch("threads-2"));
+    for (d, n) in [(&a, 1), (&b, 2)] {
+        let o = run_in(d, &format!("{SMALL}\n[robot]\nthreads = {n}\n"), &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let read = |d: &std::path::Path| std::fs::read(d.join("out/run.mcap")).unwrap();
+    assert!(read(&a) == read(&b), "1 and 2 threads gave different logs");
+}

@@ -209,6 +209,8 @@ impl<'a> Run<'a> {
         let tree = RayTree::new(map.geometry(), &r.sensor.fov)?;
         let n = map.geometry().len();
         let regions = table1_regions(world, map.geometry());
+        let mut map = map;
+        map.set_threads(cfg.robot.threads());
         Ok(Run {
             strategy,
             offset,
@@ -352,7 +354,8 @@ impl<'a> Run<'a> {
                 self.events.push(Event::NavigationEnded { time: t, goal: g, success: true });
                 let scene = self.scene(t);
                 let sensor = &self.cfg.robot.sensor;
-                let ranges = sensor.ranges(&scene, self.pos, &self.dirs, &mut self.sensor_rng);
+                let ranges =
+                    sensor.ranges(&scene, self.pos, &self.dirs, &mut self.sensor_rng, self.cfg.robot.threads());
                 let origin = sensor.origin(self.pos);
                 let rays = crate::world::rays_from_ranges(origin, &self.dirs, &ranges, sensor.fov.range);
                 let sweep = crate::map::Sweep { time: t, origin, rays };

@@ -32,6 +32,9 @@ pub struct RobotConfig {
     pub draw_w: f64,
     pub charge_w: f64,
     pub sensor: DepthSensor,
+    /// Threads for the robot's parallel work (sweeps, plans, map updates); 0: the machine's
+    /// cores, at most 4. Results never depend on it.
+    pub threads: usize,
 }
 
 impl Default for RobotConfig {
@@ -48,15 +51,18 @@ impl Default for RobotConfig {
             draw_w: 200.0,
             charge_w: 400.0,
             sensor: DepthSensor::default(),
+            threads: 0,
         }
     }
 }
 
 impl RobotConfig {
-    /// Threads for the robot's parallel work (sweeps, plans): the machine's cores, at most 4.
-    /// Results never depend on it.
+    /// Threads for the robot's parallel work: `threads`, or the machine's cores (at most 4).
     pub fn threads(&self) -> usize {
-        std::thread::available_parallelism().map_or(1, |n| n.get()).min(4)
+        match self.threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
+            n => n,
+        }
     }
 
     /// Checks every value; the error is (key, reason).

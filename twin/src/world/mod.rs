@@ -348,7 +348,8 @@ impl DepthSensor {
     /// rebuilt exactly from its logged ranges ([`rays_from_ranges`]).
     pub fn sweep(&self, scene: &Scene, position: [f64; 2], t: SimTime, dirs: &[[f64; 3]], rng: &mut Stream) -> Sweep {
         let o = self.origin(position);
-        let ranges = self.ranges(scene, position, dirs, rng);
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+        let ranges = self.ranges(scene, position, dirs, rng, threads);
         Sweep { time: t, origin: o, rays: rays_from_ranges(o, dirs, &ranges, self.fov.range) }
     }
 
@@ -361,12 +362,19 @@ impl DepthSensor {
     /// nothing, [`RANGE_MAX`] for one that reached the maximum range. The rays are cast on several
     /// threads, in fixed chunks with their own noise streams, so the result is the same whatever
     /// the number of threads.
-    pub fn ranges(&self, scene: &Scene, position: [f64; 2], dirs: &[[f64; 3]], rng: &mut Stream) -> Vec<u16> {
+    pub fn ranges(
+        &self,
+        scene: &Scene,
+        position: [f64; 2],
+        dirs: &[[f64; 3]],
+        rng: &mut Stream,
+        threads: usize,
+    ) -> Vec<u16> {
         const CHUNK: usize = 4096;
         let o = self.origin(position);
         let seed = rng.seed();
         let chunks: Vec<&[[f64; 3]]> = dirs.chunks(CHUNK).collect();
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 4).min(chunks.len().max(1));
+        let threads = threads.max(1).min(chunks.len().max(1));
         let cast_chunk = |k: usize| -> Vec<u16> {
             let mut r = Stream::sub(seed, k as u64);
             chunks[k].iter().map(|d| self.range(scene, o, *d, &mut r)).collect()
@@ -484,7 +492,7 @@ mod tests {
         assert!(s.rays[0].hit && (s.rays[0].end[2] + 0.001).abs() < 1e-5, "{:?}", s.rays[0]);
         // The sweep is rebuilt exactly from its ranges.
         let mut rng = crate::kernel::Seeds::new(1).stream("robot.sensor");
-        let ranges = exact.ranges(&scene, [4.5, 6.5], &dirs, &mut rng);
+        let ranges = exact.ranges(&scene, [4.5, 6.5], &dirs, &mut rng, 1);
         assert_eq!(rays_from_ranges(s.origin, &dirs, &ranges, exact.fov.range), s.rays);
         // +x at 1.7 m: nothing within 4 m; +y: nothing either (the north wall is 6.5 m away).
         assert!(!s.rays[1].hit && (s.rays[1].end[0] - 8.5).abs() < 1e-5);
@@ -495,6 +503,10 @@ mod tests {
         let a = noisy.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(3).stream("s"));
         let b = noisy.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(3).stream("s"));
         assert_eq!(a, b);
+        // Whatever the number of threads.
+        let one = noisy.ranges(&scene, [4.5, 6.5], &dirs, &mut crate::kernel::Seeds::new(3).stream("s"), 1);
+        let three = noisy.ranges(&scene, [4.5, 6.5], &dirs, &mut crate::kernel::Seeds::new(3).stream("s"), 3);
+        assert_eq!(one, three);
         let dropped = dirs.len() - a.rays.len();
         assert!(dropped > 100 && dropped < 600, "{dropped} of {} dropped", dirs.len());
     }
