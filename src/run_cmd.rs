@@ -147,7 +147,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     // The MCAP log: every event and every sweep of every robot, merged in time order (ST before
     // SO at a tie, each robot's own order kept), and the map's configuration for replays.
     let mcap_path = out.join("run.mcap");
-    write_log(&mcap_path, &cfg, &results)?;
+    write_log(&mcap_path, &cfg, &world, &results)?;
     if !viewers::fonts_found() {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }
@@ -182,7 +182,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
 }
 
 /// Writes `run.mcap`: the configuration the replay needs, then every event and sweep.
-fn write_log(path: &std::path::Path, cfg: &Config, results: &[twin::experiment::report::StrategyResult]) -> Result<()> {
+fn write_log(
+    path: &std::path::Path,
+    cfg: &Config,
+    world: &World,
+    results: &[twin::experiment::report::StrategyResult],
+) -> Result<()> {
     let mut log = events::mcap_log::McapLog::create(path)?;
     let config = std::collections::BTreeMap::from([
         ("map".to_string(), serde_json::to_string(&cfg.map)?),
@@ -218,6 +223,87 @@ fn write_log(path: &std::path::Path, cfg: &Config, results: &[twin::experiment::
             Err(j) => log.write_sweep(&format!("/{robot}/sweeps"), r.sweeps[j].1, &r.sweeps[j].2)?,
         }
     }
+    write_foxglove(&mut log, cfg, world, results)?;
     log.finish()?;
+    Ok(())
+}
+
+/// Foxglove's channels, for people: each robot's pose and frame, the events as a text log, the
+/// map's occupied cells at every digest (static green, periodic red), the reachability map at
+/// every tour.
+fn write_foxglove<W: std::io::Write + std::io::Seek>(
+    log: &mut events::mcap_log::McapLog<W>,
+    cfg: &Config,
+    world: &World,
+    results: &[twin::experiment::report::StrategyResult],
+) -> Result<()> {
+    use twin::experiment::Event;
+    use viewers::foxglove as fg;
+    let geom = cfg.map.geometry()?;
+    let dock = world.file.office.dock;
+    let (pose_s, tf_s, log_s, scene_s, grid_s) = (
+        fg::pose_in_frame_schema(),
+        fg::frame_transform_schema(),
+        fg::log_schema(),
+        fg::scene_update_schema(),
+        fg::grid_schema(),
+    );
+    for r in results {
+        let robot = r.strategy.name().to_lowercase();
+        let pose = |log: &mut events::mcap_log::McapLog<W>,
+                    t: twin::kernel::SimTime,
+                    x: f64,
+                    y: f64,
+                    yaw: f64|
+         -> Result<()> {
+            log.write_json(
+                &format!("/{robot}/robot"),
+                "foxglove.PoseInFrame",
+                &pose_s,
+                t,
+                &fg::pose_in_frame(t.ms(), x, y, yaw),
+            )?;
+            let child = format!("{robot}/base_link");
+            log.write_json(
+                "/tf",
+                "foxglove.FrameTransform",
+                &tf_s,
+                t,
+                &fg::frame_transform(t.ms(), "map", &child, x, y, yaw),
+            )?;
+            Ok(())
+        };
+        let mut heading = dock[2].to_radians();
+        let mut target = [dock[0], dock[1]];
+        for e in &r.events {
+            let t = e.time();
+            match e {
+                Event::NavigationStarted { from, to, .. } => {
+                    heading = (to[1] - from[1]).atan2(to[0] - from[0]);
+                    target = *to;
+                    pose(log, t, from[0], from[1], heading)?;
+                }
+                Event::NavigationEnded { success: true, .. } => pose(log, t, target[0], target[1], heading)?,
+                Event::Docked { .. } => pose(log, t, dock[0], dock[1], dock[2].to_radians())?,
+                _ => {}
+            }
+            let warning = matches!(
+                e,
+                Event::GoalBlocked { .. } | Event::GoalsDropped { .. } | Event::NavigationEnded { success: false, .. }
+            );
+            let text = serde_json::to_string(e)?;
+            log.write_json("/log", "foxglove.Log", &log_s, t, &fg::log(t.ms(), &robot, &text, warning))?;
+        }
+        for (t, cells) in &r.snapshots {
+            let centres: Vec<([f64; 3], bool)> = cells.iter().map(|(c, p)| (geom.center(*c), *p)).collect();
+            let msg = fg::scene_update(t.ms(), &format!("{robot}/map"), &centres, geom.resolution);
+            log.write_json(&format!("/{robot}/map"), "foxglove.SceneUpdate", &scene_s, *t, &msg)?;
+        }
+        let g = &r.reach_grid;
+        for (t, p) in &r.reach_snapshots {
+            let msg = fg::grid(t.ms(), g.origin, g.resolution, g.dims[0], "p_reach", p);
+            log.write_json(&format!("/{robot}/reachability"), "foxglove.Grid", &grid_s, *t, &msg)?;
+        }
+    }
     Ok(())
 }

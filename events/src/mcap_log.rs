@@ -64,6 +64,9 @@ pub struct McapLog<W: Write + Seek> {
     schema: u16,
     channels: BTreeMap<String, u16>,
     sweep_channels: BTreeMap<String, u16>,
+    /// Other JSON channels (Foxglove's): topic → channel, and schema name → schema.
+    json_channels: BTreeMap<String, u16>,
+    json_schemas: BTreeMap<String, u16>,
     sequence: u32,
 }
 
@@ -98,6 +101,8 @@ impl<W: Write + Seek> McapLog<W> {
             schema,
             channels: BTreeMap::new(),
             sweep_channels: BTreeMap::new(),
+            json_channels: BTreeMap::new(),
+            json_schemas: BTreeMap::new(),
             sequence: 0,
         })
     }
@@ -144,6 +149,43 @@ impl<W: Write + Seek> McapLog<W> {
             mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
         self.sequence += 1;
         self.writer.write_to_known_channel(&header, &sweep.to_bytes()).map_err(err)
+    }
+
+    /// Writes `value` as JSON on `topic`, a channel of the JSON Schema `schema_name` (`schema`
+    /// the schema's text, written once), stamped `at`: for viewers' well-known types.
+    pub fn write_json(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &str,
+        at: crate::SimTime,
+        value: &serde_json::Value,
+    ) -> Result<(), LogError> {
+        let file = self.file.clone();
+        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: e.to_string() };
+        let sid = match self.json_schemas.get(schema_name) {
+            Some(&s) => s,
+            None => {
+                let s = self.writer.add_schema(schema_name, "jsonschema", schema.as_bytes()).map_err(err)?;
+                self.json_schemas.insert(schema_name.to_string(), s);
+                s
+            }
+        };
+        let channel = match self.json_channels.get(topic) {
+            Some(&c) => c,
+            None => {
+                let c = self.writer.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(err)?;
+                self.json_channels.insert(topic.to_string(), c);
+                c
+            }
+        };
+        let t = (at.ms().max(0) as u64) * 1_000_000;
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
+        self.sequence += 1;
+        let data =
+            serde_json::to_vec(value).map_err(|e| LogError::Mcap { file: file.clone(), reason: e.to_string() })?;
+        self.writer.write_to_known_channel(&header, &data).map_err(err)
     }
 
     /// Writes a metadata record.
@@ -202,6 +244,8 @@ pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
                 let at = crate::SimTime((m.log_time / 1_000_000) as i64);
                 log.entries.push(Entry::Sweep { topic, at, sweep });
             }
+            // Viewers' channels (Foxglove's well-known schemas) are for people, not for replays.
+            (s, "json") if s.starts_with("foxglove.") => {}
             (s, e) => return Err(bad(format!("schema `{s}`, encoding `{e}`: not a channel of a twin log"))),
         }
     }

@@ -15,8 +15,19 @@ def main(run_dir: str) -> int:
         assert header.library == "lifelong-twin events", header.library
         summary = reader.get_summary()
         topics = {c.topic: c for c in summary.channels.values()}
-        assert set(topics) == {"/st/events", "/so/events", "/st/sweeps", "/so/sweeps"}, topics.keys()
+        twin = {"/st/events", "/so/events", "/st/sweeps", "/so/sweeps"}
+        foxglove = {
+            "/st/robot": "foxglove.PoseInFrame", "/so/robot": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
+            "/log": "foxglove.Log", "/st/map": "foxglove.SceneUpdate", "/so/map": "foxglove.SceneUpdate",
+            "/st/reachability": "foxglove.Grid", "/so/reachability": "foxglove.Grid",
+        }
+        assert set(topics) == twin | set(foxglove), sorted(topics)
+        for t, name in foxglove.items():
+            schema = summary.schemas[topics[t].schema_id]
+            assert (schema.name, schema.encoding, topics[t].message_encoding) == (name, "jsonschema", "json"), (t, schema.name)
         for t, c in topics.items():
+            if t in foxglove:
+                continue
             if t.endswith("/events"):
                 schema = summary.schemas[c.schema_id]
                 assert (schema.name, schema.encoding, c.message_encoding) == ("twin.Event", "jsonschema", "json"), schema
@@ -25,9 +36,11 @@ def main(run_dir: str) -> int:
                 assert (c.schema_id, c.message_encoding) == (0, "twin.sweep.v1"), c
         counts = {t: 0 for t in topics}
         last = -1
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
             counts[channel.topic] += 1
-            if channel.topic.endswith("/events"):
+            if channel.topic in foxglove:
+                json.loads(message.data)
+            elif channel.topic.endswith("/events"):
                 event = json.loads(message.data)
                 assert message.log_time == event["time"] * 1_000_000, (message.log_time, event)
             else:

@@ -1,9 +1,12 @@
-//! `viewers`: what a person looks at. For now, the PNG plots of an experiment's report (line
-//! plots of series over time, bar charts by hour), drawn with `plotters`.
+//! `viewers`: what a person looks at: the PNG plots of an experiment's report (line plots of
+//! series over time, bar charts by hour), drawn with `plotters`, and ([`foxglove`]) Foxglove's
+//! well-known messages for the MCAP log.
 //!
 //! Text needs a TrueType font: the DejaVu Sans of the system (Debian's `fonts-dejavu-core`) is
 //! looked for in the usual places; without one, plots are drawn without text and
 //! [`fonts_found`] says so.
+
+pub mod foxglove;
 
 use plotters::prelude::*;
 use std::path::Path;

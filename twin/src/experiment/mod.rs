@@ -40,6 +40,9 @@ pub fn run_experiment(
             summary: run.summary,
             events: run.events,
             sweeps: run.sweeps,
+            snapshots: run.snapshots,
+            reach_snapshots: run.reach_snapshots,
+            reach_grid: run.reach.grid,
             map: Some(run.map),
         })
     };
@@ -179,6 +182,10 @@ pub struct Run<'a> {
     /// Every sweep folded into the map, compact, with when it was folded in and how many events
     /// came before it (for the log).
     pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
+    /// The map's occupied cells (and whether periodic) at every digest, for viewers.
+    pub snapshots: Vec<(SimTime, Vec<([u32; 3], bool)>)>,
+    /// The reachability map (p per cell) at the start of every tour, for viewers.
+    pub reach_snapshots: Vec<(SimTime, Vec<f32>)>,
     pub summary: Summary,
 }
 
@@ -241,6 +248,8 @@ impl<'a> Run<'a> {
             pending_sweep: None,
             steps: (p, t),
             sweeps: Vec::new(),
+            snapshots: Vec::new(),
+            reach_snapshots: Vec::new(),
             summary: Summary::default(),
         })
     }
@@ -307,6 +316,7 @@ impl<'a> Run<'a> {
                         e_g: plan.e_g,
                     });
                     self.tour = Some(TourRecord { start: t, e_g: plan.e_g, sweeps: 0, changes: 0, info_bits: 0.0 });
+                    self.reach_snapshots.push((t, (0..self.reach.len()).map(|i| self.reach.p(i) as f32).collect()));
                     let d = self.world.file.office.dock;
                     self.goals = two_opt([d[0], d[1]], &plan.goals);
                 }
@@ -542,6 +552,7 @@ impl<'a> Run<'a> {
     fn log_digest(&mut self, t: SimTime) {
         let (digest, cells_observed) = (self.map.digest(), self.map.observed_cells() as u64);
         self.events.push(Event::MapDigest { time: t, digest, cells_observed });
+        self.snapshots.push((t, self.map.occupied_cells(t)));
     }
 
     /// The end-of-run summary: map error against the ground truth at the last event's time.

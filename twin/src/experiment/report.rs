@@ -21,6 +21,14 @@ pub struct StrategyResult {
     /// Every sweep folded into the map, with when and after how many events.
     #[serde(skip)]
     pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
+    /// The map's occupied cells (and whether periodic) at every digest.
+    #[serde(skip)]
+    pub snapshots: Vec<(SimTime, Vec<([u32; 3], bool)>)>,
+    /// The reachability map at the start of every tour, on `reach_grid`.
+    #[serde(skip)]
+    pub reach_snapshots: Vec<(SimTime, Vec<f32>)>,
+    #[serde(skip)]
+    pub reach_grid: crate::robot::nav::Grid2,
     #[serde(skip)]
     pub map: Option<crate::map::Map4D>,
 }

@@ -617,6 +617,36 @@ impl Map4D {
         Some(fremen::Model { alpha0: block.alpha0[l] as f64, components: comps })
     }
 
+    /// The cells predicted occupied at `t` (p > 0.5), each with whether it is periodic (seen in
+    /// both states, so its model has components) or static (seen in one state only): the map's
+    /// picture as the paper's Fig. 1 draws it.
+    pub fn occupied_cells(&self, t: SimTime) -> Vec<([u32; 3], bool)> {
+        let mut pred = vec![0.0f32; self.geom.len()];
+        if self.predict(t, &mut pred).is_err() {
+            return Vec::new();
+        }
+        let [bx, by, _] = self.geom.blocks();
+        let mut out = Vec::new();
+        for (bi, b) in self.ordered_blocks() {
+            let bi = bi as usize;
+            let (x0, y0, z0) = ((bi % bx) * BLOCK, ((bi / bx) % by) * BLOCK, (bi / (bx * by)) * BLOCK);
+            for l in 0..BLOCK_CELLS {
+                if b.slot[l] == NONE {
+                    continue;
+                }
+                let c = [(x0 + (l & 7)) as u32, (y0 + ((l >> 3) & 7)) as u32, (z0 + (l >> 6)) as u32];
+                if c.iter().zip(self.geom.dims).any(|(&v, d)| v >= d) {
+                    continue;
+                }
+                if pred[self.geom.index(c[0], c[1], c[2])] > 0.5 {
+                    out.push((c, Records::is_mixed(b.slot[l])));
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
     /// A digest of the map's whole learned state (FNV-1a over 32-bit words, in block-table order:
     /// states, counts and the sums' bits): equal digests mean equal maps.
     pub fn digest(&self) -> u64 {

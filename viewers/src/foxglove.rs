@@ -1,0 +1,236 @@
+//! Foxglove's well-known message types, as JSON values with their JSON Schemas, so that Foxglove
+//! shows a run's MCAP log without setup: `foxglove.PoseInFrame` (the robot), `foxglove.FrameTransform`,
+//! `foxglove.SceneUpdate` (the 4D map's occupied cells as cubes: static green, periodic red, as
+//! the paper's Fig. 1), `foxglove.Grid` (the reachability map), `foxglove.Log` (the events as text).
+//! Times are the twin's simulated time.
+
+use base64::Engine;
+use serde_json::{json, Value};
+
+/// Seconds and nanoseconds of a time in milliseconds.
+fn stamp(ms: i64) -> Value {
+    let ms = ms.max(0);
+    json!({ "sec": ms / 1000, "nsec": (ms % 1000) * 1_000_000 })
+}
+
+fn yaw_quaternion(yaw: f64) -> Value {
+    json!({ "x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos() })
+}
+
+fn object(props: Value, required: &[&str]) -> Value {
+    json!({ "type": "object", "properties": props, "required": required })
+}
+
+fn time_schema() -> Value {
+    object(json!({ "sec": { "type": "integer" }, "nsec": { "type": "integer" } }), &["sec", "nsec"])
+}
+
+fn vec3_schema() -> Value {
+    object(json!({ "x": { "type": "number" }, "y": { "type": "number" }, "z": { "type": "number" } }), &["x", "y", "z"])
+}
+
+fn pose_schema() -> Value {
+    let q = object(
+        json!({ "x": { "type": "number" }, "y": { "type": "number" }, "z": { "type": "number" }, "w": { "type": "number" } }),
+        &["x", "y", "z", "w"],
+    );
+    object(json!({ "position": vec3_schema(), "orientation": q }), &["position", "orientation"])
+}
+
+/// A schema's text, with its title.
+fn schema(title: &str, body: Value) -> String {
+    let mut b = body;
+    b["$schema"] = json!("https://json-schema.org/draft/2020-12/schema");
+    b["title"] = json!(title);
+    b.to_string()
+}
+
+pub fn pose_in_frame_schema() -> String {
+    schema(
+        "foxglove.PoseInFrame",
+        object(
+            json!({ "timestamp": time_schema(), "frame_id": { "type": "string" }, "pose": pose_schema() }),
+            &["timestamp", "frame_id", "pose"],
+        ),
+    )
+}
+
+/// The robot at (x, y) facing `yaw` (radians), in frame `map`.
+pub fn pose_in_frame(ms: i64, x: f64, y: f64, yaw: f64) -> Value {
+    json!({
+        "timestamp": stamp(ms),
+        "frame_id": "map",
+        "pose": { "position": { "x": x, "y": y, "z": 0.0 }, "orientation": yaw_quaternion(yaw) }
+    })
+}
+
+pub fn frame_transform_schema() -> String {
+    schema(
+        "foxglove.FrameTransform",
+        object(
+            json!({
+                "timestamp": time_schema(),
+                "parent_frame_id": { "type": "string" },
+                "child_frame_id": { "type": "string" },
+                "translation": vec3_schema(),
+                "rotation": pose_schema()["properties"]["orientation"].clone()
+            }),
+            &["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
+        ),
+    )
+}
+
+pub fn frame_transform(ms: i64, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> Value {
+    json!({
+        "timestamp": stamp(ms),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": { "x": x, "y": y, "z": 0.0 },
+        "rotation": yaw_quaternion(yaw)
+    })
+}
+
+pub fn log_schema() -> String {
+    schema(
+        "foxglove.Log",
+        object(
+            json!({
+                "timestamp": time_schema(),
+                "level": { "type": "integer", "description": "1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL" },
+                "message": { "type": "string" },
+                "name": { "type": "string" },
+                "file": { "type": "string" },
+                "line": { "type": "integer" }
+            }),
+            &["timestamp", "level", "message", "name", "file", "line"],
+        ),
+    )
+}
+
+/// A log line; `warning` for the things that went wrong (blocked goals, dropped goals).
+pub fn log(ms: i64, name: &str, message: &str, warning: bool) -> Value {
+    json!({ "timestamp": stamp(ms), "level": if warning { 3 } else { 2 }, "message": message, "name": name, "file": "", "line": 0 })
+}
+
+pub fn scene_update_schema() -> String {
+    let color = object(
+        json!({ "r": { "type": "number" }, "g": { "type": "number" }, "b": { "type": "number" }, "a": { "type": "number" } }),
+        &["r", "g", "b", "a"],
+    );
+    let cube =
+        object(json!({ "pose": pose_schema(), "size": vec3_schema(), "color": color }), &["pose", "size", "color"]);
+    let entity = object(
+        json!({
+            "timestamp": time_schema(),
+            "frame_id": { "type": "string" },
+            "id": { "type": "string" },
+            "lifetime": time_schema(),
+            "frame_locked": { "type": "boolean" },
+            "cubes": { "type": "array", "items": cube }
+        }),
+        &["timestamp", "frame_id", "id", "cubes"],
+    );
+    let deletion = object(
+        json!({ "timestamp": time_schema(), "type": { "type": "integer" }, "id": { "type": "string" } }),
+        &["timestamp", "type", "id"],
+    );
+    schema(
+        "foxglove.SceneUpdate",
+        object(
+            json!({ "deletions": { "type": "array", "items": deletion }, "entities": { "type": "array", "items": entity } }),
+            &["deletions", "entities"],
+        ),
+    )
+}
+
+/// The map's occupied cells (centres, and whether periodic) as cubes of edge `size`, one entity
+/// `id` replacing the previous one.
+pub fn scene_update(ms: i64, id: &str, cells: &[([f64; 3], bool)], size: f64) -> Value {
+    let cubes: Vec<Value> = cells
+        .iter()
+        .map(|(c, periodic)| {
+            let (r, g) = if *periodic { (0.9, 0.1) } else { (0.1, 0.7) };
+            json!({
+                "pose": { "position": { "x": c[0], "y": c[1], "z": c[2] }, "orientation": yaw_quaternion(0.0) },
+                "size": { "x": size, "y": size, "z": size },
+                "color": { "r": r, "g": g, "b": 0.1, "a": 0.8 }
+            })
+        })
+        .collect();
+    json!({
+        "deletions": [],
+        "entities": [{ "timestamp": stamp(ms), "frame_id": "map", "id": id, "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false, "cubes": cubes }]
+    })
+}
+
+pub fn grid_schema() -> String {
+    let field = object(
+        json!({ "name": { "type": "string" }, "offset": { "type": "integer" }, "type": { "type": "integer" } }),
+        &["name", "offset", "type"],
+    );
+    schema(
+        "foxglove.Grid",
+        object(
+            json!({
+                "timestamp": time_schema(),
+                "frame_id": { "type": "string" },
+                "pose": pose_schema(),
+                "column_count": { "type": "integer" },
+                "cell_size": object(json!({ "x": { "type": "number" }, "y": { "type": "number" } }), &["x", "y"]),
+                "row_stride": { "type": "integer" },
+                "cell_stride": { "type": "integer" },
+                "fields": { "type": "array", "items": field },
+                "data": { "type": "string", "contentEncoding": "base64" }
+            }),
+            &[
+                "timestamp",
+                "frame_id",
+                "pose",
+                "column_count",
+                "cell_size",
+                "row_stride",
+                "cell_stride",
+                "fields",
+                "data",
+            ],
+        ),
+    )
+}
+
+/// A 2D grid of `values` (row-major, `columns` a row) with one float field `name`.
+pub fn grid(ms: i64, origin: [f64; 2], resolution: f64, columns: usize, name: &str, values: &[f32]) -> Value {
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    json!({
+        "timestamp": stamp(ms),
+        "frame_id": "map",
+        "pose": { "position": { "x": origin[0], "y": origin[1], "z": 0.0 }, "orientation": yaw_quaternion(0.0) },
+        "column_count": columns,
+        "cell_size": { "x": resolution, "y": resolution },
+        "row_stride": 4 * columns,
+        "cell_stride": 4,
+        "fields": [{ "name": name, "offset": 0, "type": 7 }],
+        "data": base64::engine::general_purpose::STANDARD.encode(bytes)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_follow_their_schemas_shape() {
+        for s in [pose_in_frame_schema(), frame_transform_schema(), log_schema(), scene_update_schema(), grid_schema()]
+        {
+            let v: Value = serde_json::from_str(&s).unwrap();
+            assert!(v["title"].as_str().unwrap().starts_with("foxglove."));
+        }
+        let p = pose_in_frame(1500, 1.0, 2.0, std::f64::consts::PI);
+        assert_eq!(p["timestamp"], json!({ "sec": 1, "nsec": 500_000_000 }));
+        assert!((p["pose"]["orientation"]["z"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+        let g = grid(0, [0.0, 0.0], 0.5, 2, "p", &[1.0, 0.0, 0.5, 0.25]);
+        let data = base64::engine::general_purpose::STANDARD.decode(g["data"].as_str().unwrap()).unwrap();
+        assert_eq!(data.len(), 16);
+        let s = scene_update(0, "map", &[([1.0, 2.0, 3.0], true)], 0.1);
+        assert_eq!(s["entities"][0]["cubes"].as_array().unwrap().len(), 1);
+    }
+}
