@@ -64,6 +64,9 @@ use serde::{Deserialize, Serialize};
 
 pub use events::Event;
 
+/// The map's occupied cells at a time, each with whether it is periodic (for viewers).
+pub type MapSnapshot = (SimTime, Vec<([u32; 3], bool)>);
+
 /// The two strategies compared, differing only in the map the Planner is given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -183,7 +186,7 @@ pub struct Run<'a> {
     /// came before it (for the log).
     pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
     /// The map's occupied cells (and whether periodic) at every digest, for viewers.
-    pub snapshots: Vec<(SimTime, Vec<([u32; 3], bool)>)>,
+    pub snapshots: Vec<MapSnapshot>,
     /// The reachability map (p per cell) at the start of every tour, for viewers.
     pub reach_snapshots: Vec<(SimTime, Vec<f32>)>,
     pub summary: Summary,

@@ -3,7 +3,7 @@
 //! true occupancy of six workplaces, every hour), information gained against E_G expected; the
 //! paper's figures beside ours; `report.md`, `summary.json` and the CSV behind every plot.
 
-use super::{Record, Strategy, Summary};
+use super::{MapSnapshot, Record, Strategy, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -23,7 +23,7 @@ pub struct StrategyResult {
     pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
     /// The map's occupied cells (and whether periodic) at every digest.
     #[serde(skip)]
-    pub snapshots: Vec<(SimTime, Vec<([u32; 3], bool)>)>,
+    pub snapshots: Vec<MapSnapshot>,
     /// The reachability map at the start of every tour, on `reach_grid`.
     #[serde(skip)]
     pub reach_snapshots: Vec<(SimTime, Vec<f32>)>,
