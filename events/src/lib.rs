@@ -4,8 +4,10 @@
 //! - [`Event`]: every state change of a robot's day, serde-serializable, versioned by [`VERSION`].
 //! - [`mcap_log`]: the lossless MCAP log of events (JSON with a JSON Schema in the file) and its
 //!   reader.
+//! - [`ros2`]: a replay source: depth images and point clouds of ROS 2 bags in MCAP, without ROS.
 
 pub mod mcap_log;
+pub mod ros2;
 pub mod time;
 
 pub use time::SimTime;
