@@ -135,19 +135,31 @@ pub fn run(a: &RunArgs) -> Result<()> {
         cfg.experiment.activity.as_ref().map_or("generated office life".to_string(), |p| p.display().to_string())
     );
     analysis.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
-    for r in &results {
-        let tag = r.strategy.name().to_lowercase();
-        let events = out.join(format!("events_{tag}.json"));
-        std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
-            .with_context(|| format!("{}: cannot write", events.display()))?;
-        if let Some(map) = &r.map {
-            twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
-        }
-    }
-    // The MCAP log: every event and every sweep of every robot, merged in time order (ST before
-    // SO at a tie, each robot's own order kept), and the map's configuration for replays.
+    // Each robot's events and map, and the MCAP log (every event and sweep of every robot, merged
+    // in time order, ST before SO at a tie, with the map's configuration for replays), written
+    // side by side: each file is the same whatever the order they are written in.
     let mcap_path = out.join("run.mcap");
-    write_log(&mcap_path, &cfg, &world, &results)?;
+    std::thread::scope(|scope| -> Result<()> {
+        let mut jobs = Vec::new();
+        for r in &results {
+            let out = &out;
+            jobs.push(scope.spawn(move || -> Result<()> {
+                let tag = r.strategy.name().to_lowercase();
+                let events = out.join(format!("events_{tag}.json"));
+                std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
+                    .with_context(|| format!("{}: cannot write", events.display()))?;
+                if let Some(map) = &r.map {
+                    twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
+                }
+                Ok(())
+            }));
+        }
+        write_log(&mcap_path, &cfg, &world, &results)?;
+        for j in jobs {
+            j.join().expect("a writer thread panicked")?;
+        }
+        Ok(())
+    })?;
     if !viewers::fonts_found() {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }

@@ -146,12 +146,14 @@ pub fn scene_update_schema() -> String {
 /// The map's occupied cells (centres, and whether periodic) as cubes of edge `size`, one entity
 /// `id` replacing the previous one.
 pub fn scene_update(ms: i64, id: &str, cells: &[([f64; 3], bool)], size: f64) -> Value {
+    // Millimetres are plenty for a cube's place, and keep the JSON short.
+    let mm = |v: f64| (v * 1000.0).round() / 1000.0;
     let cubes: Vec<Value> = cells
         .iter()
         .map(|(c, periodic)| {
             let (r, g) = if *periodic { (0.9, 0.1) } else { (0.1, 0.7) };
             json!({
-                "pose": { "position": { "x": c[0], "y": c[1], "z": c[2] }, "orientation": yaw_quaternion(0.0) },
+                "pose": { "position": { "x": mm(c[0]), "y": mm(c[1]), "z": mm(c[2]) }, "orientation": { "x": 0, "y": 0, "z": 0, "w": 1 } },
                 "size": { "x": size, "y": size, "z": size },
                 "color": { "r": r, "g": g, "b": 0.1, "a": 0.8 }
             })
