@@ -257,27 +257,26 @@ pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
     Ok(log)
 }
 
+impl Log {
+    /// The events, in file order, with their topics (sweeps left out).
+    pub fn events(self) -> Vec<(String, Event)> {
+        self.entries
+            .into_iter()
+            .filter_map(|e| match e {
+                Entry::Event { topic, event } => Some((topic, event)),
+                Entry::Sweep { .. } => None,
+            })
+            .collect()
+    }
+}
+
 /// Reads every event of an MCAP log, in file order, with its topic (sweeps left out).
 pub fn read_events(path: &Path) -> Result<Vec<(String, Event)>, LogError> {
-    Ok(read_log(path)?
-        .entries
-        .into_iter()
-        .filter_map(|e| match e {
-            Entry::Event { topic, event } => Some((topic, event)),
-            Entry::Sweep { .. } => None,
-        })
-        .collect())
+    Ok(read_log(path)?.events())
 }
 
 pub fn read_events_from(bytes: &[u8], file: &str) -> Result<Vec<(String, Event)>, LogError> {
-    Ok(read_log_from(bytes, file)?
-        .entries
-        .into_iter()
-        .filter_map(|e| match e {
-            Entry::Event { topic, event } => Some((topic, event)),
-            Entry::Sweep { .. } => None,
-        })
-        .collect())
+    Ok(read_log_from(bytes, file)?.events())
 }
 
 #[cfg(test)]
