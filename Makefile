@@ -14,12 +14,14 @@ test:
 	$(CARGO) test --release --locked --workspace
 
 # Real third-party clients read our files as users would: the official `mcap` Python package
-# opens a run's MCAP log with CRC validation (a venv in .venv, made on first use).
+# opens a run's MCAP log with CRC validation, and the official `rerun-sdk` (the version of the
+# crate) verifies its Rerun recording (a venv in .venv, made on first use).
 clients:
 	$(CARGO) run --release --locked --bin twin -- run --config recordings/small.toml --out target-clients/run
 	test -x .venv/bin/python || python3 -m venv .venv
-	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0
+	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0 rerun-sdk==0.36.3
 	.venv/bin/python tests/clients/check_mcap.py target-clients/run
+	.venv/bin/python tests/clients/check_rrd.py target-clients/run/run.rrd
 
 # Regenerate the golden recording on purpose (after a change of behaviour), then commit it.
 golden:

@@ -5,6 +5,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -154,6 +155,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
                 Ok(())
             }));
         }
+        jobs.push(scope.spawn(|| write_rrd(&out.join("run.rrd"), &cfg, &world, &activity, &results)));
         write_log(&mcap_path, &cfg, &world, &results)?;
         for j in jobs {
             j.join().expect("a writer thread panicked")?;
@@ -317,5 +319,101 @@ fn write_foxglove<W: std::io::Write + std::io::Seek>(
             log.write_json(&format!("/{robot}/reachability"), "foxglove.Grid", &grid_s, *t, &msg)?;
         }
     }
+    Ok(())
+}
+
+/// Writes `run.rrd`, the Rerun recording of the run (see `viewers::rerun_sink`).
+fn write_rrd(
+    path: &std::path::Path,
+    cfg: &Config,
+    world: &World,
+    activity: &twin::world::activity::Activity,
+    results: &[twin::experiment::report::StrategyResult],
+) -> Result<()> {
+    use twin::experiment::Event;
+    use viewers::rerun_sink::RerunRecording;
+    let e = |m: String| anyhow::anyhow!(m);
+    let rr = RerunRecording::create(path).map_err(e)?;
+    let shape = |b: &twin::world::Placed| {
+        let (lo, hi) = b.aabb();
+        ([0, 1, 2].map(|i| ((lo[i] + hi[i]) / 2.0) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))
+    };
+    rr.at(0, Some(0), None);
+    let statics = world.statics();
+    rr.office(&statics.iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
+    let slot_ms = cfg.experiment.slot_minutes as i64 * 60_000;
+    let slots = cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64;
+    for s in 0..slots {
+        let t = twin::kernel::SimTime(s * slot_ms);
+        rr.at(t.ms(), Some(s), None);
+        let boxes = world.boxes_at(activity, t);
+        rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
+    }
+    let geom = cfg.map.geometry()?;
+    let fov = cfg.robot.sensor.fov;
+    for r in results {
+        let robot = r.strategy.name().to_lowercase();
+        let (mut tour, mut path): (i64, Vec<[f32; 3]>) = (0, Vec::new());
+        let mut target = [0.0f64; 2];
+        for ev in &r.events {
+            let t = ev.time();
+            rr.at(t.ms(), Some(t.ms() / slot_ms), Some(tour));
+            match ev {
+                Event::PlanMade { .. } => {
+                    tour += 1;
+                    path.clear();
+                    rr.at(t.ms(), None, Some(tour));
+                }
+                Event::NavigationStarted { from, to, .. } => {
+                    target = *to;
+                    path.push([from[0] as f32, from[1] as f32, 0.05]);
+                    rr.robot(&robot, [from[0] as f32, from[1] as f32, 0.35]).map_err(e)?;
+                }
+                Event::NavigationEnded { success: true, .. } => {
+                    path.push([target[0] as f32, target[1] as f32, 0.05]);
+                    rr.robot(&robot, [target[0] as f32, target[1] as f32, 0.35]).map_err(e)?;
+                    rr.path(&robot, &path).map_err(e)?;
+                }
+                _ => {}
+            }
+            let warning = matches!(ev, Event::GoalBlocked { .. } | Event::GoalsDropped { .. });
+            rr.text(&format!("{robot}: {}", serde_json::to_string(ev)?), warning).map_err(e)?;
+        }
+        let mut dirs_cache: BTreeMap<(u32, u32), Vec<[f64; 3]>> = BTreeMap::new();
+        for (_, at, sweep) in &r.sweeps {
+            rr.at(at.ms(), Some(at.ms() / slot_ms), None);
+            let dirs = dirs_cache.entry((sweep.pan, sweep.tilt)).or_insert_with(|| {
+                twin::map::FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
+                    .directions(sweep.pan as usize, sweep.tilt as usize)
+            });
+            let rays = twin::world::rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range);
+            let points: Vec<[f32; 3]> = rays.iter().filter(|r| r.hit).step_by(20).map(|r| r.end).collect();
+            rr.sweep(&robot, &points).map_err(e)?;
+        }
+        for (t, cells) in &r.snapshots {
+            rr.at(t.ms(), Some(t.ms() / slot_ms), None);
+            let centres: Vec<([f32; 3], bool)> =
+                cells.iter().map(|(c, p)| (geom.center(*c).map(|v| v as f32), *p)).collect();
+            rr.map(&robot, &centres, geom.resolution as f32).map_err(e)?;
+        }
+        let g = &r.reach_grid;
+        for (t, p) in &r.reach_snapshots {
+            rr.at(t.ms(), Some(t.ms() / slot_ms), None);
+            let cells: Vec<([f32; 3], f32)> = p
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    let c = g.center(i);
+                    ([c[0] as f32, c[1] as f32, 0.02], v)
+                })
+                .collect();
+            rr.reachability(&robot, &cells).map_err(e)?;
+        }
+        for err in &r.record.errors {
+            rr.at(err.time.ms(), Some(err.time.ms() / slot_ms), None);
+            rr.scalar(&format!("metrics/error/{robot}"), 100.0 * err.error()).map_err(e)?;
+        }
+    }
+    rr.finish().map_err(e)?;
     Ok(())
 }

@@ -1,0 +1,122 @@
+//! The Rerun recording of a run (`run.rrd`): timelines `sim_time` (the twin's clock), `slot` and
+//! `tour`; the static office, the dynamic objects at every slot, each robot's pose, path and
+//! sweeps (every 20th ray's point), its map's occupied cells at every digest (static green,
+//! periodic red), its reachability map at every tour, the metrics as scalars (ST beside SO), and
+//! the events as a text log; with a blueprint so the viewer opens on a sensible layout. Rerun's
+//! files carry wall-clock row ids, so they are checked for their content, not their bytes.
+
+use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
+use rerun::{Boxes3D, Color, LineStrips3D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars, TextLog};
+
+/// A box: centre and half sizes (and a yaw about z, drawn as its axis-aligned box).
+pub type BoxShape = ([f32; 3], [f32; 3]);
+
+pub struct RerunRecording {
+    rec: RecordingStream,
+}
+
+fn err(e: impl std::fmt::Display) -> String {
+    e.to_string()
+}
+
+fn static_green() -> Color {
+    Color::from_rgb(30, 180, 30)
+}
+
+fn periodic_red() -> Color {
+    Color::from_rgb(230, 30, 30)
+}
+
+impl RerunRecording {
+    /// A recording saved to `path`, with the default layout.
+    pub fn create(path: &std::path::Path) -> Result<Self, String> {
+        let blueprint = Blueprint::new(Horizontal::new([
+            Spatial3DView::new("office").with_origin("/").into(),
+            Vertical::new([
+                TimeSeriesView::new("model error (ST vs SO)").with_origin("/metrics").into(),
+                TextLogView::new("events").with_origin("/log").into(),
+            ])
+            .into(),
+        ]));
+        let rec = RecordingStreamBuilder::new("lifelong-twin")
+            .with_blueprint(blueprint)
+            .save(path)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(RerunRecording { rec })
+    }
+
+    /// Sets the timelines for what follows.
+    pub fn at(&self, ms: i64, slot: Option<i64>, tour: Option<i64>) {
+        self.rec.set_duration_secs("sim_time", ms as f64 / 1000.0);
+        if let Some(s) = slot {
+            self.rec.set_time_sequence("slot", s);
+        }
+        if let Some(t) = tour {
+            self.rec.set_time_sequence("tour", t);
+        }
+    }
+
+    fn boxes(shapes: &[BoxShape]) -> Boxes3D {
+        Boxes3D::from_centers_and_half_sizes(shapes.iter().map(|s| s.0), shapes.iter().map(|s| s.1))
+    }
+
+    /// The static office, once.
+    pub fn office(&self, shapes: &[BoxShape]) -> Result<(), String> {
+        self.rec
+            .log_static("office/static", &Self::boxes(shapes).with_colors([Color::from_rgb(150, 150, 150)]))
+            .map_err(err)
+    }
+
+    /// The dynamic objects as they are now.
+    pub fn objects(&self, shapes: &[BoxShape]) -> Result<(), String> {
+        self.rec.log("office/objects", &Self::boxes(shapes).with_colors([Color::from_rgb(80, 120, 220)])).map_err(err)
+    }
+
+    pub fn robot(&self, robot: &str, position: [f32; 3]) -> Result<(), String> {
+        self.rec.log(format!("{robot}/robot"), &Points3D::new([position]).with_radii([0.35])).map_err(err)
+    }
+
+    pub fn path(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), String> {
+        self.rec.log(format!("{robot}/path"), &LineStrips3D::new([points.to_vec()])).map_err(err)
+    }
+
+    pub fn sweep(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), String> {
+        self.rec.log(format!("{robot}/sweep"), &Points3D::new(points.iter().copied()).with_radii([0.01])).map_err(err)
+    }
+
+    /// The map's occupied cells (centre, periodic?) as cubes of edge `size`.
+    pub fn map(&self, robot: &str, cells: &[([f32; 3], bool)], size: f32) -> Result<(), String> {
+        let h = size / 2.0;
+        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().map(|c| c.0), cells.iter().map(|_| [h, h, h]))
+            .with_colors(cells.iter().map(|c| if c.1 { periodic_red() } else { static_green() }));
+        self.rec.log(format!("{robot}/map"), &boxes).map_err(err)
+    }
+
+    /// The reachability map: a point per cell, from red (never reached) to green (always).
+    pub fn reachability(&self, robot: &str, cells: &[([f32; 3], f32)]) -> Result<(), String> {
+        let colors = cells.iter().map(|c| {
+            let p = c.1.clamp(0.0, 1.0);
+            Color::from_rgb((255.0 * (1.0 - p)) as u8, (200.0 * p) as u8, 40)
+        });
+        self.rec
+            .log(
+                format!("{robot}/reachability"),
+                &Points3D::new(cells.iter().map(|c| c.0)).with_colors(colors).with_radii([0.1]),
+            )
+            .map_err(err)
+    }
+
+    pub fn scalar(&self, path: &str, value: f64) -> Result<(), String> {
+        self.rec.log(path, &Scalars::single(value)).map_err(err)
+    }
+
+    pub fn text(&self, text: &str, warning: bool) -> Result<(), String> {
+        let level = if warning { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
+        self.rec.log("log", &TextLog::new(text).with_level(level)).map_err(err)
+    }
+
+    /// Flushes everything to the file.
+    pub fn finish(self) -> Result<(), String> {
+        self.rec.flush_blocking().map_err(err)
+    }
+}
