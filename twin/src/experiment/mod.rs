@@ -486,7 +486,11 @@ impl<'a> Run<'a> {
         let mut e_g = Vec::with_capacity(slots.len());
         for &s in &slots {
             let at = SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS);
-            e_g.push(self.plan(at)?.e_g);
+            // SO plans on the last observed map, which does not depend on the time planned for:
+            // at midnight every slot's plan is the same, so it is made once.
+            let same = self.strategy == Strategy::So && !e_g.is_empty();
+            let v = if same { e_g[0] } else { self.plan(at)?.e_g };
+            e_g.push(v);
         }
         let chosen: Vec<u32> =
             schedule(&e_g, e.tours_per_day, &mut self.schedule_rng).into_iter().map(|i| slots[i]).collect();
