@@ -64,6 +64,25 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     (x0, x1, (y0 - pad).min(0.0f64.max(y0 - pad)), y1 + pad)
 }
 
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draws the series' legend, when there is text to draw.
+fn legend<'a>(chart: &mut Chart<'a, 'a>, text: bool) -> Result<(), String> {
+    if text {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
 /// A line plot of `series` to a PNG at `path`.
 pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<(), String> {
     let text = fonts_found();
@@ -92,14 +111,7 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
             drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
     }
-    if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
-    }
+    legend(&mut chart, text)?;
     root.present().map_err(|e| format!("{}: {e}", path.display()))
 }
 
@@ -140,14 +152,7 @@ pub fn hour_bars(
             drawn.label(*name).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
         }
     }
-    if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
-    }
+    legend(&mut chart, text)?;
     root.present().map_err(|e| format!("{}: {e}", path.display()))
 }
 
