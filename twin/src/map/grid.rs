@@ -254,6 +254,12 @@ impl Map4D {
         self.records.mixed()
     }
 
+    /// Histories shared by the uniform cells (cells always seen in one state, and by the same
+    /// sweeps, share one record of their sums).
+    pub fn histories(&self) -> usize {
+        self.records.histories()
+    }
+
     /// Sets the number of threads that walk a sweep's rays (at least 1). The map's state after an
     /// integration does not depend on it.
     pub fn set_threads(&mut self, n: usize) {
@@ -392,6 +398,7 @@ impl Map4D {
             e[k + i] = u[1] as f32;
         }
         // Update every marked cell once, in linear order.
+        self.records.begin_sweep();
         let mut scratch = CellScratch::new(k);
         for (r, row) in marks.chunks_exact_mut(w[0]).enumerate() {
             let (y, z) = (lo[1] + (r % w[1]) as u32, lo[2] + (r / w[1]) as u32);
@@ -441,15 +448,9 @@ impl Map4D {
             st.cells_free += 1;
         }
         let was_occupied = old_state == CellState::Occupied as u8;
-        let owner = (b * BLOCK_CELLS + l) as u32;
-        let (slot, moved) = self.records.observe(slot, owner, was_occupied, occupied, e);
+        let slot = self.records.observe(slot, was_occupied, occupied, e);
         block.slot[l] = slot;
         block.state[l] = new_state;
-        if let Some((key, s)) = moved {
-            let (mb, ml) = (key as usize / BLOCK_CELLS, key as usize % BLOCK_CELLS);
-            self.blocks[self.block_of[mb] as usize].1.slot[ml] = s;
-        }
-        let block = &mut self.blocks[bi].1;
         if Records::is_mixed(slot) {
             let [n, o] = self.records.counts(slot, occupied);
             refresh_record(block, l, self.order, n, o, self.records.mixed_sums(slot), sc);
@@ -700,7 +701,7 @@ impl Map4D {
         if counts[0] == 0 {
             return;
         }
-        let slot = self.records.restore(counts, sums, (b * BLOCK_CELLS + l) as u32);
+        let slot = self.records.restore(counts, sums);
         block.slot[l] = slot;
         if Records::is_mixed(slot) {
             let mut sc = CellScratch::new(k);
@@ -708,6 +709,11 @@ impl Map4D {
         } else {
             block.alpha0[l] = if counts[1] == counts[0] { 1.0 } else { 0.0 };
         }
+    }
+
+    /// Ends a load (see `store::load`).
+    pub(crate) fn end_restore(&mut self) {
+        self.records.end_restore();
     }
 
     pub(crate) fn block_count(&self) -> usize {
@@ -951,7 +957,7 @@ mod tests {
     }
 
     #[test]
-    fn every_uniform_record_belongs_to_the_cell_that_points_to_it() {
+    fn every_history_counts_the_cells_that_refer_to_it() {
         use crate::demo::{demo_times, Scene, DEMO_STOPS};
         let fov = crate::map::FieldOfView::default();
         let dirs = fov.directions(120, 40);
@@ -963,16 +969,25 @@ mod tests {
             m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
         }
         assert!(m.mixed_cells() > 50, "the scene must make cells change state ({})", m.mixed_cells());
-        let mut seen = 0;
-        for (bi, b) in m.ordered_blocks() {
+        let (refs, free) = m.records.history_refs();
+        let mut counted = vec![0u32; refs.len()];
+        let mut uniform = 0;
+        for (_, b) in m.ordered_blocks() {
             for l in 0..BLOCK_CELLS {
-                if let Some(owner) = m.records.uniform_owner(b.slot[l]) {
-                    assert_eq!(owner as usize, bi as usize * BLOCK_CELLS + l);
-                    seen += 1;
+                if let Some(h) = Records::history_of(b.slot[l]) {
+                    counted[h] += 1;
+                    uniform += 1;
                 }
             }
         }
-        assert_eq!(seen + m.mixed_cells(), m.observed_cells());
+        assert_eq!(counted, refs);
+        let mut unused: Vec<u32> = (0..refs.len() as u32).filter(|&h| refs[h as usize] == 0).collect();
+        let mut free = free.to_vec();
+        free.sort_unstable();
+        unused.sort_unstable();
+        assert_eq!(free, unused, "the free histories are exactly those no cell refers to");
+        assert_eq!(uniform + m.mixed_cells(), m.observed_cells());
+        assert!(m.histories() * 20 < uniform, "{} histories for {uniform} uniform cells", m.histories());
     }
 
     #[test]

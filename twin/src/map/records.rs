@@ -1,20 +1,28 @@
 //! The learning records of observed cells: per cell, its counts and the FreMEn sums of every
 //! candidate period, in two classes.
 //!
-//! - A **uniform** cell (every observation so far alike, free or occupied: most of a map) keeps
-//!   its observation count and Σ e^(−jωt) only: its Σ s·e^(−jωt) is either 0 or exactly Σ e^(−jωt)
-//!   (the same additions in the same order), and its spectrum is exactly zero.
-//! - A **mixed** cell keeps both counts and both sums.
+//! - A **uniform** cell (every observation so far alike, free or occupied: most of a map) needs
+//!   only its observation count and Σ e^(−jωt): its Σ s·e^(−jωt) is either 0 or exactly Σ e^(−jωt)
+//!   (the same additions in the same order), and its spectrum is exactly zero. Both depend only on
+//!   *when* the cell was observed, and cells seen by the same sweeps (a room's free space seen from
+//!   the same stops) have the same history: uniform cells share a **history** record (count,
+//!   Σ e^(−jωt), the number of cells referring to it). A sweep moves the cells of one history that
+//!   it observes to one new history, made once (`e` added once, not once per cell); a history
+//!   that only one cell refers to is updated in place, and one no cell refers to any more is
+//!   reused. The sums are bit for bit those of keeping one record per cell: each is the same
+//!   additions in the same order.
+//! - A **mixed** cell keeps both counts and both sums of its own.
 //!
 //! When a uniform cell sees its first different state it moves to the mixed class; its
 //! Σ s·e^(−jωt) is rebuilt exactly (0, or Σ e^(−jωt)), so the result is bit for bit what keeping
-//! both sums all along gives. Its uniform record is taken out by moving the last uniform record
-//! into its place (each uniform record knows the cell that owns it, so that cell's slot can be
-//! updated): the pool has no holes, and its layout is a pure function of the observations.
+//! both sums all along gives. Histories are reused last-freed first and cells are updated in
+//! linear order, so the layout is a pure function of the observations.
+
+use std::collections::HashMap;
 
 /// Slot of a cell never observed.
 pub(crate) const NONE: u32 = u32::MAX;
-/// Slot bit of a uniform record (the rest is its index).
+/// Slot bit of a uniform cell (the rest is the index of its history).
 const UNIFORM: u32 = 1 << 31;
 
 /// Makes room for one more record of `stride` items, growing by an eighth (at least 64
@@ -26,14 +34,31 @@ fn grow<T>(v: &mut Vec<T>, stride: usize) {
     }
 }
 
+/// Per history: what it moves to in the current sweep.
+#[derive(Clone, Copy, Debug, Default)]
+struct Next {
+    /// The sweep (`Records::sweep`) in which `to` was made; 0 never.
+    sweep: u32,
+    to: u32,
+}
+
 #[derive(Clone, Debug)]
 pub(crate) struct Records {
     k: usize,
-    /// Uniform cells: observation count, and Re Σe, Im Σe over the K candidates (2K floats).
-    uni_n: Vec<u32>,
-    uni_bal: Vec<f32>,
-    /// The cell owning each uniform record (its key: block index · 512 + index in the block).
-    uni_owner: Vec<u32>,
+    /// Uniform histories: observation count, cells referring to it (0: free), Re Σe, Im Σe over
+    /// the K candidates (2K floats), and what it moves to in the current sweep.
+    hist_n: Vec<u32>,
+    hist_refs: Vec<u32>,
+    hist_bal: Vec<f32>,
+    hist_next: Vec<Next>,
+    /// Histories no cell refers to, reused last first.
+    free: Vec<u32>,
+    uniform_cells: usize,
+    /// The current sweep (1, 2, …), and the history of the cells it observes for the first time.
+    sweep: u32,
+    first: Next,
+    /// While a map is loaded: the history of each (count, Σe bits) seen so far.
+    restoring: HashMap<(u32, Vec<u32>), u32>,
     /// Mixed cells: [observations, occupied], and Re Σe, Im Σe, Re Σs·e, Im Σs·e (4K floats).
     mix_counts: Vec<[u32; 2]>,
     mix_sums: Vec<f32>,
@@ -43,9 +68,15 @@ impl Records {
     pub(crate) fn new(k: usize) -> Self {
         Records {
             k,
-            uni_n: Vec::new(),
-            uni_bal: Vec::new(),
-            uni_owner: Vec::new(),
+            hist_n: Vec::new(),
+            hist_refs: Vec::new(),
+            hist_bal: Vec::new(),
+            hist_next: Vec::new(),
+            free: Vec::new(),
+            uniform_cells: 0,
+            sweep: 0,
+            first: Next::default(),
+            restoring: HashMap::new(),
             mix_counts: Vec::new(),
             mix_sums: Vec::new(),
         }
@@ -53,7 +84,7 @@ impl Records {
 
     /// Cells observed at least once.
     pub(crate) fn len(&self) -> usize {
-        self.uni_n.len() + self.mix_counts.len()
+        self.uniform_cells + self.mix_counts.len()
     }
 
     /// Cells in the mixed class.
@@ -61,64 +92,140 @@ impl Records {
         self.mix_counts.len()
     }
 
+    /// Histories in use (shared by the uniform cells).
+    pub(crate) fn histories(&self) -> usize {
+        self.hist_n.len() - self.free.len()
+    }
+
     /// Heap bytes held.
     pub(crate) fn bytes(&self) -> usize {
-        self.uni_n.capacity() * 4
-            + self.uni_bal.capacity() * 4
-            + self.uni_owner.capacity() * 4
+        self.hist_n.capacity() * 4
+            + self.hist_refs.capacity() * 4
+            + self.hist_bal.capacity() * 4
+            + self.hist_next.capacity() * std::mem::size_of::<Next>()
+            + self.free.capacity() * 4
             + self.mix_counts.capacity() * 8
             + self.mix_sums.capacity() * 4
     }
 
+    /// Starts a sweep: the observations that follow, until the next call, are at one time.
+    pub(crate) fn begin_sweep(&mut self) {
+        self.sweep = self.sweep.wrapping_add(1);
+        if self.sweep == 0 {
+            // After 2^32 sweeps: forget every stamp once, so none can be taken for the current one.
+            self.hist_next.iter_mut().for_each(|n| n.sweep = 0);
+            self.first.sweep = 0;
+            self.sweep = 1;
+        }
+    }
+
+    /// A new history of `n` observations whose sums are `bal` (or, when `bal` is `None`, copied
+    /// from history `from` plus `e`), referred to by no cell yet.
+    fn new_history(&mut self, n: u32, from: Option<usize>, e: &[f32]) -> u32 {
+        let k2 = 2 * self.k;
+        let h = match self.free.pop() {
+            Some(h) => h as usize,
+            None => {
+                let h = self.hist_n.len();
+                assert!(h < (UNIFORM - 1) as usize, "more than 2^31 histories");
+                grow(&mut self.hist_n, 1);
+                grow(&mut self.hist_refs, 1);
+                grow(&mut self.hist_next, 1);
+                grow(&mut self.hist_bal, k2);
+                self.hist_n.push(0);
+                self.hist_refs.push(0);
+                self.hist_next.push(Next::default());
+                self.hist_bal.resize((h + 1) * k2, 0.0);
+                h
+            }
+        };
+        self.hist_n[h] = n;
+        self.hist_refs[h] = 0;
+        self.hist_next[h] = Next::default();
+        match from {
+            Some(f) => {
+                let (a, b) = if f < h {
+                    let (lo, hi) = self.hist_bal.split_at_mut(h * k2);
+                    (&lo[f * k2..(f + 1) * k2], &mut hi[..k2])
+                } else {
+                    let (lo, hi) = self.hist_bal.split_at_mut(f * k2);
+                    (&hi[..k2], &mut lo[h * k2..(h + 1) * k2])
+                };
+                for ((out, x), y) in b.iter_mut().zip(a).zip(e) {
+                    *out = *x + *y;
+                }
+            }
+            None => {
+                for (out, y) in self.hist_bal[h * k2..(h + 1) * k2].iter_mut().zip(e) {
+                    *out = 0.0 + *y;
+                }
+            }
+        }
+        h as u32
+    }
+
+    /// One cell leaves history `h`.
+    fn release(&mut self, h: usize) {
+        self.hist_refs[h] -= 1;
+        if self.hist_refs[h] == 0 {
+            self.free.push(h as u32);
+        }
+    }
+
     /// Adds one observation at the sweep's unit vectors `e` (Re over K, then Im over K) to the
     /// cell in `slot` (`NONE` for a new cell), whose observations so far were occupied if
-    /// `was_occupied` (for a uniform cell, its last state is the state of them all); `owner` is
-    /// the cell's key. Returns the cell's slot after the update and, when another cell's record
-    /// was moved, that cell's key and new slot.
-    pub(crate) fn observe(
-        &mut self,
-        slot: u32,
-        owner: u32,
-        was_occupied: bool,
-        occupied: bool,
-        e: &[f32],
-    ) -> (u32, Option<(u32, u32)>) {
+    /// `was_occupied` (for a uniform cell, its last state is the state of them all). Returns the
+    /// cell's slot after the update. Every cell is observed at most once between two
+    /// `begin_sweep` calls.
+    pub(crate) fn observe(&mut self, slot: u32, was_occupied: bool, occupied: bool, e: &[f32]) -> u32 {
         let k2 = 2 * self.k;
         if slot == NONE {
-            let i = self.uni_n.len();
-            assert!(i < (UNIFORM - 1) as usize, "more than 2^31 uniform cells");
-            grow(&mut self.uni_n, 1);
-            grow(&mut self.uni_owner, 1);
-            grow(&mut self.uni_bal, k2);
-            self.uni_n.push(1);
-            self.uni_owner.push(owner);
-            self.uni_bal.extend(e.iter().map(|y| 0.0 + *y));
-            return (UNIFORM | i as u32, None);
+            if self.first.sweep != self.sweep {
+                self.first = Next { sweep: self.sweep, to: self.new_history(1, None, e) };
+            }
+            let h = self.first.to;
+            self.hist_refs[h as usize] += 1;
+            self.uniform_cells += 1;
+            return UNIFORM | h;
         }
         if slot & UNIFORM != 0 {
-            let i = (slot & !UNIFORM) as usize;
-            let bal = &mut self.uni_bal[i * k2..(i + 1) * k2];
+            let h = (slot & !UNIFORM) as usize;
             if was_occupied == occupied {
-                self.uni_n[i] += 1;
-                for (x, y) in bal.iter_mut().zip(e) {
-                    *x += *y;
-                }
-                return (slot, None);
+                let next = self.hist_next[h];
+                let to = if next.sweep == self.sweep {
+                    next.to
+                } else if self.hist_refs[h] == 1 {
+                    // This cell alone has this history: update it in place.
+                    self.hist_n[h] += 1;
+                    for (x, y) in self.hist_bal[h * k2..(h + 1) * k2].iter_mut().zip(e) {
+                        *x += *y;
+                    }
+                    return slot;
+                } else {
+                    let to = self.new_history(self.hist_n[h] + 1, Some(h), e);
+                    self.hist_next[h] = Next { sweep: self.sweep, to };
+                    to
+                };
+                self.hist_refs[to as usize] += 1;
+                self.release(h);
+                return UNIFORM | to;
             }
             // The first different state: become mixed, rebuilding Σ s·e exactly.
-            let n = self.uni_n[i];
+            let n = self.hist_n[h];
             let m = self.mix_counts.len();
+            assert!(m < UNIFORM as usize, "more than 2^31 mixed cells");
             grow(&mut self.mix_counts, 1);
             grow(&mut self.mix_sums, 2 * k2);
             self.mix_counts.push([n + 1, if was_occupied { n } else { 0 } + occupied as u32]);
             let start = self.mix_sums.len();
-            self.mix_sums.extend_from_slice(bal);
+            self.mix_sums.extend_from_slice(&self.hist_bal[h * k2..(h + 1) * k2]);
             if was_occupied {
-                self.mix_sums.extend_from_slice(bal);
+                self.mix_sums.extend_from_within(start..start + k2);
             } else {
                 self.mix_sums.resize(start + 2 * k2, 0.0);
             }
-            let moved = self.remove_uniform(i);
+            self.release(h);
+            self.uniform_cells -= 1;
             let sums = &mut self.mix_sums[start..];
             let (b, s) = sums.split_at_mut(k2);
             for (x, y) in b.iter_mut().zip(e) {
@@ -129,8 +236,7 @@ impl Records {
                     *x += *y;
                 }
             }
-            assert!(m < UNIFORM as usize, "more than 2^31 mixed cells");
-            return (m as u32, moved);
+            return m as u32;
         }
         let m = slot as usize;
         let c = &mut self.mix_counts[m];
@@ -146,33 +252,19 @@ impl Records {
                 *x += *y;
             }
         }
-        (slot, None)
+        slot
     }
 
-    /// Takes uniform record `i` out by moving the last one into its place; returns the moved
-    /// record's owner and its new slot.
-    fn remove_uniform(&mut self, i: usize) -> Option<(u32, u32)> {
-        let k2 = 2 * self.k;
-        let last = self.uni_n.len() - 1;
-        self.uni_n.swap_remove(i);
-        self.uni_owner.swap_remove(i);
-        if i != last {
-            self.uni_bal.copy_within(last * k2..(last + 1) * k2, i * k2);
-        }
-        self.uni_bal.truncate(last * k2);
-        if self.uni_n.capacity() > 2 * self.uni_n.len() + 128 {
-            let keep = self.uni_n.len() + self.uni_n.len() / 8;
-            self.uni_n.shrink_to(keep);
-            self.uni_owner.shrink_to(keep);
-            self.uni_bal.shrink_to(keep * k2);
-        }
-        (i != last).then(|| (self.uni_owner[i], UNIFORM | i as u32))
-    }
-
-    /// The owner key of a uniform slot (for consistency checks).
+    /// The cells referring to each history, and the free histories (for consistency checks).
     #[cfg(test)]
-    pub(crate) fn uniform_owner(&self, slot: u32) -> Option<u32> {
-        (slot != NONE && slot & UNIFORM != 0).then(|| self.uni_owner[(slot & !UNIFORM) as usize])
+    pub(crate) fn history_refs(&self) -> (&[u32], &[u32]) {
+        (&self.hist_refs, &self.free)
+    }
+
+    /// The history index of a uniform slot.
+    #[cfg(test)]
+    pub(crate) fn history_of(slot: u32) -> Option<usize> {
+        (slot != NONE && slot & UNIFORM != 0).then_some((slot & !UNIFORM) as usize)
     }
 
     pub(crate) fn is_mixed(slot: u32) -> bool {
@@ -184,7 +276,7 @@ impl Records {
         match slot {
             NONE => [0, 0],
             s if s & UNIFORM != 0 => {
-                let n = self.uni_n[(s & !UNIFORM) as usize];
+                let n = self.hist_n[(s & !UNIFORM) as usize];
                 [n, if occupied { n } else { 0 }]
             }
             s => self.mix_counts[s as usize],
@@ -198,13 +290,13 @@ impl Records {
     }
 
     /// The 4K sums of any observed cell (Σe, then Σs·e), as if both were kept: for saving and
-    /// digests.
+    /// for digests.
     pub(crate) fn sums(&self, slot: u32, occupied: bool, out: &mut Vec<f32>) {
         out.clear();
         if slot & UNIFORM != 0 {
             let k2 = 2 * self.k;
             let i = (slot & !UNIFORM) as usize;
-            let bal = &self.uni_bal[i * k2..(i + 1) * k2];
+            let bal = &self.hist_bal[i * k2..(i + 1) * k2];
             out.extend_from_slice(bal);
             if occupied {
                 out.extend_from_slice(bal);
@@ -217,20 +309,36 @@ impl Records {
     }
 
     /// Restores a cell from its counts and 4K sums (as `sums` gives them); returns its slot.
-    pub(crate) fn restore(&mut self, counts: [u32; 2], sums: &[f32], owner: u32) -> u32 {
+    /// Uniform cells with the same count and sums, bit for bit, share one history again (they
+    /// behave identically from here on, whether or not they were one history when saved).
+    /// `end_restore` ends a load.
+    pub(crate) fn restore(&mut self, counts: [u32; 2], sums: &[f32]) -> u32 {
         let [n, o] = counts;
         let k2 = 2 * self.k;
         if o == 0 || o == n {
-            let i = self.uni_n.len();
-            self.uni_n.push(n);
-            self.uni_owner.push(owner);
-            self.uni_bal.extend_from_slice(&sums[..k2]);
-            UNIFORM | i as u32
+            let key = (n, sums[..k2].iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
+            let h = match self.restoring.get(&key) {
+                Some(&h) => h,
+                None => {
+                    let h = self.new_history(n, None, &[]);
+                    self.hist_bal[h as usize * k2..(h as usize + 1) * k2].copy_from_slice(&sums[..k2]);
+                    self.restoring.insert(key, h);
+                    h
+                }
+            };
+            self.hist_refs[h as usize] += 1;
+            self.uniform_cells += 1;
+            UNIFORM | h
         } else {
             self.mix_counts.push(counts);
             self.mix_sums.extend_from_slice(&sums[..2 * k2]);
             (self.mix_counts.len() - 1) as u32
         }
+    }
+
+    /// Ends a load (drops its table of histories).
+    pub(crate) fn end_restore(&mut self) {
+        self.restoring = HashMap::new();
     }
 }
 
@@ -238,48 +346,96 @@ impl Records {
 mod tests {
     use super::*;
 
-    /// The two-class records give, bit for bit, the sums of keeping both all along.
+    /// Shared histories and the two classes give, bit for bit, the sums of keeping both sums of
+    /// every cell all along, whatever subset of the cells each sweep observes.
     #[test]
-    fn classes_are_exact() {
+    fn classes_and_histories_are_exact() {
         let k = 3;
+        let cells = 12;
         let mut r = Records::new(k);
-        let mut reference = [vec![0.0f32; 4 * k], vec![0.0f32; 4 * k]];
-        let states = [[true, true, true, false, true, false], [false, false, true, true, false, false]];
-        let mut slots = [NONE, NONE];
-        let mut last = [false, false];
-        #[allow(clippy::needless_range_loop)]
-        for step in 0..6 {
+        let mut reference = vec![vec![0.0f32; 4 * k]; cells];
+        let mut slots = vec![NONE; cells];
+        let mut last = vec![false; cells];
+        let mut count = vec![[0u32; 2]; cells];
+        for step in 0..40usize {
+            r.begin_sweep();
             let e: Vec<f32> = (0..2 * k).map(|j| ((step * 7 + j) as f32 * 0.37).sin()).collect();
-            for c in 0..2 {
-                let occ = states[c][step];
-                let (slot, moved) = r.observe(slots[c], c as u32, last[c], occ, &e);
-                slots[c] = slot;
-                if let Some((owner, s)) = moved {
-                    slots[owner as usize] = s;
+            for c in 0..cells {
+                // Cells 0-3 seen at every sweep, 4-7 at every other, 8-11 at a pseudo-random
+                // third; cells 0, 4 and 8 change state now and then.
+                let seen = match c / 4 {
+                    0 => true,
+                    1 => step % 2 == 0,
+                    _ => (step * 31 + c * 17) % 3 == 0,
+                };
+                if !seen {
+                    continue;
                 }
+                let occ = if c % 4 == 0 { (step / 5 + c) % 3 == 0 } else { c % 2 == 1 };
+                slots[c] = r.observe(slots[c], last[c], occ, &e);
                 last[c] = occ;
+                count[c][0] += 1;
+                count[c][1] += occ as u32;
                 for j in 0..2 * k {
                     reference[c][j] += e[j];
                     if occ {
                         reference[c][2 * k + j] += e[j];
                     }
                 }
+            }
+            for c in 0..cells {
+                if slots[c] == NONE {
+                    continue;
+                }
                 let mut got = Vec::new();
-                r.sums(slots[c], occ, &mut got);
+                r.sums(slots[c], last[c], &mut got);
                 assert_eq!(
                     got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                    reference[c].iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                    reference[c].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "cell {c} after sweep {step}"
                 );
+                assert_eq!(r.counts(slots[c], last[c]), count[c]);
             }
+            // Every history in use is referred to by as many cells as it counts.
+            let mut refs = vec![0u32; r.hist_refs.len()];
+            for &s in &slots {
+                if let Some(h) = Records::history_of(s) {
+                    refs[h] += 1;
+                }
+            }
+            assert_eq!(refs, r.hist_refs);
         }
-        assert_eq!(r.counts(slots[0], last[0]), [6, 4]);
-        assert_eq!(r.counts(slots[1], last[1]), [6, 2]);
-        assert_eq!(r.len(), 2);
-        assert_eq!(r.mixed(), 2);
-        // Both uniform records are gone; a new cell takes the first place again.
-        let (s, moved) = r.observe(NONE, 9, false, false, &[0.0; 6]);
-        assert_eq!((s, moved), (UNIFORM, None));
-        assert_eq!(r.len(), 3);
+        assert_eq!(r.len(), cells);
+        assert_eq!(r.mixed(), 3);
+        // Cells 1-3 share one history, 5-7 another; 9-11 were seen by different sweeps.
+        let h = |c: usize| Records::history_of(slots[c]).unwrap();
+        assert!(h(1) == h(2) && h(2) == h(3));
+        assert!(h(5) == h(6) && h(6) == h(7));
+        assert!(h(1) != h(5));
+        assert!(r.histories() <= 2 + 3);
         assert!(r.bytes() > 0);
+    }
+
+    /// A history no cell refers to any more is reused.
+    #[test]
+    fn free_histories_are_reused() {
+        let mut r = Records::new(1);
+        r.begin_sweep();
+        let a = r.observe(NONE, false, false, &[1.0, 0.0]);
+        let b = r.observe(NONE, false, false, &[1.0, 0.0]);
+        assert_eq!(a, b, "two cells first seen by one sweep share a history");
+        r.begin_sweep();
+        let a = r.observe(a, false, false, &[0.0, 1.0]);
+        let b = r.observe(b, false, true, &[0.0, 1.0]);
+        assert!(Records::is_mixed(b));
+        assert_eq!(r.histories(), 1);
+        // The first history was left by both cells; the next new cell takes it.
+        r.begin_sweep();
+        let c = r.observe(NONE, false, false, &[0.5, 0.5]);
+        assert_ne!(a, c);
+        assert_eq!(r.hist_n.len(), 2, "no third history allocated");
+        assert_eq!(r.counts(a, false), [2, 0]);
+        assert_eq!(r.counts(b, true), [2, 1]);
+        assert_eq!(r.counts(c, false), [1, 0]);
     }
 }

@@ -198,6 +198,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     if crc32fast::hash(body) != stored {
         return Err("checksum mismatch: the file is corrupt".into());
     }
+    map.end_restore();
     Ok(map)
 }
 
