@@ -153,12 +153,21 @@ pub struct Sweep {
 
 pub use events::IntegrateStats;
 
-/// A block of 8×8×8 cells: the per-cell prediction records and last states.
+/// A block of 8×8×8 cells: the per-cell learning-record slots and last states, and the
+/// prediction records once the block has a cell seen in both states.
 #[derive(Clone, Debug)]
 pub(crate) struct Block {
     /// Index of the cell's learning record in the pool, `NONE` if never observed.
     pub(crate) slot: Box<[u32]>,
     pub(crate) state: Box<[u8]>,
+    /// `None` while every cell of the block is uniform (or unknown): then a cell predicts its
+    /// last state, which is what its record would say (α0 = 0 or 1, no components).
+    pub(crate) pred: Option<Box<Pred>>,
+}
+
+/// The prediction records of a block's cells: α0 and the `order` chosen components.
+#[derive(Clone, Debug)]
+pub(crate) struct Pred {
     pub(crate) alpha0: Box<[f32]>,
     /// Component `i` of cell `l` at `i * BLOCK_CELLS + l`.
     pub(crate) comp: Box<[u16]>,
@@ -166,20 +175,36 @@ pub(crate) struct Block {
     pub(crate) im: Box<[f32]>,
 }
 
+/// α0 of a cell that is uniform or never observed, from its last state.
+const ALPHA0_OF_STATE: [f32; 3] = [0.5, 0.0, 1.0];
+/// The probability of a cell that is uniform or never observed, from its last state.
+const P_OF_STATE: [f32; 3] = [0.5, P_MIN as f32, P_MAX as f32];
+
 impl Block {
-    fn new(order: usize) -> Self {
-        Block {
-            slot: vec![NONE; BLOCK_CELLS].into(),
-            state: vec![0; BLOCK_CELLS].into(),
-            alpha0: vec![0.5; BLOCK_CELLS].into(),
-            comp: vec![0; BLOCK_CELLS * order].into(),
-            re: vec![0.0; BLOCK_CELLS * order].into(),
-            im: vec![0.0; BLOCK_CELLS * order].into(),
-        }
+    fn new() -> Self {
+        Block { slot: vec![NONE; BLOCK_CELLS].into(), state: vec![0; BLOCK_CELLS].into(), pred: None }
     }
 
-    fn bytes(order: usize) -> usize {
-        BLOCK_CELLS * (4 + 1 + 4 + order * (2 + 4 + 4)) + std::mem::size_of::<Block>()
+    /// The prediction records, made (from the cells' states) the first time they are needed.
+    fn pred_mut(&mut self, order: usize) -> &mut Pred {
+        let state = &self.state;
+        self.pred.get_or_insert_with(|| {
+            Box::new(Pred {
+                alpha0: state.iter().map(|&s| ALPHA0_OF_STATE[s as usize]).collect(),
+                comp: vec![0; BLOCK_CELLS * order].into(),
+                re: vec![0.0; BLOCK_CELLS * order].into(),
+                im: vec![0.0; BLOCK_CELLS * order].into(),
+            })
+        })
+    }
+
+    /// Heap bytes of the block (its table entry not included).
+    fn bytes(&self, order: usize) -> usize {
+        let pred = match self.pred {
+            Some(_) => BLOCK_CELLS * (4 + order * (2 + 4 + 4)) + std::mem::size_of::<Pred>(),
+            None => 0,
+        };
+        BLOCK_CELLS * (4 + 1) + std::mem::size_of::<Block>() + pred
     }
 }
 
@@ -271,7 +296,7 @@ impl Map4D {
         self.block_of.len() * 4
             + self.marks.0.capacity()
             + self.hits.capacity() * 4
-            + self.blocks.len() * (Block::bytes(self.order) + 4)
+            + self.blocks.iter().map(|(_, b)| b.bytes(self.order) + 4).sum::<usize>()
             + self.records.bytes()
             + self.periods.len() * std::mem::size_of::<Period>()
     }
@@ -429,7 +454,7 @@ impl Map4D {
     ) {
         if self.block_of[b] == NONE {
             self.block_of[b] = self.blocks.len() as u32;
-            self.blocks.push((b as u32, Block::new(self.order)));
+            self.blocks.push((b as u32, Block::new()));
         }
         let bi = self.block_of[b] as usize;
         let block = &mut self.blocks[bi].1;
@@ -453,10 +478,10 @@ impl Map4D {
         block.state[l] = new_state;
         if Records::is_mixed(slot) {
             let [n, o] = self.records.counts(slot, occupied);
-            refresh_record(block, l, self.order, n, o, self.records.mixed_sums(slot), sc);
-        } else {
+            refresh_record(block.pred_mut(self.order), l, self.order, n, o, self.records.mixed_sums(slot), sc);
+        } else if let Some(pred) = &mut block.pred {
             // A uniform cell: its mean, and no periodic component (they stay zero).
-            block.alpha0[l] = if occupied { 1.0 } else { 0.0 };
+            pred.alpha0[l] = if occupied { 1.0 } else { 0.0 };
         }
     }
 
@@ -524,13 +549,19 @@ impl Map4D {
                 row.fill(0.5);
                 return;
             };
+            let Some(pr) = &b.pred else {
+                for (dx, o) in row.iter_mut().enumerate() {
+                    *o = P_OF_STATE[b.state[l0 + dx] as usize];
+                }
+                return;
+            };
             for (dx, o) in row.iter_mut().enumerate() {
                 let l = l0 + dx;
-                let mut v = b.alpha0[l];
+                let mut v = pr.alpha0[l];
                 for i in 0..N {
                     let j = i * BLOCK_CELLS + l;
-                    let c = b.comp[j] as usize;
-                    v += b.re[j] * cos_t[c] - b.im[j] * sin_t[c];
+                    let c = pr.comp[j] as usize;
+                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
                 }
                 // A never-observed cell of an allocated block has α0 = 0.5 and no components.
                 *o = v.clamp(P_MIN as f32, P_MAX as f32);
@@ -546,13 +577,19 @@ impl Map4D {
                 row.fill(0.5);
                 return;
             };
+            let Some(pr) = &b.pred else {
+                for (dx, o) in row.iter_mut().enumerate() {
+                    *o = P_OF_STATE[b.state[l0 + dx] as usize];
+                }
+                return;
+            };
             for (dx, o) in row.iter_mut().enumerate() {
                 let l = l0 + dx;
-                let mut v = b.alpha0[l];
+                let mut v = pr.alpha0[l];
                 for i in 0..n {
                     let j = i * BLOCK_CELLS + l;
-                    let c = b.comp[j] as usize;
-                    v += b.re[j] * cos_t[c] - b.im[j] * sin_t[c];
+                    let c = pr.comp[j] as usize;
+                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
                 }
                 *o = v.clamp(P_MIN as f32, P_MAX as f32);
             }
@@ -563,14 +600,13 @@ impl Map4D {
     /// observed 0.5.
     pub fn observed(&self, out: &mut [f32]) -> Result<(), MapError> {
         self.check_len(out.len())?;
-        const P: [f32; 3] = [0.5, P_MIN as f32, P_MAX as f32];
         self.for_each_row(|block, l0, start, w| {
             let row = &mut out[start..start + w];
             match block {
                 None => row.fill(0.5),
                 Some(b) => {
                     for (dx, o) in row.iter_mut().enumerate() {
-                        *o = P[b.state[l0 + dx] as usize];
+                        *o = P_OF_STATE[b.state[l0 + dx] as usize];
                     }
                 }
             }
@@ -603,19 +639,22 @@ impl Map4D {
         if block.slot[l] == NONE {
             return None;
         }
+        let Some(pred) = &block.pred else {
+            return Some(fremen::Model { alpha0: ALPHA0_OF_STATE[block.state[l] as usize] as f64, components: vec![] });
+        };
         let comps = (0..self.order)
             .map(|i| {
                 let j = i * BLOCK_CELLS + l;
-                let (re, im) = (block.re[j] as f64, block.im[j] as f64);
+                let (re, im) = (pred.re[j] as f64, pred.im[j] as f64);
                 fremen::Component {
-                    period: self.periods[block.comp[j] as usize],
+                    period: self.periods[pred.comp[j] as usize],
                     amplitude: re.hypot(im),
                     phase: im.atan2(re),
                 }
             })
             .filter(|c| c.amplitude > 0.0)
             .collect();
-        Some(fremen::Model { alpha0: block.alpha0[l] as f64, components: comps })
+        Some(fremen::Model { alpha0: pred.alpha0[l] as f64, components: comps })
     }
 
     /// The cells predicted occupied at `t` (p > 0.5), each with whether it is periodic (seen in
@@ -694,7 +733,7 @@ impl Map4D {
         let k = self.periods.len();
         if self.block_of[b] == NONE {
             self.block_of[b] = self.blocks.len() as u32;
-            self.blocks.push((b as u32, Block::new(self.order)));
+            self.blocks.push((b as u32, Block::new()));
         }
         let block = &mut self.blocks[self.block_of[b] as usize].1;
         block.state[l] = state;
@@ -705,9 +744,10 @@ impl Map4D {
         block.slot[l] = slot;
         if Records::is_mixed(slot) {
             let mut sc = CellScratch::new(k);
-            refresh_record(block, l, self.order, counts[0], counts[1], self.records.mixed_sums(slot), &mut sc);
-        } else {
-            block.alpha0[l] = if counts[1] == counts[0] { 1.0 } else { 0.0 };
+            let sums = self.records.mixed_sums(slot);
+            refresh_record(block.pred_mut(self.order), l, self.order, counts[0], counts[1], sums, &mut sc);
+        } else if let Some(pred) = &mut block.pred {
+            pred.alpha0[l] = if counts[1] == counts[0] { 1.0 } else { 0.0 };
         }
     }
 
@@ -797,7 +837,7 @@ impl CellScratch {
 }
 
 /// Recomputes α0 and the `order` strongest components of one cell from its exact sums.
-fn refresh_record(block: &mut Block, l: usize, order: usize, n: u32, o: u32, sums: &[f32], sc: &mut CellScratch) {
+fn refresh_record(block: &mut Pred, l: usize, order: usize, n: u32, o: u32, sums: &[f32], sc: &mut CellScratch) {
     let k = sums.len() / 4;
     let inv_n = 1.0 / n as f32;
     let a0 = o as f32 * inv_n;
