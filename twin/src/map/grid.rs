@@ -362,18 +362,19 @@ impl Map4D {
                 v.clamp(0.0, geom.dims[i] as f64 - 1.0) as u32
             })
         };
-        let o = clamp_cell(sweep.origin);
-        let (mut lo, mut hi) = (o, o);
+        // (The cell of a point is monotone in each coordinate: the cells of the least and the
+        // greatest coordinates bound them all.)
+        let (mut pmin, mut pmax) = (sweep.origin, sweep.origin);
         for ray in &sweep.rays {
-            let end = ray.end.map(|v| v as f64);
-            if end.iter().all(|v| v.is_finite()) {
-                let c = clamp_cell(end);
+            let e = ray.end;
+            if e[0].is_finite() && e[1].is_finite() && e[2].is_finite() {
                 for a in 0..3 {
-                    lo[a] = lo[a].min(c[a]);
-                    hi[a] = hi[a].max(c[a]);
+                    pmin[a] = pmin[a].min(e[a] as f64);
+                    pmax[a] = pmax[a].max(e[a] as f64);
                 }
             }
         }
+        let (lo, hi) = (clamp_cell(pmin), clamp_cell(pmax));
         let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
         let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
         let mut marks = std::mem::take(&mut self.marks.0);
@@ -790,17 +791,22 @@ fn mark_rays(
 ) -> (IntegrateStats, Vec<u32>) {
     let mut st = IntegrateStats::default();
     let (lo, w) = (b.lo, b.w);
+    let walker = raycast::Walker::new(geom, origin);
     for ray in rays {
-        let end = ray.end.map(|v| v as f64);
-        if end.iter().any(|v| !v.is_finite()) {
+        let end = [ray.end[0] as f64, ray.end[1] as f64, ray.end[2] as f64];
+        if !(end[0].is_finite() && end[1].is_finite() && end[2].is_finite()) {
             st.dropped_nonfinite += 1;
             continue;
         }
-        let Some(mut walk) = raycast::Walk::new(geom, origin, end) else {
+        let Some(mut walk) = walker.walk(end) else {
             st.missed += 1;
             continue;
         };
-        let deltas = [0, 1, 2].map(|a| walk.step[a] as isize * b.stride[a]);
+        let deltas = [
+            walk.step[0] as isize * b.stride[0],
+            walk.step[1] as isize * b.stride[1],
+            walk.step[2] as isize * b.stride[2],
+        ];
         let s = walk.start;
         let mut idx = (s[0] - lo[0]) as usize + w[0] * ((s[1] - lo[1]) as usize + w[1] * (s[2] - lo[2]) as usize);
         // Relaxed stores of the same value: plain stores, no read-modify-write from step to step.

@@ -22,6 +22,13 @@ pub enum Clip {
 const T_ONE: f64 = (1u64 << 40) as f64;
 const T_NEVER: u64 = u64::MAX;
 
+/// `x.floor() as i64` for a finite `x` of magnitude below 2^62, without a call into libm.
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i - ((i as f64) > x) as i64
+}
+
 /// A prepared walk along a segment: the first cell, and per axis the step direction, the
 /// parameter of the next boundary, the parameter between boundaries, and the steps left.
 #[derive(Clone, Copy, Debug)]
@@ -42,40 +49,77 @@ pub struct Walk {
     rz: u32,
 }
 
+/// The walks of many segments from one start point (a sweep's rays from its sensor): what they
+/// share is computed once.
+#[derive(Clone, Copy, Debug)]
+pub struct Walker<'g> {
+    g: &'g GridGeometry,
+    /// 1 / resolution, and the start point in grid coordinates.
+    inv: f64,
+    a: [f64; 3],
+    a_inside: bool,
+}
+
+impl<'g> Walker<'g> {
+    /// Walks from `from` (world coordinates, metres, finite).
+    pub fn new(g: &'g GridGeometry, from: [f64; 3]) -> Self {
+        // Grid coordinates: one unit per cell, the grid occupies [0, dims).
+        let inv = 1.0 / g.resolution;
+        let o = g.origin;
+        let a = [(from[0] - o[0]) * inv, (from[1] - o[1]) * inv, (from[2] - o[2]) * inv];
+        Walker { g, inv, a, a_inside: g.contains_grid(a) }
+    }
+
+    /// Prepares the walk to `to` (finite), or `None` if the segment misses the grid.
+    #[inline]
+    pub fn walk(&self, to: [f64; 3]) -> Option<Walk> {
+        Walk::prepared(self.g, self.a, self.a_inside, self.inv, to)
+    }
+}
+
 impl Walk {
     /// Prepares the walk of the segment `from → to` (world coordinates, metres, both finite),
     /// or returns `None` if it misses the grid.
     #[inline]
     pub fn new(g: &GridGeometry, from: [f64; 3], to: [f64; 3]) -> Option<Walk> {
-        // Grid coordinates: one unit per cell, the grid occupies [0, dims).
-        let inv = 1.0 / g.resolution;
-        let a = [0, 1, 2].map(|i| (from[i] - g.origin[i]) * inv);
-        let b = [0, 1, 2].map(|i| (to[i] - g.origin[i]) * inv);
-        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let dims = g.dims.map(|v| v as f64);
+        Walker::new(g, from).walk(to)
+    }
 
-        // Clip the parameter range [0, 1] to the box (slab method).
-        let (mut t0, mut t1) = (0.0f64, 1.0f64);
-        for i in 0..3 {
-            if d[i] == 0.0 {
-                if a[i] < 0.0 || a[i] >= dims[i] {
-                    return None;
+    #[inline]
+    fn prepared(g: &GridGeometry, a: [f64; 3], a_inside: bool, inv: f64, to: [f64; 3]) -> Option<Walk> {
+        let o = g.origin;
+        let b = [(to[0] - o[0]) * inv, (to[1] - o[1]) * inv, (to[2] - o[2]) * inv];
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let dims = [g.dims[0] as f64, g.dims[1] as f64, g.dims[2] as f64];
+
+        // Clip the parameter range [0, 1] to the box (slab method). A segment with both ends
+        // inside (most rays of a sweep) keeps [0, 1]: the slabs give exactly that, so skip them.
+        let (t0, t1, end_inside) = if a_inside && g.contains_grid(b) {
+            (0.0, 1.0, true)
+        } else {
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            for i in 0..3 {
+                if d[i] == 0.0 {
+                    if a[i] < 0.0 || a[i] >= dims[i] {
+                        return None;
+                    }
+                } else {
+                    let (mut lo, mut hi) = ((0.0 - a[i]) / d[i], (dims[i] - a[i]) / d[i]);
+                    if lo > hi {
+                        std::mem::swap(&mut lo, &mut hi);
+                    }
+                    t0 = t0.max(lo);
+                    t1 = t1.min(hi);
                 }
-            } else {
-                let (mut lo, mut hi) = ((0.0 - a[i]) / d[i], (dims[i] - a[i]) / d[i]);
-                if lo > hi {
-                    std::mem::swap(&mut lo, &mut hi);
-                }
-                t0 = t0.max(lo);
-                t1 = t1.min(hi);
             }
-        }
-        if t0 > t1 {
-            return None;
-        }
-        let end_inside = t1 >= 1.0 && g.contains_grid(b);
+            if t0 > t1 {
+                return None;
+            }
+            (t0, t1, t1 >= 1.0 && g.contains_grid(b))
+        };
         let cell_at = |t: f64| -> [i64; 3] {
-            [0, 1, 2].map(|i| ((a[i] + t * d[i]).floor() as i64).clamp(0, g.dims[i] as i64 - 1))
+            let c = |i: usize| floor_i64(a[i] + t * d[i]).clamp(0, g.dims[i] as i64 - 1);
+            [c(0), c(1), c(2)]
         };
         let start = cell_at(t0);
         let end = if end_inside { cell_at(1.0) } else { cell_at(t1) };
@@ -83,28 +127,27 @@ impl Walk {
         let mut t_max = [T_NEVER; 3];
         let mut t_delta = [T_NEVER; 3];
         let mut remaining = [0u32; 3];
-        // Fixed point, saturating far beyond any value the walk can reach.
-        let fix = |t: f64| (t.max(0.0) * T_ONE).min((1u64 << 62) as f64) as u64;
+        // Fixed point, saturating far beyond any value the walk can reach (and 0 for NaN).
+        let fix = |t: f64| (t.max(0.0) * T_ONE).min((1u64 << 62) as f64) as i64 as u64;
+        // Without branches on the signs of the direction (they are a coin toss from ray to ray):
+        // an axis the segment does not move along has no steps, and its parameters are unused.
         for i in 0..3 {
-            if d[i] > 0.0 {
-                step[i] = 1;
-                t_delta[i] = fix(1.0 / d[i]);
-                t_max[i] = fix(((start[i] + 1) as f64 - a[i]) / d[i]);
-            } else if d[i] < 0.0 {
-                step[i] = -1;
-                t_delta[i] = fix(-1.0 / d[i]);
-                t_max[i] = fix((start[i] as f64 - a[i]) / d[i]);
-            }
+            let (pos, neg) = (d[i] > 0.0, d[i] < 0.0);
+            step[i] = pos as i32 - neg as i32;
+            // 1/|d| is exactly −1/d for d < 0; the next boundary is the cell's upper face for
+            // d > 0, its lower face for d < 0.
+            t_delta[i] = fix(1.0 / d[i].abs());
+            let boundary = (start[i] + pos as i64) as f64;
+            t_max[i] = fix((boundary - a[i]) / d[i]);
             // Rounding at a clipped start can put the start cell a step beyond the end on one
             // axis; such an axis then has nothing left to walk.
             remaining[i] = ((end[i] - start[i]) * step[i] as i64).max(0) as u32;
-            if remaining[i] == 0 {
-                t_max[i] = T_NEVER;
-            }
+            t_max[i] = if remaining[i] == 0 { T_NEVER } else { t_max[i] };
         }
+        let last = |i: usize| (start[i] + remaining[i] as i64 * step[i] as i64) as u32;
         Some(Walk {
-            start: start.map(|v| v as u32),
-            end: [0, 1, 2].map(|i| (start[i] + remaining[i] as i64 * step[i] as i64) as u32),
+            start: [start[0] as u32, start[1] as u32, start[2] as u32],
+            end: [last(0), last(1), last(2)],
             step,
             clip: if end_inside { Clip::Inside } else { Clip::EndOutside },
             tx: t_max[0],
