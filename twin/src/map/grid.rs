@@ -385,21 +385,48 @@ impl Map4D {
         let mbox = MarkBox { lo, w, stride };
         // Rays are walked on several threads: every walk only ever stores 1 into the marks, so the
         // marks are the same whatever the number of threads or their interleaving.
-        let threads = if sweep.rays.len() >= 8192 { self.threads.max(1) } else { 1 };
-        let chunk = sweep.rays.len().div_ceil(threads).max(1);
+        // Each thread walks its own contiguous share of the rays (neighbouring rays write the
+        // same cache lines, so shares must not interleave), chunk by chunk from its front; a
+        // thread done with its share takes chunks from the back of the others' (walks differ in
+        // length, and equal shares would leave one thread waiting on another).
+        const CHUNK: usize = 1024;
+        let threads = if sweep.rays.len() >= 8 * CHUNK { self.threads.max(1) } else { 1 };
         let parts: Vec<(IntegrateStats, Vec<u32>)> = if threads == 1 {
             vec![mark_rays(&geom, sweep.origin, &sweep.rays, &mbox, &marks, std::mem::take(&mut hits))]
         } else {
+            let chunks: Vec<&[Ray]> = sweep.rays.chunks(CHUNK).collect();
+            let n = chunks.len();
+            let shares: Vec<std::sync::Mutex<(usize, usize)>> =
+                (0..threads).map(|t| std::sync::Mutex::new((t * n / threads, (t + 1) * n / threads))).collect();
+            let take = |share: usize, front: bool| -> Option<usize> {
+                let mut s = shares[share].lock().unwrap_or_else(|e| e.into_inner());
+                (s.0 < s.1).then(|| {
+                    if front {
+                        s.0 += 1;
+                        s.0 - 1
+                    } else {
+                        s.1 -= 1;
+                        s.1
+                    }
+                })
+            };
+            let worker = |t: usize| {
+                let (mut st, mut hits) = (IntegrateStats::default(), Vec::new());
+                while let Some(c) = take(t, true).or_else(|| (1..threads).find_map(|o| take((t + o) % threads, false)))
+                {
+                    let (part, h) = mark_rays(&geom, sweep.origin, chunks[c], &mbox, &marks, hits);
+                    hits = h;
+                    st.dropped_nonfinite += part.dropped_nonfinite;
+                    st.end_outside += part.end_outside;
+                    st.missed += part.missed;
+                }
+                (st, hits)
+            };
             std::thread::scope(|scope| {
-                let handles: Vec<_> = sweep
-                    .rays
-                    .chunks(chunk)
-                    .map(|rays| {
-                        let (marks, mbox) = (&marks, &mbox);
-                        scope.spawn(move || mark_rays(&geom, sweep.origin, rays, mbox, marks, Vec::new()))
-                    })
-                    .collect();
-                handles.into_iter().map(|h| h.join().expect("ray-walking thread panicked")).collect()
+                let handles: Vec<_> = (1..threads).map(|t| scope.spawn(move || worker(t))).collect();
+                let mut parts = vec![worker(0)];
+                parts.extend(handles.into_iter().map(|h| h.join().expect("ray-walking thread panicked")));
+                parts
             })
         };
         for (part, part_hits) in parts {
