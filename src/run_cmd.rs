@@ -82,15 +82,27 @@ pub fn run(a: &RunArgs) -> Result<()> {
     } else {
         bar.set_draw_target(ProgressDrawTarget::hidden());
     }
-    let results = run_experiment(&cfg, &world, &activity, &strategies, |done, total| {
-        bar.set_length(total);
-        bar.set_position(done);
-    })?;
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    // The run's two sinks, fed as the robots go: the MCAP log and the Rerun recording.
+    let mcap_path = out.join("run.mcap");
+    let (mut mcap, mut rrd) = open_sinks(&mcap_path, &out.join("run.rrd"), &cfg, &world, &activity)?;
+    let results = run_experiment(
+        &cfg,
+        &world,
+        &activity,
+        &strategies,
+        |done, total| {
+            bar.set_length(total);
+            bar.set_position(done);
+        },
+        &mut events::sink::Fanout(vec![&mut mcap, &mut rrd]),
+    )?;
     bar.finish_and_clear();
     let wall_s = wall.elapsed().as_secs_f64();
+    mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
+    rrd.finish().map_err(anyhow::Error::msg)?;
 
     let analysis = Analysis::new(&results, cfg.experiment.days, wall_s);
-    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let color = |s: Strategy| if s == Strategy::St { ST_COLOR } else { SO_COLOR };
     let changes: Vec<Series> = results
         .iter()
@@ -136,27 +148,24 @@ pub fn run(a: &RunArgs) -> Result<()> {
         cfg.experiment.activity.as_ref().map_or("generated office life".to_string(), |p| p.display().to_string())
     );
     analysis.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
-    // Each robot's events and map, and the MCAP log (every event and sweep of every robot, merged
-    // in time order, ST before SO at a tie, with the map's configuration for replays), written
-    // side by side: each file is the same whatever the order they are written in.
-    let mcap_path = out.join("run.mcap");
+    // Each robot's events and map, side by side.
     std::thread::scope(|scope| -> Result<()> {
-        let mut jobs = Vec::new();
-        for r in &results {
-            let out = &out;
-            jobs.push(scope.spawn(move || -> Result<()> {
-                let tag = r.strategy.name().to_lowercase();
-                let events = out.join(format!("events_{tag}.json"));
-                std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
-                    .with_context(|| format!("{}: cannot write", events.display()))?;
-                if let Some(map) = &r.map {
-                    twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
-                }
-                Ok(())
-            }));
-        }
-        jobs.push(scope.spawn(|| write_rrd(&out.join("run.rrd"), &cfg, &world, &activity, &results)));
-        write_log(&mcap_path, &cfg, &world, &results)?;
+        let jobs: Vec<_> = results
+            .iter()
+            .map(|r| {
+                let out = &out;
+                scope.spawn(move || -> Result<()> {
+                    let tag = r.strategy.name().to_lowercase();
+                    let events = out.join(format!("events_{tag}.json"));
+                    std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
+                        .with_context(|| format!("{}: cannot write", events.display()))?;
+                    if let Some(map) = &r.map {
+                        twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
         for j in jobs {
             j.join().expect("a writer thread panicked")?;
         }
@@ -195,14 +204,35 @@ pub fn run(a: &RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// Writes `run.mcap`: the configuration the replay needs, then every event and sweep.
-fn write_log(
-    path: &std::path::Path,
+/// Every `stride`-th point where a logged sweep's rays hit (for viewers; the log keeps them all).
+pub fn sweep_points(fov: twin::map::FieldOfView, stride: usize) -> viewers::mcap_sink::SweepPoints {
+    let mut dirs: BTreeMap<(u32, u32, u64, u64), Vec<[f64; 3]>> = BTreeMap::new();
+    Box::new(move |sweep: &events::SweepData| {
+        let key = (sweep.pan, sweep.tilt, sweep.tilt_min_deg.to_bits(), sweep.tilt_max_deg.to_bits());
+        let dirs = dirs.entry(key).or_insert_with(|| {
+            twin::map::FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
+                .directions(sweep.pan as usize, sweep.tilt as usize)
+        });
+        let rays = twin::world::rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range);
+        rays.iter().filter(|r| r.hit).step_by(stride.max(1)).map(|r| r.end).collect()
+    })
+}
+
+/// Points of a sweep drawn in the viewers: one hit in this many.
+pub const VIEW_STRIDE: usize = 20;
+
+type McapSink = viewers::mcap_sink::McapSink<std::io::BufWriter<std::fs::File>>;
+
+/// Opens `run.mcap` (with the configuration a replay needs) and `run.rrd` (with the office: its
+/// static part, and its objects at every slot).
+fn open_sinks(
+    mcap_path: &std::path::Path,
+    rrd_path: &std::path::Path,
     cfg: &Config,
     world: &World,
-    results: &[twin::experiment::report::StrategyResult],
-) -> Result<()> {
-    let mut log = events::mcap_log::McapLog::create(path)?;
+    activity: &twin::world::activity::Activity,
+) -> Result<(McapSink, viewers::rerun_sink::RerunSink)> {
+    let mut log = events::mcap_log::McapLog::create(mcap_path)?;
     let config = std::collections::BTreeMap::from([
         ("map".to_string(), serde_json::to_string(&cfg.map)?),
         ("sensor_fov".to_string(), serde_json::to_string(&cfg.robot.sensor.fov)?),
@@ -210,130 +240,12 @@ fn write_log(
         ("days".to_string(), cfg.experiment.days.to_string()),
     ]);
     log.write_metadata("twin.config", config)?;
-    // (time, robot, order within the robot, what): an event index or a sweep index.
-    let mut items: Vec<(twin::kernel::SimTime, usize, usize, Result<usize, usize>)> = Vec::new();
-    for (k, r) in results.iter().enumerate() {
-        let mut order = 0;
-        let mut sweeps = r.sweeps.iter().enumerate().peekable();
-        for (i, e) in r.events.iter().enumerate() {
-            while let Some((j, _)) = sweeps.next_if(|(_, s)| s.0 <= i) {
-                items.push((r.sweeps[j].1, k, order, Err(j)));
-                order += 1;
-            }
-            items.push((e.time(), k, order, Ok(i)));
-            order += 1;
-        }
-        for (j, s) in sweeps {
-            items.push((s.1, k, order, Err(j)));
-            order += 1;
-        }
-    }
-    items.sort_by_key(|&(t, k, o, _)| (t, k, o));
-    for (_, k, _, what) in items {
-        let r = &results[k];
-        let robot = r.strategy.name().to_lowercase();
-        match what {
-            Ok(i) => log.write(&format!("/{robot}/events"), &r.events[i])?,
-            Err(j) => log.write_sweep(&format!("/{robot}/sweeps"), r.sweeps[j].1, &r.sweeps[j].2)?,
-        }
-    }
-    write_foxglove(&mut log, cfg, world, results)?;
-    log.finish()?;
-    Ok(())
-}
+    let fov = cfg.robot.sensor.fov;
+    let mcap = viewers::mcap_sink::McapSink::new(log, world.file.office.dock, Some(sweep_points(fov, VIEW_STRIDE)));
 
-/// Foxglove's channels, for people: each robot's pose and frame, the events as a text log, the
-/// map's occupied cells at every digest (static green, periodic red), the reachability map at
-/// every tour.
-fn write_foxglove<W: std::io::Write + std::io::Seek>(
-    log: &mut events::mcap_log::McapLog<W>,
-    cfg: &Config,
-    world: &World,
-    results: &[twin::experiment::report::StrategyResult],
-) -> Result<()> {
-    use twin::experiment::Event;
-    use viewers::foxglove as fg;
-    let geom = cfg.map.geometry()?;
-    let dock = world.file.office.dock;
-    let (pose_s, tf_s, log_s, scene_s, grid_s) = (
-        fg::pose_in_frame_schema(),
-        fg::frame_transform_schema(),
-        fg::log_schema(),
-        fg::scene_update_schema(),
-        fg::grid_schema(),
-    );
-    for r in results {
-        let robot = r.strategy.name().to_lowercase();
-        let pose = |log: &mut events::mcap_log::McapLog<W>,
-                    t: twin::kernel::SimTime,
-                    x: f64,
-                    y: f64,
-                    yaw: f64|
-         -> Result<()> {
-            log.write_json(
-                &format!("/{robot}/robot"),
-                "foxglove.PoseInFrame",
-                &pose_s,
-                t,
-                &fg::pose_in_frame(t.ms(), x, y, yaw),
-            )?;
-            let child = format!("{robot}/base_link");
-            log.write_json(
-                "/tf",
-                "foxglove.FrameTransform",
-                &tf_s,
-                t,
-                &fg::frame_transform(t.ms(), "map", &child, x, y, yaw),
-            )?;
-            Ok(())
-        };
-        let mut heading = dock[2].to_radians();
-        let mut target = [dock[0], dock[1]];
-        for e in &r.events {
-            let t = e.time();
-            match e {
-                Event::NavigationStarted { from, to, .. } => {
-                    heading = (to[1] - from[1]).atan2(to[0] - from[0]);
-                    target = *to;
-                    pose(log, t, from[0], from[1], heading)?;
-                }
-                Event::NavigationEnded { success: true, .. } => pose(log, t, target[0], target[1], heading)?,
-                Event::Docked { .. } => pose(log, t, dock[0], dock[1], dock[2].to_radians())?,
-                _ => {}
-            }
-            let warning = matches!(
-                e,
-                Event::GoalBlocked { .. } | Event::GoalsDropped { .. } | Event::NavigationEnded { success: false, .. }
-            );
-            let text = serde_json::to_string(e)?;
-            log.write_json("/log", "foxglove.Log", &log_s, t, &fg::log(t.ms(), &robot, &text, warning))?;
-        }
-        for (t, cells) in &r.snapshots {
-            let centres: Vec<([f64; 3], bool)> = cells.iter().map(|(c, p)| (geom.center(*c), *p)).collect();
-            let msg = fg::scene_update(t.ms(), &format!("{robot}/map"), &centres, geom.resolution);
-            log.write_json(&format!("/{robot}/map"), "foxglove.SceneUpdate", &scene_s, *t, &msg)?;
-        }
-        let g = &r.reach_grid;
-        for (t, p) in &r.reach_snapshots {
-            let msg = fg::grid(t.ms(), g.origin, g.resolution, g.dims[0], "p_reach", p);
-            log.write_json(&format!("/{robot}/reachability"), "foxglove.Grid", &grid_s, *t, &msg)?;
-        }
-    }
-    Ok(())
-}
-
-/// Writes `run.rrd`, the Rerun recording of the run (see `viewers::rerun_sink`).
-fn write_rrd(
-    path: &std::path::Path,
-    cfg: &Config,
-    world: &World,
-    activity: &twin::world::activity::Activity,
-    results: &[twin::experiment::report::StrategyResult],
-) -> Result<()> {
-    use twin::experiment::Event;
-    use viewers::rerun_sink::RerunRecording;
+    use viewers::rerun_sink::{RerunRecording, RerunSink};
     let e = |m: String| anyhow::anyhow!(m);
-    let rr = RerunRecording::create(path).map_err(e)?;
+    let rr = RerunRecording::create(rrd_path).map_err(e)?;
     let shape = |b: &twin::world::Placed| {
         let (lo, hi) = b.aabb();
         ([0, 1, 2].map(|i| ((lo[i] + hi[i]) / 2.0) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))
@@ -349,71 +261,5 @@ fn write_rrd(
         let boxes = world.boxes_at(activity, t);
         rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
     }
-    let geom = cfg.map.geometry()?;
-    let fov = cfg.robot.sensor.fov;
-    for r in results {
-        let robot = r.strategy.name().to_lowercase();
-        let (mut tour, mut path): (i64, Vec<[f32; 3]>) = (0, Vec::new());
-        let mut target = [0.0f64; 2];
-        for ev in &r.events {
-            let t = ev.time();
-            rr.at(t.ms(), Some(t.ms() / slot_ms), Some(tour));
-            match ev {
-                Event::PlanMade { .. } => {
-                    tour += 1;
-                    path.clear();
-                    rr.at(t.ms(), None, Some(tour));
-                }
-                Event::NavigationStarted { from, to, .. } => {
-                    target = *to;
-                    path.push([from[0] as f32, from[1] as f32, 0.05]);
-                    rr.robot(&robot, [from[0] as f32, from[1] as f32, 0.35]).map_err(e)?;
-                }
-                Event::NavigationEnded { success: true, .. } => {
-                    path.push([target[0] as f32, target[1] as f32, 0.05]);
-                    rr.robot(&robot, [target[0] as f32, target[1] as f32, 0.35]).map_err(e)?;
-                    rr.path(&robot, &path).map_err(e)?;
-                }
-                _ => {}
-            }
-            let warning = matches!(ev, Event::GoalBlocked { .. } | Event::GoalsDropped { .. });
-            rr.text(&format!("{robot}: {}", serde_json::to_string(ev)?), warning).map_err(e)?;
-        }
-        let mut dirs_cache: BTreeMap<(u32, u32), Vec<[f64; 3]>> = BTreeMap::new();
-        for (_, at, sweep) in &r.sweeps {
-            rr.at(at.ms(), Some(at.ms() / slot_ms), None);
-            let dirs = dirs_cache.entry((sweep.pan, sweep.tilt)).or_insert_with(|| {
-                twin::map::FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
-                    .directions(sweep.pan as usize, sweep.tilt as usize)
-            });
-            let rays = twin::world::rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range);
-            let points: Vec<[f32; 3]> = rays.iter().filter(|r| r.hit).step_by(20).map(|r| r.end).collect();
-            rr.sweep(&robot, &points).map_err(e)?;
-        }
-        for (t, cells) in &r.snapshots {
-            rr.at(t.ms(), Some(t.ms() / slot_ms), None);
-            let centres: Vec<([f32; 3], bool)> =
-                cells.iter().map(|(c, p)| (geom.center(*c).map(|v| v as f32), *p)).collect();
-            rr.map(&robot, &centres, geom.resolution as f32).map_err(e)?;
-        }
-        let g = &r.reach_grid;
-        for (t, p) in &r.reach_snapshots {
-            rr.at(t.ms(), Some(t.ms() / slot_ms), None);
-            let cells: Vec<([f32; 3], f32)> = p
-                .iter()
-                .enumerate()
-                .map(|(i, &v)| {
-                    let c = g.center(i);
-                    ([c[0] as f32, c[1] as f32, 0.02], v)
-                })
-                .collect();
-            rr.reachability(&robot, &cells).map_err(e)?;
-        }
-        for err in &r.record.errors {
-            rr.at(err.time.ms(), Some(err.time.ms() / slot_ms), None);
-            rr.scalar(&format!("metrics/error/{robot}"), 100.0 * err.error()).map_err(e)?;
-        }
-    }
-    rr.finish().map_err(e)?;
-    Ok(())
+    Ok((mcap, RerunSink::new(rr, slot_ms, Some(sweep_points(fov, VIEW_STRIDE)))))
 }

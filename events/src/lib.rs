@@ -2,12 +2,15 @@
 //!
 //! - [`time`]: [`SimTime`], the twin's clock.
 //! - [`Event`]: every state change of a robot's day, serde-serializable, versioned by [`VERSION`].
+//! - [`sink`]: the [`sink::EventSink`] trait the twin emits to, and the deterministic merge of
+//!   robots on their own threads.
 //! - [`mcap_log`]: the lossless MCAP log of events (JSON with a JSON Schema in the file) and its
 //!   reader.
 //! - [`ros2`]: a replay source: depth images and point clouds of ROS 2 bags in MCAP, without ROS.
 
 pub mod mcap_log;
 pub mod ros2;
+pub mod sink;
 pub mod time;
 
 pub use time::SimTime;
@@ -15,7 +18,7 @@ pub use time::SimTime;
 use serde::{Deserialize, Serialize};
 
 /// The version of the event vocabulary, written into every log.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// What one `integrate` did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -34,6 +37,14 @@ pub struct IntegrateStats {
     pub cells_new: u64,
     /// Cells whose observed state differs from their previous observation.
     pub cells_changed: u64,
+}
+
+/// One object's state: its column in the activity database, its name and its state.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ObjectState {
+    pub column: u32,
+    pub name: String,
+    pub state: u8,
 }
 
 /// What happened, when.
@@ -99,6 +110,27 @@ pub enum Event {
         time: SimTime,
         battery: f64,
     },
+    /// On the dock, charging at `power_w` from `battery` (a fraction of full).
+    Charging {
+        time: SimTime,
+        battery: f64,
+        power_w: f64,
+    },
+    /// The office at the start of a slot: the objects whose state changed since the last one
+    /// (all of them the first time), by column of the activity database, and the door.
+    WorldChanged {
+        time: SimTime,
+        changed: Vec<ObjectState>,
+        door_open: bool,
+    },
+    /// The model error at a slot: observed cells whose state on the strategy's map (predicted
+    /// or last observed) differs from the truth.
+    MetricsEvaluated {
+        time: SimTime,
+        wrong: u64,
+        observed: u64,
+        error: f64,
+    },
     /// The digest of the robot's whole 4D map at this time (written at midnight and at the end),
     /// for replays to check against.
     MapDigest {
@@ -122,6 +154,9 @@ impl Event {
             | Event::MapUpdated { time, .. }
             | Event::GoalsDropped { time, .. }
             | Event::Docked { time, .. }
+            | Event::Charging { time, .. }
+            | Event::WorldChanged { time, .. }
+            | Event::MetricsEvaluated { time, .. }
             | Event::MapDigest { time, .. } => *time,
         }
     }

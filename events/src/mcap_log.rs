@@ -30,6 +30,9 @@ pub fn event_schema() -> String {
         "map_updated",
         "goals_dropped",
         "docked",
+        "charging",
+        "world_changed",
+        "metrics_evaluated",
         "map_digest",
     ];
     serde_json::json!({
@@ -55,6 +58,20 @@ pub enum LogError {
     Mcap { file: String, reason: String },
     #[error("{file}: message {index} on {topic}: {reason}")]
     Decode { file: String, topic: String, index: usize, reason: String },
+}
+
+/// The lossless channels as a sink: robot `r`'s events on `/r/events`, its sweeps on
+/// `/r/sweeps`; map pictures and reachability maps are for viewers (see `viewers::mcap_sink`).
+impl<W: Write + Seek> crate::sink::EventSink for McapLog<W> {
+    fn emit(&mut self, robot: &str, item: crate::sink::Emitted) -> Result<(), crate::sink::SinkError> {
+        use crate::sink::{Emitted, SinkError};
+        match item {
+            Emitted::Event(e) => self.write(&format!("/{robot}/events"), &e),
+            Emitted::Sweep { at, data } => self.write_sweep(&format!("/{robot}/sweeps"), at, &data),
+            Emitted::MapCells { .. } | Emitted::Reachability { .. } => Ok(()),
+        }
+        .map_err(|e| SinkError(e.to_string()))
+    }
 }
 
 /// An MCAP writer of events.

@@ -20,6 +20,7 @@ def main(run_dir: str) -> int:
             "/st/robot": "foxglove.PoseInFrame", "/so/robot": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
             "/log": "foxglove.Log", "/st/map": "foxglove.SceneUpdate", "/so/map": "foxglove.SceneUpdate",
             "/st/reachability": "foxglove.Grid", "/so/reachability": "foxglove.Grid",
+            "/st/cloud": "foxglove.PointCloud", "/so/cloud": "foxglove.PointCloud",
         }
         assert set(topics) == twin | set(foxglove), sorted(topics)
         for t, name in foxglove.items():
@@ -48,12 +49,18 @@ def main(run_dir: str) -> int:
             assert message.log_time >= last
             last = message.log_time
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-        assert metadata["twin"]["events_version"] == "1", metadata
+        assert metadata["twin"]["events_version"] == "2", metadata
     for strategy in ("st", "so"):
         events = json.loads((d / f"events_{strategy}.json").read_text())
         assert counts[f"/{strategy}/events"] == len(events), (strategy, counts, len(events))
         updates = sum(1 for e in events if e["event"] == "map_updated")
         assert counts[f"/{strategy}/sweeps"] == updates, (strategy, counts, updates)
+        # One point cloud a sweep, one scene a digest, one grid a plan.
+        assert counts[f"/{strategy}/cloud"] == updates, (strategy, counts, updates)
+        digests = sum(1 for e in events if e["event"] == "map_digest")
+        assert counts[f"/{strategy}/map"] == digests, (strategy, counts, digests)
+        plans = sum(1 for e in events if e["event"] == "plan_made")
+        assert counts[f"/{strategy}/reachability"] == plans, (strategy, counts, plans)
     print(f"run.mcap: {sum(counts.values())} messages on {len(topics)} channels, CRCs valid, schemas and counts as expected")
     return 0
 

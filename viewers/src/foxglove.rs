@@ -1,7 +1,8 @@
 //! Foxglove's well-known message types, as JSON values with their JSON Schemas, so that Foxglove
 //! shows a run's MCAP log without setup: `foxglove.PoseInFrame` (the robot), `foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate` (the 4D map's occupied cells as cubes: static green, periodic red, as
-//! the paper's Fig. 1), `foxglove.Grid` (the reachability map), `foxglove.Log` (the events as text).
+//! the paper's Fig. 1), `foxglove.Grid` (the reachability map), `foxglove.PointCloud` (a sweep's
+//! points), `foxglove.Log` (the events as text).
 //! Times are the twin's simulated time.
 
 use base64::Engine;
@@ -215,14 +216,61 @@ pub fn grid(ms: i64, origin: [f64; 2], resolution: f64, columns: usize, name: &s
     })
 }
 
+fn packed_field_schema() -> Value {
+    object(
+        json!({ "name": { "type": "string" }, "offset": { "type": "integer" }, "type": { "type": "integer" } }),
+        &["name", "offset", "type"],
+    )
+}
+
+pub fn point_cloud_schema() -> String {
+    schema(
+        "foxglove.PointCloud",
+        object(
+            json!({
+                "timestamp": time_schema(),
+                "frame_id": { "type": "string" },
+                "pose": pose_schema(),
+                "point_stride": { "type": "integer" },
+                "fields": { "type": "array", "items": packed_field_schema() },
+                "data": { "type": "string", "contentEncoding": "base64" }
+            }),
+            &["timestamp", "frame_id", "pose", "point_stride", "fields", "data"],
+        ),
+    )
+}
+
+/// Points (x, y, z in frame `map`, metres) as three FLOAT32 fields, 12 bytes a point.
+pub fn point_cloud(ms: i64, points: &[[f32; 3]]) -> Value {
+    let bytes: Vec<u8> = points.iter().flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes())).collect();
+    json!({
+        "timestamp": stamp(ms),
+        "frame_id": "map",
+        "pose": { "position": { "x": 0.0, "y": 0.0, "z": 0.0 }, "orientation": yaw_quaternion(0.0) },
+        "point_stride": 12,
+        "fields": [
+            { "name": "x", "offset": 0, "type": 7 },
+            { "name": "y", "offset": 4, "type": 7 },
+            { "name": "z", "offset": 8, "type": 7 }
+        ],
+        "data": base64::engine::general_purpose::STANDARD.encode(bytes)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn messages_follow_their_schemas_shape() {
-        for s in [pose_in_frame_schema(), frame_transform_schema(), log_schema(), scene_update_schema(), grid_schema()]
-        {
+        for s in [
+            pose_in_frame_schema(),
+            frame_transform_schema(),
+            log_schema(),
+            scene_update_schema(),
+            grid_schema(),
+            point_cloud_schema(),
+        ] {
             let v: Value = serde_json::from_str(&s).unwrap();
             assert!(v["title"].as_str().unwrap().starts_with("foxglove."));
         }
@@ -234,5 +282,9 @@ mod tests {
         assert_eq!(data.len(), 16);
         let s = scene_update(0, "map", &[([1.0, 2.0, 3.0], true)], 0.1);
         assert_eq!(s["entities"][0]["cubes"].as_array().unwrap().len(), 1);
+        let c = point_cloud(0, &[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]);
+        let data = base64::engine::general_purpose::STANDARD.decode(c["data"].as_str().unwrap()).unwrap();
+        assert_eq!(data.len(), 2 * c["point_stride"].as_u64().unwrap() as usize);
+        assert_eq!(f32::from_le_bytes(data[20..24].try_into().unwrap()), 6.0);
     }
 }

@@ -7,6 +7,7 @@
 //! [`fonts_found`] says so.
 
 pub mod foxglove;
+pub mod mcap_sink;
 pub mod rerun_sink;
 
 use plotters::prelude::*;

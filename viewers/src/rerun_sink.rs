@@ -120,3 +120,99 @@ impl RerunRecording {
         self.rec.flush_blocking().map_err(err)
     }
 }
+
+/// The Rerun recording as an [`EventSink`]: per robot its pose and path, its sweeps' points, its
+/// map's occupied cells at every digest, its reachability map at every tour, its model error as
+/// a scalar beside the other robots', and the events as a text log; the `slot` timeline counts
+/// `slot_ms` steps of simulated time, `tour` each robot's tours.
+pub struct RerunSink {
+    pub rec: RerunRecording,
+    slot_ms: i64,
+    points: Option<crate::mcap_sink::SweepPoints>,
+    robots: std::collections::BTreeMap<String, RobotTrack>,
+}
+
+#[derive(Default)]
+struct RobotTrack {
+    tour: i64,
+    path: Vec<[f32; 3]>,
+    target: [f64; 2],
+}
+
+impl RerunSink {
+    pub fn new(rec: RerunRecording, slot_ms: i64, points: Option<crate::mcap_sink::SweepPoints>) -> Self {
+        RerunSink { rec, slot_ms: slot_ms.max(1), points, robots: Default::default() }
+    }
+
+    fn event(&mut self, robot: &str, ev: &events::Event) -> Result<(), String> {
+        use events::Event;
+        let t = ev.time();
+        let track = self.robots.entry(robot.to_string()).or_default();
+        if let Event::PlanMade { .. } = ev {
+            track.tour += 1;
+            track.path.clear();
+        }
+        self.rec.at(t.ms(), Some(t.ms() / self.slot_ms), Some(track.tour));
+        match ev {
+            Event::NavigationStarted { from, to, .. } => {
+                track.target = *to;
+                track.path.push([from[0] as f32, from[1] as f32, 0.05]);
+                self.rec.robot(robot, [from[0] as f32, from[1] as f32, 0.35])?;
+            }
+            Event::NavigationEnded { success: true, .. } => {
+                let p = track.target;
+                track.path.push([p[0] as f32, p[1] as f32, 0.05]);
+                self.rec.robot(robot, [p[0] as f32, p[1] as f32, 0.35])?;
+                self.rec.path(robot, &track.path)?;
+            }
+            Event::MetricsEvaluated { error, .. } => {
+                self.rec.scalar(&format!("metrics/error/{robot}"), 100.0 * error)?
+            }
+            _ => {}
+        }
+        let warning = matches!(ev, Event::GoalBlocked { .. } | Event::GoalsDropped { .. });
+        self.rec.text(&format!("{robot}: {}", serde_json::to_string(ev).map_err(err)?), warning)
+    }
+
+    /// Flushes everything to the file.
+    pub fn finish(self) -> Result<(), String> {
+        self.rec.finish()
+    }
+}
+
+impl events::sink::EventSink for RerunSink {
+    fn emit(&mut self, robot: &str, item: events::sink::Emitted) -> Result<(), events::sink::SinkError> {
+        use events::sink::Emitted;
+        let slot = |ms: i64| Some(ms / self.slot_ms);
+        match &item {
+            Emitted::Event(e) => self.event(robot, e),
+            Emitted::Sweep { at, data } => match &mut self.points {
+                Some(points) => {
+                    let p = points(data);
+                    self.rec.at(at.ms(), slot(at.ms()), None);
+                    self.rec.sweep(robot, &p)
+                }
+                None => Ok(()),
+            },
+            Emitted::MapCells { time, size, cells } => {
+                self.rec.at(time.ms(), slot(time.ms()), None);
+                let cells: Vec<([f32; 3], bool)> = cells.iter().map(|(c, p)| (c.map(|v| v as f32), *p)).collect();
+                self.rec.map(robot, &cells, *size as f32)
+            }
+            Emitted::Reachability { time, origin, resolution, cols, p } => {
+                self.rec.at(time.ms(), slot(time.ms()), None);
+                let cols = (*cols).max(1) as usize;
+                let cells: Vec<([f32; 3], f32)> = p
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| {
+                        let (cx, cy) = ((i % cols) as f64 + 0.5, (i / cols) as f64 + 0.5);
+                        ([(origin[0] + cx * resolution) as f32, (origin[1] + cy * resolution) as f32, 0.02], v)
+                    })
+                    .collect();
+                self.rec.reachability(robot, &cells)
+            }
+        }
+        .map_err(events::sink::SinkError)
+    }
+}

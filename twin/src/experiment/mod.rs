@@ -16,40 +16,57 @@ pub use config::Config;
 
 /// Runs each of `strategies` in the same office timeline (each robot in its own copy of the world,
 /// with its own map), ST on the even allotted slots and SO on the odd ones, each on its own thread
-/// (the results do not depend on it); `progress(done, total)` is called as slots start.
+/// (the results do not depend on it); `progress(done, total)` is called as slots start. Every
+/// robot's stream goes to `sink`, merged in time order (ST first at a tie) on the calling thread;
+/// with a sink that is not enabled nothing is built for it.
 pub fn run_experiment(
     cfg: &Config,
     world: &World,
     activity: &Activity,
     strategies: &[Strategy],
     progress: impl Fn(u64, u64) + Sync,
+    sink: &mut dyn EventSink,
 ) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
     let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
     let total = per_run * strategies.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    let one = |s: Strategy| -> Result<report::StrategyResult, crate::map::MapError> {
+    let one = |s: Strategy, sink: Box<dyn EventSink + Send>| -> Result<report::StrategyResult, crate::map::MapError> {
         let offset = match s {
             Strategy::St => 0,
             Strategy::So => 1,
         };
         let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
+        run.sink = sink;
         run.run_with(|_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total))?;
         Ok(report::StrategyResult {
             strategy: s,
             record: run.record,
             summary: run.summary,
             events: run.events,
-            sweeps: run.sweeps,
-            snapshots: run.snapshots,
-            reach_snapshots: run.reach_snapshots,
-            reach_grid: run.reach.grid,
             map: Some(run.map),
         })
     };
-    let results: Vec<Result<report::StrategyResult, crate::map::MapError>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = strategies.iter().map(|&s| scope.spawn(move || one(s))).collect();
-        handles.into_iter().map(|h| h.join().expect("a strategy's thread panicked")).collect()
+    let names: Vec<String> = strategies.iter().map(|s| s.name().to_lowercase()).collect();
+    let names: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+    let (merge, senders) = events::sink::Merge::new(&names, 64);
+    let enabled = sink.enabled();
+    let (results, merged) = std::thread::scope(|scope| {
+        let handles: Vec<_> = strategies
+            .iter()
+            .zip(senders)
+            .map(|(&s, tx)| {
+                let sink: Box<dyn EventSink + Send> = if enabled { Box::new(tx) } else { Box::new(NullSink) };
+                scope.spawn(move || one(s, sink))
+            })
+            .collect();
+        // The senders not given to a robot are dropped with the disabled robots' sinks.
+        let merged = if enabled { merge.run(sink) } else { Ok(()) };
+        let results: Vec<Result<report::StrategyResult, crate::map::MapError>> =
+            handles.into_iter().map(|h| h.join().expect("a strategy's thread panicked")).collect();
+        (results, merged)
     });
+    // The sink's own error first: the robots then stop with "the log writer stopped".
+    merged?;
     results.into_iter().collect()
 }
 
@@ -62,10 +79,8 @@ use crate::world::activity::Activity;
 use crate::world::{Scene, World};
 use serde::{Deserialize, Serialize};
 
+use events::sink::{Emitted, EventSink, NullSink};
 pub use events::Event;
-
-/// The map's occupied cells at a time, each with whether it is periodic (for viewers).
-pub type MapSnapshot = (SimTime, Vec<([u32; 3], bool)>);
 
 /// The two strategies compared, differing only in the map the Planner is given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -182,13 +197,15 @@ pub struct Run<'a> {
     pending_sweep: Option<(crate::map::Sweep, Vec<u16>)>,
     /// The sensor's direction grid (pan, tilt steps).
     steps: (usize, usize),
-    /// Every sweep folded into the map, compact, with when it was folded in and how many events
-    /// came before it (for the log).
-    pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
-    /// The map's occupied cells (and whether periodic) at every digest, for viewers.
-    pub snapshots: Vec<MapSnapshot>,
-    /// The reachability map (p per cell) at the start of every tour, for viewers.
-    pub reach_snapshots: Vec<(SimTime, Vec<f32>)>,
+    /// Where the robot's stream goes (nothing by default).
+    pub sink: Box<dyn EventSink + Send + 'a>,
+    /// The first error of the sink (the run stops at the next step).
+    sink_error: Option<events::sink::SinkError>,
+    /// The object states last told (by `WorldChanged`).
+    world_states: Vec<u8>,
+    door_open: Option<bool>,
+    /// The name of the robot's stream.
+    name: String,
     pub summary: Summary,
 }
 
@@ -250,9 +267,11 @@ impl<'a> Run<'a> {
             dirs: r.sensor.fov.directions(p, t),
             pending_sweep: None,
             steps: (p, t),
-            sweeps: Vec::new(),
-            snapshots: Vec::new(),
-            reach_snapshots: Vec::new(),
+            sink: Box::new(NullSink),
+            sink_error: None,
+            world_states: Vec::new(),
+            door_open: None,
+            name,
             summary: Summary::default(),
         })
     }
@@ -291,9 +310,15 @@ impl<'a> Run<'a> {
                 slot_done(s);
             }
             self.handle(t, step)?;
+            if let Some(e) = self.sink_error.take() {
+                return Err(e.into());
+            }
         }
         self.finish();
-        Ok(())
+        match self.sink_error.take() {
+            Some(e) => Err(e.into()),
+            None => Ok(()),
+        }
     }
 
     fn handle(&mut self, t: SimTime, step: Step) -> Result<(), crate::map::MapError> {
@@ -301,6 +326,7 @@ impl<'a> Run<'a> {
             Step::Slot(s) => {
                 let e = &self.cfg.experiment;
                 let per_day = 24 * 60 / e.slot_minutes;
+                self.tell_world(t);
                 self.measure(t)?;
                 if s % per_day == 0 && s > 0 {
                     self.log_digest(t);
@@ -312,21 +338,26 @@ impl<'a> Run<'a> {
                 self.goals.clear();
                 if tour {
                     let plan = self.plan(t)?;
-                    self.events.push(Event::PlanMade {
-                        time: t,
-                        goals: plan.goals.clone(),
-                        e: plan.e.clone(),
-                        e_g: plan.e_g,
-                    });
+                    self.emit(Event::PlanMade { time: t, goals: plan.goals.clone(), e: plan.e.clone(), e_g: plan.e_g });
                     self.tour = Some(TourRecord { start: t, e_g: plan.e_g, sweeps: 0, changes: 0, info_bits: 0.0 });
-                    self.reach_snapshots.push((t, (0..self.reach.len()).map(|i| self.reach.p(i) as f32).collect()));
+                    if self.sink.enabled() {
+                        let g = &self.reach.grid;
+                        let item = Emitted::Reachability {
+                            time: t,
+                            origin: g.origin,
+                            resolution: g.resolution,
+                            cols: g.dims[0] as u32,
+                            p: (0..self.reach.len()).map(|i| self.reach.p(i) as f32).collect(),
+                        };
+                        self.send(item);
+                    }
                     let d = self.world.file.office.dock;
                     self.goals = two_opt([d[0], d[1]], &plan.goals);
                 }
                 self.next_goal = 0;
                 let e = &self.cfg.experiment;
                 self.slot_end = t + e.slot_minutes as i64 * MINUTE_MS;
-                self.events.push(Event::SlotStarted { time: t, slot: s, tour, goals: self.goals.clone() });
+                self.emit(Event::SlotStarted { time: t, slot: s, tour, goals: self.goals.clone() });
                 // Charging since the last tour.
                 if let Some(Event::Docked { time, .. }) =
                     self.events.iter().rev().find(|e| matches!(e, Event::Docked { .. }))
@@ -344,7 +375,7 @@ impl<'a> Run<'a> {
             Step::Undocked => {
                 let r = self.robot().clone();
                 self.battery.drain(r.draw_w, r.undock_s);
-                self.events.push(Event::Undocked { time: t, battery: self.battery.fraction() });
+                self.emit(Event::Undocked { time: t, battery: self.battery.fraction() });
                 self.go_on(t);
             }
             Step::Retry(g) => {
@@ -353,8 +384,8 @@ impl<'a> Run<'a> {
                     Some(p) => self.drive(t, g, p),
                     None => {
                         self.reach.record(self.goals[g], false);
-                        self.events.push(Event::GoalBlocked { time: t, goal: g, retry: false });
-                        self.events.push(Event::NavigationEnded { time: t, goal: g, success: false });
+                        self.emit(Event::GoalBlocked { time: t, goal: g, retry: false });
+                        self.emit(Event::NavigationEnded { time: t, goal: g, success: false });
                         self.summary.failed_goals += 1;
                         self.next_goal = g + 1;
                         self.go_on(t);
@@ -364,7 +395,7 @@ impl<'a> Run<'a> {
             Step::Arrived(g) => {
                 self.pos = self.goals[g];
                 self.reach.record(self.pos, true);
-                self.events.push(Event::NavigationEnded { time: t, goal: g, success: true });
+                self.emit(Event::NavigationEnded { time: t, goal: g, success: true });
                 let scene = self.scene(t);
                 let sensor = &self.cfg.robot.sensor;
                 let ranges =
@@ -373,13 +404,7 @@ impl<'a> Run<'a> {
                 let rays = crate::world::rays_from_ranges(origin, &self.dirs, &ranges, sensor.fov.range);
                 let sweep = crate::map::Sweep { time: t, origin, rays };
                 let hits = sweep.rays.iter().filter(|r| r.hit).count();
-                self.events.push(Event::SweepTaken {
-                    time: t,
-                    goal: g,
-                    position: self.pos,
-                    rays: sweep.rays.len(),
-                    hits,
-                });
+                self.emit(Event::SweepTaken { time: t, goal: g, position: self.pos, rays: sweep.rays.len(), hits });
                 self.pending_sweep = Some((sweep, ranges));
                 let s = self.robot().sweep_s;
                 self.queue.schedule(t + Self::secs(s), Step::SweepDone(g));
@@ -402,19 +427,21 @@ impl<'a> Run<'a> {
                         tour.changes += stats.cells_changed;
                         tour.info_bits += bits;
                     }
-                    self.events.push(Event::MapUpdated { time: t, stats });
-                    let fov = &self.cfg.robot.sensor.fov;
-                    let data = events::SweepData {
-                        time: sweep.time,
-                        origin: sweep.origin,
-                        pan: self.steps.0 as u32,
-                        tilt: self.steps.1 as u32,
-                        tilt_min_deg: fov.tilt_min_deg,
-                        tilt_max_deg: fov.tilt_max_deg,
-                        range: fov.range,
-                        ranges,
-                    };
-                    self.sweeps.push((self.events.len(), t, data));
+                    self.emit(Event::MapUpdated { time: t, stats });
+                    if self.sink.enabled() {
+                        let fov = &self.cfg.robot.sensor.fov;
+                        let data = events::SweepData {
+                            time: sweep.time,
+                            origin: sweep.origin,
+                            pan: self.steps.0 as u32,
+                            tilt: self.steps.1 as u32,
+                            tilt_min_deg: fov.tilt_min_deg,
+                            tilt_max_deg: fov.tilt_max_deg,
+                            range: fov.range,
+                            ranges,
+                        };
+                        self.send(Emitted::Sweep { at: t, data });
+                    }
                 }
                 self.next_goal = g + 1;
                 self.go_on(t);
@@ -425,7 +452,9 @@ impl<'a> Run<'a> {
                 }
                 let d = self.world.file.office.dock;
                 self.pos = [d[0], d[1]];
-                self.events.push(Event::Docked { time: t, battery: self.battery.fraction() });
+                self.emit(Event::Docked { time: t, battery: self.battery.fraction() });
+                let power_w = self.robot().charge_w;
+                self.emit(Event::Charging { time: t, battery: self.battery.fraction(), power_w });
             }
         }
         Ok(())
@@ -456,6 +485,8 @@ impl<'a> Run<'a> {
             }
         }
         self.record.errors.push(SlotError { time: t, wrong, observed });
+        let error = SlotError { time: t, wrong, observed }.error();
+        self.emit(Event::MetricsEvaluated { time: t, wrong, observed, error });
         if t.time_of_day_ms() % crate::kernel::HOUR_MS == 0 {
             for (k, cells) in self.regions.iter().enumerate() {
                 let n = cells.len().max(1) as f64;
@@ -494,7 +525,7 @@ impl<'a> Run<'a> {
         }
         let chosen: Vec<u32> =
             schedule(&e_g, e.tours_per_day, &mut self.schedule_rng).into_iter().map(|i| slots[i]).collect();
-        self.events.push(Event::ScheduleMade { time: t, slots, e_g, chosen: chosen.clone() });
+        self.emit(Event::ScheduleMade { time: t, slots, e_g, chosen: chosen.clone() });
         self.tours = chosen;
         Ok(())
     }
@@ -505,7 +536,7 @@ impl<'a> Run<'a> {
         let secs = p.length / r.speed;
         self.battery.drain(r.draw_w, secs);
         self.summary.driven_m += p.length;
-        self.events.push(Event::NavigationStarted {
+        self.emit(Event::NavigationStarted {
             time: t,
             goal: g,
             from: self.pos,
@@ -536,12 +567,12 @@ impl<'a> Run<'a> {
                     }
                     let dropped: Vec<usize> = (g..self.goals.len()).collect();
                     self.summary.dropped_goals += dropped.len() as u32;
-                    self.events.push(Event::GoalsDropped { time: t, goals: dropped });
+                    self.emit(Event::GoalsDropped { time: t, goals: dropped });
                     self.next_goal = self.goals.len();
                 }
                 None => {
                     self.summary.blocked += 1;
-                    self.events.push(Event::GoalBlocked { time: t, goal: g, retry: true });
+                    self.emit(Event::GoalBlocked { time: t, goal: g, retry: true });
                     self.queue.schedule(t + Self::secs(r.blocked_wait_s), Step::Retry(g));
                     return;
                 }
@@ -558,8 +589,51 @@ impl<'a> Run<'a> {
     /// A `MapDigest` event: the map's digest now, for replays to check against.
     fn log_digest(&mut self, t: SimTime) {
         let (digest, cells_observed) = (self.map.digest(), self.map.observed_cells() as u64);
-        self.events.push(Event::MapDigest { time: t, digest, cells_observed });
-        self.snapshots.push((t, self.map.occupied_cells(t)));
+        self.emit(Event::MapDigest { time: t, digest, cells_observed });
+        if self.sink.enabled() {
+            let geom = *self.map.geometry();
+            let cells = self.map.occupied_cells(t).into_iter().map(|(c, p)| (geom.center(c), p)).collect();
+            self.send(Emitted::MapCells { time: t, size: geom.resolution, cells });
+        }
+    }
+
+    /// An event: kept, and given to the sink.
+    fn emit(&mut self, e: Event) {
+        if self.sink.enabled() {
+            self.send(Emitted::Event(e.clone()));
+        }
+        self.events.push(e);
+    }
+
+    /// Gives the sink an item (after an error of the sink, nothing more).
+    fn send(&mut self, item: Emitted) {
+        if self.sink_error.is_none() {
+            if let Err(e) = self.sink.emit(&self.name, item) {
+                self.sink_error = Some(e);
+            }
+        }
+    }
+
+    /// A `WorldChanged` event when an object's state or the door changed since the last.
+    fn tell_world(&mut self, t: SimTime) {
+        let objects = self.world.file.objects_by_column();
+        let mut changed = Vec::new();
+        let first = self.world_states.is_empty();
+        if first {
+            self.world_states = vec![u8::MAX; objects.len()];
+        }
+        for (c, o) in objects.iter().enumerate() {
+            let (state, _) = self.activity.state(c, t);
+            if self.world_states[c] != state {
+                self.world_states[c] = state;
+                changed.push(events::ObjectState { column: c as u32, name: o.name.clone(), state });
+            }
+        }
+        let door_open = self.activity.door_open(t);
+        if !changed.is_empty() || self.door_open != Some(door_open) {
+            self.door_open = Some(door_open);
+            self.emit(Event::WorldChanged { time: t, changed, door_open });
+        }
     }
 
     /// The end-of-run summary: map error against the ground truth at the last event's time.
@@ -668,7 +742,8 @@ mod tests {
         c.experiment.days = 2;
         let world = World::new(c.world_file().unwrap());
         let activity = c.activity(&world).unwrap();
-        let go = || run_experiment(&c, &world, &activity, &[Strategy::St, Strategy::So], |_, _| {}).unwrap();
+        let go =
+            || run_experiment(&c, &world, &activity, &[Strategy::St, Strategy::So], |_, _| {}, &mut NullSink).unwrap();
         let (a, b) = (go(), go());
         for (x, y) in a.iter().zip(&b) {
             assert_eq!(x.record, y.record);
@@ -681,6 +756,57 @@ mod tests {
         assert!(day2.p_value.is_some_and(|p| (0.0..=1.0).contains(&p)));
         // The two robots share the office's timeline but not their random draws.
         assert_ne!(a[0].events, a[1].events);
+    }
+
+    #[test]
+    fn the_sink_gets_every_robot_stream_in_time_order_and_changes_nothing() {
+        let c = small();
+        let world = World::new(c.world_file().unwrap());
+        let activity = c.activity(&world).unwrap();
+        let both = [Strategy::St, Strategy::So];
+        let quiet = run_experiment(&c, &world, &activity, &both, |_, _| {}, &mut NullSink).unwrap();
+        let mut sink = events::sink::VecSink::default();
+        let told = run_experiment(&c, &world, &activity, &both, |_, _| {}, &mut sink).unwrap();
+        let items = sink.0;
+        assert!(items.windows(2).all(|w| w[0].1.time() <= w[1].1.time()), "merged in time order");
+        for (q, r) in quiet.iter().zip(&told) {
+            assert_eq!(q.record, r.record);
+            assert_eq!(q.events, r.events);
+            let name = r.strategy.name().to_lowercase();
+            let mine: Vec<&Emitted> = items.iter().filter(|(n, _)| *n == name).map(|(_, i)| i).collect();
+            let evs: Vec<Event> =
+                mine.iter().filter_map(|i| if let Emitted::Event(e) = i { Some(e.clone()) } else { None }).collect();
+            assert_eq!(evs, r.events);
+            let count = |f: fn(&Emitted) -> bool| mine.iter().filter(|i| f(i)).count();
+            assert_eq!(count(|i| matches!(i, Emitted::Sweep { .. })), r.summary.sweeps as usize);
+            let digests = r.events.iter().filter(|e| matches!(e, Event::MapDigest { .. })).count();
+            assert_eq!(count(|i| matches!(i, Emitted::MapCells { .. })), digests);
+            let plans = r.events.iter().filter(|e| matches!(e, Event::PlanMade { .. })).count();
+            assert_eq!(count(|i| matches!(i, Emitted::Reachability { .. })), plans);
+            assert!(r.events.iter().any(|e| matches!(e, Event::WorldChanged { .. })));
+            let metrics = r.events.iter().filter(|e| matches!(e, Event::MetricsEvaluated { .. })).count();
+            assert_eq!(metrics, r.record.errors.len());
+        }
+    }
+
+    /// A sink that fails stops the run with its error.
+    #[test]
+    fn a_failing_sink_stops_the_run() {
+        struct Broken(usize);
+        impl EventSink for Broken {
+            fn emit(&mut self, _: &str, _: Emitted) -> Result<(), events::sink::SinkError> {
+                self.0 += 1;
+                if self.0 > 10 {
+                    return Err(events::sink::SinkError("disk full".into()));
+                }
+                Ok(())
+            }
+        }
+        let c = small();
+        let world = World::new(c.world_file().unwrap());
+        let activity = c.activity(&world).unwrap();
+        let e = run_experiment(&c, &world, &activity, &[Strategy::St], |_, _| {}, &mut Broken(0)).unwrap_err();
+        assert!(e.to_string().contains("disk full"), "{e}");
     }
 
     #[test]
@@ -733,6 +859,7 @@ mod tests {
         assert_eq!(blocked[1].time().ms() - blocked[0].time().ms(), 30_000);
         assert!(events.iter().any(|e| matches!(e, Event::NavigationEnded { success: false, .. })));
         assert_eq!((summary.failed_goals, summary.sweeps), (1, 0));
-        assert!(matches!(events.last(), Some(Event::Docked { .. })));
+        assert!(matches!(events.last(), Some(Event::Charging { .. })));
+        assert!(matches!(events.iter().rev().nth(1), Some(Event::Docked { .. })));
     }
 }

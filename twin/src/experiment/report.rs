@@ -3,7 +3,7 @@
 //! true occupancy of six workplaces, every hour), information gained against E_G expected; the
 //! paper's figures beside ours; `report.md`, `summary.json` and the CSV behind every plot.
 
-use super::{MapSnapshot, Record, Strategy, Summary};
+use super::{Record, Strategy, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -18,17 +18,6 @@ pub struct StrategyResult {
     pub summary: Summary,
     #[serde(skip)]
     pub events: Vec<super::Event>,
-    /// Every sweep folded into the map, with when and after how many events.
-    #[serde(skip)]
-    pub sweeps: Vec<(usize, SimTime, events::SweepData)>,
-    /// The map's occupied cells (and whether periodic) at every digest.
-    #[serde(skip)]
-    pub snapshots: Vec<MapSnapshot>,
-    /// The reachability map at the start of every tour, on `reach_grid`.
-    #[serde(skip)]
-    pub reach_snapshots: Vec<(SimTime, Vec<f32>)>,
-    #[serde(skip)]
-    pub reach_grid: crate::robot::nav::Grid2,
     #[serde(skip)]
     pub map: Option<crate::map::Map4D>,
 }

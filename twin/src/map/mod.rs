@@ -34,6 +34,9 @@ pub enum MapError {
     File { path: PathBuf, reason: String },
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
+    /// The run's event sink (its log) failed.
+    #[error("event log: {0}")]
+    Sink(#[from] events::sink::SinkError),
 }
 
 /// The map's configuration (`[map]` in a config file).
