@@ -41,6 +41,10 @@ pub struct RunArgs {
     /// Output directory (default: runs/<config name, or "default">).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Viewers (Foxglove's point clouds, Rerun's sweeps) draw one hit point in this many of
+    /// each sweep; 0: no points (the log keeps every ray either way).
+    #[arg(long, default_value_t = 20)]
+    pub view_stride: usize,
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -85,7 +89,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     // The run's two sinks, fed as the robots go: the MCAP log and the Rerun recording.
     let mcap_path = out.join("run.mcap");
-    let (mut mcap, mut rrd) = open_sinks(&mcap_path, &out.join("run.rrd"), &cfg, &world, &activity)?;
+    let (mut mcap, mut rrd) = open_sinks(&mcap_path, &out.join("run.rrd"), &cfg, &world, &activity, a.view_stride)?;
     let results = run_experiment(
         &cfg,
         &world,
@@ -191,13 +195,16 @@ pub fn run(a: &RunArgs) -> Result<()> {
     for r in &results {
         let s = &r.summary;
         println!(
-            "{}: {} tours, {} sweeps, {} goals blocked ({} failed), {} cells observed",
+            "{}: {} tours, {} sweeps, {} goals blocked ({} failed), {} cells observed; map {:.1} MB ({:.1} B per observed cell, {} histories shared by its uniform cells)",
             r.strategy.name(),
             s.tours,
             s.sweeps,
             s.blocked,
             s.failed_goals,
-            s.cells_observed
+            s.cells_observed,
+            s.map_bytes as f64 / 1e6,
+            s.map_bytes as f64 / s.cells_observed.max(1) as f64,
+            s.histories
         );
     }
     println!("report in {}, every event in {} ({:.1} s)", out.join("report.md").display(), mcap_path.display(), wall_s);
@@ -218,9 +225,6 @@ pub fn sweep_points(fov: twin::map::FieldOfView, stride: usize) -> viewers::mcap
     })
 }
 
-/// Points of a sweep drawn in the viewers: one hit in this many.
-pub const VIEW_STRIDE: usize = 20;
-
 type McapSink = viewers::mcap_sink::McapSink<std::io::BufWriter<std::fs::File>>;
 
 /// Opens `run.mcap` (with the configuration a replay needs) and `run.rrd` (with the office: its
@@ -231,7 +235,9 @@ fn open_sinks(
     cfg: &Config,
     world: &World,
     activity: &twin::world::activity::Activity,
+    view_stride: usize,
 ) -> Result<(McapSink, viewers::rerun_sink::RerunSink)> {
+    let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
     let mut log = events::mcap_log::McapLog::create(mcap_path)?;
     let config = std::collections::BTreeMap::from([
         ("map".to_string(), serde_json::to_string(&cfg.map)?),
@@ -241,7 +247,7 @@ fn open_sinks(
     ]);
     log.write_metadata("twin.config", config)?;
     let fov = cfg.robot.sensor.fov;
-    let mcap = viewers::mcap_sink::McapSink::new(log, world.file.office.dock, Some(sweep_points(fov, VIEW_STRIDE)));
+    let mcap = viewers::mcap_sink::McapSink::new(log, world.file.office.dock, points(fov));
 
     use viewers::rerun_sink::{RerunRecording, RerunSink};
     let e = |m: String| anyhow::anyhow!(m);
@@ -261,5 +267,5 @@ fn open_sinks(
         let boxes = world.boxes_at(activity, t);
         rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
     }
-    Ok((mcap, RerunSink::new(rr, slot_ms, Some(sweep_points(fov, VIEW_STRIDE)))))
+    Ok((mcap, RerunSink::new(rr, slot_ms, points(fov))))
 }

@@ -22,8 +22,54 @@ fn a_recorded_run_replays_into_identical_maps() {
     let m = log.parent().unwrap().join("order0.toml");
     std::fs::write(&m, "[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\norder = 0\n")
         .unwrap();
-    let text = twin_ok(&["replay", log.to_str().unwrap(), "--map-config", m.to_str().unwrap()]);
-    assert!(text.contains("sweeps replayed"), "{text}");
+    let out = log.parent().unwrap().join("cmp-order0");
+    let text = twin_ok(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--map-config",
+        m.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(text.contains("sweeps replayed") && text.contains("map digests checked"), "{text}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("periods `day`, order 0"), "{report}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
+    let all =
+        |v: &serde_json::Value, robot: &str| v["robots"][robot]["days"].as_array().unwrap().last().unwrap().clone();
+    for robot in ["/st", "/so"] {
+        let a = all(&json, robot);
+        assert_eq!(a["day"], "all");
+        let n = a["recorded"]["observations"].as_u64().unwrap();
+        assert!(n > 10_000, "{robot}: {n} observations scored");
+        assert_eq!(a["recorded"]["observations"], a["other"]["observations"], "same geometry, same cells scored");
+        for m in ["recorded", "other"] {
+            let e = a[m]["error"].as_f64().unwrap();
+            assert!(e > 0.0 && e < 0.5, "{robot} {m}: error {e}");
+        }
+        // Order 0 (the mean) is not the recorded order-2 model.
+        assert_ne!(a["recorded"]["brier"], a["other"]["brier"], "{robot}");
+    }
+    // The same settings as recorded score the same, number for number.
+    let same = log.parent().unwrap().join("same.toml");
+    std::fs::write(&same, "[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\n").unwrap();
+    let out2 = log.parent().unwrap().join("cmp-same");
+    twin_ok(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--map-config",
+        same.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    let json2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("replay.json")).unwrap()).unwrap();
+    for robot in ["/st", "/so"] {
+        let a = all(&json2, robot);
+        assert_eq!(a["recorded"], a["other"], "{robot}");
+        assert_eq!(json2["robots"][robot]["recorded_map"], json2["robots"][robot]["other_map"]);
+    }
 }
 
 #[test]

@@ -36,6 +36,18 @@ fn the_kinect_bag_lands_where_the_camera_saw_it() {
     assert_eq!(report["messages_per_topic"]["/camera/depth/image_raw"], 3);
     assert!(report["cells_occupied"].as_u64().unwrap() > 500 && report["points_used"].as_u64().unwrap() > 750_000);
     assert!(out.join("map.t4d").exists() && out.join("run.mcap").exists());
+    assert!(std::fs::metadata(out.join("run.rrd")).unwrap().len() > 10_000, "run.rrd written");
+    // The log holds the replay's events, and its digest is the saved map's.
+    let events = events::mcap_log::read_events(&out.join("run.mcap")).unwrap();
+    let count =
+        |kind: &str| events.iter().filter(|(t, e)| t == "/ros2/events" && format!("{e:?}").starts_with(kind)).count();
+    assert_eq!((count("SweepTaken"), count("MapUpdated"), count("MapDigest")), (3, 3, 1));
+    let map = twin::map::store::load(&out.join("map.t4d")).unwrap();
+    let digest = events.iter().find_map(|(_, e)| match e {
+        events::Event::MapDigest { digest, .. } => Some(*digest),
+        _ => None,
+    });
+    assert_eq!(digest, Some(map.digest()));
 }
 
 #[test]

@@ -92,6 +92,12 @@ impl<W: Write + Seek> McapSink<W> {
         self.log.write_json("/log", "foxglove.Log", &self.schemas[2], t, &msg).map_err(err)
     }
 
+    /// A point cloud on `/robot/cloud` (for sources whose sweeps are not the twin's own).
+    pub fn point_cloud(&mut self, robot: &str, t: SimTime, points: &[[f32; 3]]) -> Result<(), SinkError> {
+        let msg = fg::point_cloud(t.ms(), points);
+        self.log.write_json(&format!("/{robot}/cloud"), "foxglove.PointCloud", &self.schemas[5], t, &msg).map_err(err)
+    }
+
     /// Ends the file (its summary and index).
     pub fn finish(self) -> Result<(), SinkError> {
         self.log.finish().map_err(err)
@@ -104,10 +110,8 @@ impl<W: Write + Seek> EventSink for McapSink<W> {
             Emitted::Event(e) => self.event(robot, e)?,
             Emitted::Sweep { at, data } => {
                 if let Some(points) = &mut self.points {
-                    let msg = fg::point_cloud(at.ms(), &points(data));
-                    self.log
-                        .write_json(&format!("/{robot}/cloud"), "foxglove.PointCloud", &self.schemas[5], *at, &msg)
-                        .map_err(err)?;
+                    let p = points(data);
+                    self.point_cloud(robot, *at, &p)?;
                 }
             }
             Emitted::MapCells { time, size, cells } => {

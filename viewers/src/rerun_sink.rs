@@ -174,6 +174,12 @@ impl RerunSink {
         self.rec.text(&format!("{robot}: {}", serde_json::to_string(ev).map_err(err)?), warning)
     }
 
+    /// A sweep's points (for sources whose sweeps are not the twin's own).
+    pub fn points(&mut self, robot: &str, t: events::SimTime, points: &[[f32; 3]]) -> Result<(), String> {
+        self.rec.at(t.ms(), Some(t.ms() / self.slot_ms), None);
+        self.rec.sweep(robot, points)
+    }
+
     /// Flushes everything to the file.
     pub fn finish(self) -> Result<(), String> {
         self.rec.finish()

@@ -162,6 +162,11 @@ pub struct Summary {
     pub st_error: f64,
     /// The same for the last observed state.
     pub so_error: f64,
+    /// The map's memory at the end (bytes), its cells seen in both states, and the histories
+    /// its uniform cells share.
+    pub map_bytes: usize,
+    pub mixed_cells: usize,
+    pub histories: usize,
 }
 
 /// One robot in one office, for a run.
@@ -656,6 +661,9 @@ impl<'a> Run<'a> {
                 so += usize::from((states[i] == crate::map::CellState::Occupied) != truth[i]);
             }
             self.summary.cells_observed = n;
+            self.summary.map_bytes = self.map.memory_bytes();
+            self.summary.mixed_cells = self.map.mixed_cells();
+            self.summary.histories = self.map.histories();
             self.summary.st_error = st as f64 / n.max(1) as f64;
             self.summary.so_error = so as f64 / n.max(1) as f64;
         }

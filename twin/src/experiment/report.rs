@@ -55,6 +55,8 @@ pub struct SummaryJson {
     pub tours: ByStrategy<TourSplit>,
     /// Per location: mean absolute deviation of predicted from true occupancy (fraction).
     pub table1: ByStrategy<Vec<f64>>,
+    /// Each robot's counts, and its map's memory at the end.
+    pub runs: ByStrategy<Summary>,
     pub wall_s: f64,
 }
 
@@ -152,6 +154,7 @@ impl<'a> Analysis<'a> {
             days: self.day_rows(),
             tours: ByStrategy { st: self.st.map(Self::split), so: self.so.map(Self::split) },
             table1: ByStrategy { st: self.st.map(Self::table1), so: self.so.map(Self::table1) },
+            runs: ByStrategy { st: self.st.map(|r| r.summary), so: self.so.map(|r| r.summary) },
             wall_s: self.wall_s,
         }
     }
@@ -307,13 +310,16 @@ impl<'a> Analysis<'a> {
             );
         }
         let _ = writeln!(m, "\n## Runs\n");
-        let _ = writeln!(m, "| strategy | tours | sweeps | goals blocked | goals failed | goals dropped | driven (m) | cells observed |");
-        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|");
+        let _ = writeln!(
+            m,
+            "| strategy | tours | sweeps | goals blocked | goals failed | goals dropped | driven (m) | cells observed | map (MB) | bytes per observed cell | cells seen in both states | shared histories |"
+        );
+        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
         for r in self.results() {
             let s = &r.summary;
             let _ = writeln!(
                 m,
-                "| {} | {} | {} | {} | {} | {} | {:.0} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {:.0} | {} | {:.1} | {:.1} | {} | {} |",
                 r.strategy.name(),
                 s.tours,
                 s.sweeps,
@@ -321,7 +327,11 @@ impl<'a> Analysis<'a> {
                 s.failed_goals,
                 s.dropped_goals,
                 s.driven_m,
-                s.cells_observed
+                s.cells_observed,
+                s.map_bytes as f64 / 1e6,
+                s.map_bytes as f64 / s.cells_observed.max(1) as f64,
+                s.mixed_cells,
+                s.histories
             );
         }
         let _ = writeln!(m, "\n## Against the paper\n");
