@@ -180,23 +180,23 @@ pub fn run(runs: usize) -> Figures {
     let dirs = fov.directions(pan, tilt);
     let origin = [7.0, 6.0, fov.height];
     let sweep = scene.sweep(origin, SimTime::from_hours(10), &fov, &dirs);
+    // The sweep is taken again at another hour each run (the clock is all that changes, so
+    // nothing but `integrate` is timed).
     let mut worst = full.clone();
+    let mut s = sweep.clone();
     let integrate_all_mixed_ms = time_ms(runs, |i| {
-        let mut s = sweep.clone();
         s.time = SimTime::from_hours(10 + i as i64);
         std::hint::black_box(worst.integrate(&s).unwrap());
     });
     drop(worst);
     let mut m = learned.clone();
     let integrate_ms = time_ms(runs, |i| {
-        let mut s = sweep.clone();
         s.time = SimTime::from_hours(10 + i as i64);
         std::hint::black_box(m.integrate(&s).unwrap());
     });
     let integrate_threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
     m.set_threads(1);
     let integrate_1thread_ms = time_ms(runs, |i| {
-        let mut s = sweep.clone();
         s.time = SimTime::from_hours(100 + i as i64);
         std::hint::black_box(m.integrate(&s).unwrap());
     });

@@ -364,16 +364,20 @@ impl Map4D {
         };
         // (The cell of a point is monotone in each coordinate: the cells of the least and the
         // greatest coordinates bound them all.)
-        let (mut pmin, mut pmax) = (sweep.origin, sweep.origin);
+        // In f32, the rays' own type (widening to f64 is exact and keeps the order); a
+        // non-finite end point leaves the bounds as they are.
+        let (mut emin, mut emax) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
         for ray in &sweep.rays {
             let e = ray.end;
-            if e[0].is_finite() && e[1].is_finite() && e[2].is_finite() {
-                for a in 0..3 {
-                    pmin[a] = pmin[a].min(e[a] as f64);
-                    pmax[a] = pmax[a].max(e[a] as f64);
-                }
+            let finite = e[0].is_finite() & e[1].is_finite() & e[2].is_finite();
+            for a in 0..3 {
+                let (lo, hi) = if finite { (e[a], e[a]) } else { (f32::INFINITY, f32::NEG_INFINITY) };
+                emin[a] = emin[a].min(lo);
+                emax[a] = emax[a].max(hi);
             }
         }
+        let pmin = [0, 1, 2].map(|a| sweep.origin[a].min(emin[a] as f64));
+        let pmax = [0, 1, 2].map(|a| sweep.origin[a].max(emax[a] as f64));
         let (lo, hi) = (clamp_cell(pmin), clamp_cell(pmax));
         let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
         let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
