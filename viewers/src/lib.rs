@@ -1,6 +1,7 @@
 //! `viewers`: what a person looks at: the PNG plots of an experiment's report (line plots of
-//! series over time, bar charts by hour), drawn with `plotters`, and ([`foxglove`]) Foxglove's
-//! well-known messages for the MCAP log.
+//! series over time, bar charts by hour), drawn with `plotters`; ([`foxglove`]) Foxglove's
+//! well-known messages; and a run's two sinks: [`mcap_sink::McapSink`] (`run.mcap`, lossless and
+//! Foxglove channels) and [`rerun_sink::RerunSink`] (`run.rrd`).
 //!
 //! Text needs a TrueType font: the DejaVu Sans of the system (Debian's `fonts-dejavu-core`) is
 //! looked for in the usual places; without one, plots are drawn without text and
