@@ -84,6 +84,19 @@ fn damaged_truncated_and_foreign_logs_are_refused() {
     flipped[mid] ^= 0xff;
     let bad = d.join("flipped.mcap");
     std::fs::write(&bad, &flipped).unwrap();
+    // A byte flipped anywhere after the header (chunks, message indexes, the summary) is caught:
+    // every section of the file carries a CRC.
+    for k in 1..20 {
+        let mut f = bytes.clone();
+        let at = 40 + (f.len() - 48) * k / 20;
+        f[at] ^= 0x01;
+        let p = d.join(format!("flip{k}.mcap"));
+        std::fs::write(&p, &f).unwrap();
+        let out = twin(&["replay", p.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "byte {at} of {} flipped: accepted", f.len());
+        assert!(!err.contains("panicked") && err.contains(&format!("flip{k}.mcap")), "{err}");
+    }
     let text = d.join("text.mcap");
     std::fs::write(&text, "this is not an MCAP file").unwrap();
     let data = data_dir().join("bad_mcap");

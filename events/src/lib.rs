@@ -78,6 +78,8 @@ pub enum Event {
         goal: usize,
         from: [f64; 2],
         to: [f64; 2],
+        /// The planned path's turning points, `from` to `to`.
+        path: Vec<[f64; 2]>,
         length: f64,
         duration_s: f64,
     },

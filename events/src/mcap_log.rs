@@ -61,14 +61,14 @@ pub enum LogError {
 }
 
 /// The lossless channels as a sink: robot `r`'s events on `/r/events`, its sweeps on
-/// `/r/sweeps`; map pictures and reachability maps are for viewers (see `viewers::mcap_sink`).
+/// `/r/sweeps`; map pictures and floor fields are for viewers (see `viewers::mcap_sink`).
 impl<W: Write + Seek> crate::sink::EventSink for McapLog<W> {
     fn emit(&mut self, robot: &str, item: crate::sink::Emitted) -> Result<(), crate::sink::SinkError> {
         use crate::sink::{Emitted, SinkError};
         match item {
             Emitted::Event(e) => self.write(&format!("/{robot}/events"), &e),
             Emitted::Sweep { at, data } => self.write_sweep(&format!("/{robot}/sweeps"), at, &data),
-            Emitted::MapCells { .. } | Emitted::Reachability { .. } => Ok(()),
+            Emitted::MapCells { .. } | Emitted::Predicted { .. } | Emitted::Grid { .. } => Ok(()),
         }
         .map_err(|e| SinkError(e.to_string()))
     }
@@ -243,8 +243,35 @@ pub fn read_log(path: &Path) -> Result<Log, LogError> {
     read_log_from(&bytes, &file)
 }
 
+/// Checks every CRC the file carries: each chunk's, the data section's (which also covers the
+/// records outside chunks, such as the message indexes) and the summary section's.
+fn check_crcs(bytes: &[u8], file: &str) -> Result<(), LogError> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let options = LinearReaderOptions::default()
+        .with_validate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true);
+    let mut reader = LinearReader::new_with_options(options);
+    let (mut pos, mut records) = (0usize, 0usize);
+    while let Some(event) = reader.next_event() {
+        let event =
+            event.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {records}: {e}") })?;
+        match event {
+            LinearReadEvent::ReadRequest(n) => {
+                let n = n.min(bytes.len() - pos);
+                reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
+                reader.notify_read(n);
+                pos += n;
+            }
+            LinearReadEvent::Record { .. } => records += 1,
+        }
+    }
+    Ok(())
+}
+
 pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
     let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+    check_crcs(bytes, file)?;
     let mut log = Log::default();
     for (index, m) in mcap::MessageStream::new(bytes).map_err(mcap_err)?.enumerate() {
         let m = m.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })?;

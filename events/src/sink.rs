@@ -22,9 +22,13 @@ pub enum Emitted {
     /// The map's cells predicted occupied at `time` (centre, metres; periodic or static), each a
     /// cube of edge `size` metres.
     MapCells { time: SimTime, size: f64, cells: Vec<([f64; 3], bool)> },
-    /// The reachability map at `time`: p per cell, row-major from `origin` (x, y of the first
-    /// cell's corner), `cols` cells a row, each `resolution` metres.
-    Reachability { time: SimTime, origin: [f64; 2], resolution: f64, cols: u32, p: Vec<f32> },
+    /// The periodic cells (seen in both states) predicted occupied at `time` on the map the
+    /// robot plans on (at every slot; the static ones are in `MapCells`).
+    Predicted { time: SimTime, size: f64, cells: Vec<[f64; 3]> },
+    /// A 2D field over the floor at `time`: `layer` "reachability" (p per cell, at every plan) or
+    /// "gain" (the Planner's E = p_reach · I in bits, at every plan), row-major from `origin` (x, y
+    /// of the first cell's corner), `cols` cells a row, each `resolution` metres.
+    Grid { time: SimTime, layer: String, origin: [f64; 2], resolution: f64, cols: u32, values: Vec<f32> },
 }
 
 impl Emitted {
@@ -32,7 +36,7 @@ impl Emitted {
         match self {
             Emitted::Event(e) => e.time(),
             Emitted::Sweep { at, .. } => *at,
-            Emitted::MapCells { time, .. } | Emitted::Reachability { time, .. } => *time,
+            Emitted::MapCells { time, .. } | Emitted::Predicted { time, .. } | Emitted::Grid { time, .. } => *time,
         }
     }
 }

@@ -21,6 +21,7 @@ def main(run_dir: str) -> int:
             "/log": "foxglove.Log", "/st/map": "foxglove.SceneUpdate", "/so/map": "foxglove.SceneUpdate",
             "/st/reachability": "foxglove.Grid", "/so/reachability": "foxglove.Grid",
             "/st/cloud": "foxglove.PointCloud", "/so/cloud": "foxglove.PointCloud",
+            "/st/gain": "foxglove.Grid", "/so/gain": "foxglove.Grid",
         }
         assert set(topics) == twin | set(foxglove), sorted(topics)
         for t, name in foxglove.items():
@@ -61,6 +62,7 @@ def main(run_dir: str) -> int:
         assert counts[f"/{strategy}/map"] == digests, (strategy, counts, digests)
         plans = sum(1 for e in events if e["event"] == "plan_made")
         assert counts[f"/{strategy}/reachability"] == plans, (strategy, counts, plans)
+        assert counts[f"/{strategy}/gain"] == plans, (strategy, counts, plans)
     print(f"run.mcap: {sum(counts.values())} messages on {len(topics)} channels, CRCs valid, schemas and counts as expected")
     return 0
 

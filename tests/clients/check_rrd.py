@@ -14,8 +14,8 @@ def main(path: str) -> int:
         assert timeline in listing, f"timeline {timeline} missing"
     expected = [
         "/office/static", "/office/objects", "/log",
-        "/st/robot", "/st/path", "/st/sweep", "/st/map", "/st/reachability",
-        "/so/robot", "/so/map", "/metrics/error/st", "/metrics/error/so",
+        "/st/robot", "/st/path", "/st/sweep", "/st/map", "/st/predicted", "/st/reachability", "/st/gain",
+        "/so/robot", "/so/map", "/so/predicted", "/so/gain", "/metrics/error/st", "/metrics/error/so",
     ]
     missing = [e for e in expected if e not in listing]
     assert not missing, f"entities missing: {missing}"

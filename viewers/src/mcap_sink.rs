@@ -3,7 +3,7 @@
 //! (`foxglove.PoseInFrame`) and frame (`/tf`, `foxglove.FrameTransform`), the events as a text
 //! log (`/log`, `foxglove.Log`), each sweep's points (`foxglove.PointCloud`), the map's occupied
 //! cells at every digest (`foxglove.SceneUpdate`, static green, periodic red) and the
-//! reachability map at every tour (`foxglove.Grid`). Everything is stamped with simulated time.
+//! reachability map and the Planner's gain field at every tour (`foxglove.Grid`). Everything is stamped with simulated time.
 
 use crate::foxglove as fg;
 use events::mcap_log::McapLog;
@@ -120,12 +120,14 @@ impl<W: Write + Seek> EventSink for McapSink<W> {
                     .write_json(&format!("/{robot}/map"), "foxglove.SceneUpdate", &self.schemas[3], *time, &msg)
                     .map_err(err)?;
             }
-            Emitted::Reachability { time, origin, resolution, cols, p } => {
-                let msg = fg::grid(time.ms(), *origin, *resolution, *cols as usize, "p_reach", p);
+            Emitted::Grid { time, layer, origin, resolution, cols, values } => {
+                let msg = fg::grid(time.ms(), *origin, *resolution, *cols as usize, layer, values);
                 self.log
-                    .write_json(&format!("/{robot}/reachability"), "foxglove.Grid", &self.schemas[4], *time, &msg)
+                    .write_json(&format!("/{robot}/{layer}"), "foxglove.Grid", &self.schemas[4], *time, &msg)
                     .map_err(err)?;
             }
+            // For Rerun; Foxglove has the map at every digest.
+            Emitted::Predicted { .. } => {}
         }
         // The lossless channels (events and sweeps).
         self.log.emit(robot, item)

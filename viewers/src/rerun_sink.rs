@@ -1,7 +1,8 @@
 //! The Rerun recording of a run (`run.rrd`): timelines `sim_time` (the twin's clock), `slot` and
 //! `tour`; the static office, the dynamic objects at every slot, each robot's pose, path and
-//! sweeps (every 20th ray's point), its map's occupied cells at every digest (static green,
-//! periodic red), its reachability map at every tour, the metrics as scalars (ST beside SO), and
+//! sweeps (one hit point in a stride), its map's occupied cells at every digest (static green,
+//! periodic red), its periodic cells predicted occupied at every slot, its reachability map and
+//! gain field at every tour, the metrics as scalars (ST beside SO), and
 //! the events as a text log; with a blueprint so the viewer opens on a sensible layout. Rerun's
 //! files carry wall-clock row ids, so they are checked for their content, not their bytes.
 
@@ -92,18 +93,27 @@ impl RerunRecording {
         self.rec.log(format!("{robot}/map"), &boxes).map_err(err)
     }
 
-    /// The reachability map: a point per cell, from red (never reached) to green (always).
-    pub fn reachability(&self, robot: &str, cells: &[([f32; 3], f32)]) -> Result<(), String> {
+    /// A field over the floor (`layer`: reachability, gain): a point per cell, from red (0) to
+    /// green (1).
+    pub fn field(&self, robot: &str, layer: &str, cells: &[([f32; 3], f32)]) -> Result<(), String> {
         let colors = cells.iter().map(|c| {
             let p = c.1.clamp(0.0, 1.0);
             Color::from_rgb((255.0 * (1.0 - p)) as u8, (200.0 * p) as u8, 40)
         });
         self.rec
             .log(
-                format!("{robot}/reachability"),
+                format!("{robot}/{layer}"),
                 &Points3D::new(cells.iter().map(|c| c.0)).with_colors(colors).with_radii([0.1]),
             )
             .map_err(err)
+    }
+
+    /// The periodic cells predicted occupied now, as red boxes of edge `size`.
+    pub fn predicted(&self, robot: &str, cells: &[[f32; 3]], size: f32) -> Result<(), String> {
+        let h = size / 2.0;
+        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), cells.iter().map(|_| [h, h, h]))
+            .with_colors([periodic_red()]);
+        self.rec.log(format!("{robot}/predicted"), &boxes).map_err(err)
     }
 
     pub fn scalar(&self, path: &str, value: f64) -> Result<(), String> {
@@ -135,7 +145,9 @@ pub struct RerunSink {
 #[derive(Default)]
 struct RobotTrack {
     tour: i64,
+    /// The tour's path so far, and the leg being driven.
     path: Vec<[f32; 3]>,
+    leg: Vec<[f32; 3]>,
     target: [f64; 2],
 }
 
@@ -154,14 +166,15 @@ impl RerunSink {
         }
         self.rec.at(t.ms(), Some(t.ms() / self.slot_ms), Some(track.tour));
         match ev {
-            Event::NavigationStarted { from, to, .. } => {
+            Event::NavigationStarted { from, to, path, .. } => {
                 track.target = *to;
-                track.path.push([from[0] as f32, from[1] as f32, 0.05]);
+                track.leg = path.iter().map(|p| [p[0] as f32, p[1] as f32, 0.05]).collect();
                 self.rec.robot(robot, [from[0] as f32, from[1] as f32, 0.35])?;
             }
             Event::NavigationEnded { success: true, .. } => {
                 let p = track.target;
-                track.path.push([p[0] as f32, p[1] as f32, 0.05]);
+                let leg = std::mem::take(&mut track.leg);
+                track.path.extend(leg);
                 self.rec.robot(robot, [p[0] as f32, p[1] as f32, 0.35])?;
                 self.rec.path(robot, &track.path)?;
             }
@@ -205,18 +218,27 @@ impl events::sink::EventSink for RerunSink {
                 let cells: Vec<([f32; 3], bool)> = cells.iter().map(|(c, p)| (c.map(|v| v as f32), *p)).collect();
                 self.rec.map(robot, &cells, *size as f32)
             }
-            Emitted::Reachability { time, origin, resolution, cols, p } => {
+            Emitted::Grid { time, layer, origin, resolution, cols, values } => {
                 self.rec.at(time.ms(), slot(time.ms()), None);
                 let cols = (*cols).max(1) as usize;
-                let cells: Vec<([f32; 3], f32)> = p
+                // Colours from 0 to 1: p itself, or E over the field's maximum.
+                let top = if layer == "reachability" { 1.0 } else { values.iter().fold(0.0f32, |a, &b| a.max(b)) };
+                let cells: Vec<([f32; 3], f32)> = values
                     .iter()
                     .enumerate()
                     .map(|(i, &v)| {
                         let (cx, cy) = ((i % cols) as f64 + 0.5, (i / cols) as f64 + 0.5);
-                        ([(origin[0] + cx * resolution) as f32, (origin[1] + cy * resolution) as f32, 0.02], v)
+                        let z = if layer == "reachability" { 0.02 } else { 0.04 };
+                        let c = [(origin[0] + cx * resolution) as f32, (origin[1] + cy * resolution) as f32, z];
+                        (c, if top > 0.0 { v / top } else { 0.0 })
                     })
                     .collect();
-                self.rec.reachability(robot, &cells)
+                self.rec.field(robot, layer, &cells)
+            }
+            Emitted::Predicted { time, size, cells } => {
+                self.rec.at(time.ms(), slot(time.ms()), None);
+                let cells: Vec<[f32; 3]> = cells.iter().map(|c| c.map(|v| v as f32)).collect();
+                self.rec.predicted(robot, &cells, *size as f32)
             }
         }
         .map_err(events::sink::SinkError)

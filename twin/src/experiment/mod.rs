@@ -342,19 +342,17 @@ impl<'a> Run<'a> {
                 let tour = self.tours.binary_search(&s).is_ok() && self.battery.fraction() > 0.2;
                 self.goals.clear();
                 if tour {
-                    let plan = self.plan(t)?;
+                    let (plan, gain) = self.plan_field(t, self.sink.enabled())?;
                     self.emit(Event::PlanMade { time: t, goals: plan.goals.clone(), e: plan.e.clone(), e_g: plan.e_g });
                     self.tour = Some(TourRecord { start: t, e_g: plan.e_g, sweeps: 0, changes: 0, info_bits: 0.0 });
-                    if self.sink.enabled() {
+                    if let Some(gain) = gain {
                         let g = &self.reach.grid;
-                        let item = Emitted::Reachability {
-                            time: t,
-                            origin: g.origin,
-                            resolution: g.resolution,
-                            cols: g.dims[0] as u32,
-                            p: (0..self.reach.len()).map(|i| self.reach.p(i) as f32).collect(),
-                        };
-                        self.send(item);
+                        let (origin, resolution, cols) = (g.origin, g.resolution, g.dims[0] as u32);
+                        let reach = (0..self.reach.len()).map(|i| self.reach.p(i) as f32).collect();
+                        for (layer, values) in [("reachability", reach), ("gain", gain)] {
+                            let layer = layer.to_string();
+                            self.send(Emitted::Grid { time: t, layer, origin, resolution, cols, values });
+                        }
                     }
                     let d = self.world.file.office.dock;
                     self.goals = two_opt([d[0], d[1]], &plan.goals);
@@ -490,6 +488,11 @@ impl<'a> Run<'a> {
             }
         }
         self.record.errors.push(SlotError { time: t, wrong, observed });
+        if self.sink.enabled() {
+            let geom = *self.map.geometry();
+            let cells = self.map.periodic_occupied(&self.pred).into_iter().map(|c| geom.center(c)).collect();
+            self.send(Emitted::Predicted { time: t, size: geom.resolution, cells });
+        }
         let error = SlotError { time: t, wrong, observed }.error();
         self.emit(Event::MetricsEvaluated { time: t, wrong, observed, error });
         if t.time_of_day_ms() % crate::kernel::HOUR_MS == 0 {
@@ -505,11 +508,25 @@ impl<'a> Run<'a> {
 
     /// The plan for time `t`, on this strategy's map.
     fn plan(&mut self, t: SimTime) -> Result<Plan, crate::map::MapError> {
+        Ok(self.plan_field(t, false)?.0)
+    }
+
+    /// The plan for time `t`, and with `field` the E of every reachability cell (0 where
+    /// p_reach = 0): the gain field.
+    fn plan_field(&mut self, t: SimTime, field: bool) -> Result<(Plan, Option<Vec<f32>>), crate::map::MapError> {
         self.strategy_map(t)?;
         self.tree.info_map(&self.pred, self.cfg.robot.sensor.fov.occupied_threshold, &mut self.info);
-        let planner =
-            Planner { tree: &self.tree, height: self.cfg.robot.sensor.fov.height, config: self.cfg.planner.clone() };
-        Ok(planner.plan(&self.info, &self.reach, self.cfg.robot.threads()))
+        let p = self.cfg.planner.clone();
+        let planner = Planner { tree: &self.tree, height: self.cfg.robot.sensor.fov.height, config: p.clone() };
+        let (cells, points, e) = planner.field_cells(&self.info, &self.reach, self.cfg.robot.threads());
+        let grid = field.then(|| {
+            let mut g = vec![0.0f32; self.reach.len()];
+            for (&c, &v) in cells.iter().zip(&e) {
+                g[c] = v as f32;
+            }
+            g
+        });
+        Ok((crate::explore::choose(&points, e, p.goals, p.suppression_radius), grid))
     }
 
     /// At midnight: E_G at the start of each slot allotted today, and the day's tours drawn in
@@ -546,6 +563,7 @@ impl<'a> Run<'a> {
             goal: g,
             from: self.pos,
             to: self.goals[g],
+            path: turning_points(&p.points),
             length: p.length,
             duration_s: secs,
         });
@@ -670,6 +688,23 @@ impl<'a> Run<'a> {
     }
 }
 
+/// The points of a path where it turns (and its two ends).
+fn turning_points(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut out: Vec<[f64; 2]> = Vec::new();
+    for (i, &p) in points.iter().enumerate() {
+        if i > 0 && i + 1 < points.len() {
+            let (a, b) = (points[i - 1], points[i + 1]);
+            let cross = (p[0] - a[0]) * (b[1] - p[1]) - (p[1] - a[1]) * (b[0] - p[0]);
+            let scale = (p[0] - a[0]).hypot(p[1] - a[1]) * (b[0] - p[0]).hypot(b[1] - p[1]);
+            if cross.abs() <= 1e-9 * scale {
+                continue;
+            }
+        }
+        out.push(p);
+    }
+    out
+}
+
 /// The Table I locations: the first six workplaces, each by the cells of the region where its
 /// occupant sits that a sweep can see: the shell of the seated person's box (at the occupied
 /// pose), one cell deep. Its inside is never seen (rays stop at the person's surface), so it is
@@ -790,7 +825,13 @@ mod tests {
             let digests = r.events.iter().filter(|e| matches!(e, Event::MapDigest { .. })).count();
             assert_eq!(count(|i| matches!(i, Emitted::MapCells { .. })), digests);
             let plans = r.events.iter().filter(|e| matches!(e, Event::PlanMade { .. })).count();
-            assert_eq!(count(|i| matches!(i, Emitted::Reachability { .. })), plans);
+            assert_eq!(count(|i| matches!(i, Emitted::Grid { .. })), 2 * plans, "reachability and gain");
+            assert_eq!(count(|i| matches!(i, Emitted::Predicted { .. })), r.record.errors.len());
+            for e in &r.events {
+                if let Event::NavigationStarted { from, to, path, .. } = e {
+                    assert!(path.len() >= 2 && path[0] == *from && path[path.len() - 1] == *to, "{e:?}");
+                }
+            }
             assert!(r.events.iter().any(|e| matches!(e, Event::WorldChanged { .. })));
             let metrics = r.events.iter().filter(|e| matches!(e, Event::MetricsEvaluated { .. })).count();
             assert_eq!(metrics, r.record.errors.len());

@@ -130,6 +130,17 @@ impl Planner<'_> {
     /// slot; SO: the last observations), computed on `threads` threads (the result does not
     /// depend on it).
     pub fn field(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> (Vec<[f64; 2]>, Vec<f64>) {
+        let (_, points, e) = self.field_cells(map, reach, threads);
+        (points, e)
+    }
+
+    /// `field`, with each candidate's cell index in the reachability map.
+    pub fn field_cells(
+        &self,
+        map: &InfoMap,
+        reach: &ReachabilityMap,
+        threads: usize,
+    ) -> (Vec<usize>, Vec<[f64; 2]>, Vec<f64>) {
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
         let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();
         let gain = |i: usize| {
@@ -154,7 +165,7 @@ impl Planner<'_> {
             });
             e
         };
-        (points, e)
+        (cands.iter().map(|c| c.0).collect(), points, e)
     }
 
     /// A plan of `config.goals` goals on `map`.

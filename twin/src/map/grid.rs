@@ -719,6 +719,28 @@ impl Map4D {
         out
     }
 
+    /// The cells seen in both states (periodic) whose value in `pred` (a map of this grid, in
+    /// linear order) is above 0.5, in linear order.
+    pub fn periodic_occupied(&self, pred: &[f32]) -> Vec<[u32; 3]> {
+        let [bx, by, _] = self.geom.blocks();
+        let mut out = Vec::new();
+        for (bi, b) in self.ordered_blocks().filter(|(_, b)| b.pred.is_some()) {
+            let bi = bi as usize;
+            let (x0, y0, z0) = ((bi % bx) * BLOCK, ((bi / bx) % by) * BLOCK, (bi / (bx * by)) * BLOCK);
+            for l in 0..BLOCK_CELLS {
+                if !Records::is_mixed(b.slot[l]) {
+                    continue;
+                }
+                let c = [(x0 + (l & 7)) as u32, (y0 + ((l >> 3) & 7)) as u32, (z0 + (l >> 6)) as u32];
+                if pred.get(self.geom.index(c[0], c[1], c[2])).is_some_and(|&p| p > 0.5) {
+                    out.push(c);
+                }
+            }
+        }
+        out.sort_unstable_by_key(|c| self.geom.index(c[0], c[1], c[2]));
+        out
+    }
+
     /// A digest of the map's whole learned state (FNV-1a over 32-bit words, in block-table order:
     /// states, counts and the sums' bits): equal digests mean equal maps.
     pub fn digest(&self) -> u64 {
