@@ -88,7 +88,8 @@ impl RerunRecording {
     /// The map's occupied cells (centre, periodic?) as cubes of edge `size`.
     pub fn map(&self, robot: &str, cells: &[([f32; 3], bool)], size: f32) -> Result<(), String> {
         let h = size / 2.0;
-        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().map(|c| c.0), cells.iter().map(|_| [h, h, h]))
+        // One half size for all: Rerun repeats the last half size for the remaining centres.
+        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().map(|c| c.0), [[h, h, h]])
             .with_colors(cells.iter().map(|c| if c.1 { periodic_red() } else { static_green() }));
         self.rec.log(format!("{robot}/map"), &boxes).map_err(err)
     }
@@ -111,8 +112,8 @@ impl RerunRecording {
     /// The periodic cells predicted occupied now, as red boxes of edge `size`.
     pub fn predicted(&self, robot: &str, cells: &[[f32; 3]], size: f32) -> Result<(), String> {
         let h = size / 2.0;
-        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), cells.iter().map(|_| [h, h, h]))
-            .with_colors([periodic_red()]);
+        let boxes =
+            Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), [[h, h, h]]).with_colors([periodic_red()]);
         self.rec.log(format!("{robot}/predicted"), &boxes).map_err(err)
     }
 
