@@ -805,6 +805,32 @@ impl Map4D {
         }
     }
 
+    /// The history of a uniform cell `l` of a block, and that history's count and Σe (for saving).
+    pub(crate) fn cell_history(&self, b: &Block, l: usize) -> Option<(u32, u32, &[f32])> {
+        let h = Records::history_of_slot(b.slot[l])?;
+        let (n, bal) = self.records.history(h);
+        Some((h, n, bal))
+    }
+
+    /// Adds a history for loading (see `Records::restore_history`).
+    pub(crate) fn restore_history(&mut self, n: u32, bal: &[f32]) -> u32 {
+        self.records.restore_history(n, bal)
+    }
+
+    /// Restores one uniform cell of history `h` (of `restore_history`), last seen in `state`.
+    pub(crate) fn restore_uniform_cell(&mut self, b: usize, l: usize, state: u8, h: u32) {
+        if self.block_of[b] == NONE {
+            self.block_of[b] = self.blocks.len() as u32;
+            self.blocks.push((b as u32, Block::new()));
+        }
+        let block = &mut self.blocks[self.block_of[b] as usize].1;
+        block.state[l] = state;
+        block.slot[l] = self.records.restore_uniform(h);
+        if let Some(pred) = &mut block.pred {
+            pred.alpha0[l] = if state == CellState::Occupied as u8 { 1.0 } else { 0.0 };
+        }
+    }
+
     /// Ends a load (see `store::load`).
     pub(crate) fn end_restore(&mut self) {
         self.records.end_restore();

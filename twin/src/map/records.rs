@@ -336,9 +336,43 @@ impl Records {
         }
     }
 
+    /// The count and Σe of history `h` (for saving).
+    pub(crate) fn history(&self, h: u32) -> (u32, &[f32]) {
+        let k2 = 2 * self.k;
+        let h = h as usize;
+        (self.hist_n[h], &self.hist_bal[h * k2..(h + 1) * k2])
+    }
+
+    /// The history of a uniform slot.
+    pub(crate) fn history_of_slot(slot: u32) -> Option<u32> {
+        (slot != NONE && slot & UNIFORM != 0).then_some(slot & !UNIFORM)
+    }
+
+    /// A history of `n` observations with sums `bal` (2K floats), no cell referring to it yet
+    /// (for loading).
+    pub(crate) fn restore_history(&mut self, n: u32, bal: &[f32]) -> u32 {
+        let k2 = 2 * self.k;
+        let h = self.new_history(n, None, &[]);
+        self.hist_bal[h as usize * k2..(h as usize + 1) * k2].copy_from_slice(&bal[..k2]);
+        h
+    }
+
+    /// One more uniform cell of history `h` (for loading); its slot.
+    pub(crate) fn restore_uniform(&mut self, h: u32) -> u32 {
+        self.hist_refs[h as usize] += 1;
+        self.uniform_cells += 1;
+        UNIFORM | h
+    }
+
     /// Ends a load (drops its table of histories).
     pub(crate) fn end_restore(&mut self) {
         self.restoring = HashMap::new();
+        // A history no loaded cell refers to is free.
+        for h in 0..self.hist_refs.len() as u32 {
+            if self.hist_refs[h as usize] == 0 && !self.free.contains(&h) {
+                self.free.push(h);
+            }
+        }
     }
 }
 

@@ -1,11 +1,18 @@
 //! Saving and loading a whole 4D map, so a lifelong robot keeps its map across restarts.
 //!
-//! Format (little endian), version 1:
+//! Format (little endian), version 2:
 //! `b"TWIN4DM\0"`, version `u32`, the grid (origin 3×f64, resolution f64, size 3×u32), the order
-//! `u32`, the candidate periods (`u32` count, then base ms `u64` and divisor `u32` each), the
-//! allocated blocks (`u32` count; per block: its index `u32`, 512 state bytes, the number of
-//! observed cells `u32`, and per observed cell its index in the block `u16`, its two counts `u32`
-//! and its 4K sums `f32`), and last a CRC-32 of everything before it.
+//! `u32`, the candidate periods (`u32` count, then base ms `u64` and divisor `u32` each); the
+//! histories of the uniform cells (`u32` count; per history its count `u32` and its 2K sums Σe
+//! `f32`, numbered in the order cells first refer to them, equal ones written once); the allocated
+//! blocks (`u32` count; per block: its index `u32`, 512 state bytes, the number of observed cells
+//! `u32`, and per observed cell its index in the block `u16` and a `u32`: with the top bit set, the
+//! number of its history; else its observation count, then its occupied count `u32` and its 4K
+//! sums `f32` (a cell seen in both states)); and last a CRC-32 of everything before it. The same
+//! map content gives the same bytes, whatever its layout in memory.
+//!
+//! Version 1 (still read): no histories; every observed cell with its two counts and 4K sums.
+//!
 //! Prediction records are not stored: they are recomputed from the sums on load with the same
 //! code as after an update, so a loaded map predicts bit for bit what the saved one did.
 
@@ -15,7 +22,9 @@ use super::MapError;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"TWIN4DM\0";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
+/// A cell's word in version 2: its history's number follows.
+const HISTORY_BIT: u32 = 1 << 31;
 
 /// Serialises the map to bytes.
 pub fn to_bytes(map: &Map4D) -> Vec<u8> {
@@ -37,6 +46,33 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
         w.extend_from_slice(&p.divisor.to_le_bytes());
     }
     let blocks: Vec<_> = map.ordered_blocks().collect();
+    // The histories, numbered as cells first refer to them; equal ones (same count, same bits)
+    // once.
+    let mut file_of: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    let mut by_content: std::collections::HashMap<(u32, Vec<u32>), u32> = std::collections::HashMap::new();
+    let mut histories: Vec<(u32, &[f32])> = Vec::new();
+    for (_, b) in &blocks {
+        for l in 0..BLOCK_CELLS {
+            if let Some((h, n, bal)) = map.cell_history(b, l) {
+                if let std::collections::hash_map::Entry::Vacant(slot) = file_of.entry(h) {
+                    let key = (n, bal.iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
+                    let next = histories.len() as u32;
+                    let f = *by_content.entry(key).or_insert(next);
+                    if f == next {
+                        histories.push((n, bal));
+                    }
+                    slot.insert(f);
+                }
+            }
+        }
+    }
+    w.extend_from_slice(&(histories.len() as u32).to_le_bytes());
+    for (n, bal) in &histories {
+        w.extend_from_slice(&n.to_le_bytes());
+        for v in *bal {
+            w.extend_from_slice(&v.to_le_bytes());
+        }
+    }
     let mut sums = Vec::new();
     w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
     for (bi, b) in blocks {
@@ -45,8 +81,12 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
         let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
         w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
         for l in observed {
-            let [n, o] = map.cell_record(b, l, &mut sums);
             w.extend_from_slice(&(l as u16).to_le_bytes());
+            if let Some((h, _, _)) = map.cell_history(b, l) {
+                w.extend_from_slice(&(HISTORY_BIT | file_of[&h]).to_le_bytes());
+                continue;
+            }
+            let [n, o] = map.cell_record(b, l, &mut sums);
             w.extend_from_slice(&n.to_le_bytes());
             w.extend_from_slice(&o.to_le_bytes());
             for v in &sums {
@@ -112,8 +152,8 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         return Err(format!("truncated at byte {} in the header", bytes.len()));
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-    if version != VERSION {
-        return Err(format!("format version {version}, this program reads version {VERSION}"));
+    if version != VERSION && version != 1 {
+        return Err(format!("format version {version}, this program reads versions 1 and {VERSION}"));
     }
     let (body, crc) = bytes.split_at(bytes.len() - 4);
     let mut r = Reader { b: body, pos: 12 };
@@ -136,6 +176,28 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     let stored = u32::from_le_bytes(crc.try_into().unwrap());
     let geom = GridGeometry::new(origin, resolution, dims).map_err(|e| e.to_string())?;
     let mut map = Map4D::new(geom, periods, order).map_err(|e| e.to_string())?;
+    // Version 2: the histories (their numbers in the map are those of the file: it is fresh).
+    let mut hist_n: Vec<u32> = Vec::new();
+    if version >= 2 {
+        let nh = r.u32("the history count")? as usize;
+        if nh > map.geometry().len() {
+            return Err(format!("{nh} histories for a grid of {} cells", map.geometry().len()));
+        }
+        let mut bal = vec![0.0f32; 2 * k];
+        for i in 0..nh {
+            let n = r.u32("a history's count")?;
+            let raw = r.take(8 * k, "a history's sums")?;
+            for (v, c) in bal.iter_mut().zip(raw.chunks_exact(4)) {
+                *v = f32::from_le_bytes(c.try_into().unwrap());
+            }
+            if n == 0 || bal.iter().any(|v| !v.is_finite()) {
+                return Err(format!("history {i}: {n} observations or a sum not finite"));
+            }
+            let h = map.restore_history(n, &bal);
+            debug_assert_eq!(h as usize, i);
+            hist_n.push(n);
+        }
+    }
     let nblocks = r.u32("the block count")? as usize;
     if nblocks > map.block_count() {
         return Err(format!("{nblocks} blocks in a grid of {}", map.block_count()));
@@ -161,7 +223,19 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
                 return Err(format!("cell index {l} in block {bi} out of range or repeated"));
             }
             observed[l] = true;
-            let n = r.u32("a cell's counts")?;
+            let word = r.u32("a cell's counts")?;
+            if version >= 2 && word & HISTORY_BIT != 0 {
+                let h = (word & !HISTORY_BIT) as usize;
+                if h >= hist_n.len() {
+                    return Err(format!("cell {l} of block {bi}: history {h} of {}", hist_n.len()));
+                }
+                if states[l] == 0 {
+                    return Err(format!("cell {l} of block {bi}: observed but its state is unknown"));
+                }
+                map.restore_uniform_cell(bi, l, states[l], h as u32);
+                continue;
+            }
+            let n = word;
             let o = r.u32("a cell's counts")?;
             if n == 0 || o > n {
                 return Err(format!("cell {l} of block {bi}: {o} occupied of {n} observations"));
@@ -240,6 +314,64 @@ mod tests {
             assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Version 1's layout (every cell with its counts and sums), as earlier programs wrote it.
+    fn to_bytes_v1(map: &Map4D) -> Vec<u8> {
+        let v2 = to_bytes(map);
+        // The header up to the periods is the same in both versions.
+        let head = 8 + 4 + 24 + 8 + 12 + 4 + 4 + 12 * map.periods().len();
+        let mut w = v2[..head].to_vec();
+        w[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let blocks: Vec<_> = map.ordered_blocks().collect();
+        let mut sums = Vec::new();
+        w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
+        for (bi, b) in blocks {
+            w.extend_from_slice(&bi.to_le_bytes());
+            w.extend_from_slice(&b.state);
+            let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
+            w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
+            for l in observed {
+                let [n, o] = map.cell_record(b, l, &mut sums);
+                w.extend_from_slice(&(l as u16).to_le_bytes());
+                w.extend_from_slice(&n.to_le_bytes());
+                w.extend_from_slice(&o.to_le_bytes());
+                for v in &sums {
+                    w.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+        let crc = crc32fast::hash(&w);
+        w.extend_from_slice(&crc.to_le_bytes());
+        w
+    }
+
+    #[test]
+    fn histories_are_saved_once_and_a_loaded_map_goes_on_as_the_saved_one() {
+        let m = learned();
+        let bytes = to_bytes(&m);
+        let v1 = to_bytes_v1(&m);
+        assert!(bytes.len() * 3 < v1.len(), "version 2 {} bytes, version 1 {}", bytes.len(), v1.len());
+        let (a, b) = (from_bytes(&bytes).unwrap(), from_bytes(&v1).unwrap());
+        for l in [&a, &b] {
+            assert_eq!(l.digest(), m.digest());
+            assert_eq!(l.histories(), m.histories(), "the loaded map shares its histories again");
+            // The same content, the same bytes.
+            assert_eq!(to_bytes(l), bytes);
+        }
+        // Both go on exactly as the original does.
+        let fov = FieldOfView::default();
+        let dirs = fov.directions(180, 46);
+        let scene = Scene::builtin();
+        let (mut m, mut a) = (m, a);
+        for (i, t) in demo_times(1).into_iter().enumerate() {
+            let s = DEMO_STOPS[(i + 3) % DEMO_STOPS.len()];
+            let sweep = scene.sweep([s[0], s[1], fov.height], t + SimTime::from_hours(24 * 7).ms(), &fov, &dirs);
+            m.integrate(&sweep).unwrap();
+            a.integrate(&sweep).unwrap();
+            assert_eq!(m.digest(), a.digest());
+        }
+        assert_eq!(m.histories(), a.histories());
     }
 
     #[test]
