@@ -105,6 +105,7 @@ impl GridGeometry {
     }
 
     /// Whether a point in grid units (cells) lies inside.
+    #[inline]
     pub(crate) fn contains_grid(&self, g: [f64; 3]) -> bool {
         (0..3).all(|i| g[i] >= 0.0 && g[i] < self.dims[i] as f64)
     }

@@ -29,6 +29,13 @@ fn floor_i64(x: f64) -> i64 {
     i - ((i as f64) > x) as i64
 }
 
+/// The cell (clamped to the grid) at parameter `t` of the segment `a + t·d` (grid coordinates).
+#[inline(always)]
+fn cell_at(g: &GridGeometry, a: [f64; 3], d: [f64; 3], t: f64) -> [i64; 3] {
+    let c = |i: usize| floor_i64(a[i] + t * d[i]).clamp(0, g.dims[i] as i64 - 1);
+    [c(0), c(1), c(2)]
+}
+
 /// A prepared walk along a segment: the first cell, and per axis the step direction, the
 /// parameter of the next boundary, the parameter between boundaries, and the steps left.
 #[derive(Clone, Copy, Debug)]
@@ -117,12 +124,8 @@ impl Walk {
             }
             (t0, t1, t1 >= 1.0 && g.contains_grid(b))
         };
-        let cell_at = |t: f64| -> [i64; 3] {
-            let c = |i: usize| floor_i64(a[i] + t * d[i]).clamp(0, g.dims[i] as i64 - 1);
-            [c(0), c(1), c(2)]
-        };
-        let start = cell_at(t0);
-        let end = if end_inside { cell_at(1.0) } else { cell_at(t1) };
+        let start = cell_at(g, a, d, t0);
+        let end = cell_at(g, a, d, if end_inside { 1.0 } else { t1 });
         let mut step = [0i32; 3];
         let mut t_max = [T_NEVER; 3];
         let mut t_delta = [T_NEVER; 3];
