@@ -181,6 +181,17 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
                 }
                 *sweeps.entry(robot).or_default() += 1;
             }
+            Entry::Event { topic, event: Event::MapUpdated { time, digest, .. } } => {
+                let robot = topic.trim_end_matches("/events").to_string();
+                let got = maps.get(&robot).map(|m| m.0.map.digest());
+                if got != Some(*digest) {
+                    let got = got.map_or("no sweep replayed yet".to_string(), |g| format!("{g:016x}"));
+                    bail!(
+                        "{file}: divergence at message {index} ({topic}, map_updated at {time}): the replayed map's digest is {got}, the recorded one {digest:016x}"
+                    );
+                }
+                checked += 1;
+            }
             Entry::Event { topic, event: Event::MapDigest { time, digest, cells_observed } } => {
                 let robot = topic.trim_end_matches("/events").to_string();
                 let (got, cells) = maps
@@ -203,7 +214,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
     if checked == 0 {
         bail!("{file}: no map digest recorded: nothing to check the replay against");
     }
-    println!("{checked} recorded map digests checked: the replayed maps are identical");
+    println!("{checked} recorded map digests checked (after every sweep, at midnight and at the end): the replayed maps are identical");
     if let (Some(other), Some(p)) = (&other, &a.map_config) {
         let name = p.file_stem().map_or("other".into(), |s| s.to_string_lossy().into_owned());
         let out = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("replay-{name}")));
@@ -424,7 +435,8 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
         sinks
             .emit("ros2", Emitted::Event(Event::SweepTaken { time, goal: k, position, rays: n, hits: n }))
             .map_err(fail)?;
-        sinks.emit("ros2", Emitted::Event(Event::MapUpdated { time, stats })).map_err(fail)?;
+        let digest = map.digest();
+        sinks.emit("ros2", Emitted::Event(Event::MapUpdated { time, stats, digest })).map_err(fail)?;
         // The frame's points for the viewers (one in ten).
         let pts: Vec<[f32; 3]> = f.points.iter().step_by(10).map(|p| p.map(|v| v as f32)).collect();
         mcap.point_cloud("ros2", time, &pts).map_err(fail)?;

@@ -16,7 +16,15 @@ fn recorded(name: &str) -> std::path::PathBuf {
 fn a_recorded_run_replays_into_identical_maps() {
     let log = recorded("replay-ok");
     let text = twin_ok(&["replay", log.to_str().unwrap()]);
-    assert!(text.contains("map digests checked: the replayed maps are identical"), "{text}");
+    assert!(text.contains("the replayed maps are identical"), "{text}");
+    // A digest after every sweep, and at midnight and the end.
+    let checked: usize =
+        text.split(" recorded map digests checked").next().unwrap().rsplit('\n').next().unwrap().parse().unwrap();
+    let sweeps: usize = text
+        .lines()
+        .filter_map(|l| l.split(": ").nth(1)?.split(" sweeps replayed").next()?.parse::<usize>().ok())
+        .sum();
+    assert!(sweeps > 10 && checked > sweeps, "{checked} digests for {sweeps} sweeps: {text}");
     assert!(text.contains("/st: ") && text.contains("/so: "), "{text}");
     // Into maps of another order.
     let m = log.parent().unwrap().join("order0.toml");
@@ -70,6 +78,46 @@ fn a_recorded_run_replays_into_identical_maps() {
         assert_eq!(a["recorded"], a["other"], "{robot}");
         assert_eq!(json2["robots"][robot]["recorded_map"], json2["robots"][robot]["other_map"]);
     }
+}
+
+/// One range of one recorded sweep changed: the replay stops at that sweep's `map_updated`.
+#[test]
+fn a_changed_sweep_is_a_divergence_named_at_its_map_update() {
+    use events::mcap_log::{read_log, Entry, McapLog};
+    let log = recorded("replay-diverge");
+    let recorded_log = read_log(&log).unwrap();
+    let bad = log.parent().unwrap().join("changed.mcap");
+    let mut out = McapLog::create(&bad).unwrap();
+    for (name, values) in &recorded_log.metadata {
+        if name != "twin" {
+            out.write_metadata(name, values.clone()).unwrap();
+        }
+    }
+    let mut st_sweeps = 0;
+    for e in &recorded_log.entries {
+        match e {
+            Entry::Event { topic, event } => out.write(topic, event).unwrap(),
+            Entry::Sweep { topic, at, sweep } => {
+                let mut sweep = sweep.clone();
+                if topic == "/st/sweeps" {
+                    st_sweeps += 1;
+                    if st_sweeps == 3 {
+                        let r = sweep.ranges.iter().position(|&r| r > 500 && r < 3000).unwrap();
+                        sweep.ranges[r] -= 300;
+                    }
+                }
+                out.write_sweep(topic, *at, &sweep).unwrap();
+            }
+        }
+    }
+    out.finish().unwrap();
+    let o = twin(&["replay", bad.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a changed sweep replayed as identical");
+    assert!(
+        err.contains("changed.mcap") && err.contains("divergence") && err.contains("/st/events, map_updated"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -100,9 +100,11 @@ pub enum Event {
         rays: usize,
         hits: usize,
     },
+    /// A sweep folded into the map: what it did, and the map's digest after it.
     MapUpdated {
         time: SimTime,
         stats: IntegrateStats,
+        digest: u64,
     },
     GoalsDropped {
         time: SimTime,

@@ -430,7 +430,7 @@ impl<'a> Run<'a> {
                         tour.changes += stats.cells_changed;
                         tour.info_bits += bits;
                     }
-                    self.emit(Event::MapUpdated { time: t, stats });
+                    // The sweep, then what it did to the map (a replay checks the digest there).
                     if self.sink.enabled() {
                         let fov = &self.cfg.robot.sensor.fov;
                         let data = events::SweepData {
@@ -445,6 +445,7 @@ impl<'a> Run<'a> {
                         };
                         self.send(Emitted::Sweep { at: t, data });
                     }
+                    self.emit(Event::MapUpdated { time: t, stats, digest: self.map.digest() });
                 }
                 self.next_goal = g + 1;
                 self.go_on(t);

@@ -16,7 +16,7 @@
 
 use super::fremen::{self, Period, P_MAX, P_MIN};
 use super::raycast::{self, Clip};
-use super::records::{Records, NONE};
+use super::records::{mix64, Records, NONE};
 use super::MapError;
 use crate::kernel::SimTime;
 use serde::{Deserialize, Serialize};
@@ -227,6 +227,9 @@ pub struct Map4D {
     hits: Vec<u32>,
     /// Threads that walk a sweep's rays (results do not depend on it).
     threads: usize,
+    /// Σ over observed cells of a hash of (position, state, record), kept up to date by every
+    /// update: the map's digest in O(1), whatever the layout in memory.
+    content: u64,
 }
 
 impl Map4D {
@@ -255,6 +258,7 @@ impl Map4D {
             marks: Marks::default(),
             hits: Vec::new(),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
+            content: 0,
         })
     }
 
@@ -506,7 +510,12 @@ impl Map4D {
             st.cells_free += 1;
         }
         let was_occupied = old_state == CellState::Occupied as u8;
+        let key = (b * BLOCK_CELLS + l) as u64;
+        if slot != NONE {
+            self.content = self.content.wrapping_sub(cell_term(key, old_state, self.records.record_hash(slot)));
+        }
         let slot = self.records.observe(slot, was_occupied, occupied, e);
+        self.content = self.content.wrapping_add(cell_term(key, new_state, self.records.record_hash(slot)));
         block.slot[l] = slot;
         block.state[l] = new_state;
         if Records::is_mixed(slot) {
@@ -742,30 +751,34 @@ impl Map4D {
         out
     }
 
-    /// A digest of the map's whole learned state (FNV-1a over 32-bit words, in block-table order:
-    /// states, counts and the sums' bits): equal digests mean equal maps.
+    /// A digest of the map's whole learned state: the grid, the order, and the sum over observed
+    /// cells of a hash of each cell's position, last state, counts and the bits of its sums. Kept
+    /// up to date by every update (O(1) to read); equal maps have equal digests, whatever their
+    /// layout in memory (a loaded map's is the saved one's).
     pub fn digest(&self) -> u64 {
-        let mut h = Fnv::new();
-        let mut sums = Vec::new();
-        h.bytes(&(self.geom.dims.map(|d| d as u64)).map(u64::to_le_bytes).concat());
-        h.bytes(&self.order.to_le_bytes());
+        self.digest_of(self.content)
+    }
+
+    fn digest_of(&self, content: u64) -> u64 {
+        let d = self.geom.dims;
+        let shape = mix64((d[0] as u64) << 42 ^ (d[1] as u64) << 21 ^ d[2] as u64 ^ (self.order as u64) << 60);
+        mix64(content ^ shape ^ mix64(self.observed_cells() as u64))
+    }
+
+    /// The digest computed afresh from every cell (for checks of the one kept up to date).
+    #[cfg(test)]
+    pub(crate) fn digest_recomputed(&self) -> u64 {
+        let mut content = 0u64;
         for (bi, b) in self.ordered_blocks() {
-            h.bytes(&bi.to_le_bytes());
             for l in 0..BLOCK_CELLS {
-                h.word(b.state[l] as u32);
                 if b.slot[l] != NONE {
-                    let occupied = b.state[l] == CellState::Occupied as u8;
-                    let [n, o] = self.records.counts(b.slot[l], occupied);
-                    h.word(n);
-                    h.word(o);
-                    self.records.sums(b.slot[l], occupied, &mut sums);
-                    for v in &sums {
-                        h.word(v.to_bits());
-                    }
+                    let key = (bi as usize * BLOCK_CELLS + l) as u64;
+                    content =
+                        content.wrapping_add(cell_term(key, b.state[l], self.records.record_hash_fresh(b.slot[l])));
                 }
             }
         }
-        h.finish()
+        self.digest_of(content)
     }
 
     /// Allocated blocks in block-table order (independent of the order they were allocated in).
@@ -797,6 +810,8 @@ impl Map4D {
         }
         let slot = self.records.restore(counts, sums);
         block.slot[l] = slot;
+        self.content =
+            self.content.wrapping_add(cell_term((b * BLOCK_CELLS + l) as u64, state, self.records.record_hash(slot)));
         if Records::is_mixed(slot) {
             let mut sc = CellScratch::new(k);
             let sums = self.records.mixed_sums(slot);
@@ -827,6 +842,11 @@ impl Map4D {
         let block = &mut self.blocks[self.block_of[b] as usize].1;
         block.state[l] = state;
         block.slot[l] = self.records.restore_uniform(h);
+        self.content = self.content.wrapping_add(cell_term(
+            (b * BLOCK_CELLS + l) as u64,
+            state,
+            self.records.record_hash(block.slot[l]),
+        ));
         if let Some(pred) = &mut block.pred {
             pred.alpha0[l] = if state == CellState::Occupied as u8 { 1.0 } else { 0.0 };
         }
@@ -972,31 +992,11 @@ fn refresh_record(block: &mut Pred, l: usize, order: usize, n: u32, o: u32, sums
     }
 }
 
-/// FNV-1a, 64 bit: a small, stable digest (not for security).
-pub(crate) struct Fnv(u64);
-
-impl Fnv {
-    pub(crate) fn new() -> Self {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-    pub(crate) fn bytes(&mut self, b: &[u8]) {
-        for &x in b {
-            self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(0x100_0000_01b3);
-        }
-    }
-    /// One 32-bit word at a time (FNV-1a over words, with a final avalanche in `finish`).
-    #[inline]
-    pub(crate) fn word(&mut self, w: u32) {
-        self.0 ^= w as u64;
-        self.0 = self.0.wrapping_mul(0x100_0000_01b3);
-    }
-    pub(crate) fn finish(&self) -> u64 {
-        let mut h = self.0;
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
-        h ^ (h >> 33)
-    }
+/// One observed cell's share of the map's digest: its key (block-table index · 512 + index in
+/// the block: a function of its position), its last state and its record's hash.
+#[inline]
+fn cell_term(key: u64, state: u8, record: u64) -> u64 {
+    mix64(key.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ record ^ (state as u64) << 62)
 }
 
 #[cfg(test)]
@@ -1080,6 +1080,25 @@ mod tests {
             m.predict(SimTime(0), &mut p[1..]).unwrap_err().to_string(),
             "buffer of 23999 cells for a grid of 24000"
         );
+    }
+
+    #[test]
+    fn the_digest_kept_up_to_date_is_the_digest_computed_afresh() {
+        use crate::demo::{demo_times, Scene, DEMO_STOPS};
+        let fov = crate::map::FieldOfView::default();
+        let dirs = fov.directions(120, 40);
+        let scene = Scene::builtin();
+        let mut m =
+            crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
+        let mut seen = std::collections::HashSet::new();
+        assert!(seen.insert(m.digest()));
+        for (i, t) in demo_times(2).into_iter().enumerate() {
+            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+            m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+            assert_eq!(m.digest(), m.digest_recomputed(), "after sweep {i}");
+            assert!(seen.insert(m.digest()), "every sweep changes the map and its digest");
+        }
+        assert!(m.mixed_cells() > 50);
     }
 
     #[test]

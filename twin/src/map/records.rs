@@ -34,6 +34,28 @@ fn grow<T>(v: &mut Vec<T>, stride: usize) {
     }
 }
 
+/// A 64-bit mix (the finaliser of SplitMix64).
+#[inline]
+pub(crate) fn mix64(mut x: u64) -> u64 {
+    x ^= x >> 30;
+    x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x ^= x >> 27;
+    x = x.wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
+}
+
+/// A hash of a record's content: its class `tag`, counts and the bits of its sums (each word
+/// times an odd constant of its position, so that moving or changing any word changes it).
+fn content_hash(tag: u64, counts: [u32; 2], sums: &[f32]) -> u64 {
+    let mut acc = [0u64; 4];
+    for (i, v) in sums.iter().enumerate() {
+        let k = ((i as u64) << 1 | 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        acc[i & 3] = acc[i & 3].wrapping_add((v.to_bits() as u64 + 1).wrapping_mul(k));
+    }
+    let c = (counts[0] as u64) << 32 | counts[1] as u64;
+    mix64(tag ^ mix64(c) ^ mix64(acc[0] ^ acc[1].rotate_left(16) ^ acc[2].rotate_left(32) ^ acc[3].rotate_left(48)))
+}
+
 /// Per history: what it moves to in the current sweep.
 #[derive(Clone, Copy, Debug, Default)]
 struct Next {
@@ -51,6 +73,8 @@ pub(crate) struct Records {
     hist_refs: Vec<u32>,
     hist_bal: Vec<f32>,
     hist_next: Vec<Next>,
+    /// A hash of each history's content (count and sums' bits), for the map's digest.
+    hist_hash: Vec<u64>,
     /// Histories no cell refers to, reused last first.
     free: Vec<u32>,
     uniform_cells: usize,
@@ -62,6 +86,8 @@ pub(crate) struct Records {
     /// Mixed cells: [observations, occupied], and Re Σe, Im Σe, Re Σs·e, Im Σs·e (4K floats).
     mix_counts: Vec<[u32; 2]>,
     mix_sums: Vec<f32>,
+    /// A hash of each mixed record's content, for the map's digest.
+    mix_hash: Vec<u64>,
 }
 
 impl Records {
@@ -72,6 +98,7 @@ impl Records {
             hist_refs: Vec::new(),
             hist_bal: Vec::new(),
             hist_next: Vec::new(),
+            hist_hash: Vec::new(),
             free: Vec::new(),
             uniform_cells: 0,
             sweep: 0,
@@ -79,6 +106,7 @@ impl Records {
             restoring: HashMap::new(),
             mix_counts: Vec::new(),
             mix_sums: Vec::new(),
+            mix_hash: Vec::new(),
         }
     }
 
@@ -106,6 +134,8 @@ impl Records {
             + self.free.capacity() * 4
             + self.mix_counts.capacity() * 8
             + self.mix_sums.capacity() * 4
+            + self.hist_hash.capacity() * 8
+            + self.mix_hash.capacity() * 8
     }
 
     /// Starts a sweep: the observations that follow, until the next call, are at one time.
@@ -131,10 +161,12 @@ impl Records {
                 grow(&mut self.hist_n, 1);
                 grow(&mut self.hist_refs, 1);
                 grow(&mut self.hist_next, 1);
+                grow(&mut self.hist_hash, 1);
                 grow(&mut self.hist_bal, k2);
                 self.hist_n.push(0);
                 self.hist_refs.push(0);
                 self.hist_next.push(Next::default());
+                self.hist_hash.push(0);
                 self.hist_bal.resize((h + 1) * k2, 0.0);
                 h
             }
@@ -161,7 +193,40 @@ impl Records {
                 }
             }
         }
+        self.rehash_history(h);
         h as u32
+    }
+
+    fn rehash_history(&mut self, h: usize) {
+        let k2 = 2 * self.k;
+        self.hist_hash[h] = content_hash(1, [self.hist_n[h], 0], &self.hist_bal[h * k2..(h + 1) * k2]);
+    }
+
+    fn rehash_mixed(&mut self, m: usize) {
+        let k4 = 4 * self.k;
+        self.mix_hash[m] = content_hash(2, self.mix_counts[m], &self.mix_sums[m * k4..(m + 1) * k4]);
+    }
+
+    /// The hash of the record in `slot` (cached), for the map's digest.
+    pub(crate) fn record_hash(&self, slot: u32) -> u64 {
+        match slot {
+            NONE => 0,
+            s if s & UNIFORM != 0 => self.hist_hash[(s & !UNIFORM) as usize],
+            s => self.mix_hash[s as usize],
+        }
+    }
+
+    /// The hash of the record in `slot`, computed afresh from its content (for checks).
+    #[cfg(test)]
+    pub(crate) fn record_hash_fresh(&self, slot: u32) -> u64 {
+        match slot {
+            NONE => 0,
+            s if s & UNIFORM != 0 => {
+                let (n, bal) = self.history(s & !UNIFORM);
+                content_hash(1, [n, 0], bal)
+            }
+            s => content_hash(2, self.mix_counts[s as usize], self.mixed_sums(s)),
+        }
     }
 
     /// One cell leaves history `h`.
@@ -200,6 +265,7 @@ impl Records {
                     for (x, y) in self.hist_bal[h * k2..(h + 1) * k2].iter_mut().zip(e) {
                         *x += *y;
                     }
+                    self.rehash_history(h);
                     return slot;
                 } else {
                     let to = self.new_history(self.hist_n[h] + 1, Some(h), e);
@@ -236,6 +302,9 @@ impl Records {
                     *x += *y;
                 }
             }
+            grow(&mut self.mix_hash, 1);
+            self.mix_hash.push(0);
+            self.rehash_mixed(m);
             return m as u32;
         }
         let m = slot as usize;
@@ -252,6 +321,7 @@ impl Records {
                 *x += *y;
             }
         }
+        self.rehash_mixed(m);
         slot
     }
 
@@ -320,8 +390,7 @@ impl Records {
             let h = match self.restoring.get(&key) {
                 Some(&h) => h,
                 None => {
-                    let h = self.new_history(n, None, &[]);
-                    self.hist_bal[h as usize * k2..(h as usize + 1) * k2].copy_from_slice(&sums[..k2]);
+                    let h = self.restore_history(n, &sums[..k2]);
                     self.restoring.insert(key, h);
                     h
                 }
@@ -332,6 +401,8 @@ impl Records {
         } else {
             self.mix_counts.push(counts);
             self.mix_sums.extend_from_slice(&sums[..2 * k2]);
+            self.mix_hash.push(0);
+            self.rehash_mixed(self.mix_counts.len() - 1);
             (self.mix_counts.len() - 1) as u32
         }
     }
@@ -354,6 +425,7 @@ impl Records {
         let k2 = 2 * self.k;
         let h = self.new_history(n, None, &[]);
         self.hist_bal[h as usize * k2..(h as usize + 1) * k2].copy_from_slice(&bal[..k2]);
+        self.rehash_history(h as usize);
         h
     }
 
