@@ -47,13 +47,19 @@ pub(crate) fn mix64(mut x: u64) -> u64 {
 /// A hash of a record's content: its class `tag`, counts and the bits of its sums (each word
 /// times an odd constant of its position, so that moving or changing any word changes it).
 fn content_hash(tag: u64, counts: [u32; 2], sums: &[f32]) -> u64 {
-    let mut acc = [0u64; 4];
-    for (i, v) in sums.iter().enumerate() {
-        let k = ((i as u64) << 1 | 1).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        acc[i & 3] = acc[i & 3].wrapping_add((v.to_bits() as u64 + 1).wrapping_mul(k));
+    // Eight 32-bit lanes (the loop vectorises), mixed together at the end.
+    let mut acc = [0u32; 8];
+    for (i, chunk) in sums.chunks(8).enumerate() {
+        for (j, v) in chunk.iter().enumerate() {
+            let k = (((i * 8 + j) as u32) << 1 | 1).wrapping_mul(0x9e37_79b9);
+            acc[j] = acc[j].wrapping_add((v.to_bits() ^ 0x5bd1_e995).wrapping_mul(k));
+        }
     }
-    let c = (counts[0] as u64) << 32 | counts[1] as u64;
-    mix64(tag ^ mix64(c) ^ mix64(acc[0] ^ acc[1].rotate_left(16) ^ acc[2].rotate_left(32) ^ acc[3].rotate_left(48)))
+    let mut h = mix64(tag ^ mix64((counts[0] as u64) << 32 | counts[1] as u64));
+    for pair in acc.chunks(2) {
+        h = mix64(h ^ ((pair[0] as u64) << 32 | pair[1] as u64));
+    }
+    h
 }
 
 /// Per history: what it moves to in the current sweep.
