@@ -88,8 +88,10 @@ impl RerunRecording {
     /// The map's occupied cells (centre, periodic?) as cubes of edge `size`.
     pub fn map(&self, robot: &str, cells: &[([f32; 3], bool)], size: f32) -> Result<(), String> {
         let h = size / 2.0;
-        // One half size for all: Rerun repeats the last half size for the remaining centres.
-        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().map(|c| c.0), [[h, h, h]])
+        // One half size for all: Rerun repeats the last half size for the remaining centres (and
+        // none for no cells, which would be one box at the origin).
+        let half: &[[f32; 3]] = if cells.is_empty() { &[] } else { &[[h, h, h]] };
+        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().map(|c| c.0), half.iter().copied())
             .with_colors(cells.iter().map(|c| if c.1 { periodic_red() } else { static_green() }));
         self.rec.log(format!("{robot}/map"), &boxes).map_err(err)
     }
@@ -112,8 +114,9 @@ impl RerunRecording {
     /// The periodic cells predicted occupied now, as red boxes of edge `size`.
     pub fn predicted(&self, robot: &str, cells: &[[f32; 3]], size: f32) -> Result<(), String> {
         let h = size / 2.0;
-        let boxes =
-            Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), [[h, h, h]]).with_colors([periodic_red()]);
+        let half: &[[f32; 3]] = if cells.is_empty() { &[] } else { &[[h, h, h]] };
+        let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), half.iter().copied())
+            .with_colors([periodic_red()]);
         self.rec.log(format!("{robot}/predicted"), &boxes).map_err(err)
     }
 
@@ -190,7 +193,8 @@ impl RerunSink {
 
     /// A sweep's points (for sources whose sweeps are not the twin's own).
     pub fn points(&mut self, robot: &str, t: events::SimTime, points: &[[f32; 3]]) -> Result<(), String> {
-        self.rec.at(t.ms(), Some(t.ms() / self.slot_ms), None);
+        let tour = self.robots.entry(robot.to_string()).or_default().tour;
+        self.rec.at(t.ms(), Some(t.ms() / self.slot_ms), Some(tour));
         self.rec.sweep(robot, points)
     }
 
@@ -204,23 +208,26 @@ impl events::sink::EventSink for RerunSink {
     fn emit(&mut self, robot: &str, item: events::sink::Emitted) -> Result<(), events::sink::SinkError> {
         use events::sink::Emitted;
         let slot = |ms: i64| Some(ms / self.slot_ms);
+        // Every item of a robot on its own tour count (the timeline is the recording's, shared
+        // by the robots).
+        let tour = Some(self.robots.entry(robot.to_string()).or_default().tour);
         match &item {
             Emitted::Event(e) => self.event(robot, e),
             Emitted::Sweep { at, data } => match &mut self.points {
                 Some(points) => {
                     let p = points(data);
-                    self.rec.at(at.ms(), slot(at.ms()), None);
+                    self.rec.at(at.ms(), slot(at.ms()), tour);
                     self.rec.sweep(robot, &p)
                 }
                 None => Ok(()),
             },
             Emitted::MapCells { time, size, cells } => {
-                self.rec.at(time.ms(), slot(time.ms()), None);
+                self.rec.at(time.ms(), slot(time.ms()), tour);
                 let cells: Vec<([f32; 3], bool)> = cells.iter().map(|(c, p)| (c.map(|v| v as f32), *p)).collect();
                 self.rec.map(robot, &cells, *size as f32)
             }
             Emitted::Grid { time, layer, origin, resolution, cols, values } => {
-                self.rec.at(time.ms(), slot(time.ms()), None);
+                self.rec.at(time.ms(), slot(time.ms()), tour);
                 let cols = (*cols).max(1) as usize;
                 // Colours from 0 to 1: p itself, or E over the field's maximum.
                 let top = if layer == "reachability" { 1.0 } else { values.iter().fold(0.0f32, |a, &b| a.max(b)) };
@@ -237,7 +244,7 @@ impl events::sink::EventSink for RerunSink {
                 self.rec.field(robot, layer, &cells)
             }
             Emitted::Predicted { time, size, cells } => {
-                self.rec.at(time.ms(), slot(time.ms()), None);
+                self.rec.at(time.ms(), slot(time.ms()), tour);
                 let cells: Vec<[f32; 3]> = cells.iter().map(|c| c.map(|v| v as f32)).collect();
                 self.rec.predicted(robot, &cells, *size as f32)
             }

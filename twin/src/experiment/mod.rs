@@ -65,7 +65,13 @@ pub fn run_experiment(
             handles.into_iter().map(|h| h.join().expect("a strategy's thread panicked")).collect();
         (results, merged)
     });
-    // The sink's own error first: the robots then stop with "the log writer stopped".
+    // A robot's own error first, then the sink's (after which the robots stop with "the log
+    // writer stopped").
+    let mut results = results;
+    let own = |r: &Result<report::StrategyResult, crate::map::MapError>| matches!(r, Err(e) if !matches!(e, crate::map::MapError::Sink(_)));
+    if let Some(i) = results.iter().position(own) {
+        results.swap_remove(i)?;
+    }
     merged?;
     results.into_iter().collect()
 }

@@ -296,11 +296,10 @@ impl Map4D {
         self.threads = n.max(1);
     }
 
-    /// Heap bytes the map holds (tables, blocks, learning records and scratch).
+    /// Heap bytes the map holds: its tables, blocks and learning records (not the scratch of
+    /// the last sweep, a few hundred kB whose size depends on the threads' shares).
     pub fn memory_bytes(&self) -> usize {
         self.block_of.len() * 4
-            + self.marks.0.capacity()
-            + self.hits.capacity() * 4
             + self.blocks.iter().map(|(_, b)| b.bytes(self.order) + 4).sum::<usize>()
             + self.records.bytes()
             + self.periods.len() * std::mem::size_of::<Period>()
@@ -361,9 +360,13 @@ impl Map4D {
         let geom = self.geom;
         // The box of cells this sweep can touch: a segment's cells lie in the box of its two
         // end points (clamped to the grid).
-        let clamp_cell = |p: [f64; 3]| -> [u32; 3] {
+        // The walks compute cells as (p − origin) · (1 / resolution), and their last cell from
+        // a + 1·(b − a): rounding can put a walk's cell one step beyond the box of the end
+        // points' cells, so the box has a margin of one cell (within the grid).
+        let inv = 1.0 / geom.resolution;
+        let clamp_cell = |p: [f64; 3], margin: f64| -> [u32; 3] {
             [0, 1, 2].map(|i| {
-                let v = ((p[i] - geom.origin[i]) / geom.resolution).floor();
+                let v = ((p[i] - geom.origin[i]) * inv).floor() + margin;
                 v.clamp(0.0, geom.dims[i] as f64 - 1.0) as u32
             })
         };
@@ -383,7 +386,7 @@ impl Map4D {
         }
         let pmin = [0, 1, 2].map(|a| sweep.origin[a].min(emin[a] as f64));
         let pmax = [0, 1, 2].map(|a| sweep.origin[a].max(emax[a] as f64));
-        let (lo, hi) = (clamp_cell(pmin), clamp_cell(pmax));
+        let (lo, hi) = (clamp_cell(pmin, -1.0), clamp_cell(pmax, 1.0));
         let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
         let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
         let mut marks = std::mem::take(&mut self.marks.0);
@@ -1011,6 +1014,51 @@ mod tests {
 
     fn ray(end: [f32; 3], hit: bool) -> Ray {
         Ray { end, hit }
+    }
+
+    /// Rays ending on cell faces (where the box of the end points' cells and the walks' cells can
+    /// round differently) and outside the grid: the cells observed are exactly those the
+    /// reference traversal visits, each ray on its own, on one thread and on several.
+    #[test]
+    fn integration_observes_exactly_the_cells_of_each_rays_traversal() {
+        let geom = GridGeometry::new([-0.3, 0.7, -0.1], 0.1, [60, 50, 20]).unwrap();
+        let mut rng = crate::kernel::Seeds::new(7).stream("test.rays");
+        let origin = [2.05, 3.15, 1.0];
+        let rays: Vec<Ray> = (0..20_000)
+            .map(|i| {
+                // On a face (a whole number of cells from the origin of the grid), or anywhere,
+                // sometimes past the grid.
+                let end = [0, 1, 2].map(|a| {
+                    let cells = rng.below(-5, geom.dims[a] as i64 + 5) as f64;
+                    let v = if i % 2 == 0 { cells } else { cells + rng.unit() };
+                    (geom.origin[a] + v * geom.resolution) as f32
+                });
+                Ray { end, hit: i % 3 != 0 }
+            })
+            .collect();
+        let mut want = std::collections::BTreeMap::new();
+        for r in &rays {
+            let end = r.end.map(|v| v as f64);
+            let mut last = None;
+            let clip = raycast::traverse(&geom, origin, end, |x, y, z| {
+                want.entry(geom.index(x, y, z)).or_insert(false);
+                last = Some(geom.index(x, y, z));
+            });
+            if r.hit && clip == Clip::Inside {
+                want.insert(last.unwrap(), true);
+            }
+        }
+        for threads in [1, 2, 3] {
+            let mut m = Map4D::new(geom, crate::map::fremen::preset_day(), 2).unwrap();
+            m.set_threads(threads);
+            let mut got = std::collections::BTreeMap::new();
+            let sweep = Sweep { time: SimTime::from_hours(1), origin, rays: rays.clone() };
+            m.integrate_with(&sweep, |i, occ| {
+                got.insert(i, occ);
+            })
+            .unwrap();
+            assert_eq!(got, want, "{threads} threads");
+        }
     }
 
     #[test]

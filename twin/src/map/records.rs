@@ -446,9 +446,13 @@ impl Records {
     pub(crate) fn end_restore(&mut self) {
         self.restoring = HashMap::new();
         // A history no loaded cell refers to is free.
-        for h in 0..self.hist_refs.len() as u32 {
-            if self.hist_refs[h as usize] == 0 && !self.free.contains(&h) {
-                self.free.push(h);
+        let mut free = vec![false; self.hist_refs.len()];
+        for &h in &self.free {
+            free[h as usize] = true;
+        }
+        for (h, was_free) in free.into_iter().enumerate() {
+            if self.hist_refs[h] == 0 && !was_free {
+                self.free.push(h as u32);
             }
         }
     }

@@ -23,6 +23,8 @@ use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"TWIN4DM\0";
 pub const VERSION: u32 = 2;
+/// More observations than a cell can take in a lifetime (the counts must not overflow later).
+const MAX_COUNT: u32 = 1 << 31;
 /// A cell's word in version 2: its history's number follows.
 const HISTORY_BIT: u32 = 1 << 31;
 
@@ -186,6 +188,9 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         let mut bal = vec![0.0f32; 2 * k];
         for i in 0..nh {
             let n = r.u32("a history's count")?;
+            if n > MAX_COUNT {
+                return Err(format!("history {i}: {n} observations"));
+            }
             let raw = r.take(8 * k, "a history's sums")?;
             for (v, c) in bal.iter_mut().zip(raw.chunks_exact(4)) {
                 *v = f32::from_le_bytes(c.try_into().unwrap());
@@ -203,11 +208,18 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         return Err(format!("{nblocks} blocks in a grid of {}", map.block_count()));
     }
     let mut sums = vec![0.0f32; 4 * k];
+    let mut hist_refs = vec![0u32; hist_n.len()];
+    let mut last_block: Option<usize> = None;
     for _ in 0..nblocks {
         let bi = r.u32("a block index")? as usize;
         if bi >= map.block_count() {
             return Err(format!("block index {bi} at byte {} outside the grid", r.pos - 4));
         }
+        // Blocks are written in increasing order, each once.
+        if last_block.is_some_and(|p| bi <= p) {
+            return Err(format!("block index {bi} at byte {} repeated or out of order", r.pos - 4));
+        }
+        last_block = Some(bi);
         let states = r.take(BLOCK_CELLS, "block states")?.to_vec();
         if let Some(s) = states.iter().find(|&&s| s > 2) {
             return Err(format!("cell state {s} in block {bi}"));
@@ -233,10 +245,14 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
                     return Err(format!("cell {l} of block {bi}: observed but its state is unknown"));
                 }
                 map.restore_uniform_cell(bi, l, states[l], h as u32);
+                hist_refs[h] += 1;
                 continue;
             }
             let n = word;
             let o = r.u32("a cell's counts")?;
+            if n > MAX_COUNT {
+                return Err(format!("cell {l} of block {bi}: {n} observations"));
+            }
             if n == 0 || o > n {
                 return Err(format!("cell {l} of block {bi}: {o} occupied of {n} observations"));
             }
@@ -265,6 +281,9 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
                 map.restore_cell(bi, l, s, [0, 0], &[]);
             }
         }
+    }
+    if let Some(h) = hist_refs.iter().position(|&c| c == 0) {
+        return Err(format!("history {h} is referred to by no cell"));
     }
     if r.pos != body.len() {
         return Err(format!("{} bytes of unexpected data after the last block", body.len() - r.pos));
@@ -372,6 +391,62 @@ mod tests {
             assert_eq!(m.digest(), a.digest());
         }
         assert_eq!(m.histories(), a.histories());
+    }
+
+    /// Version 2 bytes rebuilt with their histories and blocks changed by `f`, checksum renewed.
+    fn edited(bytes: &[u8], k: usize, f: impl FnOnce(&mut Vec<Vec<u8>>, &mut Vec<Vec<u8>>)) -> Vec<u8> {
+        let head = 8 + 4 + 24 + 8 + 12 + 4 + 4 + 12 * k;
+        let u32_at = |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
+        let mut at = head;
+        let nh = u32_at(bytes, at);
+        at += 4;
+        let mut hist = Vec::new();
+        for _ in 0..nh {
+            hist.push(bytes[at..at + 4 + 8 * k].to_vec());
+            at += 4 + 8 * k;
+        }
+        let nb = u32_at(bytes, at);
+        at += 4;
+        let mut blocks = Vec::new();
+        for _ in 0..nb {
+            let start = at;
+            at += 4 + BLOCK_CELLS;
+            let nobs = u32_at(bytes, at);
+            at += 4;
+            for _ in 0..nobs {
+                let word = u32_at(bytes, at + 2) as u32;
+                at += 2 + 4;
+                if word & HISTORY_BIT == 0 {
+                    at += 4 + 16 * k;
+                }
+            }
+            blocks.push(bytes[start..at].to_vec());
+        }
+        f(&mut hist, &mut blocks);
+        let mut w = bytes[..head].to_vec();
+        w.extend_from_slice(&(hist.len() as u32).to_le_bytes());
+        hist.iter().for_each(|h| w.extend_from_slice(h));
+        w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
+        blocks.iter().for_each(|b| w.extend_from_slice(b));
+        let crc = crc32fast::hash(&w);
+        w.extend_from_slice(&crc.to_le_bytes());
+        w
+    }
+
+    #[test]
+    fn inconsistent_files_are_refused_even_with_a_good_checksum() {
+        let m = learned();
+        let k = m.periods().len();
+        let bytes = to_bytes(&m);
+        assert_eq!(edited(&bytes, k, |_, _| {}), bytes, "the editor rebuilds the file as written");
+        let e = from_bytes(&edited(&bytes, k, |h, _| h.push(h[0].clone()))).unwrap_err();
+        assert!(e.contains("referred to by no cell"), "{e}");
+        let e = from_bytes(&edited(&bytes, k, |_, b| b.push(b[0].clone()))).unwrap_err();
+        assert!(e.contains("repeated or out of order"), "{e}");
+        let e = from_bytes(&edited(&bytes, k, |_, b| b.swap(0, 1))).unwrap_err();
+        assert!(e.contains("repeated or out of order"), "{e}");
+        let e = from_bytes(&edited(&bytes, k, |h, _| h[0][..4].copy_from_slice(&u32::MAX.to_le_bytes()))).unwrap_err();
+        assert!(e.contains("observations"), "{e}");
     }
 
     #[test]
