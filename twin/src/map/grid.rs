@@ -999,7 +999,10 @@ fn refresh_record(block: &mut Pred, l: usize, order: usize, n: u32, o: u32, sums
 /// the block: a function of its position), its last state and its record's hash.
 #[inline]
 fn cell_term(key: u64, state: u8, record: u64) -> u64 {
-    mix64(key.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ record ^ (state as u64) << 62)
+    // The record hash is already mixed; an odd multiply and a shift keep the map from (key,
+    // state, record) to terms one to one for each key.
+    let x = key.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ record ^ (state as u64) << 62;
+    (x ^ (x >> 31)).wrapping_mul(0xbf58_476d_1ce4_e5b9)
 }
 
 #[cfg(test)]
