@@ -134,10 +134,10 @@ fn damaged_truncated_and_foreign_logs_are_refused() {
     std::fs::write(&bad, &flipped).unwrap();
     // A byte flipped anywhere after the header (chunks, message indexes, the summary) is caught:
     // every section of the file carries a CRC.
-    for k in 1..20 {
+    for k in 1..80 {
         let mut f = bytes.clone();
-        let at = 40 + (f.len() - 48) * k / 20;
-        f[at] ^= 0x01;
+        let at = 40 + (f.len() - 48) * k / 80;
+        f[at] ^= [0x01, 0x80, 0xff, 0x10][k % 4];
         let p = d.join(format!("flip{k}.mcap"));
         std::fs::write(&p, &f).unwrap();
         let out = twin(&["replay", p.to_str().unwrap()]);

@@ -67,6 +67,22 @@ fn wrong_topics_and_foreign_bags_are_refused() {
     assert!(!out.status.success() && err.contains("kinect_depth_ros2.mcap") && err.contains("/nope"), "{err}");
     let out = twin(&["replay", "--ros2", bag.to_str().unwrap(), "--depth-topic", "/tf_static"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("not sensor_msgs/msg/Image"));
+    // The real bag damaged: cut, or a byte flipped here and there.
+    let bytes = std::fs::read(&bag).unwrap();
+    let d = scratch("ros2-damaged");
+    for k in 1..24 {
+        let mut f = if k == 1 { bytes[..bytes.len() / 2].to_vec() } else { bytes.clone() };
+        if k > 1 {
+            let at = 40 + (f.len() - 48) * k / 24;
+            f[at] ^= [0x01, 0x80, 0xff][k % 3];
+        }
+        let p = d.join(format!("kinect{k}.mcap"));
+        std::fs::write(&p, &f).unwrap();
+        let out = twin(&["replay", "--ros2", p.to_str().unwrap(), "--out", d.join("out").to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "damaged bag {k} accepted");
+        assert!(err.contains(&format!("kinect{k}.mcap")) && !err.contains("panicked"), "{err}");
+    }
     for f in ["bad_mcap/rosbag2_talker_valid.mcap", "bad_mcap/rosbag2_wrong_rmw_test_0.mcap"] {
         let out = twin(&[
             "replay",

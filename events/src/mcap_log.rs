@@ -245,9 +245,13 @@ pub fn read_log(path: &Path) -> Result<Log, LogError> {
 
 /// Checks every CRC the file carries: each chunk's, the data section's (which also covers the
 /// records outside chunks, such as the message indexes) and the summary section's.
-fn check_crcs(bytes: &[u8], file: &str) -> Result<(), LogError> {
+pub fn check_crcs(bytes: &[u8], file: &str) -> Result<(), LogError> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    // No record (nor a chunk's content) can be this long in a log of this size: a damaged length
+    // is an error, not an attempt to allocate it.
+    let limit = bytes.len().saturating_mul(32).clamp(64 << 20, 4 << 30);
     let options = LinearReaderOptions::default()
+        .with_record_length_limit(limit)
         .with_validate_chunk_crcs(true)
         .with_validate_data_section_crc(true)
         .with_validate_summary_section_crc(true);
