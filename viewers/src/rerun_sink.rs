@@ -1,10 +1,11 @@
 //! The Rerun recording of a run (`run.rrd`): timelines `sim_time` (the twin's clock), `slot` and
 //! `tour`; the static office, the dynamic objects at every slot, each robot's pose, path and
 //! sweeps (one hit point in a stride), its map's occupied cells at every digest (static green,
-//! periodic red), its periodic cells predicted occupied at every slot, its reachability map and
-//! gain field at every tour, the metrics as scalars (ST beside SO), and
-//! the events as a text log; with a blueprint so the viewer opens on a sensible layout. Rerun's
-//! files carry wall-clock row ids, so they are checked for their content, not their bytes.
+//! periodic red), its periodic cells predicted occupied at every slot (logged when they change:
+//! the viewer shows the latest), its reachability map and gain field at every tour, the metrics
+//! as scalars (ST beside SO), and the events as a text log; with a blueprint so the viewer opens
+//! on a sensible layout. Rerun's files carry wall-clock row ids, so they are checked for their
+//! content, not their bytes.
 
 use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
 use rerun::{Boxes3D, Color, LineStrips3D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars, TextLog};
@@ -153,6 +154,9 @@ struct RobotTrack {
     path: Vec<[f32; 3]>,
     leg: Vec<[f32; 3]>,
     target: [f64; 2],
+    /// The predicted cells last logged (the viewer shows the latest: an unchanged set is not
+    /// logged again).
+    predicted: Option<Vec<[f32; 3]>>,
 }
 
 impl RerunSink {
@@ -244,9 +248,15 @@ impl events::sink::EventSink for RerunSink {
                 self.rec.field(robot, layer, &cells)
             }
             Emitted::Predicted { time, size, cells } => {
-                self.rec.at(time.ms(), slot(time.ms()), tour);
                 let cells: Vec<[f32; 3]> = cells.iter().map(|c| c.map(|v| v as f32)).collect();
-                self.rec.predicted(robot, &cells, *size as f32)
+                let track = self.robots.entry(robot.to_string()).or_default();
+                if track.predicted.as_ref() == Some(&cells) {
+                    return Ok(());
+                }
+                self.rec.at(time.ms(), slot(time.ms()), tour);
+                let r = self.rec.predicted(robot, &cells, *size as f32);
+                self.robots.entry(robot.to_string()).or_default().predicted = Some(cells);
+                r
             }
         }
         .map_err(events::sink::SinkError)
