@@ -69,6 +69,9 @@ impl Score {
     fn bits(&self) -> f64 {
         self.bits_sum / self.observations.max(1) as f64
     }
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({ "observations": self.observations, "error": self.error(), "brier": self.brier(), "bits": self.bits() })
+    }
 }
 
 /// A map being replayed, with its scratch for scoring.
@@ -127,6 +130,13 @@ struct MapOnly {
     map: MapConfig,
 }
 
+/// The `[map]` table of a TOML file.
+fn read_map_config(p: &std::path::Path) -> Result<MapConfig> {
+    let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
+    let m: MapOnly = toml::from_str(&text).with_context(|| format!("{}: invalid map config", p.display()))?;
+    Ok(m.map)
+}
+
 pub fn replay(a: &ReplayArgs) -> Result<()> {
     if a.ros2 {
         return replay_ros2(a);
@@ -144,10 +154,9 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         .with_context(|| format!("{file}: the recorded sensor field of view"))?;
     let other: Option<MapConfig> = match &a.map_config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-            let m: MapOnly = toml::from_str(&text).with_context(|| format!("{}: invalid map config", p.display()))?;
-            m.map.build().with_context(|| p.display().to_string())?;
-            Some(m.map)
+            let m = read_map_config(p)?;
+            m.build().with_context(|| p.display().to_string())?;
+            Some(m)
         }
         None => None,
     };
@@ -156,7 +165,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
     // Per robot: the map of the recorded settings (checked against the digests) and, with
     // --map-config, the map of the other settings; both scored when there is another.
     let mut maps: BTreeMap<String, (Scored, Option<Scored>)> = BTreeMap::new();
-    let mut dirs: BTreeMap<(u32, u32, u64, u64), Vec<[f64; 3]>> = BTreeMap::new();
+    let mut decoder = twin::world::SweepDecoder::new(fov);
     let (mut sweeps, mut checked) = (BTreeMap::<String, usize>::new(), 0usize);
     for (index, entry) in log.entries.iter().enumerate() {
         match entry {
@@ -167,13 +176,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
                     maps.insert(robot.clone(), (Scored::new(&recorded)?, alt));
                 }
                 let (base, alt) = maps.get_mut(&robot).expect("just inserted");
-                let key = (sweep.pan, sweep.tilt, sweep.tilt_min_deg.to_bits(), sweep.tilt_max_deg.to_bits());
-                let d = dirs.entry(key).or_insert_with(|| {
-                    FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
-                        .directions(sweep.pan as usize, sweep.tilt as usize)
-                });
-                let rays = twin::world::rays_from_ranges(sweep.origin, d, &sweep.ranges, sweep.range);
-                let sweep = Sweep { time: sweep.time, origin: sweep.origin, rays };
+                let sweep = Sweep { time: sweep.time, origin: sweep.origin, rays: decoder.rays(sweep) };
                 let at = || format!("{file}: message {index} on {topic}");
                 base.integrate(&sweep, score).with_context(at)?;
                 if let Some(alt) = alt {
@@ -288,8 +291,8 @@ fn write_comparison(
             );
             days.push(serde_json::json!({
                 "day": day,
-                "recorded": { "observations": b.observations, "error": b.error(), "brier": b.brier(), "bits": b.bits() },
-                "other": { "observations": o.observations, "error": o.error(), "brier": o.brier(), "bits": o.bits() },
+                "recorded": b.json(),
+                "other": o.json(),
             }));
         }
         let maps_json = |m: &Map4D| {
@@ -384,11 +387,7 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
     }
     // The map: the configured one, or a 5 cm grid around everything seen.
     let map_cfg = match &a.map_config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-            let m: MapOnly = toml::from_str(&text).with_context(|| format!("{}: invalid map config", p.display()))?;
-            m.map
-        }
+        Some(p) => read_map_config(p)?,
         None => {
             let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
             for f in &bag.frames {

@@ -5,7 +5,6 @@
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -213,15 +212,9 @@ pub fn run(a: &RunArgs) -> Result<()> {
 
 /// Every `stride`-th point where a logged sweep's rays hit (for viewers; the log keeps them all).
 pub fn sweep_points(fov: twin::map::FieldOfView, stride: usize) -> viewers::mcap_sink::SweepPoints {
-    let mut dirs: BTreeMap<(u32, u32, u64, u64), Vec<[f64; 3]>> = BTreeMap::new();
+    let mut decoder = twin::world::SweepDecoder::new(fov);
     Box::new(move |sweep: &events::SweepData| {
-        let key = (sweep.pan, sweep.tilt, sweep.tilt_min_deg.to_bits(), sweep.tilt_max_deg.to_bits());
-        let dirs = dirs.entry(key).or_insert_with(|| {
-            twin::map::FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
-                .directions(sweep.pan as usize, sweep.tilt as usize)
-        });
-        let rays = twin::world::rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range);
-        rays.iter().filter(|r| r.hit).step_by(stride.max(1)).map(|r| r.end).collect()
+        decoder.rays(sweep).iter().filter(|r| r.hit).step_by(stride.max(1)).map(|r| r.end).collect()
     })
 }
 

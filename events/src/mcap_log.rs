@@ -244,8 +244,9 @@ pub fn read_log(path: &Path) -> Result<Log, LogError> {
 }
 
 /// Checks every CRC the file carries: each chunk's, the data section's (which also covers the
-/// records outside chunks, such as the message indexes) and the summary section's.
-pub fn check_crcs(bytes: &[u8], file: &str) -> Result<(), LogError> {
+/// records outside chunks, such as the message indexes) and the summary section's, with record
+/// lengths bounded. The error is the reason, for the caller to name the file.
+pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     // No record (nor a chunk's content) can be this long in a log of this size: a damaged length
     // is an error, not an attempt to allocate it.
@@ -258,9 +259,7 @@ pub fn check_crcs(bytes: &[u8], file: &str) -> Result<(), LogError> {
     let mut reader = LinearReader::new_with_options(options);
     let (mut pos, mut records) = (0usize, 0usize);
     while let Some(event) = reader.next_event() {
-        let event =
-            event.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {records}: {e}") })?;
-        match event {
+        match event.map_err(|e| format!("record {records}: {e}"))? {
             LinearReadEvent::ReadRequest(n) => {
                 let n = n.min(bytes.len() - pos);
                 reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
@@ -275,7 +274,7 @@ pub fn check_crcs(bytes: &[u8], file: &str) -> Result<(), LogError> {
 
 pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
     let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
-    check_crcs(bytes, file)?;
+    check_crcs(bytes).map_err(|reason| LogError::Mcap { file: file.into(), reason })?;
     let mut log = Log::default();
     for (index, m) in mcap::MessageStream::new(bytes).map_err(mcap_err)?.enumerate() {
         let m = m.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })?;

@@ -201,8 +201,7 @@ pub fn read_bag(path: &Path, topics: &Topics) -> Result<Bag, BagError> {
     let bytes = std::fs::read(path).map_err(|e| BagError::File { file: file.clone(), reason: e.to_string() })?;
     let ferr = |reason: String| BagError::File { file: file.clone(), reason };
     // Every CRC, and record lengths bounded, before anything is decoded.
-    crate::mcap_log::check_crcs(&bytes, &file)
-        .map_err(|e| ferr(e.to_string().trim_start_matches(&format!("{file}: ")).to_string()))?;
+    crate::mcap_log::check_crcs(&bytes).map_err(ferr)?;
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| ferr(e.to_string()))?;
     let mut msgs = Vec::new();
     for (i, m) in stream.enumerate() {

@@ -255,7 +255,7 @@ impl events::sink::EventSink for RerunSink {
                 }
                 self.rec.at(time.ms(), slot(time.ms()), tour);
                 let r = self.rec.predicted(robot, &cells, *size as f32);
-                self.robots.entry(robot.to_string()).or_default().predicted = Some(cells);
+                track.predicted = Some(cells);
                 r
             }
         }

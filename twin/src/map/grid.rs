@@ -1170,7 +1170,7 @@ mod tests {
         let mut uniform = 0;
         for (_, b) in m.ordered_blocks() {
             for l in 0..BLOCK_CELLS {
-                if let Some(h) = Records::history_of(b.slot[l]) {
+                if let Some(h) = Records::history_of_slot(b.slot[l]).map(|h| h as usize) {
                     counted[h] += 1;
                     uniform += 1;
                 }

@@ -337,12 +337,6 @@ impl Records {
         (&self.hist_refs, &self.free)
     }
 
-    /// The history index of a uniform slot.
-    #[cfg(test)]
-    pub(crate) fn history_of(slot: u32) -> Option<usize> {
-        (slot != NONE && slot & UNIFORM != 0).then_some((slot & !UNIFORM) as usize)
-    }
-
     pub(crate) fn is_mixed(slot: u32) -> bool {
         slot != NONE && slot & UNIFORM == 0
     }
@@ -515,7 +509,7 @@ mod tests {
             // Every history in use is referred to by as many cells as it counts.
             let mut refs = vec![0u32; r.hist_refs.len()];
             for &s in &slots {
-                if let Some(h) = Records::history_of(s) {
+                if let Some(h) = Records::history_of_slot(s).map(|h| h as usize) {
                     refs[h] += 1;
                 }
             }
@@ -524,7 +518,7 @@ mod tests {
         assert_eq!(r.len(), cells);
         assert_eq!(r.mixed(), 3);
         // Cells 1-3 share one history, 5-7 another; 9-11 were seen by different sweeps.
-        let h = |c: usize| Records::history_of(slots[c]).unwrap();
+        let h = |c: usize| Records::history_of_slot(slots[c]).unwrap();
         assert!(h(1) == h(2) && h(2) == h(3));
         assert!(h(5) == h(6) && h(6) == h(7));
         assert!(h(1) != h(5));

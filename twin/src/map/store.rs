@@ -88,17 +88,23 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
                 w.extend_from_slice(&(HISTORY_BIT | file_of[&h]).to_le_bytes());
                 continue;
             }
-            let [n, o] = map.cell_record(b, l, &mut sums);
-            w.extend_from_slice(&n.to_le_bytes());
-            w.extend_from_slice(&o.to_le_bytes());
-            for v in &sums {
-                w.extend_from_slice(&v.to_le_bytes());
-            }
+            write_full_record(&mut w, map, b, l, &mut sums);
         }
     }
     let crc = crc32fast::hash(&w);
     w.extend_from_slice(&crc.to_le_bytes());
     w
+}
+
+/// A cell's two counts and 4K sums, as version 1 wrote every cell and version 2 a cell seen in
+/// both states.
+fn write_full_record(w: &mut Vec<u8>, map: &Map4D, b: &super::grid::Block, l: usize, sums: &mut Vec<f32>) {
+    let [n, o] = map.cell_record(b, l, sums);
+    w.extend_from_slice(&n.to_le_bytes());
+    w.extend_from_slice(&o.to_le_bytes());
+    for v in sums.iter() {
+        w.extend_from_slice(&v.to_le_bytes());
+    }
 }
 
 /// Saves the map to `path`, atomically: it is written to a temporary file beside it and renamed,
@@ -351,13 +357,8 @@ mod tests {
             let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
             w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
             for l in observed {
-                let [n, o] = map.cell_record(b, l, &mut sums);
                 w.extend_from_slice(&(l as u16).to_le_bytes());
-                w.extend_from_slice(&n.to_le_bytes());
-                w.extend_from_slice(&o.to_le_bytes());
-                for v in &sums {
-                    w.extend_from_slice(&v.to_le_bytes());
-                }
+                write_full_record(&mut w, map, b, l, &mut sums);
             }
         }
         let crc = crc32fast::hash(&w);

@@ -435,6 +435,31 @@ pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], ran
         .collect()
 }
 
+/// Rebuilds the rays of logged sweeps (`events::SweepData`), bit for bit those the map took in,
+/// computing each direction grid (pan, tilt steps and tilt band) once.
+#[derive(Clone, Debug)]
+pub struct SweepDecoder {
+    fov: crate::map::FieldOfView,
+    dirs: std::collections::BTreeMap<(u32, u32, u64, u64), Vec<[f64; 3]>>,
+}
+
+impl SweepDecoder {
+    /// For sweeps of a sensor with this field of view (the sweep itself says its grid and band).
+    pub fn new(fov: crate::map::FieldOfView) -> Self {
+        SweepDecoder { fov, dirs: Default::default() }
+    }
+
+    pub fn rays(&mut self, sweep: &events::SweepData) -> Vec<Ray> {
+        let key = (sweep.pan, sweep.tilt, sweep.tilt_min_deg.to_bits(), sweep.tilt_max_deg.to_bits());
+        let fov = self.fov;
+        let dirs = self.dirs.entry(key).or_insert_with(|| {
+            crate::map::FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
+                .directions(sweep.pan as usize, sweep.tilt as usize)
+        });
+        rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
