@@ -131,7 +131,7 @@ pub fn run(runs: usize) -> Figures {
     // state only); `full`, every cell observed in both states at random (the worst case).
     let empty = cfg.build().expect("default map").memory_bytes();
     let scene = Scene::builtin();
-    let fov = FieldOfView::default();
+    let fov = FieldOfView::band_90();
     let mut learned = cfg.build().unwrap();
     let ldirs = fov.directions(fov.steps_for(40_000).0, fov.steps_for(40_000).1);
     for t in demo_times(3) {

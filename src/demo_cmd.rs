@@ -27,11 +27,18 @@ pub struct DemoArgs {
     pub config: Option<PathBuf>,
 }
 
-#[derive(Deserialize, Default, Debug)]
+#[derive(Deserialize, Debug)]
 #[serde(default, deny_unknown_fields)]
 pub struct DemoConfig {
     pub map: MapConfig,
+    /// The demo's sensor: the symmetric 360° × 90° band, carving to its range.
     pub sensor: FieldOfView,
+}
+
+impl Default for DemoConfig {
+    fn default() -> Self {
+        DemoConfig { map: MapConfig::default(), sensor: FieldOfView::band_90() }
+    }
 }
 
 pub fn load_config(path: &Option<PathBuf>) -> Result<DemoConfig> {

@@ -1,17 +1,20 @@
 //! `twin run`: the main job, the paper's experiment. Both strategies (ST plans on the map predicted
 //! for the slot, SO on the last observed map) run in the same office timeline, five business days
-//! by default; the report (`report.md`, `summary.json`, CSVs, PNG plots) goes to `--out`.
+//! by default; the report (`report.md`, `summary.json`, CSVs, PNG plots) goes to `--out`. With
+//! `--seeds A..B` every seed runs in its own folder and the claims are judged over the seeds;
+//! `--ablations` runs each ablation with the same seeds beside the headline.
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
-use twin::experiment::report::{day_of, Analysis};
+use twin::experiment::aggregate::SeedFigures;
+use twin::experiment::report::{day_of, Aggregate, Analysis, Conditions, Variant};
 use twin::experiment::{run_experiment, Config, Strategy};
-use twin::world::World;
-use viewers::{hour_bars, line_plot, Series, SO_COLOR, ST_COLOR};
+use twin::world::{SensorPreset, World};
+use viewers::{band_plot, hour_bars, line_plot, Band, Series, SO_COLOR, ST_COLOR};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Which {
@@ -20,23 +23,47 @@ pub enum Which {
     Both,
 }
 
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Sensor {
+    /// The paper's simulation: exact depth, every ray returns.
+    Ideal,
+    /// An Asus Xtion-like camera: quadratic depth noise, 1 % dropouts.
+    Xtion,
+}
+
 #[derive(Args, Debug)]
 pub struct RunArgs {
     /// A TOML config file (every key optional; see `twin::experiment::config`).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// The master seed (overrides the config).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "seeds")]
     pub seed: Option<u64>,
-    /// Days to run from Monday (overrides the config; weekends included as they fall).
+    /// Seeds to run, `A..B` (both included) or one number: each seed in its own folder
+    /// `seed-N/` (what a single run writes), then the claims over seeds in the output folder.
+    #[arg(long)]
+    pub seeds: Option<String>,
+    /// Days to run from Monday (overrides the config; five by default, the real week's length).
     #[arg(long)]
     pub days: Option<i64>,
     /// Which strategies to run.
     #[arg(long, value_enum, default_value = "both")]
     pub strategy: Which,
-    /// An activity file in the real database's format, e.g. ../shared/data/witham_wharf/ww_july.txt.
+    /// The office's activity: `witham-july` (the real week, built in: the default), `generated`
+    /// (the seeded office-life generator) or a file in the real database's format.
     #[arg(long)]
     pub activity: Option<PathBuf>,
+    /// The sensor preset (overrides the config's noise and dropout).
+    #[arg(long, value_enum)]
+    pub sensor: Option<Sensor>,
+    /// Also run the ablations with the same seeds (ST with order 0, plain components, the
+    /// `xtion` sensor, the generated office life), without their logs, and report them beside
+    /// the headline.
+    #[arg(long)]
+    pub ablations: bool,
+    /// Write no MCAP log, Rerun recording, event files or maps (reports only).
+    #[arg(long)]
+    pub no_logs: bool,
     /// Output directory (default: runs/<config name, or "default">).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -44,6 +71,22 @@ pub struct RunArgs {
     /// each sweep; 0: no points (the log keeps every ray either way).
     #[arg(long, default_value_t = 20)]
     pub view_stride: usize,
+}
+
+/// `A..B` (both included) or `N`.
+fn parse_seeds(text: &str) -> Result<Vec<u64>> {
+    let bad = || anyhow::anyhow!("--seeds `{text}`: expected A..B (both included, A <= B) or one number");
+    let seeds: Vec<u64> = match text.split_once("..") {
+        Some((a, b)) => {
+            let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+            if a > b || b - a >= 10_000 {
+                return Err(bad());
+            }
+            (a..=b).collect()
+        }
+        None => vec![text.trim().parse().map_err(|_| bad())?],
+    };
+    Ok(seeds)
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -60,6 +103,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(p) = &a.activity {
         cfg.experiment.activity = Some(p.clone());
     }
+    if let Some(s) = a.sensor {
+        cfg.robot.sensor.apply_preset(match s {
+            Sensor::Ideal => SensorPreset::Ideal,
+            Sensor::Xtion => SensorPreset::Xtion,
+        });
+    }
     let source = a.config.as_ref().map_or("command line".to_string(), |p| p.display().to_string());
     cfg.validate(&source)?;
     let name = a
@@ -73,53 +122,284 @@ pub fn run(a: &RunArgs) -> Result<()> {
         Which::So => vec![Strategy::So],
         Which::Both => vec![Strategy::St, Strategy::So],
     };
+    let opts = RunOpts { strategies: &strategies, logs: !a.no_logs, view_stride: a.view_stride, quiet: false };
+    let Some(seeds) = a.seeds.as_deref().map(parse_seeds).transpose()? else {
+        if a.ablations {
+            bail!("--ablations needs --seeds");
+        }
+        let (_, wall) = run_one(&cfg, &out, &opts)?;
+        println!("report in {} ({wall:.1} s)", out.join("report.md").display());
+        print_open(&out, opts.logs);
+        return Ok(());
+    };
+    let wall = Instant::now();
+    let headline = run_seeds("headline", &describe(&cfg), &cfg, &seeds, &out, &opts)?;
+    let mut ablations = Vec::new();
+    if a.ablations {
+        let quiet = RunOpts { logs: false, quiet: true, ..opts };
+        for (name, desc, variant) in ablation_configs(&cfg) {
+            variant.validate(&format!("the ablation `{name}`"))?;
+            let dir = out.join("ablations").join(name);
+            ablations.push(run_seeds(name, desc, &variant, &seeds, &dir, &quiet)?);
+        }
+    }
+    let world = World::new(cfg.world_file()?);
+    let agg = Aggregate {
+        headline: &headline,
+        conditions: Conditions::of(&cfg, &world.file.office.name),
+        ablations: &ablations,
+    };
+    let plots = aggregate_plots(&agg, &out)?;
+    let title = format!("The paper's claims over {} seeds: {}", seeds.len(), world.file.office.name);
+    agg.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    let secs = wall.elapsed().as_secs_f64();
+    write_timings(&out, &[("wall_s", secs)])?;
+    println!("{}", twin::experiment::report::claims_table(&agg.claims(), &agg_ablation_claims(&agg)));
+    println!("report over {} seeds in {} ({secs:.1} s)", seeds.len(), out.join("report.md").display());
+    print_open(&out.join(format!("seed-{}", seeds[0])), opts.logs);
+    Ok(())
+}
 
+fn agg_ablation_claims(agg: &Aggregate) -> Vec<(String, Vec<twin::experiment::aggregate::Claim>)> {
+    agg.ablations.iter().map(|v| (v.name.clone(), twin::experiment::aggregate::claims(&v.seeds))).collect()
+}
+
+/// What a config changes from the paper's conditions, in words computed from it.
+fn describe(cfg: &Config) -> String {
+    let s = &cfg.robot.sensor;
+    format!(
+        "activity `{}`, sensor `{}`, order {}, components `{}`",
+        cfg.activity_name(),
+        s.preset.name(),
+        cfg.map.order,
+        cfg.map.components
+    )
+}
+
+/// The ablations: each changes one thing of the headline's config.
+fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
+    let mut order0 = cfg.clone();
+    order0.map.order = 0;
+    let mut plain = cfg.clone();
+    plain.map.components = "plain".into();
+    let mut xtion = cfg.clone();
+    xtion.robot.sensor.apply_preset(if cfg.robot.sensor.preset == SensorPreset::Xtion {
+        SensorPreset::Ideal
+    } else {
+        SensorPreset::Xtion
+    });
+    let mut life = cfg.clone();
+    life.experiment.activity = Some(PathBuf::from(twin::experiment::config::GENERATED));
+    let other_sensor = if cfg.robot.sensor.preset == SensorPreset::Xtion {
+        "sensor `ideal`"
+    } else {
+        "sensor `xtion` (noise and dropouts)"
+    };
+    let other_life = "the generated office life instead of the real week";
+    let other_components = if cfg.map.components == "plain" {
+        "components `significant`"
+    } else {
+        "components `plain` (the paper's order-k, no test)"
+    };
+    if cfg.map.components == "plain" {
+        plain.map.components = "significant".into();
+    }
+    vec![
+        ("order0", "ST's model of order 0 (the mean: averaging without periods)", order0),
+        ("components", other_components, plain),
+        ("sensor", other_sensor, xtion),
+        ("life", other_life, life),
+    ]
+}
+
+/// How one run is made.
+#[derive(Clone, Copy)]
+struct RunOpts<'a> {
+    strategies: &'a [Strategy],
+    logs: bool,
+    view_stride: usize,
+    /// No progress bar, no per-run summary lines.
+    quiet: bool,
+}
+
+/// Runs every seed (as many at once as the cores allow, each run's two robots counted), each in
+/// `dir/seed-N` exactly as a single run; the variant's figures.
+fn run_seeds(
+    name: &str,
+    description: &str,
+    cfg: &Config,
+    seeds: &[u64],
+    dir: &Path,
+    opts: &RunOpts,
+) -> Result<Variant> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let at_once = (cores / (2 * opts.strategies.len()).max(1)).clamp(1, seeds.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut figures: Vec<Option<SeedFigures>> = vec![None; seeds.len()];
+    let slots: Vec<std::sync::Mutex<Option<SeedFigures>>> = seeds.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    eprintln!(
+        "{name}: {} seed{} ({description}), {at_once} at a time",
+        seeds.len(),
+        if seeds.len() == 1 { "" } else { "s" }
+    );
+    std::thread::scope(|scope| -> Result<()> {
+        let workers: Vec<_> = (0..at_once)
+            .map(|_| {
+                scope.spawn(|| -> Result<()> {
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&seed) = seeds.get(k) else { return Ok(()) };
+                        let mut c = cfg.clone();
+                        c.experiment.seed = seed;
+                        let out = dir.join(format!("seed-{seed}"));
+                        let quiet = RunOpts { quiet: true, ..*opts };
+                        let (f, wall) = run_one(&c, &out, &quiet)?;
+                        eprintln!("{name}: seed {seed} done in {wall:.1} s");
+                        *slots[k].lock().expect("a seed's slot") = Some(f);
+                    }
+                })
+            })
+            .collect();
+        for w in workers {
+            w.join().expect("a seed's thread panicked")?;
+        }
+        Ok(())
+    })?;
+    for (f, s) in figures.iter_mut().zip(slots) {
+        *f = s.into_inner().expect("a seed's slot");
+    }
+    Ok(Variant { name: name.into(), description: description.into(), seeds: figures.into_iter().flatten().collect() })
+}
+
+fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {
+    let map: serde_json::Map<String, serde_json::Value> =
+        figures.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
+    let p = dir.join("timings.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&map)?).with_context(|| format!("{}: cannot write", p.display()))
+}
+
+/// Where to look at a run's results.
+fn print_open(dir: &Path, logs: bool) {
+    println!("open the results:");
+    println!("  report:   {}", dir.join("report.md").display());
+    if logs {
+        println!("  Rerun:    rerun {}", dir.join("run.rrd").display());
+        println!("  Foxglove: open {} with the layout viewers/foxglove_layout.json", dir.join("run.mcap").display());
+    }
+}
+
+/// The figures of the aggregate report: Fig. 6 and Fig. 3 with their bands over seeds.
+fn aggregate_plots(agg: &Aggregate, out: &Path) -> Result<Vec<(&'static str, &'static str)>> {
+    let color = |s: Strategy| if s == Strategy::St { ST_COLOR } else { SO_COLOR };
+    let slot_days = |k: usize| k as f64 / 96.0;
+    let day_mid = |k: usize| k as f64 + 0.5;
+    let draw = |file: &str,
+                title: &str,
+                y: &str,
+                bands: Vec<(Strategy, Vec<(f64, f64, f64, f64)>)>,
+                extra: &str|
+     -> Result<()> {
+        let names: Vec<String> = bands.iter().map(|(s, _)| format!("{}{extra}", s.name())).collect();
+        let b: Vec<Band> =
+            bands.iter().zip(&names).map(|((s, p), n)| Band { name: n, points: p.clone(), color: color(*s) }).collect();
+        band_plot(&out.join(file), title, "day", y, &b).map_err(anyhow::Error::msg)
+    };
+    draw(
+        "model_error.png",
+        "Model error over seeds, 95 % CI (Fig. 6)",
+        "error (% of cells both maps observed)",
+        agg.bands(|f| &f.slot_error, 100.0, slot_days),
+        "",
+    )?;
+    draw(
+        "changes_per_tour.png",
+        "Changes observed per tour over seeds, 95 % CI (Fig. 3)",
+        "cells per tour",
+        agg.bands(|f| &f.changes, 1.0, day_mid),
+        " (paper's count)",
+    )?;
+    draw(
+        "confirmed_flips.png",
+        "Confirmed flips per tour over seeds, 95 % CI",
+        "cells per tour",
+        agg.bands(|f| &f.confirmed, 1.0, day_mid),
+        " (confirmed flips)",
+    )?;
+    Ok(vec![
+        ("model_error.png", "model error over seeds (Fig. 6)"),
+        ("changes_per_tour.png", "changes observed per tour over seeds (Fig. 3)"),
+        ("confirmed_flips.png", "flips the ground truth confirms, per tour, over seeds"),
+    ])
+}
+
+/// One run (one seed) into `out`: its report, and with `logs` its MCAP log, Rerun recording,
+/// event files and maps. Its figures and its wall time.
+fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64)> {
     let wall = Instant::now();
     let world = World::new(cfg.world_file()?);
     let activity = cfg.activity(&world)?;
     let bar = ProgressBar::new(1);
-    if std::io::stderr().is_terminal() {
+    if std::io::stderr().is_terminal() && !opts.quiet {
         bar.set_style(
             ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} slots ({eta} left)").unwrap(),
         );
     } else {
         bar.set_draw_target(ProgressDrawTarget::hidden());
     }
-    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let progress = |done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
     // The run's two sinks, fed as the robots go: the MCAP log and the Rerun recording.
     let mcap_path = out.join("run.mcap");
-    let (mut mcap, mut rrd) = open_sinks(&mcap_path, &out.join("run.rrd"), &cfg, &world, &activity, a.view_stride)?;
-    let results = run_experiment(
-        &cfg,
-        &world,
-        &activity,
-        &strategies,
-        |done, total| {
-            bar.set_length(total);
-            bar.set_position(done);
-        },
-        &mut events::sink::Fanout(vec![&mut mcap, &mut rrd]),
-    )?;
+    let results = if opts.logs {
+        let (mut mcap, mut rrd) =
+            open_sinks(&mcap_path, &out.join("run.rrd"), cfg, &world, &activity, opts.view_stride)?;
+        let results = run_experiment(
+            cfg,
+            &world,
+            &activity,
+            opts.strategies,
+            progress,
+            &mut events::sink::Fanout(vec![&mut mcap, &mut rrd]),
+        )?;
+        mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
+        rrd.finish().map_err(anyhow::Error::msg)?;
+        results
+    } else {
+        run_experiment(cfg, &world, &activity, opts.strategies, progress, &mut events::sink::NullSink)?
+    };
     bar.finish_and_clear();
-    let wall_s = wall.elapsed().as_secs_f64();
-    mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
-    rrd.finish().map_err(anyhow::Error::msg)?;
+    let run_s = wall.elapsed().as_secs_f64();
 
-    let analysis = Analysis::new(&results, cfg.experiment.days, wall_s);
+    let analysis = Analysis::new(&results, cfg, &world.file.office.name);
     let color = |s: Strategy| if s == Strategy::St { ST_COLOR } else { SO_COLOR };
     let changes: Vec<Series> = results
         .iter()
-        .map(|r| Series {
-            name: r.strategy.name(),
-            points: r.record.tours.iter().map(|t| (day_of(t.start), t.changes as f64)).collect(),
-            color: color(r.strategy),
+        .flat_map(|r| {
+            let paper = Series {
+                name: if r.strategy == Strategy::St { "ST (paper's count)" } else { "SO (paper's count)" },
+                points: r.record.tours.iter().map(|t| (day_of(t.start), t.changes.changes as f64)).collect(),
+                color: color(r.strategy),
+            };
+            let confirmed = Series {
+                name: if r.strategy == Strategy::St { "ST (confirmed flips)" } else { "SO (confirmed flips)" },
+                points: r.record.tours.iter().map(|t| (day_of(t.start), t.changes.confirmed as f64)).collect(),
+                color: {
+                    let viewers::RGBColor(x, y, z) = color(r.strategy);
+                    let light = |v: u8| ((v as u16 + 255) / 2) as u8;
+                    viewers::RGBColor(light(x), light(y), light(z))
+                },
+            };
+            [paper, confirmed]
         })
         .collect();
     let errors: Vec<Series> = results
         .iter()
         .map(|r| Series {
             name: r.strategy.name(),
-            points: r.record.errors.iter().map(|e| (day_of(e.time), 100.0 * e.error())).collect(),
+            points: r.scores.iter().filter(|e| e.cells > 0).map(|e| (day_of(e.time), 100.0 * e.error())).collect(),
             color: color(r.strategy),
         })
         .collect();
@@ -133,81 +413,147 @@ pub fn run(a: &RunArgs) -> Result<()> {
         &changes,
     )
     .map_err(anyhow::Error::msg)?;
-    line_plot(&out.join("model_error.png"), "Model error (Fig. 6)", "day", "error (% of observed cells)", &errors)
-        .map_err(anyhow::Error::msg)?;
+    line_plot(
+        &out.join("model_error.png"),
+        "Model error (Fig. 6)",
+        "day",
+        "error (% of cells both maps observed)",
+        &errors,
+    )
+    .map_err(anyhow::Error::msg)?;
     hour_bars(&out.join("tours_by_hour.png"), "Tours by hour of the day", "tours", &bars)
         .map_err(anyhow::Error::msg)?;
-    let plots = [
+    let mut plots = vec![
         ("changes_per_tour.png", "changes observed per tour over time"),
         ("model_error.png", "model error over time"),
         ("tours_by_hour.png", "tours by hour of the day"),
     ];
+    let busy = busiest_hour(cfg, &world, &activity);
+    for r in &results {
+        if let Some(map) = &r.map {
+            let file = if r.strategy == Strategy::St { "map_top_st.png" } else { "map_top_so.png" };
+            top_view(map, busy, &out.join(file))?;
+            plots.push((
+                file,
+                if r.strategy == Strategy::St {
+                    "ST's map from above at the busiest hour of the last day (static green, periodic red)"
+                } else {
+                    "SO's map from above at the busiest hour of the last day (static green, periodic red)"
+                },
+            ));
+        }
+    }
     let title = format!(
-        "{}: {} day{}, seed {}, activity {}",
+        "{}: {} day{}, seed {}",
         world.file.office.name,
         cfg.experiment.days,
         if cfg.experiment.days == 1 { "" } else { "s" },
-        cfg.experiment.seed,
-        cfg.experiment.activity.as_ref().map_or("generated office life".to_string(), |p| p.display().to_string())
+        cfg.experiment.seed
     );
-    analysis.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
-    // Each robot's events and map, side by side.
-    std::thread::scope(|scope| -> Result<()> {
-        let jobs: Vec<_> = results
-            .iter()
-            .map(|r| {
-                let out = &out;
-                scope.spawn(move || -> Result<()> {
-                    let tag = r.strategy.name().to_lowercase();
-                    let events = out.join(format!("events_{tag}.json"));
-                    std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
-                        .with_context(|| format!("{}: cannot write", events.display()))?;
-                    if let Some(map) = &r.map {
-                        twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
-                    }
-                    Ok(())
+    analysis.write(out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    if opts.logs {
+        // Each robot's events and map, side by side.
+        std::thread::scope(|scope| -> Result<()> {
+            let jobs: Vec<_> = results
+                .iter()
+                .map(|r| {
+                    scope.spawn(move || -> Result<()> {
+                        let tag = r.strategy.name().to_lowercase();
+                        let events = out.join(format!("events_{tag}.json"));
+                        std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
+                            .with_context(|| format!("{}: cannot write", events.display()))?;
+                        if let Some(map) = &r.map {
+                            twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
+                        }
+                        Ok(())
+                    })
                 })
-            })
-            .collect();
-        for j in jobs {
-            j.join().expect("a writer thread panicked")?;
-        }
-        Ok(())
-    })?;
-    if !viewers::fonts_found() {
+                .collect();
+            for j in jobs {
+                j.join().expect("a writer thread panicked")?;
+            }
+            Ok(())
+        })?;
+    }
+    if !viewers::fonts_found() && !opts.quiet {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }
+    let total_s = wall.elapsed().as_secs_f64();
+    write_timings(out, &[("experiment_s", run_s), ("wall_s", total_s)])?;
+    if !opts.quiet {
+        println!("{title}");
+        println!("{}", analysis.conditions.line());
+        for d in analysis.day_rows() {
+            let pct = |v: Option<f64>| {
+                v.filter(|v| v.is_finite()).map_or("–".to_string(), |v| format!("{:.2} %", 100.0 * v))
+            };
+            println!(
+                "day {}: error ST {} SO {} (dynamic cells ST {} SO {}), changes per tour ST {} SO {}",
+                d.day,
+                pct(d.st.map(|x| x.error)),
+                pct(d.so.map(|x| x.error)),
+                pct(d.st.map(|x| x.error_dynamic)),
+                pct(d.so.map(|x| x.error_dynamic)),
+                d.st.map_or("–".into(), |x| format!("{:.0}", x.changes_per_tour)),
+                d.so.map_or("–".into(), |x| format!("{:.0}", x.changes_per_tour))
+            );
+        }
+        for r in &results {
+            let s = &r.summary;
+            println!(
+                "{}: {} tours, {} sweeps, {} goals blocked ({} failed), {} cells observed, {} periodic; map {:.1} MB",
+                r.strategy.name(),
+                s.tours,
+                s.sweeps,
+                s.blocked,
+                s.failed_goals,
+                s.cells_observed,
+                s.periodic_cells,
+                s.map_bytes as f64 / 1e6,
+            );
+        }
+    }
+    Ok((analysis.figures.clone(), total_s))
+}
 
-    println!("{title}");
-    for d in analysis.day_rows() {
-        let pct = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{:.2} %", 100.0 * v));
-        println!(
-            "day {}: error ST {} SO {} (p = {}), changes ST {} SO {}",
-            d.day,
-            pct(d.st_error),
-            pct(d.so_error),
-            d.p_value.map_or("–".into(), |p| format!("{p:.3}")),
-            d.st_changes.map_or("–".into(), |c| c.to_string()),
-            d.so_changes.map_or("–".into(), |c| c.to_string())
-        );
+/// The hour of the last day with the most workplaces in use (the first of equals).
+fn busiest_hour(cfg: &Config, world: &World, activity: &twin::world::activity::Activity) -> twin::kernel::SimTime {
+    let day = cfg.experiment.days - 1;
+    let hours = (0..24).map(|h| twin::kernel::SimTime((day * 24 + h) * twin::kernel::HOUR_MS));
+    let busy = |t: twin::kernel::SimTime| {
+        world
+            .file
+            .objects
+            .iter()
+            .filter(|o| o.kind == twin::world::kind::Kind::Workplace && activity.state(o.column, t).0 > 0)
+            .count()
+    };
+    hours
+        .fold((twin::kernel::SimTime(day * twin::kernel::DAY_MS), 0), |best, t| {
+            if busy(t) > best.1 {
+                (t, busy(t))
+            } else {
+                best
+            }
+        })
+        .0
+}
+
+/// The map seen from above at `t`: per column, red if a cell between 0.15 m and 2.0 m is
+/// predicted occupied and periodic, else green if one is predicted occupied.
+fn top_view(map: &twin::map::Map4D, t: twin::kernel::SimTime, path: &Path) -> Result<()> {
+    let g = *map.geometry();
+    let [nx, ny, _] = g.dims.map(|d| d as usize);
+    let mut cols = vec![0u8; nx * ny];
+    for (c, periodic) in map.occupied_cells(t) {
+        let z = g.center(c)[2];
+        if !(0.15..=2.0).contains(&z) {
+            continue;
+        }
+        let k = c[0] as usize + nx * c[1] as usize;
+        cols[k] = cols[k].max(if periodic { 2 } else { 1 });
     }
-    for r in &results {
-        let s = &r.summary;
-        println!(
-            "{}: {} tours, {} sweeps, {} goals blocked ({} failed), {} cells observed; map {:.1} MB ({:.1} B per observed cell, {} histories shared by its uniform cells)",
-            r.strategy.name(),
-            s.tours,
-            s.sweeps,
-            s.blocked,
-            s.failed_goals,
-            s.cells_observed,
-            s.map_bytes as f64 / 1e6,
-            s.map_bytes as f64 / s.cells_observed.max(1) as f64,
-            s.histories
-        );
-    }
-    println!("report in {}, every event in {} ({:.1} s)", out.join("report.md").display(), mcap_path.display(), wall_s);
-    Ok(())
+    viewers::top_view(path, [nx, ny], &cols, 4).map_err(anyhow::Error::msg)
 }
 
 /// Every `stride`-th point where a logged sweep's rays hit (for viewers; the log keeps them all).
@@ -251,7 +597,9 @@ fn open_sinks(
     };
     rr.at(0, Some(0), None);
     let statics = world.statics();
-    rr.office(&statics.iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
+    // Not the ceiling (what lies at or above the office's height): it would hide the office.
+    let below = |b: &&twin::world::Placed| b.aabb().0[2] < world.file.office.height - 1e-9;
+    rr.office(&statics.iter().filter(below).map(shape).collect::<Vec<_>>()).map_err(e)?;
     let slot_ms = cfg.experiment.slot_minutes as i64 * 60_000;
     let slots = cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64;
     for s in 0..slots {

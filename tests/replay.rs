@@ -147,7 +147,7 @@ fn damaged_truncated_and_foreign_logs_are_refused() {
     }
     let text = d.join("text.mcap");
     std::fs::write(&text, "this is not an MCAP file").unwrap();
-    let data = data_dir().join("bad_mcap");
+    let data = vendored().join("bad_mcap");
     for f in [cut, bad, text, data.join("rosbag2_talker_valid.mcap"), data.join("rosbag2_wrong_rmw_test_0.mcap")] {
         let out = twin(&["replay", f.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&out.stderr);

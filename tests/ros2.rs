@@ -7,7 +7,7 @@ use common::*;
 
 #[test]
 fn the_kinect_bag_lands_where_the_camera_saw_it() {
-    let bag = data_dir().join("recorded/kinect_depth_ros2.mcap");
+    let bag = vendored().join("recorded/kinect_depth_ros2.mcap");
     let b = events::ros2::read_bag(&bag, &Default::default()).unwrap();
     assert_eq!(b.target_frame, "map");
     assert_eq!(b.frames.len(), 3);
@@ -52,7 +52,7 @@ fn the_kinect_bag_lands_where_the_camera_saw_it() {
 
 #[test]
 fn wrong_topics_and_foreign_bags_are_refused() {
-    let data = data_dir();
+    let data = vendored();
     let bag = data.join("recorded/kinect_depth_ros2.mcap");
     let out = twin(&[
         "replay",

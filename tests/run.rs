@@ -63,7 +63,7 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
 #[test]
 fn the_real_activity_database_drives_the_office() {
     let d = scratch("run-ww");
-    let ww = data_dir().join("witham_wharf/ww_july.txt");
+    let ww = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("twin/data/witham_wharf/ww_july.txt");
     let o = run_in(&d, SMALL, &["--activity", ww.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("ww_july.txt"));

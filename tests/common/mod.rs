@@ -4,16 +4,28 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
-/// `../shared/data` relative to the project root. CI always has it; elsewhere a test that needs
-/// it says so clearly and fails, rather than passing without having looked.
-pub fn data_dir() -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    assert!(
-        d.is_dir(),
-        "the real data is absent: expected it at {} (the project's sibling folder shared/data)",
+/// The real data vendored in the project (`tests/data/`, each file with its licence): always there.
+pub fn vendored() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data")
+}
+
+/// The real data that may not be redistributed, at `../shared/data` beside the project
+/// (`TWIN_SHARED_DATA` overrides the place). `None` when it is absent: the test says so on
+/// stderr and is skipped; under `CI=true` an absent folder fails the test instead.
+pub fn outside_data(test: &str) -> Option<PathBuf> {
+    let d = std::env::var_os("TWIN_SHARED_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    if d.is_dir() {
+        return Some(d);
+    }
+    let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    assert!(!ci, "{test}: the real data is absent at {} and CI=true: it must be there", d.display());
+    eprintln!(
+        "SKIPPED {test}: the real data is absent at {} (it states no licence, so it is not vendored)",
         d.display()
     );
-    d
+    None
 }
 
 pub fn twin(args: &[&str]) -> Output {

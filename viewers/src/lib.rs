@@ -12,6 +12,7 @@ pub mod mcap_sink;
 pub mod rerun_sink;
 
 use plotters::prelude::*;
+pub use plotters::style::RGBColor;
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -114,6 +115,89 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
         }
     }
     legend(&mut chart, text)?;
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A named series of (x, mean, low, high): a line with its confidence band.
+pub struct Band<'a> {
+    pub name: &'a str,
+    pub points: Vec<(f64, f64, f64, f64)>,
+    pub color: RGBColor,
+}
+
+/// Lines with their shaded confidence bands (points with a non-finite value are left out) to a
+/// PNG at `path`.
+pub fn band_plot(path: &Path, title: &str, x_label: &str, y_label: &str, bands: &[Band]) -> Result<(), String> {
+    let text = fonts_found();
+    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let finite = |b: &Band| -> Vec<(f64, f64, f64, f64)> {
+        b.points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite() && p.3.is_finite())
+            .collect()
+    };
+    let outline: Vec<Series> = bands
+        .iter()
+        .map(|b| Series {
+            name: b.name,
+            points: finite(b).iter().flat_map(|p| [(p.0, p.2), (p.0, p.3)]).collect(),
+            color: b.color,
+        })
+        .collect();
+    let (x0, x1, y0, y1) = bounds(&outline);
+    let mut builder = ChartBuilder::on(&root);
+    builder.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 70 } else { 5 });
+    if text {
+        builder.caption(title, ("sans-serif", 22));
+    }
+    let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| e.to_string())?;
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc(x_label).y_desc(y_label);
+    } else {
+        mesh.disable_x_axis().disable_y_axis();
+    }
+    mesh.draw().map_err(|e| e.to_string())?;
+    for b in bands {
+        let pts = finite(b);
+        let c = b.color;
+        let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
+        poly.extend(pts.iter().rev().map(|p| (p.0, p.2)));
+        if poly.len() >= 3 {
+            chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled()))).map_err(|e| e.to_string())?;
+        }
+        let drawn = chart
+            .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
+            .map_err(|e| e.to_string())?;
+        if text {
+            drawn.label(b.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+    }
+    legend(&mut chart, text)?;
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A top view of a map to a PNG at `path`: per column (x, y) of a `dims[0]` × `dims[1]` grid, 0
+/// nothing, 1 static occupied (green), 2 periodic occupied (red), with x to the right and y up;
+/// `scale` pixels per cell.
+pub fn top_view(path: &Path, dims: [usize; 2], columns: &[u8], scale: u32) -> Result<(), String> {
+    let (w, h) = (dims[0] as u32 * scale, dims[1] as u32 * scale);
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    for y in 0..dims[1] {
+        for x in 0..dims[0] {
+            let c = match columns.get(x + dims[0] * y) {
+                Some(1) => RGBColor(60, 170, 60),
+                Some(2) => RGBColor(210, 40, 40),
+                _ => continue,
+            };
+            let (px, py) = (x as i32 * scale as i32, (dims[1] - 1 - y) as i32 * scale as i32);
+            root.draw(&Rectangle::new([(px, py), (px + scale as i32, py + scale as i32)], c.filled()))
+                .map_err(|e| e.to_string())?;
+        }
+    }
     root.present().map_err(|e| format!("{}: {e}", path.display()))
 }
 

@@ -25,6 +25,11 @@ use crate::world::{World, WorldError, WorldFile};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The name of the built-in real week (`[experiment] activity`, `--activity`).
+pub const WITHAM_JULY: &str = "witham-july";
+/// The name of the generated office life.
+pub const GENERATED: &str = "generated";
+
 /// `[experiment]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -37,7 +42,9 @@ pub struct ExperimentConfig {
     pub allotted_every_slots: u32,
     /// Tours a day, among the allotted slots, drawn in proportion to their E_G (the paper: 24).
     pub tours_per_day: usize,
-    /// An activity file in the real database's format; none: the generated office life.
+    /// The office's activity: `witham-july` (the default: the real database of the paper's
+    /// simulation, five business days, built in), `generated` (the seeded office-life generator,
+    /// any number of days), or the path of a file in the real database's format.
     pub activity: Option<PathBuf>,
     /// A world file; none: the built-in office.
     pub world: Option<PathBuf>,
@@ -51,7 +58,7 @@ impl Default for ExperimentConfig {
             slot_minutes: 15,
             allotted_every_slots: 2,
             tours_per_day: 24,
-            activity: None,
+            activity: Some(PathBuf::from(WITHAM_JULY)),
             world: None,
         }
     }
@@ -104,9 +111,27 @@ impl Config {
         Self::parse(&text, &file)
     }
 
+    /// Parses a config: every table overrides only the keys it names, the built-in defaults (the
+    /// paper's setting in the built-in office) standing for the rest. A `[robot.sensor] preset`
+    /// gives the noise and dropout the table does not set.
     pub fn parse(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let c: Config =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.into(), reason: e.to_string() })?;
+        let parse = |reason: String| ConfigError::Parse { file: file.into(), reason };
+        // Unknown keys and wrong types, reported with their place in the text.
+        let _: Config = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let mut user: toml::Table = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        if let Some(sensor) = user.get_mut("robot").and_then(|r| r.get_mut("sensor")).and_then(|s| s.as_table_mut()) {
+            if let Some(p) = sensor.get("preset").cloned() {
+                let preset: crate::world::SensorPreset = p.try_into().map_err(|e: toml::de::Error| {
+                    ConfigError::Key { file: file.into(), key: "robot.sensor.preset".into(), reason: e.to_string() }
+                })?;
+                let (noise, dropout) = preset.values();
+                sensor.entry("noise_at_1m").or_insert(toml::Value::Float(noise));
+                sensor.entry("dropout").or_insert(toml::Value::Float(dropout));
+            }
+        }
+        let mut base = toml::Table::try_from(Config::default()).map_err(|e| parse(e.to_string()))?;
+        merge(&mut base, user);
+        let c: Config = toml::Value::Table(base).try_into().map_err(|e: toml::de::Error| parse(e.to_string()))?;
         c.validate(file)?;
         Ok(c)
     }
@@ -165,13 +190,52 @@ impl Config {
         })
     }
 
-    /// The activity: the configured file, or the generated office life for the run's days.
+    /// The activity's name as reports give it: `witham-july`, `generated` or the file's path.
+    pub fn activity_name(&self) -> String {
+        match &self.experiment.activity {
+            Some(p) => p.display().to_string(),
+            None => GENERATED.to_string(),
+        }
+    }
+
+    /// The activity: the built-in real week, a file of the real database's format, or the
+    /// generated office life for the run's days. A recorded week is refused for more days than
+    /// it covers.
     pub fn activity(&self, world: &World) -> Result<Activity, ConfigError> {
         let seeds = Seeds::new(self.experiment.seed);
-        Ok(match &self.experiment.activity {
-            Some(p) => Activity::read_ww(p, &world.file, &mut seeds.stream("world.activity"))?,
+        let mut rng = seeds.stream("world.activity");
+        let a = match &self.experiment.activity {
+            Some(p) if p.as_os_str() == WITHAM_JULY => {
+                Activity::parse_ww(crate::world::activity::WITHAM_JULY_TEXT, WITHAM_JULY, &world.file, &mut rng)?
+            }
             None => generate(&world.file, &self.life, self.experiment.days, &seeds),
-        })
+            Some(p) if p.as_os_str() == GENERATED => generate(&world.file, &self.life, self.experiment.days, &seeds),
+            Some(p) => Activity::read_ww(p, &world.file, &mut rng)?,
+        };
+        let covered = (a.end.ms() + crate::kernel::DAY_MS - 1) / crate::kernel::DAY_MS;
+        if self.experiment.activity.as_ref().is_some_and(|p| p.as_os_str() != GENERATED)
+            && self.experiment.days > covered
+        {
+            return Err(ConfigError::Key {
+                file: self.activity_name(),
+                key: "experiment.days".into(),
+                reason: format!("{} days asked, but the activity covers {covered}", self.experiment.days),
+            });
+        }
+        Ok(a)
+    }
+}
+
+/// Puts `over`'s keys into `base`, table into table: a key `over` names replaces `base`'s, the
+/// others stay.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
     }
 }
 
@@ -196,5 +260,25 @@ mod tests {
         }
         let e = Config::parse("[robot]\nsped = 1.0\n", "c.toml").unwrap_err().to_string();
         assert!(e.starts_with("c.toml: ") && e.contains("sped"), "{e}");
+    }
+
+    #[test]
+    fn a_table_overrides_only_the_keys_it_names() {
+        let c = Config::parse("[map]\norder = 0\n", "c.toml").unwrap();
+        let d = Config::default();
+        assert_eq!(c.map.order, 0);
+        assert_eq!((c.map.origin, c.map.size), (d.map.origin, d.map.size));
+        assert_eq!(c.robot, d.robot);
+        let c = Config::parse("[robot.sensor]\npreset = \"xtion\"\n", "c.toml").unwrap();
+        assert_eq!((c.robot.sensor.noise_at_1m, c.robot.sensor.dropout), (0.0015, 0.01));
+        let c = Config::parse("[robot.sensor]\npreset = \"xtion\"\ndropout = 0.0\n", "c.toml").unwrap();
+        assert_eq!((c.robot.sensor.noise_at_1m, c.robot.sensor.dropout), (0.0015, 0.0));
+        assert_eq!(Config::default().robot.sensor.noise_at_1m, 0.0, "ideal by default");
+        let e = Config::parse("[robot.sensor]\npreset = \"kinect\"\n", "c.toml").unwrap_err().to_string();
+        assert!(e.contains("c.toml") && e.contains("preset"), "{e}");
+        let e = Config::parse("[experiment]\ndays = 6\n", "c.toml").unwrap();
+        let w = World::new(e.world_file().unwrap());
+        let err = e.activity(&w).unwrap_err().to_string();
+        assert!(err.contains("experiment.days") && err.contains("covers 5"), "{err}");
     }
 }

@@ -9,7 +9,9 @@
 //! 4D map, reports every success or failure to the reachability map, and docks before the slot
 //! ends. Every step is an [`Event`], and a run is a pure function of (config, seed).
 
+pub mod aggregate;
 pub mod config;
+pub mod metrics;
 pub mod report;
 
 pub use config::Config;
@@ -42,6 +44,7 @@ pub fn run_experiment(
             strategy: s,
             record: run.record,
             summary: run.summary,
+            scores: Vec::new(),
             events: run.events,
             map: Some(run.map),
         })
@@ -73,7 +76,30 @@ pub fn run_experiment(
         results.swap_remove(i)?;
     }
     merged?;
-    results.into_iter().collect()
+    let mut results: Vec<report::StrategyResult> = results.into_iter().collect::<Result<_, _>>()?;
+    score(cfg, world, activity, &mut results)?;
+    Ok(results)
+}
+
+/// Scores every strategy's map at every slot against the visible truth, on the cells all of them
+/// had observed (see [`metrics::score_slots`]), the dynamic cells those whose true state changes
+/// at some slot of the run.
+pub fn score(
+    cfg: &Config,
+    world: &World,
+    activity: &Activity,
+    results: &mut [report::StrategyResult],
+) -> Result<(), crate::map::MapError> {
+    let geom = cfg.map.geometry()?;
+    let Some(first) = results.first() else { return Ok(()) };
+    let times = first.record.slots.times.clone();
+    let (dynamic, _) = metrics::dynamic_cells(world, activity, &geom, &times);
+    let maps: Vec<&metrics::SlotMaps> = results.iter().map(|r| &r.record.slots).collect();
+    let (scores, _) = metrics::score_slots(world, activity, &geom, &dynamic, &maps);
+    for (r, s) in results.iter_mut().zip(scores) {
+        r.scores = s;
+    }
+    Ok(())
 }
 
 use crate::explore::{schedule, two_opt, Plan, Planner, ReachabilityMap};
@@ -128,19 +154,40 @@ pub struct TourRecord {
     pub start: SimTime,
     pub e_g: f64,
     pub sweeps: u32,
-    /// Cells whose observed state differs from their previous observation.
-    pub changes: u64,
+    /// The changes observed (the paper's count and its parts; see [`metrics::ChangeCount`]).
+    pub changes: metrics::ChangeCount,
     /// Σ −log₂ p(observed state) under the map's prediction just before each sweep (bits).
     pub info_bits: f64,
+}
+
+/// One hour of a Table I location: the mean predicted occupancy of the seated person's visible
+/// cells, and whether the person was there.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table1Sample {
+    pub time: SimTime,
+    pub predicted: f64,
+    pub present: bool,
+}
+
+impl Table1Sample {
+    pub fn deviation(&self) -> f64 {
+        (self.predicted - f64::from(u8::from(self.present))).abs()
+    }
 }
 
 /// What a run measures.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Record {
+    /// Every slot: the robot's own map against the visible truth, on the cells it has observed.
     pub errors: Vec<SlotError>,
     pub tours: Vec<TourRecord>,
-    /// Per Table I location, every hour: |predicted − true| occupancy of its desk region.
-    pub table1: Vec<Vec<f64>>,
+    /// Per Table I location (in [`Record::table1_columns`]' order), every hour.
+    pub table1: Vec<Vec<Table1Sample>>,
+    /// The object columns of the Table I locations.
+    pub table1_columns: Vec<usize>,
+    /// What the map said at every slot, for scoring on the cells both maps observed.
+    #[serde(skip)]
+    pub slots: metrics::SlotMaps,
 }
 
 /// The kernel's internal events.
@@ -164,7 +211,8 @@ pub struct Summary {
     pub dropped_goals: u32,
     pub driven_m: f64,
     pub cells_observed: usize,
-    /// Share of observed cells whose predicted state (p > 0.5) differs from the truth at the end.
+    /// Share of observed cells of the visible truth whose predicted state (p > 0.5) differs from
+    /// it at the end.
     pub st_error: f64,
     /// The same for the last observed state.
     pub so_error: f64,
@@ -172,7 +220,11 @@ pub struct Summary {
     /// its uniform cells share.
     pub map_bytes: usize,
     pub mixed_cells: usize,
+    /// Observed cells whose model has a periodic component at the end.
+    pub periodic_cells: usize,
     pub histories: usize,
+    /// Distinct scenes the robot voxelized for its ground truth.
+    pub scenes_voxelized: u64,
 }
 
 /// One robot in one office, for a run.
@@ -182,9 +234,16 @@ pub struct Run<'a> {
     offset: u32,
     pub record: Record,
     tour: Option<TourRecord>,
-    /// Linear cell indices of each Table I desk region.
-    regions: Vec<Vec<usize>>,
-    truth: Vec<bool>,
+    /// The last-observed map at the start of the tour in progress.
+    snapshot: Option<metrics::TourSnapshot>,
+    /// The Table I locations.
+    locations: Vec<metrics::Table1Location>,
+    /// The office's truth and visible truth, remade when the scene changes.
+    truth: metrics::TruthCache,
+    /// Per cell, its true state at its last observation (0 never seen, 1 free, 2 occupied).
+    truth_at_obs: Vec<u8>,
+    /// The slot in progress.
+    slot: u32,
     states: Vec<crate::map::CellState>,
     cfg: &'a Config,
     world: &'a World,
@@ -246,16 +305,26 @@ impl<'a> Run<'a> {
         let reach = ReachabilityMap::new(o.min, o.max, 0.5, &stat);
         let tree = RayTree::new(map.geometry(), &r.sensor.fov)?;
         let n = map.geometry().len();
-        let regions = table1_regions(world, map.geometry());
+        let e = &cfg.experiment;
+        let hours: Vec<SimTime> = (0..e.days * 24).map(|h| SimTime(h * crate::kernel::HOUR_MS)).collect();
+        let locations = metrics::table1_locations(world, activity, map.geometry(), &hours);
         let mut map = map;
         map.set_threads(cfg.robot.threads());
         Ok(Run {
             strategy,
             offset,
-            record: Record { table1: vec![Vec::new(); regions.len()], ..Default::default() },
+            record: Record {
+                table1: vec![Vec::new(); locations.len()],
+                table1_columns: locations.iter().map(|l| l.column).collect(),
+                slots: metrics::SlotMaps::new(n),
+                ..Default::default()
+            },
             tour: None,
-            regions,
-            truth: Vec::new(),
+            snapshot: None,
+            locations,
+            truth: metrics::TruthCache::default(),
+            truth_at_obs: vec![0; n],
+            slot: 0,
             states: vec![crate::map::CellState::Unknown; n],
             cfg,
             world,
@@ -335,6 +404,7 @@ impl<'a> Run<'a> {
     fn handle(&mut self, t: SimTime, step: Step) -> Result<(), crate::map::MapError> {
         match step {
             Step::Slot(s) => {
+                self.slot = s;
                 let e = &self.cfg.experiment;
                 let per_day = 24 * 60 / e.slot_minutes;
                 self.tell_world(t);
@@ -350,7 +420,15 @@ impl<'a> Run<'a> {
                 if tour {
                     let (plan, gain) = self.plan_field(t, self.sink.enabled())?;
                     self.emit(Event::PlanMade { time: t, goals: plan.goals.clone(), e: plan.e.clone(), e_g: plan.e_g });
-                    self.tour = Some(TourRecord { start: t, e_g: plan.e_g, sweeps: 0, changes: 0, info_bits: 0.0 });
+                    self.tour = Some(TourRecord {
+                        start: t,
+                        e_g: plan.e_g,
+                        sweeps: 0,
+                        changes: Default::default(),
+                        info_bits: 0.0,
+                    });
+                    self.map.states(&mut self.states)?;
+                    self.snapshot = Some(metrics::TourSnapshot::take(&self.states, &self.truth_at_obs));
                     if let Some(gain) = gain {
                         let g = &self.reach.grid;
                         let (origin, resolution, cols) = (g.origin, g.resolution, g.dims[0] as u32);
@@ -410,7 +488,13 @@ impl<'a> Run<'a> {
                 let ranges =
                     sensor.ranges(&scene, self.pos, &self.dirs, &mut self.sensor_rng, self.cfg.robot.threads());
                 let origin = sensor.origin(self.pos);
-                let rays = crate::world::rays_from_ranges(origin, &self.dirs, &ranges, sensor.fov.range);
+                let rays = crate::world::rays_from_ranges(
+                    origin,
+                    &self.dirs,
+                    &ranges,
+                    sensor.fov.range,
+                    sensor.fov.carve_no_return,
+                );
                 let sweep = crate::map::Sweep { time: t, origin, rays };
                 let hits = sweep.rays.iter().filter(|r| r.hit).count();
                 self.emit(Event::SweepTaken { time: t, goal: g, position: self.pos, rays: sweep.rays.len(), hits });
@@ -422,18 +506,23 @@ impl<'a> Run<'a> {
                 let r = self.robot().clone();
                 self.battery.drain(r.draw_w, r.sweep_s);
                 if let Some((sweep, ranges)) = self.pending_sweep.take() {
-                    // The information the sweep brings, against the map this strategy plans on.
+                    // The information the sweep brings, against the map this strategy plans on;
+                    // and, for the metrics, when each cell was first seen and its true state
+                    // when last seen.
                     self.strategy_map(sweep.time)?;
-                    let pred = &self.pred;
+                    self.truth.at(self.world, self.activity, self.map.geometry(), sweep.time);
+                    let (pred, truth, at_obs, slots, slot) =
+                        (&self.pred, &self.truth.truth, &mut self.truth_at_obs, &mut self.record.slots, self.slot);
                     let mut bits = 0.0f64;
                     let stats = self.map.integrate_with(&sweep, |i, occupied| {
                         let p = pred[i] as f64;
                         bits -= if occupied { p } else { 1.0 - p }.log2();
+                        at_obs[i] = 1 + u8::from(truth[i]);
+                        slots.seen(i, slot);
                     })?;
                     self.summary.sweeps += 1;
                     if let Some(tour) = &mut self.tour {
                         tour.sweeps += 1;
-                        tour.changes += stats.cells_changed;
                         tour.info_bits += bits;
                     }
                     // The sweep, then what it did to the map (a replay checks the digest there).
@@ -457,7 +546,11 @@ impl<'a> Run<'a> {
                 self.go_on(t);
             }
             Step::AtDock => {
-                if let Some(tour) = self.tour.take() {
+                if let Some(mut tour) = self.tour.take() {
+                    if let Some(snap) = self.snapshot.take() {
+                        self.map.states(&mut self.states)?;
+                        tour.changes = snap.changes(&self.states, &self.truth_at_obs);
+                    }
                     self.record.tours.push(tour);
                 }
                 let d = self.world.file.office.dock;
@@ -478,20 +571,21 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The model error at `t`, and every hour the Table I deviations.
+    /// The model error at `t` (the robot's own map against the visible truth, on the cells it
+    /// has observed), the map recorded for scoring after the run, and every hour Table I.
     fn measure(&mut self, t: SimTime) -> Result<(), crate::map::MapError> {
+        self.strategy_map(t)?;
+        self.record.slots.push(t, &self.pred);
         if self.map.observed_cells() == 0 {
             return Ok(());
         }
-        let scene = self.scene(t);
-        scene.voxelize(self.map.geometry(), &mut self.truth);
-        self.map.states(&mut self.states)?;
-        self.strategy_map(t)?;
+        self.truth.at(self.world, self.activity, self.map.geometry(), t);
         let (mut wrong, mut observed) = (0u64, 0u64);
-        for i in 0..self.truth.len() {
-            if self.states[i] != crate::map::CellState::Unknown {
+        let first = &self.record.slots.first_seen;
+        for (i, &v) in self.truth.visible.iter().enumerate() {
+            if v != metrics::HIDDEN && first[i] < self.slot {
                 observed += 1;
-                wrong += u64::from((self.pred[i] > 0.5) != self.truth[i]);
+                wrong += u64::from((self.pred[i] > 0.5) != (v == metrics::SURFACE));
             }
         }
         self.record.errors.push(SlotError { time: t, wrong, observed });
@@ -503,11 +597,11 @@ impl<'a> Run<'a> {
         let error = SlotError { time: t, wrong, observed }.error();
         self.emit(Event::MetricsEvaluated { time: t, wrong, observed, error });
         if t.time_of_day_ms() % crate::kernel::HOUR_MS == 0 {
-            for (k, cells) in self.regions.iter().enumerate() {
-                let n = cells.len().max(1) as f64;
-                let p = cells.iter().map(|&i| self.pred[i] as f64).sum::<f64>() / n;
-                let truth = cells.iter().filter(|&&i| self.truth[i]).count() as f64 / n;
-                self.record.table1[k].push((p - truth).abs());
+            for (k, loc) in self.locations.iter().enumerate() {
+                let n = loc.cells.len().max(1) as f64;
+                let predicted = loc.cells.iter().map(|&i| self.pred[i] as f64).sum::<f64>() / n;
+                let present = crate::world::kind::Kind::Workplace.in_use(self.activity.state(loc.column, t).0);
+                self.record.table1[k].push(Table1Sample { time: t, predicted, present });
             }
         }
         Ok(())
@@ -666,32 +760,34 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The end-of-run summary: map error against the ground truth at the last event's time.
+    /// The end-of-run summary: the map against the visible truth at the last event's time.
     fn finish(&mut self) {
         let t = self.events.last().map_or(SimTime::EPOCH, |e| e.time());
         self.log_digest(t);
         let geom = *self.map.geometry();
-        let mut truth = Vec::new();
-        self.scene(t).voxelize(&geom, &mut truth);
+        self.truth.at(self.world, self.activity, &geom, t);
         let mut pred = vec![0.0f32; geom.len()];
         let mut states = vec![crate::map::CellState::Unknown; geom.len()];
         if self.map.predict(t, &mut pred).is_ok() && self.map.states(&mut states).is_ok() {
             let (mut n, mut st, mut so) = (0usize, 0usize, 0usize);
-            for i in 0..geom.len() {
-                if states[i] == crate::map::CellState::Unknown {
+            for (i, &v) in self.truth.visible.iter().enumerate() {
+                if states[i] == crate::map::CellState::Unknown || v == metrics::HIDDEN {
                     continue;
                 }
+                let occ = v == metrics::SURFACE;
                 n += 1;
-                st += usize::from((pred[i] > 0.5) != truth[i]);
-                so += usize::from((states[i] == crate::map::CellState::Occupied) != truth[i]);
+                st += usize::from((pred[i] > 0.5) != occ);
+                so += usize::from((states[i] == crate::map::CellState::Occupied) != occ);
             }
-            self.summary.cells_observed = n;
+            self.summary.cells_observed = self.map.observed_cells();
             self.summary.map_bytes = self.map.memory_bytes();
             self.summary.mixed_cells = self.map.mixed_cells();
+            self.summary.periodic_cells = self.map.periodic_cells();
             self.summary.histories = self.map.histories();
             self.summary.st_error = st as f64 / n.max(1) as f64;
             self.summary.so_error = so as f64 / n.max(1) as f64;
         }
+        self.summary.scenes_voxelized = self.truth.made;
     }
 }
 
@@ -710,36 +806,6 @@ fn turning_points(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
         out.push(p);
     }
     out
-}
-
-/// The Table I locations: the first six workplaces, each by the cells of the region where its
-/// occupant sits that a sweep can see: the shell of the seated person's box (at the occupied
-/// pose), one cell deep. Its inside is never seen (rays stop at the person's surface), so it is
-/// observed only while the seat is empty and would say nothing of the models.
-fn table1_regions(world: &World, geom: &crate::map::GridGeometry) -> Vec<Vec<usize>> {
-    let mut boxes = Vec::new();
-    world
-        .file
-        .objects_by_column()
-        .into_iter()
-        .filter(|o| o.kind == crate::world::kind::Kind::Workplace)
-        .take(6)
-        .map(|o| {
-            boxes.clear();
-            crate::world::kind::shapes(o, 1, [0.0; 4], &mut boxes);
-            let seated = boxes[boxes.len() - 1];
-            let mut inner = seated;
-            inner.half = inner.half.map(|h| (h - geom.resolution).max(0.0));
-            let (mut all, mut core) = (Vec::new(), Vec::new());
-            Scene::new(vec![seated]).voxelize(geom, &mut all);
-            if inner.half.iter().all(|&h| h > 0.0) {
-                Scene::new(vec![inner]).voxelize(geom, &mut core);
-            } else {
-                core = vec![false; all.len()];
-            }
-            (0..all.len()).filter(|&i| all[i] && !core[i]).collect()
-        })
-        .collect()
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -1,12 +1,13 @@
-//! The experiment's results and report: per-day model errors of ST and SO with Welch's t-tests,
-//! changes observed per tour, tours in the morning and the afternoon, Table I (predicted against
-//! true occupancy of six workplaces, every hour), information gained against E_G expected; the
-//! paper's figures beside ours; `report.md`, `summary.json` and the CSV behind every plot.
+//! The experiment's report: for one run ([`Analysis`]) and for a set of seeds ([`Aggregate`]).
+//! Every sentence is computed from the results: the claims and their verdicts come from
+//! [`super::aggregate`], the tables from the records; no explanation is written that the figures
+//! did not compute. Files: `report.md`, `summary.json` and the CSV behind every plot.
 
-use super::{Record, Strategy, Summary};
+use super::aggregate::{claims, interval, paired_t, Claim, SeedFigures, StrategyFigures, Verdict};
+use super::metrics::SlotScore;
+use super::{Config, Record, Strategy, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, StudentsT};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -16,28 +17,13 @@ pub struct StrategyResult {
     pub strategy: Strategy,
     pub record: Record,
     pub summary: Summary,
+    /// Every slot's model error on the cells all strategies' maps observed (see
+    /// [`super::metrics::score_slots`]).
+    pub scores: Vec<SlotScore>,
     #[serde(skip)]
     pub events: Vec<super::Event>,
     #[serde(skip)]
     pub map: Option<crate::map::Map4D>,
-}
-
-/// One day's comparison.
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct DayRow {
-    pub day: i64,
-    pub st_error: Option<f64>,
-    pub so_error: Option<f64>,
-    /// Welch's two-sided t-test on the day's per-slot errors, ST against SO.
-    pub p_value: Option<f64>,
-    pub st_changes: Option<u64>,
-    pub so_changes: Option<u64>,
-}
-
-#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
-pub struct TourSplit {
-    pub morning: usize,
-    pub afternoon: usize,
 }
 
 #[derive(Clone, Debug, Default, Serialize, PartialEq)]
@@ -48,114 +34,222 @@ pub struct ByStrategy<T> {
     pub so: Option<T>,
 }
 
-/// `summary.json`.
-#[derive(Clone, Debug, Serialize)]
-pub struct SummaryJson {
-    pub days: Vec<DayRow>,
-    pub tours: ByStrategy<TourSplit>,
-    /// Per location: mean absolute deviation of predicted from true occupancy (fraction).
-    pub table1: ByStrategy<Vec<f64>>,
-    /// Each robot's counts, and its map's memory at the end.
-    pub runs: ByStrategy<Summary>,
-    pub wall_s: f64,
+/// The conditions of a run, as the report states them.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Conditions {
+    pub office: String,
+    pub activity: String,
+    pub days: i64,
+    pub sensor: String,
+    pub noise_at_1m: f64,
+    pub dropout: f64,
+    pub carve_no_return: bool,
+    pub tilt_deg: [f64; 2],
+    pub order: usize,
+    pub periods: String,
+    pub components: String,
 }
 
-/// Welch's two-sided t-test; `None` when either sample has fewer than two values or both have no
-/// spread.
-pub fn welch_p(a: &[f64], b: &[f64]) -> Option<f64> {
-    if a.len() < 2 || b.len() < 2 {
-        return None;
+impl Conditions {
+    pub fn of(cfg: &Config, office: &str) -> Self {
+        let s = &cfg.robot.sensor;
+        Conditions {
+            office: office.into(),
+            activity: cfg.activity_name(),
+            days: cfg.experiment.days,
+            sensor: s.preset.name().into(),
+            noise_at_1m: s.noise_at_1m,
+            dropout: s.dropout,
+            carve_no_return: s.fov.carve_no_return,
+            tilt_deg: [s.fov.tilt_min_deg, s.fov.tilt_max_deg],
+            order: cfg.map.order,
+            periods: cfg.map.periods.clone(),
+            components: if cfg.map.order == 0 { "none (order 0)".into() } else { cfg.map.components.clone() },
+        }
     }
-    let stats = |v: &[f64]| {
-        let n = v.len() as f64;
-        let m = v.iter().sum::<f64>() / n;
-        (n, m, v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0))
-    };
-    let ((na, ma, va), (nb, mb, vb)) = (stats(a), stats(b));
-    let se2 = va / na + vb / nb;
-    if se2 <= 0.0 {
-        return Some(if ma == mb { 1.0 } else { 0.0 });
+
+    pub fn line(&self) -> String {
+        format!(
+            "{}, activity `{}`, {} day{}; sensor `{}` (noise {} m at 1 m, dropout {}, tilt {:.1}° to {:.1}°, rays with no return {}); map order {}, periods `{}`, components {}; each strategy its own map",
+            self.office,
+            self.activity,
+            self.days,
+            if self.days == 1 { "" } else { "s" },
+            self.sensor,
+            self.noise_at_1m,
+            self.dropout,
+            self.tilt_deg[0],
+            self.tilt_deg[1],
+            if self.carve_no_return { "carve free space" } else { "carve nothing" },
+            self.order,
+            self.periods,
+            self.components,
+        )
     }
-    let t = (ma - mb) / se2.sqrt();
-    let df = se2 * se2 / ((va / na).powi(2) / (na - 1.0) + (vb / nb).powi(2) / (nb - 1.0));
-    let dist = StudentsT::new(0.0, 1.0, df).ok()?;
-    Some(2.0 * (1.0 - dist.cdf(t.abs())))
+}
+
+/// One day of one run.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct DayRow {
+    pub day: i64,
+    pub st: Option<DayFigures>,
+    pub so: Option<DayFigures>,
+}
+
+/// A strategy's figures of one day.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct DayFigures {
+    pub error: f64,
+    pub error_dynamic: f64,
+    pub error_static: f64,
+    pub changes_per_tour: f64,
+    pub first_per_tour: f64,
+    pub confirmed_per_tour: f64,
+    pub noise_per_tour: f64,
+}
+
+fn day_figures(f: &StrategyFigures, d: usize) -> DayFigures {
+    DayFigures {
+        error: f.error[d],
+        error_dynamic: f.error_dynamic[d],
+        error_static: f.error_static[d],
+        changes_per_tour: f.changes[d],
+        first_per_tour: f.first[d],
+        confirmed_per_tour: f.confirmed[d],
+        noise_per_tour: f.noise[d],
+    }
+}
+
+/// `summary.json` of one run.
+#[derive(Clone, Debug, Serialize)]
+pub struct SummaryJson {
+    pub seeds: Vec<u64>,
+    pub conditions: Conditions,
+    pub claims: Vec<Claim>,
+    pub figures: SeedFigures,
+    pub days: Vec<DayRow>,
+    /// Per strategy, the Table I locations (object columns) and their mean absolute deviations.
+    pub table1_columns: Vec<usize>,
+    /// Each robot's counts, and its map's memory at the end.
+    pub runs: ByStrategy<Summary>,
+}
+
+fn pct(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.2} %", 100.0 * v)
+    } else {
+        "–".into()
+    }
+}
+
+fn num(v: f64, d: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.d$}")
+    } else {
+        "–".into()
+    }
 }
 
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
-        return f64::NAN;
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
     }
-    v.iter().sum::<f64>() / v.len() as f64
 }
 
 fn sd(v: &[f64]) -> f64 {
     if v.len() < 2 {
-        return 0.0;
+        return f64::NAN;
     }
     let m = mean(v);
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
 }
 
-/// Everything the report says, computed from the results.
+/// The claims table (markdown), with a column saying which ablations change each verdict.
+pub fn claims_table(claims: &[Claim], ablations: &[(String, Vec<Claim>)]) -> String {
+    let mut m = String::new();
+    let _ = writeln!(m, "| claim | the paper | ours: mean [95 % CI] over seeds | p | verdict | why | ablations that change the verdict |");
+    let _ = writeln!(m, "|---|---|---|---:|---|---|---|");
+    for c in claims {
+        let ours = c.ours.map_or("–".to_string(), |i| {
+            let scale = if c.quantity.contains("percentage points") { 100.0 } else { 1.0 };
+            let d = if scale == 1.0 && c.id.starts_with("changes") { 0 } else { 2 };
+            format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale, d = d)
+        });
+        let changed: Vec<String> = ablations
+            .iter()
+            .filter_map(|(name, cs)| {
+                let a = cs.iter().find(|a| a.id == c.id)?;
+                (a.verdict != c.verdict).then(|| format!("{name}: {}", a.verdict))
+            })
+            .collect();
+        let _ = writeln!(
+            m,
+            "| `{}` ({}) | {} | {} | {} | **{}** | {} | {} |",
+            c.id,
+            c.quantity,
+            c.paper,
+            ours,
+            c.p_value.map_or("–".into(), |p| if p < 0.001 { "< 0.001".into() } else { format!("{p:.3}") }),
+            c.verdict,
+            c.reason,
+            if ablations.is_empty() {
+                "(no ablations run)".to_string()
+            } else if changed.is_empty() {
+                "none".to_string()
+            } else {
+                changed.join("; ")
+            }
+        );
+    }
+    m
+}
+
+/// Everything the report of one run says, computed from its results.
 pub struct Analysis<'a> {
     pub st: Option<&'a StrategyResult>,
     pub so: Option<&'a StrategyResult>,
     pub days: i64,
-    pub wall_s: f64,
+    pub figures: SeedFigures,
+    pub conditions: Conditions,
 }
 
 impl<'a> Analysis<'a> {
-    pub fn new(results: &'a [StrategyResult], days: i64, wall_s: f64) -> Self {
+    pub fn new(results: &'a [StrategyResult], cfg: &Config, office: &str) -> Self {
         let find = |s: Strategy| results.iter().find(|r| r.strategy == s);
-        Analysis { st: find(Strategy::St), so: find(Strategy::So), days, wall_s }
+        Analysis {
+            st: find(Strategy::St),
+            so: find(Strategy::So),
+            days: cfg.experiment.days,
+            figures: SeedFigures::of(results, cfg),
+            conditions: Conditions::of(cfg, office),
+        }
     }
 
-    fn day_errors(r: &StrategyResult, day: i64) -> Vec<f64> {
-        r.record.errors.iter().filter(|e| e.time.day() == day).map(|e| e.error()).collect()
-    }
-
-    fn day_changes(r: &StrategyResult, day: i64) -> u64 {
-        r.record.tours.iter().filter(|t| t.start.day() == day).map(|t| t.changes).sum()
+    pub fn claims(&self) -> Vec<Claim> {
+        claims(std::slice::from_ref(&self.figures))
     }
 
     pub fn day_rows(&self) -> Vec<DayRow> {
-        (0..self.days)
-            .map(|d| {
-                let st = self.st.map(|r| Self::day_errors(r, d));
-                let so = self.so.map(|r| Self::day_errors(r, d));
-                let m = |v: &Option<Vec<f64>>| v.as_ref().filter(|v| !v.is_empty()).map(|v| mean(v));
-                DayRow {
-                    day: d + 1,
-                    st_error: m(&st),
-                    so_error: m(&so),
-                    p_value: match (&st, &so) {
-                        (Some(a), Some(b)) => welch_p(a, b),
-                        _ => None,
-                    },
-                    st_changes: self.st.map(|r| Self::day_changes(r, d)),
-                    so_changes: self.so.map(|r| Self::day_changes(r, d)),
-                }
+        (0..self.days as usize)
+            .map(|d| DayRow {
+                day: d as i64 + 1,
+                st: self.figures.st.as_ref().map(|f| day_figures(f, d)),
+                so: self.figures.so.as_ref().map(|f| day_figures(f, d)),
             })
             .collect()
     }
 
-    fn split(r: &StrategyResult) -> TourSplit {
-        let morning = r.record.tours.iter().filter(|t| t.start.hour_of_day() < 12.0).count();
-        TourSplit { morning, afternoon: r.record.tours.len() - morning }
-    }
-
-    fn table1(r: &StrategyResult) -> Vec<f64> {
-        r.record.table1.iter().map(|v| mean(v)).collect()
-    }
-
     pub fn summary_json(&self) -> SummaryJson {
         SummaryJson {
+            seeds: vec![self.figures.seed],
+            conditions: self.conditions.clone(),
+            claims: self.claims(),
+            figures: self.figures.clone(),
             days: self.day_rows(),
-            tours: ByStrategy { st: self.st.map(Self::split), so: self.so.map(Self::split) },
-            table1: ByStrategy { st: self.st.map(Self::table1), so: self.so.map(Self::table1) },
+            table1_columns: self.results().first().map_or(Vec::new(), |r| r.record.table1_columns.clone()),
             runs: ByStrategy { st: self.st.map(|r| r.summary), so: self.so.map(|r| r.summary) },
-            wall_s: self.wall_s,
         }
     }
 
@@ -163,35 +257,49 @@ impl<'a> Analysis<'a> {
         self.st.into_iter().chain(self.so).collect()
     }
 
-    /// `errors.csv`: the model error of each strategy at every slot.
+    /// `errors.csv`: every slot, each strategy's own error (its observed cells) and its error on
+    /// the cells both maps observed, all and dynamic.
     pub fn errors_csv(&self) -> String {
-        let mut s = String::from("strategy,time_ms,day,hour,observed_cells,wrong_cells,error\n");
+        let mut s = String::from(
+            "strategy,time_ms,day,hour,own_observed,own_wrong,own_error,common_cells,common_wrong,common_error,dynamic_cells,dynamic_wrong,dynamic_error\n",
+        );
         for r in self.results() {
-            for e in &r.record.errors {
+            let own: std::collections::BTreeMap<i64, &super::SlotError> =
+                r.record.errors.iter().map(|e| (e.time.ms(), e)).collect();
+            for sc in &r.scores {
+                let o = own.get(&sc.time.ms());
                 let _ = writeln!(
                     s,
-                    "{},{},{},{:.4},{},{},{:.6}",
+                    "{},{},{},{:.4},{},{},{},{},{},{},{},{},{}",
                     r.strategy.name(),
-                    e.time.ms(),
-                    e.time.day() + 1,
-                    e.time.hour_of_day(),
-                    e.observed,
-                    e.wrong,
-                    e.error()
+                    sc.time.ms(),
+                    sc.time.day() + 1,
+                    sc.time.hour_of_day(),
+                    o.map_or(0, |e| e.observed),
+                    o.map_or(0, |e| e.wrong),
+                    o.map_or("".into(), |e| format!("{:.6}", e.error())),
+                    sc.cells,
+                    sc.wrong,
+                    num(sc.error(), 6),
+                    sc.dynamic_cells,
+                    sc.dynamic_wrong,
+                    num(sc.dynamic_error(), 6)
                 );
             }
         }
         s
     }
 
-    /// `tours.csv`: every tour, with E_G expected and the changes and information it brought.
+    /// `tours.csv`: every tour, with E_G expected, the information it brought and its changes.
     pub fn tours_csv(&self) -> String {
-        let mut s = String::from("strategy,start_ms,day,hour,sweeps,e_g_bits,info_bits,changes\n");
+        let mut s =
+            String::from("strategy,start_ms,day,hour,sweeps,e_g_bits,info_bits,changes,first,confirmed,noise\n");
         for r in self.results() {
             for t in &r.record.tours {
+                let c = t.changes;
                 let _ = writeln!(
                     s,
-                    "{},{},{},{:.4},{},{:.3},{:.3},{}",
+                    "{},{},{},{:.4},{},{:.3},{:.3},{},{},{},{}",
                     r.strategy.name(),
                     t.start.ms(),
                     t.start.day() + 1,
@@ -199,7 +307,10 @@ impl<'a> Analysis<'a> {
                     t.sweeps,
                     t.e_g,
                     t.info_bits,
-                    t.changes
+                    c.changes,
+                    c.first,
+                    c.confirmed,
+                    c.noise
                 );
             }
         }
@@ -241,85 +352,117 @@ impl<'a> Analysis<'a> {
     pub fn markdown(&self, title: &str, plots: &[(&str, &str)]) -> String {
         let mut m = String::new();
         let _ = writeln!(m, "# {title}\n");
-        let pct = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{:.2} %", 100.0 * v));
-        let _ = writeln!(m, "## Model error per day\n");
+        let _ = writeln!(m, "Conditions: {}.\n", self.conditions.line());
+        let _ = writeln!(m, "## Claims\n");
         let _ = writeln!(
             m,
-            "Cells whose state, predicted for the slot's time (ST) or last observed (SO), differs from the ground truth, over the cells observed so far; the mean of the day's 96 slots, and Welch's two-sided t-test of ST against SO on those slots. The paper: ST's error significantly lower on days 3 to 5.\n"
+            "One seed: a verdict on a difference needs independent samples (seeds: `twin run --seeds A..B`); the slots of one run are one map seen again and again, so no test is made on them.\n"
         );
-        let _ = writeln!(m, "| day | ST error | SO error | p (ST vs SO) | ST lower? | ST changes | SO changes |");
-        let _ = writeln!(m, "|---:|---:|---:|---:|---|---:|---:|");
-        for d in self.day_rows() {
-            let lower = match (d.st_error, d.so_error, d.p_value) {
-                (Some(a), Some(b), Some(p)) if a < b && p < 0.05 => "yes, significantly",
-                (Some(a), Some(b), _) if a < b => "yes, not significantly",
-                (Some(_), Some(_), _) => "no",
-                _ => "–",
-            };
+        let _ = writeln!(m, "{}", claims_table(&self.claims(), &[]));
+        let _ = writeln!(m, "## Model error per day (Fig. 6)\n");
+        let _ = writeln!(
+            m,
+            "Cells whose state, predicted for the slot (ST) or last observed (SO), differs from the visible truth (every free cell and every surface cell of the office at that slot: what noise-free sweeps from everywhere would see), over the cells of it both maps had observed; the mean of the day's slots. Dynamic cells: those whose true state changes during the run.\n"
+        );
+        let _ = writeln!(m, "| day | ST | SO | ST dynamic | SO dynamic | ST static | SO static |");
+        let _ = writeln!(m, "|---:|---:|---:|---:|---:|---:|---:|");
+        let rows = self.day_rows();
+        for d in &rows {
+            let f =
+                |x: &Option<DayFigures>, g: fn(&DayFigures) -> f64| x.as_ref().map_or("–".to_string(), |x| pct(g(x)));
             let _ = writeln!(
                 m,
                 "| {} | {} | {} | {} | {} | {} | {} |",
                 d.day,
-                pct(d.st_error),
-                pct(d.so_error),
-                d.p_value.map_or("–".into(), |p| if p < 0.001 { "< 0.001".into() } else { format!("{p:.3}") }),
-                lower,
-                d.st_changes.map_or("–".into(), |c| c.to_string()),
-                d.so_changes.map_or("–".into(), |c| c.to_string())
+                f(&d.st, |x| x.error),
+                f(&d.so, |x| x.error),
+                f(&d.st, |x| x.error_dynamic),
+                f(&d.so, |x| x.error_dynamic),
+                f(&d.st, |x| x.error_static),
+                f(&d.so, |x| x.error_static)
             );
         }
-        let _ = writeln!(m, "\n## Tours\n");
-        let _ = writeln!(m, "The paper: about 30 % more tours in the afternoon than in the morning.\n");
-        let _ = writeln!(m, "| strategy | tours | morning (before 12:00) | afternoon | afternoon / morning | E_G expected (bits, mean) | information gained (bits, mean) | changes observed per tour (mean) |");
-        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|");
-        for r in self.results() {
-            let sp = Self::split(r);
-            let t = &r.record.tours;
-            let f = |g: fn(&super::TourRecord) -> f64| mean(&t.iter().map(g).collect::<Vec<_>>());
-            let _ = writeln!(
-                m,
-                "| {} | {} | {} | {} | {} | {:.0} | {:.0} | {:.0} |",
-                r.strategy.name(),
-                t.len(),
-                sp.morning,
-                sp.afternoon,
-                if sp.morning > 0 { format!("{:.2}", sp.afternoon as f64 / sp.morning as f64) } else { "–".into() },
-                f(|t| t.e_g),
-                f(|t| t.info_bits),
-                f(|t| t.changes as f64)
-            );
-        }
-        let _ = writeln!(m, "\n## Table I: predicted occupancy of six workplaces\n");
+        let _ = writeln!(m, "\n## Changes observed per tour (Fig. 3)\n");
         let _ = writeln!(
             m,
-            "Every hour, the mean predicted occupancy of each workplace's desk region (the cells a sweep can see of the box where its occupant sits) against the share of those cells truly occupied; the mean absolute deviation per location. The paper: SO 28 ± 8 %, ST 20 ± 4 %.\n"
+            "The paper's count: cells whose last-observed state, thresholded at 0.5 (a cell never seen at 0.5, so counted occupied), differs after the tour from before it; and its parts: first observations, flips the ground truth confirms (the cell's true state differs between its last two observations), and the others (noise). Means per tour.\n"
         );
-        let _ = writeln!(m, "| strategy | 1 | 2 | 3 | 4 | 5 | 6 | mean ± sd | the paper |");
-        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
-        for r in self.results() {
-            let v = Self::table1(r);
-            let cells: Vec<String> = v.iter().map(|x| format!("{:.0} %", 100.0 * x)).collect();
-            let paper = if r.strategy == Strategy::St { "20 ± 4 %" } else { "28 ± 8 %" };
+        let _ = writeln!(m, "| day | strategy | changes | first observations | confirmed flips | noise flips |");
+        let _ = writeln!(m, "|---:|---|---:|---:|---:|---:|");
+        for d in &rows {
+            for (name, x) in [("ST", &d.st), ("SO", &d.so)] {
+                if let Some(x) = x {
+                    let _ = writeln!(
+                        m,
+                        "| {} | {name} | {} | {} | {} | {} |",
+                        d.day,
+                        num(x.changes_per_tour, 0),
+                        num(x.first_per_tour, 0),
+                        num(x.confirmed_per_tour, 1),
+                        num(x.noise_per_tour, 0)
+                    );
+                }
+            }
+        }
+        let _ = writeln!(m, "\n## Tours\n");
+        let _ = writeln!(m, "| strategy | tours | before noon, days 3-5 | after noon, days 3-5 | E_G expected (bits, mean) | information gained (bits, mean) |");
+        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|");
+        for (r, f) in self.results().iter().zip([&self.figures.st, &self.figures.so].into_iter().flatten()) {
+            let t = &r.record.tours;
+            let g = |h: fn(&super::TourRecord) -> f64| mean(&t.iter().map(h).collect::<Vec<_>>());
             let _ = writeln!(
                 m,
-                "| {} | {} | {:.0} ± {:.0} % | {paper} |",
+                "| {} | {} | {} | {} | {} | {} |",
+                r.strategy.name(),
+                t.len(),
+                f.morning,
+                f.afternoon,
+                num(g(|t| t.e_g), 0),
+                num(g(|t| t.info_bits), 0)
+            );
+        }
+        let _ = writeln!(m, "\n## Table I: the six workplaces with a regular occupant\n");
+        let _ = writeln!(
+            m,
+            "Every hour, the mean predicted occupancy of the cells of the seated person a sensor can see, against that person's presence (0 or 1); the mean absolute deviation per location.\n"
+        );
+        if let Some(r) = self.results().first() {
+            let head: Vec<String> = r.record.table1_columns.iter().map(|c| format!("column {c}")).collect();
+            let _ = writeln!(m, "| strategy | {} | mean ± sd |", head.join(" | "));
+            let _ = writeln!(m, "|---|{}---:|", "---:|".repeat(head.len()));
+        }
+        let mut t1: Vec<(Strategy, Vec<f64>)> = Vec::new();
+        for (r, f) in self.results().iter().zip([&self.figures.st, &self.figures.so].into_iter().flatten()) {
+            let cells: Vec<String> = f.table1.iter().map(|x| format!("{:.0} %", 100.0 * x)).collect();
+            let _ = writeln!(
+                m,
+                "| {} | {} | {:.0} ± {:.0} % |",
                 r.strategy.name(),
                 cells.join(" | "),
-                100.0 * mean(&v),
-                100.0 * sd(&v)
+                100.0 * mean(&f.table1),
+                100.0 * sd(&f.table1)
+            );
+            t1.push((r.strategy, f.table1.clone()));
+        }
+        if let [(_, a), (_, b)] = &t1[..] {
+            let p = paired_t(a, b);
+            let _ = writeln!(
+                m,
+                "\nPaired t-test over the six locations, ST against SO: {} (the locations of one run, not independent runs).",
+                p.map_or("–".into(), |p| format!("p = {p:.3}"))
             );
         }
         let _ = writeln!(m, "\n## Runs\n");
         let _ = writeln!(
             m,
-            "| strategy | tours | sweeps | goals blocked | goals failed | goals dropped | driven (m) | cells observed | map (MB) | bytes per observed cell | cells seen in both states | shared histories |"
+            "| strategy | tours | sweeps | goals blocked | goals failed | goals dropped | driven (m) | cells observed | cells seen in both states | periodic cells | map (MB) | bytes per observed cell | scenes voxelized |"
         );
-        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
         for r in self.results() {
             let s = &r.summary;
             let _ = writeln!(
                 m,
-                "| {} | {} | {} | {} | {} | {} | {:.0} | {} | {:.1} | {:.1} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {:.1} | {:.1} | {} |",
                 r.strategy.name(),
                 s.tours,
                 s.sweeps,
@@ -328,68 +471,21 @@ impl<'a> Analysis<'a> {
                 s.dropped_goals,
                 s.driven_m,
                 s.cells_observed,
+                s.mixed_cells,
+                s.periodic_cells,
                 s.map_bytes as f64 / 1e6,
                 s.map_bytes as f64 / s.cells_observed.max(1) as f64,
-                s.mixed_cells,
-                s.histories
+                s.scenes_voxelized
             );
         }
-        let _ = writeln!(m, "\n## Against the paper\n");
-        let _ = writeln!(m, "{}", self.findings());
         if !plots.is_empty() {
             let _ = writeln!(m, "\n## Plots\n");
             for (file, caption) in plots {
                 let _ = writeln!(m, "![{caption}]({file})\n");
             }
         }
-        let _ = writeln!(m, "Wall time: {:.1} s. The CSV behind every plot is beside this report.", self.wall_s);
+        let _ = writeln!(m, "The CSV behind every plot is beside this report; wall-clock times are in `timings.json`.");
         m
-    }
-
-    /// What agrees with the paper and what does not, from the numbers, with what is known of why.
-    pub fn findings(&self) -> String {
-        let (Some(st), Some(so)) = (self.st, self.so) else {
-            return "Only one strategy was run: nothing to compare.".into();
-        };
-        let mut f = String::new();
-        let rows = self.day_rows();
-        let lower: Vec<i64> = rows
-            .iter()
-            .filter(|d| matches!((d.st_error, d.so_error, d.p_value), (Some(a), Some(b), Some(p)) if a < b && p < 0.05))
-            .map(|d| d.day)
-            .collect();
-        let _ = writeln!(
-            f,
-            "- Model error: ST significantly lower on day{} {:?} (the paper: days 3-5).",
-            if lower.len() == 1 { "" } else { "s" },
-            lower
-        );
-        let more: Vec<i64> = rows.iter().filter(|d| d.st_changes > d.so_changes).map(|d| d.day).collect();
-        let _ = writeln!(
-            f,
-            "- Changes observed: ST saw more than SO on day{} {:?} (the paper: from day 3 on). Most of the changes counted are not the office's: a sweep re-observes thousands of surface cells, and depth noise and grazing rays flip many of them between free and occupied (about {:.0} changes a tour for ST, {:.0} for SO), so the count says more about how much surface a tour sees than about what changed.",
-            if more.len() == 1 { "" } else { "s" },
-            more,
-            mean(&st.record.tours.iter().map(|t| t.changes as f64).collect::<Vec<_>>()),
-            mean(&so.record.tours.iter().map(|t| t.changes as f64).collect::<Vec<_>>())
-        );
-        let (ts, to) = (Self::table1(st), Self::table1(so));
-        let _ = writeln!(
-            f,
-            "- Table I: ST {:.0} ± {:.0} %, SO {:.0} ± {:.0} % (the paper: ST 20 ± 4 %, SO 28 ± 8 %), over the cells of each desk region a sweep can see (the shell of the seated person's box). Here SO does well: each tour's six sweeps of 4 m cover much of a 16 × 12 m office, so SO's last look at a desk is rarely old, while ST's order-2 model of a desk seen a few dozen times smooths its hours.",
-            100.0 * mean(&ts),
-            100.0 * sd(&ts),
-            100.0 * mean(&to),
-            100.0 * sd(&to)
-        );
-        let (a, b) = (Self::split(st), Self::split(so));
-        let _ = writeln!(
-            f,
-            "- Tours: afternoon / morning {:.2} for ST and {:.2} for SO (the paper: about 1.3).",
-            a.afternoon as f64 / a.morning.max(1) as f64,
-            b.afternoon as f64 / b.morning.max(1) as f64
-        );
-        f
     }
 
     /// Writes `report.md` (with `plots` already drawn in `dir`), `summary.json` and the CSVs.
@@ -405,24 +501,222 @@ impl<'a> Analysis<'a> {
     }
 }
 
+/// One variant of a set of runs (the headline or an ablation): its name, conditions and the
+/// figures of each seed.
+#[derive(Clone, Debug, Serialize, serde::Deserialize, PartialEq)]
+pub struct Variant {
+    pub name: String,
+    pub description: String,
+    pub seeds: Vec<SeedFigures>,
+}
+
+/// `summary.json` of a set of seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct AggregateJson {
+    pub seeds: Vec<u64>,
+    pub conditions: Conditions,
+    pub claims: Vec<Claim>,
+    pub ablations: Vec<AblationJson>,
+    /// Per seed, the figures the claims are made of.
+    pub figures: Vec<SeedFigures>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct AblationJson {
+    pub name: String,
+    pub description: String,
+    pub claims: Vec<Claim>,
+}
+
+/// The report of a set of seeds (the headline), with its ablations.
+pub struct Aggregate<'a> {
+    pub headline: &'a Variant,
+    pub conditions: Conditions,
+    pub ablations: &'a [Variant],
+}
+
+impl Aggregate<'_> {
+    pub fn claims(&self) -> Vec<Claim> {
+        claims(&self.headline.seeds)
+    }
+
+    fn ablation_claims(&self) -> Vec<(String, Vec<Claim>)> {
+        self.ablations.iter().map(|v| (v.name.clone(), claims(&v.seeds))).collect()
+    }
+
+    pub fn json(&self) -> AggregateJson {
+        AggregateJson {
+            seeds: self.headline.seeds.iter().map(|s| s.seed).collect(),
+            conditions: self.conditions.clone(),
+            claims: self.claims(),
+            ablations: self
+                .ablations
+                .iter()
+                .map(|v| AblationJson {
+                    name: v.name.clone(),
+                    description: v.description.clone(),
+                    claims: claims(&v.seeds),
+                })
+                .collect(),
+            figures: self.headline.seeds.clone(),
+        }
+    }
+
+    /// Per day and strategy, a per-seed figure's interval over seeds.
+    fn day_interval(
+        &self,
+        v: &Variant,
+        d: usize,
+        s: Strategy,
+        f: fn(&StrategyFigures) -> &Vec<f64>,
+    ) -> Option<super::aggregate::Interval> {
+        let vals: Vec<f64> = v
+            .seeds
+            .iter()
+            .filter_map(|x| if s == Strategy::St { x.st.as_ref() } else { x.so.as_ref() })
+            .filter_map(|f_| f(f_).get(d).copied())
+            .filter(|x| x.is_finite())
+            .collect();
+        (!vals.is_empty()).then(|| interval(&vals))
+    }
+
+    pub fn markdown(&self, title: &str, plots: &[(&str, &str)]) -> String {
+        let mut m = String::new();
+        let h = self.headline;
+        let seeds: Vec<u64> = h.seeds.iter().map(|s| s.seed).collect();
+        let _ = writeln!(m, "# {title}\n");
+        let _ = writeln!(m, "Conditions: {}. Seeds: {:?} ({} runs).\n", self.conditions.line(), seeds, seeds.len());
+        let _ = writeln!(m, "## Claims\n");
+        let _ = writeln!(
+            m,
+            "Each claim over the seeds (independent runs): the mean and its 95 % confidence interval (Student's t), a paired test of ST against SO per seed, and the verdict: `reproduced` when the test finds the paper's direction at the 5 % level (for day 2, when it finds no difference), `not reproduced` otherwise, `not comparable` when the runs cannot measure it.\n"
+        );
+        let ab = self.ablation_claims();
+        let _ = writeln!(m, "{}", claims_table(&self.claims(), &ab));
+        if !self.ablations.is_empty() {
+            let _ = writeln!(m, "## Ablations\n");
+            let _ = writeln!(
+                m,
+                "The same seeds under one change each; each cell: ours (mean [95 % CI]) and the verdict.\n"
+            );
+            let _ = writeln!(
+                m,
+                "| variant | what changes | {} |",
+                super::aggregate::CLAIM_IDS.map(|c| format!("`{c}`")).join(" | ")
+            );
+            let _ = writeln!(m, "|---|---|{}", "---|".repeat(super::aggregate::CLAIM_IDS.len()));
+            let row = |name: &str, desc: &str, cs: &[Claim]| -> String {
+                let cells: Vec<String> = cs
+                    .iter()
+                    .map(|c| {
+                        let scale = if c.quantity.contains("percentage points") { 100.0 } else { 1.0 };
+                        let d = if c.id.starts_with("changes") { 0 } else { 2 };
+                        c.ours.map_or(format!("– ({})", c.verdict), |i| {
+                            format!(
+                                "{:.d$} [{:.d$}, {:.d$}] ({})",
+                                i.mean * scale,
+                                i.ci95[0] * scale,
+                                i.ci95[1] * scale,
+                                c.verdict,
+                                d = d
+                            )
+                        })
+                    })
+                    .collect();
+                format!("| {name} | {desc} | {} |", cells.join(" | "))
+            };
+            let _ = writeln!(m, "{}", row(&h.name, &h.description, &self.claims()));
+            for (v, (_, cs)) in self.ablations.iter().zip(&ab) {
+                let _ = writeln!(m, "{}", row(&v.name, &v.description, cs));
+            }
+            let _ = writeln!(m);
+        }
+        let _ = writeln!(m, "## Model error per day (Fig. 6), over seeds\n");
+        let _ = writeln!(m, "On the cells both maps observed, against the visible truth; mean [95 % CI] over seeds.\n");
+        let _ = writeln!(m, "| day | ST | SO | ST dynamic cells | SO dynamic cells | ST static cells | SO static cells | changes per tour ST | SO | confirmed flips per tour ST | SO |");
+        let _ = writeln!(m, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        let days = h.seeds.iter().map(|s| s.days).min().unwrap_or(0) as usize;
+        let show = |i: Option<super::aggregate::Interval>, scale: f64, d: usize| {
+            i.map_or("–".to_string(), |i| {
+                format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale, d = d)
+            })
+        };
+        for d in 0..days {
+            let g = |s, f| self.day_interval(h, d, s, f);
+            let _ = writeln!(
+                m,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                d + 1,
+                show(g(Strategy::St, |f| &f.error), 100.0, 2),
+                show(g(Strategy::So, |f| &f.error), 100.0, 2),
+                show(g(Strategy::St, |f| &f.error_dynamic), 100.0, 1),
+                show(g(Strategy::So, |f| &f.error_dynamic), 100.0, 1),
+                show(g(Strategy::St, |f| &f.error_static), 100.0, 2),
+                show(g(Strategy::So, |f| &f.error_static), 100.0, 2),
+                show(g(Strategy::St, |f| &f.changes), 1.0, 0),
+                show(g(Strategy::So, |f| &f.changes), 1.0, 0),
+                show(g(Strategy::St, |f| &f.confirmed), 1.0, 1),
+                show(g(Strategy::So, |f| &f.confirmed), 1.0, 1),
+            );
+        }
+        if !plots.is_empty() {
+            let _ = writeln!(m, "\n## Plots\n");
+            for (file, caption) in plots {
+                let _ = writeln!(m, "![{caption}]({file})\n");
+            }
+        }
+        let _ = writeln!(m, "Each seed's own report, logs and maps are in its folder (`seed-N/`).");
+        m
+    }
+
+    /// Fig. 6 (model error per slot) or Fig. 3 (per day) as bands over seeds: (x in days, mean,
+    /// low, high) per strategy.
+    pub fn bands(
+        &self,
+        f: fn(&StrategyFigures) -> &Vec<f64>,
+        scale: f64,
+        x_of: fn(usize) -> f64,
+    ) -> Vec<(Strategy, Vec<(f64, f64, f64, f64)>)> {
+        let h = self.headline;
+        [Strategy::St, Strategy::So]
+            .into_iter()
+            .filter_map(|s| {
+                let per: Vec<&Vec<f64>> = h
+                    .seeds
+                    .iter()
+                    .filter_map(|x| if s == Strategy::St { x.st.as_ref() } else { x.so.as_ref() })
+                    .map(f)
+                    .collect();
+                let n = per.iter().map(|v| v.len()).min()?;
+                let pts = (0..n)
+                    .map(|k| {
+                        let vals: Vec<f64> = per.iter().map(|v| v[k]).filter(|x| x.is_finite()).collect();
+                        if vals.is_empty() {
+                            return (x_of(k), f64::NAN, f64::NAN, f64::NAN);
+                        }
+                        let i = interval(&vals);
+                        (x_of(k), i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale)
+                    })
+                    .collect();
+                Some((s, pts))
+            })
+            .collect()
+    }
+
+    pub fn write(&self, dir: &Path, title: &str, plots: &[(&str, &str)]) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join("report.md"), self.markdown(title, plots))?;
+        let json = serde_json::to_string_pretty(&self.json()).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("summary.json"), json)
+    }
+}
+
+/// Whether every claim of a set was judged (not `not comparable`): for tests and summaries.
+pub fn judged(claims: &[Claim]) -> usize {
+    claims.iter().filter(|c| c.verdict != Verdict::NotComparable).count()
+}
+
 /// Days (from 0) spanned by `days` days from the epoch: helper for plots.
 pub fn day_of(t: SimTime) -> f64 {
     t.ms() as f64 / DAY_MS as f64
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn welch_matches_a_known_case() {
-        // Two samples with means 20 and 22, computed by hand: t = -2.0 / sqrt(4/5 + 4/5) = -1.581,
-        // df = 8, two-sided p = 0.1525.
-        let a = [18.0, 20.0, 22.0, 18.0, 22.0];
-        let b = [20.0, 22.0, 24.0, 20.0, 24.0];
-        let p = welch_p(&a, &b).unwrap();
-        assert!((p - 0.1525).abs() < 0.001, "{p}");
-        assert_eq!(welch_p(&[1.0], &b), None);
-        assert_eq!(welch_p(&[1.0, 1.0], &[1.0, 1.0]), Some(1.0));
-    }
 }

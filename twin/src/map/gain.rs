@@ -18,6 +18,10 @@ use super::MapError;
 use serde::{Deserialize, Serialize};
 
 /// The sensor's field of view, for sweeps and for their expected gain.
+///
+/// The defaults are the paper's unit, as the authors' code states it (`CFremenGrid.cpp`, the
+/// information estimate: elevation ψ from −0.6 to 0.9 rad with z = −r·sin ψ, sensor at 1.69 m,
+/// range 4 m): 0.6 rad (34.4°) above the horizontal and 0.9 rad (51.6°) below it, 86° in all.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FieldOfView {
@@ -30,11 +34,30 @@ pub struct FieldOfView {
     pub tilt_max_deg: f64,
     /// A cell predicted at least this likely to be occupied stops a ray (for the gain).
     pub occupied_threshold: f64,
+    /// Whether a ray that returns nothing (no surface within the range) carves free space out to
+    /// the range. Off by default: a depth camera returns no depth there, and the authors' code
+    /// (`fremenGrid.cpp`, the subscribed depth callback) gives such a pixel a ray of length zero.
+    pub carve_no_return: bool,
 }
 
 impl Default for FieldOfView {
     fn default() -> Self {
-        FieldOfView { height: 1.7, range: 4.0, tilt_min_deg: -45.0, tilt_max_deg: 45.0, occupied_threshold: 0.7 }
+        FieldOfView {
+            height: 1.69,
+            range: 4.0,
+            tilt_min_deg: -(0.9f64.to_degrees()),
+            tilt_max_deg: 0.6f64.to_degrees(),
+            occupied_threshold: 0.7,
+            carve_no_return: false,
+        }
+    }
+}
+
+impl FieldOfView {
+    /// The symmetric 360° × 90° band (±45°) at 1.7 m, carving to the range: the map's benchmark
+    /// sweeps and the demo room.
+    pub fn band_90() -> Self {
+        FieldOfView { height: 1.7, tilt_min_deg: -45.0, tilt_max_deg: 45.0, carve_no_return: true, ..Self::default() }
     }
 }
 

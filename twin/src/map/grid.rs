@@ -199,6 +199,13 @@ impl Block {
         })
     }
 
+    /// Whether cell `l`'s model has a periodic component (a component of non-zero amplitude).
+    fn periodic(&self, l: usize, order: usize) -> bool {
+        self.pred
+            .as_ref()
+            .is_some_and(|p| (0..order).any(|i| p.re[i * BLOCK_CELLS + l] != 0.0 || p.im[i * BLOCK_CELLS + l] != 0.0))
+    }
+
     /// Heap bytes of the block (its table entry not included).
     fn bytes(&self, order: usize) -> usize {
         let pred = match self.pred {
@@ -206,6 +213,30 @@ impl Block {
             None => 0,
         };
         BLOCK_CELLS * (4 + 1) + std::mem::size_of::<Block>() + pred
+    }
+}
+
+/// How a cell's periodic components are chosen among the candidates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Components {
+    /// The paper's plain model: the `order` strongest components, however weak.
+    Plain,
+    /// The `order` strongest among the components significant at level `alpha`: a component of
+    /// period c enters only where its power |γc|² exceeds what the cell's observations give by
+    /// chance. Under no periodicity (independent observations with the cell's mean α0),
+    /// E|γc|² = α0(1 − α0)(1 − |ēc|²)/N, with ēc = Σe^(−jωc t)/N of the cell's own sampling
+    /// times, and |γc|²/E|γc|² is close to exponential (Schuster's periodogram test); with a
+    /// Bonferroni correction over the K candidates the threshold is ln(K/alpha) times E|γc|².
+    Significant { alpha: f64 },
+}
+
+impl Components {
+    /// The threshold on |γ|²/E|γ|² (0: every component passes).
+    fn threshold(self, candidates: usize) -> f32 {
+        match self {
+            Components::Plain => 0.0,
+            Components::Significant { alpha } => (candidates as f64 / alpha).ln().max(0.0) as f32,
+        }
     }
 }
 
@@ -227,6 +258,9 @@ pub struct Map4D {
     hits: Vec<u32>,
     /// Threads that walk a sweep's rays (results do not depend on it).
     threads: usize,
+    /// How components are chosen, and its threshold (see [`Components`]).
+    components: Components,
+    threshold: f32,
     /// Σ over observed cells of a hash of (position, state, record), kept up to date by every
     /// update: the map's digest in O(1), whatever the layout in memory.
     content: u64,
@@ -258,8 +292,47 @@ impl Map4D {
             marks: Marks::default(),
             hits: Vec::new(),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
+            components: Components::Plain,
+            threshold: 0.0,
             content: 0,
         })
+    }
+
+    /// How components are chosen.
+    pub fn components(&self) -> Components {
+        self.components
+    }
+
+    /// Chooses components this way from now on, and again for every cell seen in both states.
+    /// The learning records (and so the digest) do not change: only what the cells predict.
+    pub fn set_components(&mut self, c: Components) -> Result<(), MapError> {
+        if let Components::Significant { alpha } = c {
+            if !(alpha > 0.0 && alpha < 1.0) {
+                return Err(MapError::Config { key: "map.significance".into(), reason: "must be in (0, 1)".into() });
+            }
+        }
+        self.components = c;
+        self.threshold = c.threshold(self.periods.len());
+        let k = self.periods.len();
+        let mut sc = CellScratch::new(k, self.threshold);
+        for (_, block) in &mut self.blocks {
+            for l in 0..BLOCK_CELLS {
+                let slot = block.slot[l];
+                if slot != NONE && Records::is_mixed(slot) {
+                    let [n, o] = self.records.counts(slot, false);
+                    refresh_record(
+                        block.pred_mut(self.order),
+                        l,
+                        self.order,
+                        n,
+                        o,
+                        self.records.mixed_sums(slot),
+                        &mut sc,
+                    );
+                }
+            }
+        }
+        Ok(())
     }
 
     pub fn geometry(&self) -> &GridGeometry {
@@ -282,6 +355,15 @@ impl Map4D {
     /// Observed cells that have been seen in both states.
     pub fn mixed_cells(&self) -> usize {
         self.records.mixed()
+    }
+
+    /// Observed cells whose model has a periodic component.
+    pub fn periodic_cells(&self) -> usize {
+        self.blocks
+            .iter()
+            .filter(|(_, b)| b.pred.is_some())
+            .map(|(_, b)| (0..BLOCK_CELLS).filter(|&l| b.periodic(l, self.order)).count())
+            .sum()
     }
 
     /// Histories shared by the uniform cells (cells always seen in one state, and by the same
@@ -464,7 +546,7 @@ impl Map4D {
         }
         // Update every marked cell once, in linear order.
         self.records.begin_sweep();
-        let mut scratch = CellScratch::new(k);
+        let mut scratch = CellScratch::new(k, self.threshold);
         for (r, row) in marks.chunks_exact_mut(w[0]).enumerate() {
             let (y, z) = (lo[1] + (r % w[1]) as u32, lo[2] + (r / w[1]) as u32);
             for (dx, m) in row.iter_mut().enumerate() {
@@ -702,9 +784,8 @@ impl Map4D {
         Some(fremen::Model { alpha0: pred.alpha0[l] as f64, components: comps })
     }
 
-    /// The cells predicted occupied at `t` (p > 0.5), each with whether it is periodic (seen in
-    /// both states, so its model has components) or static (seen in one state only): the map's
-    /// picture as the paper's Fig. 1 draws it.
+    /// The cells predicted occupied at `t` (p > 0.5), each with whether it is periodic (its model
+    /// has a periodic component) or static: the map's picture as the paper's Fig. 1 draws it.
     pub fn occupied_cells(&self, t: SimTime) -> Vec<([u32; 3], bool)> {
         let mut pred = vec![0.0f32; self.geom.len()];
         if self.predict(t, &mut pred).is_err() {
@@ -724,7 +805,7 @@ impl Map4D {
                     continue;
                 }
                 if pred[self.geom.index(c[0], c[1], c[2])] > 0.5 {
-                    out.push((c, Records::is_mixed(b.slot[l])));
+                    out.push((c, b.periodic(l, self.order)));
                 }
             }
         }
@@ -732,8 +813,8 @@ impl Map4D {
         out
     }
 
-    /// The cells seen in both states (periodic) whose value in `pred` (a map of this grid, in
-    /// linear order) is above 0.5, in linear order.
+    /// The periodic cells (whose model has a periodic component) whose value in `pred` (a map of
+    /// this grid, in linear order) is above 0.5, in linear order.
     pub fn periodic_occupied(&self, pred: &[f32]) -> Vec<[u32; 3]> {
         let [bx, by, _] = self.geom.blocks();
         let mut out = Vec::new();
@@ -741,7 +822,7 @@ impl Map4D {
             let bi = bi as usize;
             let (x0, y0, z0) = ((bi % bx) * BLOCK, ((bi / bx) % by) * BLOCK, (bi / (bx * by)) * BLOCK);
             for l in 0..BLOCK_CELLS {
-                if !Records::is_mixed(b.slot[l]) {
+                if !Records::is_mixed(b.slot[l]) || !b.periodic(l, self.order) {
                     continue;
                 }
                 let c = [(x0 + (l & 7)) as u32, (y0 + ((l >> 3) & 7)) as u32, (z0 + (l >> 6)) as u32];
@@ -816,7 +897,7 @@ impl Map4D {
         self.content =
             self.content.wrapping_add(cell_term((b * BLOCK_CELLS + l) as u64, state, self.records.record_hash(slot)));
         if Records::is_mixed(slot) {
-            let mut sc = CellScratch::new(k);
+            let mut sc = CellScratch::new(k, self.threshold);
             let sums = self.records.mixed_sums(slot);
             refresh_record(block.pred_mut(self.order), l, self.order, counts[0], counts[1], sums, &mut sc);
         } else if let Some(pred) = &mut block.pred {
@@ -931,17 +1012,19 @@ fn mark_rays(
     (st, hits)
 }
 
-/// Scratch space for refreshing a cell's prediction record.
+/// Scratch space for refreshing a cell's prediction record, and the significance threshold.
 struct CellScratch {
     mags: Vec<f32>,
     gre: Vec<f32>,
     gim: Vec<f32>,
     top: Vec<usize>,
+    /// A component enters only if |γ|² > threshold · E|γ|² under no periodicity (0: all do).
+    threshold: f32,
 }
 
 impl CellScratch {
-    fn new(k: usize) -> Self {
-        CellScratch { mags: vec![0.0; k], gre: vec![0.0; k], gim: vec![0.0; k], top: Vec::new() }
+    fn new(k: usize, threshold: f32) -> Self {
+        CellScratch { mags: vec![0.0; k], gre: vec![0.0; k], gim: vec![0.0; k], top: Vec::new(), threshold }
     }
 }
 
@@ -975,10 +1058,22 @@ fn refresh_record(block: &mut Pred, l: usize, order: usize, n: u32, o: u32, sums
         sc.gim[i] = gi;
         sc.mags[i] = gr * gr + gi * gi;
     }
+    if sc.threshold > 0.0 {
+        // Schuster's test (see `Components::Significant`): the power a period shows by chance in
+        // this cell's own sampling times, scaled by the threshold; weaker components are out.
+        let var = a0 * (1.0 - a0) * inv_n;
+        for i in 0..k {
+            let (er, ei) = (b_re[i] * inv_n, b_im[i] * inv_n);
+            let chance = var * (1.0 - (er * er + ei * ei)).max(0.0);
+            if sc.mags[i] <= sc.threshold * chance {
+                sc.mags[i] = -1.0;
+            }
+        }
+    }
     fremen::top_n(&sc.mags, order, &mut sc.top);
     for i in 0..order {
         let j = i * BLOCK_CELLS + l;
-        match sc.top.get(i) {
+        match sc.top.get(i).filter(|&&c| sc.mags[c] >= 0.0) {
             // A static cell (all observations alike) has γ = 0 exactly; its zero components
             // still predict its mean.
             Some(&c) => {
@@ -1136,7 +1231,7 @@ mod tests {
     #[test]
     fn the_digest_kept_up_to_date_is_the_digest_computed_afresh() {
         use crate::demo::{demo_times, Scene, DEMO_STOPS};
-        let fov = crate::map::FieldOfView::default();
+        let fov = crate::map::FieldOfView::band_90();
         let dirs = fov.directions(120, 40);
         let scene = Scene::builtin();
         let mut m =
@@ -1155,7 +1250,7 @@ mod tests {
     #[test]
     fn every_history_counts_the_cells_that_refer_to_it() {
         use crate::demo::{demo_times, Scene, DEMO_STOPS};
-        let fov = crate::map::FieldOfView::default();
+        let fov = crate::map::FieldOfView::band_90();
         let dirs = fov.directions(120, 40);
         let scene = Scene::builtin();
         let mut m =
@@ -1189,7 +1284,7 @@ mod tests {
     #[test]
     fn thread_count_does_not_change_the_map() {
         use crate::demo::{demo_times, Scene, DEMO_STOPS};
-        let fov = crate::map::FieldOfView::default();
+        let fov = crate::map::FieldOfView::band_90();
         let dirs = fov.directions(200, 60);
         let scene = Scene::builtin();
         let mut maps: Vec<Map4D> = (1..=3)

@@ -15,7 +15,7 @@ mod records;
 pub mod store;
 
 pub use gain::{FieldOfView, InfoMap, RayTree};
-pub use grid::{CellState, GridGeometry, IntegrateStats, Map4D, Ray, Sweep};
+pub use grid::{CellState, Components, GridGeometry, IntegrateStats, Map4D, Ray, Sweep};
 
 use crate::kernel::SimTime;
 use serde::{Deserialize, Serialize};
@@ -53,12 +53,27 @@ pub struct MapConfig {
     pub periods: String,
     /// FreMEn order n (0 = static model).
     pub order: usize,
+    /// How a cell's components are chosen: `significant` (the default: only components whose
+    /// amplitude exceeds what the cell's observations give by chance, Schuster's periodogram test
+    /// with a Bonferroni correction over the candidates, at level `significance`) or `plain` (the
+    /// paper's: the `order` strongest, however weak).
+    pub components: String,
+    /// The level of the significance test (`components = "significant"`).
+    pub significance: f64,
 }
 
 impl Default for MapConfig {
     /// The real deployment's size: 16 × 12 × 3 m at 0.1 m.
     fn default() -> Self {
-        MapConfig { origin: [0.0; 3], size: [160, 120, 30], resolution: 0.1, periods: "day".into(), order: 2 }
+        MapConfig {
+            origin: [0.0; 3],
+            size: [160, 120, 30],
+            resolution: 0.1,
+            periods: "day".into(),
+            order: 2,
+            components: "significant".into(),
+            significance: 0.05,
+        }
     }
 }
 
@@ -72,8 +87,30 @@ impl MapConfig {
             .map_err(|e| MapError::Config { key: "map.periods".into(), reason: e.to_string() })
     }
 
+    /// The component selection the keys name.
+    pub fn selection(&self) -> Result<Components, MapError> {
+        match self.components.as_str() {
+            "plain" => Ok(Components::Plain),
+            "significant" => {
+                if !(self.significance > 0.0 && self.significance < 1.0) {
+                    return Err(MapError::Config {
+                        key: "map.significance".into(),
+                        reason: "must be in (0, 1)".into(),
+                    });
+                }
+                Ok(Components::Significant { alpha: self.significance })
+            }
+            other => Err(MapError::Config {
+                key: "map.components".into(),
+                reason: format!("`{other}`: expected `significant` or `plain`"),
+            }),
+        }
+    }
+
     /// An empty map of this configuration (validating every key).
     pub fn build(&self) -> Result<Map4D, MapError> {
-        Map4D::new(self.geometry()?, self.candidate_periods()?, self.order)
+        let mut m = Map4D::new(self.geometry()?, self.candidate_periods()?, self.order)?;
+        m.set_components(self.selection()?)?;
+        Ok(m)
     }
 }

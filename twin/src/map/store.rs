@@ -1,8 +1,9 @@
 //! Saving and loading a whole 4D map, so a lifelong robot keeps its map across restarts.
 //!
-//! Format (little endian), version 2:
+//! Format (little endian), version 3:
 //! `b"TWIN4DM\0"`, version `u32`, the grid (origin 3×f64, resolution f64, size 3×u32), the order
-//! `u32`, the candidate periods (`u32` count, then base ms `u64` and divisor `u32` each); the
+//! `u32`, the component selection (`u32`: 0 plain, 1 significant, then its level `f64`), the
+//! candidate periods (`u32` count, then base ms `u64` and divisor `u32` each); the
 //! histories of the uniform cells (`u32` count; per history its count `u32` and its 2K sums Σe
 //! `f32`, numbered in the order cells first refer to them, equal ones written once); the allocated
 //! blocks (`u32` count; per block: its index `u32`, 512 state bytes, the number of observed cells
@@ -11,7 +12,8 @@
 //! sums `f32` (a cell seen in both states)); and last a CRC-32 of everything before it. The same
 //! map content gives the same bytes, whatever its layout in memory.
 //!
-//! Version 1 (still read): no histories; every observed cell with its two counts and 4K sums.
+//! Version 2 (still read): no component selection (plain). Version 1 (still read): no selection,
+//! no histories; every observed cell with its two counts and 4K sums.
 //!
 //! Prediction records are not stored: they are recomputed from the sums on load with the same
 //! code as after an update, so a loaded map predicts bit for bit what the saved one did.
@@ -22,7 +24,7 @@ use super::MapError;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"TWIN4DM\0";
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 /// More observations than a cell can take in a lifetime (the counts must not overflow later).
 const MAX_COUNT: u32 = 1 << 31;
 /// A cell's word in version 2: its history's number follows.
@@ -42,6 +44,13 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
         w.extend_from_slice(&d.to_le_bytes());
     }
     w.extend_from_slice(&(map.order() as u32).to_le_bytes());
+    match map.components() {
+        super::Components::Plain => w.extend_from_slice(&0u32.to_le_bytes()),
+        super::Components::Significant { alpha } => {
+            w.extend_from_slice(&1u32.to_le_bytes());
+            w.extend_from_slice(&alpha.to_le_bytes());
+        }
+    }
     w.extend_from_slice(&(map.periods().len() as u32).to_le_bytes());
     for p in map.periods() {
         w.extend_from_slice(&p.base_ms.to_le_bytes());
@@ -160,8 +169,8 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         return Err(format!("truncated at byte {} in the header", bytes.len()));
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-    if version != VERSION && version != 1 {
-        return Err(format!("format version {version}, this program reads versions 1 and {VERSION}"));
+    if !(1..=VERSION).contains(&version) {
+        return Err(format!("format version {version}, this program reads versions 1 to {VERSION}"));
     }
     let (body, crc) = bytes.split_at(bytes.len() - 4);
     let mut r = Reader { b: body, pos: 12 };
@@ -169,6 +178,15 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     let resolution = r.f64("the resolution")?;
     let dims = [r.u32("the size")?, r.u32("the size")?, r.u32("the size")?];
     let order = r.u32("the order")? as usize;
+    let components = if version >= 3 {
+        match r.u32("the component selection")? {
+            0 => super::Components::Plain,
+            1 => super::Components::Significant { alpha: r.f64("the significance level")? },
+            c => return Err(format!("component selection {c} at byte {}: expected 0 or 1", r.pos - 4)),
+        }
+    } else {
+        super::Components::Plain
+    };
     let k = r.u32("the period count")? as usize;
     if k > u16::MAX as usize {
         return Err(format!("{k} candidate periods is more than any map has"));
@@ -184,6 +202,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     let stored = u32::from_le_bytes(crc.try_into().unwrap());
     let geom = GridGeometry::new(origin, resolution, dims).map_err(|e| e.to_string())?;
     let mut map = Map4D::new(geom, periods, order).map_err(|e| e.to_string())?;
+    map.set_components(components).map_err(|e| e.to_string())?;
     // Version 2: the histories (their numbers in the map are those of the file: it is fresh).
     let mut hist_n: Vec<u32> = Vec::new();
     if version >= 2 {
@@ -308,11 +327,17 @@ mod tests {
     use crate::kernel::SimTime;
     use crate::map::{FieldOfView, MapConfig};
 
+    /// A learned map, its components chosen the plain way (the layout the older versions knew).
     fn learned() -> Map4D {
-        let cfg = MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() };
+        learned_with("plain")
+    }
+
+    fn learned_with(components: &str) -> Map4D {
+        let cfg =
+            MapConfig { size: [80, 60, 30], resolution: 0.2, components: components.into(), ..Default::default() };
         let mut m = cfg.build().unwrap();
         let scene = Scene::builtin();
-        let fov = FieldOfView::default();
+        let fov = FieldOfView::band_90();
         let dirs = fov.directions(180, 46);
         for (i, t) in demo_times(2).into_iter().enumerate() {
             let s = DEMO_STOPS[i % DEMO_STOPS.len()];
@@ -323,13 +348,15 @@ mod tests {
 
     #[test]
     fn load_gives_identical_predictions_bit_for_bit() {
-        let m = learned();
+        let m = learned_with("significant");
+        assert!(m.periodic_cells() < m.mixed_cells(), "the test leaves some mixed cells without components");
         let dir = std::env::temp_dir().join(format!("twin-store-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("map.t4d");
         save(&m, &path).unwrap();
         let l = load(&path).unwrap();
         assert_eq!(m.digest(), l.digest());
+        assert_eq!(m.components(), l.components());
         assert_eq!(m.observed_cells(), l.observed_cells());
         let n = m.geometry().len();
         let (mut a, mut b) = (vec![0.0f32; n], vec![0.0f32; n]);
@@ -344,9 +371,12 @@ mod tests {
     /// Version 1's layout (every cell with its counts and sums), as earlier programs wrote it.
     fn to_bytes_v1(map: &Map4D) -> Vec<u8> {
         let v2 = to_bytes(map);
-        // The header up to the periods is the same in both versions.
-        let head = 8 + 4 + 24 + 8 + 12 + 4 + 4 + 12 * map.periods().len();
-        let mut w = v2[..head].to_vec();
+        // The header up to the periods is the same in both versions, but for version 3's
+        // component selection (4 bytes for the plain one).
+        let pre = 8 + 4 + 24 + 8 + 12 + 4;
+        let head = pre + 4 + 4 + 12 * map.periods().len();
+        let mut w = v2[..pre].to_vec();
+        w.extend_from_slice(&v2[pre + 4..head]);
         w[8..12].copy_from_slice(&1u32.to_le_bytes());
         let blocks: Vec<_> = map.ordered_blocks().collect();
         let mut sums = Vec::new();
@@ -380,7 +410,7 @@ mod tests {
             assert_eq!(to_bytes(l), bytes);
         }
         // Both go on exactly as the original does.
-        let fov = FieldOfView::default();
+        let fov = FieldOfView::band_90();
         let dirs = fov.directions(180, 46);
         let scene = Scene::builtin();
         let (mut m, mut a) = (m, a);
@@ -394,9 +424,10 @@ mod tests {
         assert_eq!(m.histories(), a.histories());
     }
 
-    /// Version 2 bytes rebuilt with their histories and blocks changed by `f`, checksum renewed.
+    /// Version 3 bytes (plain selection) rebuilt with their histories and blocks changed by `f`,
+    /// checksum renewed.
     fn edited(bytes: &[u8], k: usize, f: impl FnOnce(&mut Vec<Vec<u8>>, &mut Vec<Vec<u8>>)) -> Vec<u8> {
-        let head = 8 + 4 + 24 + 8 + 12 + 4 + 4 + 12 * k;
+        let head = 8 + 4 + 24 + 8 + 12 + 4 + 4 + 4 + 12 * k;
         let u32_at = |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
         let mut at = head;
         let nh = u32_at(bytes, at);

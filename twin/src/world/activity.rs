@@ -10,6 +10,9 @@ use super::{WorldError, WorldFile};
 use crate::kernel::{SimTime, Stream, DAY_MS, HOUR_MS, MINUTE_MS};
 use std::path::Path;
 
+/// The real database's week (`ww_july.txt`, MIT licence: `twin/data/witham_wharf/`), built in.
+pub const WITHAM_JULY_TEXT: &str = include_str!("../../data/witham_wharf/ww_july.txt");
+
 /// One change of an object's state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Change {

@@ -328,20 +328,66 @@ pub struct DepthSensor {
     pub rays: usize,
     /// Nearest range, metres.
     pub range_min: f64,
+    /// Which sensor `noise_at_1m` and `dropout` describe, when a config does not set them:
+    /// `ideal` (the default) or `xtion`.
+    pub preset: SensorPreset,
     /// Depth noise standard deviation at 1 m, metres; it grows with the square of the range (a
-    /// Kinect-like structured-light sensor: 1.5 mm at 1 m, 2.4 cm at 4 m).
+    /// structured-light sensor such as the Xtion: 1.5 mm at 1 m, 2.4 cm at 4 m).
     pub noise_at_1m: f64,
     /// Share of rays that return nothing.
     pub dropout: f64,
 }
 
+/// The sensor presets.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorPreset {
+    /// The paper's simulation (MORSE): exact depth, every ray returns.
+    #[default]
+    Ideal,
+    /// A structured-light camera like the paper's real robot's Asus Xtion: depth noise growing
+    /// with the square of the range (1.5 mm at 1 m) and 1 % of rays with no return.
+    Xtion,
+}
+
+impl SensorPreset {
+    /// (noise_at_1m, dropout) of the preset.
+    pub fn values(self) -> (f64, f64) {
+        match self {
+            SensorPreset::Ideal => (0.0, 0.0),
+            SensorPreset::Xtion => (0.0015, 0.01),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorPreset::Ideal => "ideal",
+            SensorPreset::Xtion => "xtion",
+        }
+    }
+}
+
 impl Default for DepthSensor {
     fn default() -> Self {
-        DepthSensor { fov: Default::default(), rays: 100_000, range_min: 0.05, noise_at_1m: 0.0015, dropout: 0.01 }
+        let (noise_at_1m, dropout) = SensorPreset::Ideal.values();
+        DepthSensor {
+            fov: Default::default(),
+            rays: 100_000,
+            range_min: 0.05,
+            preset: SensorPreset::Ideal,
+            noise_at_1m,
+            dropout,
+        }
     }
 }
 
 impl DepthSensor {
+    /// Takes the preset's noise and dropout.
+    pub fn apply_preset(&mut self, p: SensorPreset) {
+        self.preset = p;
+        (self.noise_at_1m, self.dropout) = p.values();
+    }
+
     /// A sweep from `position` (x, y on the floor) at time `t` of `scene`: rays ending at the first
     /// surface (with noise, a hit) or at the maximum range; dropped rays are left out. The ranges
     /// are whole millimetres, as a depth camera gives them ([`Self::ranges`]), so a sweep is
@@ -350,7 +396,7 @@ impl DepthSensor {
         let o = self.origin(position);
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
         let ranges = self.ranges(scene, position, dirs, rng, threads);
-        Sweep { time: t, origin: o, rays: rays_from_ranges(o, dirs, &ranges, self.fov.range) }
+        Sweep { time: t, origin: o, rays: rays_from_ranges(o, dirs, &ranges, self.fov.range, self.fov.carve_no_return) }
     }
 
     /// The sensor's position for a robot at `position`.
@@ -424,10 +470,10 @@ pub const RANGE_MAX: u16 = u16::MAX;
 
 /// The rays of a sweep from `origin` along `dirs` with `ranges` (millimetres, see
 /// [`DepthSensor::ranges`]), `range` the maximum range in metres.
-pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], range: f64) -> Vec<Ray> {
+pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], range: f64, carve: bool) -> Vec<Ray> {
     dirs.iter()
         .zip(ranges)
-        .filter(|(_, &r)| r != RANGE_DROPPED)
+        .filter(|(_, &r)| r != RANGE_DROPPED && (carve || r != RANGE_MAX))
         .map(|(d, &r)| {
             let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
             Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
@@ -456,7 +502,7 @@ impl SweepDecoder {
             crate::map::FieldOfView { tilt_min_deg: sweep.tilt_min_deg, tilt_max_deg: sweep.tilt_max_deg, ..fov }
                 .directions(sweep.pan as usize, sweep.tilt as usize)
         });
-        rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range)
+        rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range, self.fov.carve_no_return)
     }
 }
 
@@ -518,7 +564,7 @@ mod tests {
         // The sweep is rebuilt exactly from its ranges.
         let mut rng = crate::kernel::Seeds::new(1).stream("robot.sensor");
         let ranges = exact.ranges(&scene, [4.5, 6.5], &dirs, &mut rng, 1);
-        assert_eq!(rays_from_ranges(s.origin, &dirs, &ranges, exact.fov.range), s.rays);
+        assert_eq!(rays_from_ranges(s.origin, &dirs, &ranges, exact.fov.range, exact.fov.carve_no_return), s.rays);
         // +x at 1.7 m: nothing within 4 m; +y: nothing either (the north wall is 6.5 m away).
         assert!(!s.rays[1].hit && (s.rays[1].end[0] - 8.5).abs() < 1e-5);
         assert!(!s.rays[2].hit);

@@ -1,0 +1,512 @@
+//! The one aggregation of runs into claims: per seed, the figures each claim is made of
+//! ([`SeedFigures`], computed from one run's results and kept in its `summary.json`); over seeds,
+//! each claim's mean, its 95 % confidence interval, a paired test of ST against SO, and a verdict
+//! against the paper ([`claims`]).
+//!
+//! Slots of one run are not independent samples (one map, seen 96 times a day), so no test is
+//! ever made over slots: the samples are seeds. One seed gets no significance claim ("one seed:
+//! no test").
+
+use super::report::StrategyResult;
+use super::Strategy;
+use crate::kernel::{SimTime, DAY_MS};
+use serde::{Deserialize, Serialize};
+use statrs::distribution::{ContinuousCDF, StudentsT};
+
+/// One strategy's figures in one run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StrategyFigures {
+    /// Per day (index 0: day 1), the mean over the day's slots of the model error on the cells
+    /// every strategy's map had observed (NaN before any): all cells, dynamic cells, static cells.
+    pub error: Vec<f64>,
+    pub error_dynamic: Vec<f64>,
+    pub error_static: Vec<f64>,
+    /// Every slot's model error on those cells (NaN before any), for Fig. 6.
+    pub slot_error: Vec<f64>,
+    /// Per day, the mean per tour of the changes observed (the paper's count), and its parts.
+    pub changes: Vec<f64>,
+    pub first: Vec<f64>,
+    pub confirmed: Vec<f64>,
+    pub noise: Vec<f64>,
+    /// Per Table I location, the mean absolute deviation of predicted from true presence.
+    pub table1: Vec<f64>,
+    /// Tours started before and after noon on days 3 to 5.
+    pub morning: usize,
+    pub afternoon: usize,
+    /// Slots allotted before and after noon on days 3 to 5 (for the random allotment).
+    pub allotted_morning: usize,
+    pub allotted_afternoon: usize,
+}
+
+/// The figures of one run (one seed).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SeedFigures {
+    pub seed: u64,
+    pub days: i64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub st: Option<StrategyFigures>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub so: Option<StrategyFigures>,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// The mean of the finite values (NaN if none).
+fn mean_finite(v: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
+    mean(&v)
+}
+
+impl StrategyFigures {
+    /// From one strategy's results; `per_day` slots a day, `allotted_every` and `offset` the
+    /// strategy's allotment.
+    pub fn of(r: &StrategyResult, days: i64, per_day: u32, allotted_every: u32, offset: u32) -> Self {
+        let by_day = |f: &dyn Fn(&super::metrics::SlotScore) -> f64| -> Vec<f64> {
+            (0..days).map(|d| mean_finite(r.scores.iter().filter(|s| s.time.day() == d).map(f))).collect()
+        };
+        let tours_day = |d: i64, f: &dyn Fn(&super::metrics::ChangeCount) -> u64| -> f64 {
+            let v: Vec<f64> =
+                r.record.tours.iter().filter(|t| t.start.day() == d).map(|t| f(&t.changes) as f64).collect();
+            mean(&v)
+        };
+        let changes = |f: &dyn Fn(&super::metrics::ChangeCount) -> u64| -> Vec<f64> {
+            (0..days).map(|d| tours_day(d, f)).collect()
+        };
+        let late = |t: SimTime| t.day() >= 2;
+        let noon = |t: SimTime| t.time_of_day_ms() < DAY_MS / 2;
+        let morning = r.record.tours.iter().filter(|t| late(t.start) && noon(t.start)).count();
+        let afternoon = r.record.tours.iter().filter(|t| late(t.start) && !noon(t.start)).count();
+        let late_days = (days - 2).max(0) as usize;
+        let allotted: usize = (0..per_day).filter(|s| s % allotted_every == offset % allotted_every).count();
+        let allotted_m = (0..per_day / 2).filter(|s| s % allotted_every == offset % allotted_every).count();
+        StrategyFigures {
+            error: by_day(&|s| s.error()),
+            error_dynamic: by_day(&|s| s.dynamic_error()),
+            error_static: by_day(&|s| s.static_error()),
+            slot_error: r.scores.iter().map(|s| s.error()).collect(),
+            changes: changes(&|c| c.changes),
+            first: changes(&|c| c.first),
+            confirmed: changes(&|c| c.confirmed),
+            noise: changes(&|c| c.noise),
+            table1: r
+                .record
+                .table1
+                .iter()
+                .map(|v| mean(&v.iter().map(|s| s.deviation()).collect::<Vec<_>>()))
+                .collect(),
+            morning,
+            afternoon,
+            allotted_morning: allotted_m * late_days,
+            allotted_afternoon: (allotted - allotted_m) * late_days,
+        }
+    }
+}
+
+impl SeedFigures {
+    pub fn of(results: &[StrategyResult], cfg: &super::Config) -> Self {
+        let e = &cfg.experiment;
+        let per_day = 24 * 60 / e.slot_minutes;
+        let find = |s: Strategy, offset: u32| {
+            results
+                .iter()
+                .find(|r| r.strategy == s)
+                .map(|r| StrategyFigures::of(r, e.days, per_day, e.allotted_every_slots, offset))
+        };
+        SeedFigures { seed: e.seed, days: e.days, st: find(Strategy::St, 0), so: find(Strategy::So, 1) }
+    }
+}
+
+/// A mean with its 95 % confidence interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    pub mean: f64,
+    pub ci95: [f64; 2],
+}
+
+/// The mean of `v` and its 95 % confidence interval (Student's t with n − 1 degrees of freedom;
+/// with one value, the interval is that value).
+pub fn interval(v: &[f64]) -> Interval {
+    let n = v.len();
+    let m = mean(v);
+    if n < 2 {
+        return Interval { mean: m, ci95: [m, m] };
+    }
+    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).map_or(f64::NAN, |d| d.inverse_cdf(0.975));
+    let h = t * sd / (n as f64).sqrt();
+    Interval { mean: m, ci95: [m - h, m + h] }
+}
+
+/// The two-sided p-value of Student's paired t-test of `a` against `b` (the same length, one
+/// pair per independent sample); `None` with fewer than two pairs. No spread in the differences:
+/// 1 if they are all 0, else 0.
+pub fn paired_t(a: &[f64], b: &[f64]) -> Option<f64> {
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    one_sample_t(&d, 0.0)
+}
+
+/// The two-sided p-value of Student's one-sample t-test of mean(`v`) = `mu`.
+pub fn one_sample_t(v: &[f64], mu: f64) -> Option<f64> {
+    let n = v.len();
+    if n < 2 || v.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let m = mean(v);
+    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    if sd == 0.0 {
+        return Some(if m == mu { 1.0 } else { 0.0 });
+    }
+    let t = (m - mu) / (sd / (n as f64).sqrt());
+    let dist = StudentsT::new(0.0, 1.0, (n - 1) as f64).ok()?;
+    Some(2.0 * (1.0 - dist.cdf(t.abs())))
+}
+
+/// A claim's verdict.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    Reproduced,
+    NotReproduced,
+    NotComparable,
+}
+
+impl Verdict {
+    pub fn text(self) -> &'static str {
+        match self {
+            Verdict::Reproduced => "reproduced",
+            Verdict::NotReproduced => "not reproduced",
+            Verdict::NotComparable => "not comparable",
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.text())
+    }
+}
+
+/// What the paper found, in the direction of a difference (ST − SO, or a ratio above 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Expect {
+    Higher,
+    Lower,
+    NoDifference,
+}
+
+/// One claim of the paper, and what our runs say of it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Claim {
+    pub id: String,
+    /// The paper's figure or finding.
+    pub paper: String,
+    /// What `ours` measures, and its unit.
+    pub quantity: String,
+    pub ours: Option<Interval>,
+    pub p_value: Option<f64>,
+    /// The test behind `p_value`.
+    pub test: String,
+    pub verdict: Verdict,
+    pub reason: String,
+    pub seeds: usize,
+}
+
+/// The claim ids, in the report's order.
+pub const CLAIM_IDS: [&str; 6] =
+    ["error_day1", "error_day2", "error_days_3_5", "changes_days_3_5", "table1", "tours_afternoon"];
+
+fn fmt_p(p: f64) -> String {
+    if p < 0.001 {
+        "p < 0.001".into()
+    } else {
+        format!("p = {p:.3}")
+    }
+}
+
+fn fmt_interval(i: &Interval, scale: f64, digits: usize) -> String {
+    format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale, d = digits)
+}
+
+/// A claim on the paired difference ST − SO of a per-seed figure.
+#[allow(clippy::too_many_arguments)]
+fn difference_claim(
+    id: &str,
+    paper: &str,
+    quantity: &str,
+    expect: Expect,
+    pairs: Option<(Vec<f64>, Vec<f64>)>,
+    scale: f64,
+    unit: &str,
+    missing: &str,
+) -> Claim {
+    let test = "paired t-test over seeds, ST against SO (two-sided)".to_string();
+    let base = |ours, p, verdict, reason: String, seeds| Claim {
+        id: id.into(),
+        paper: paper.into(),
+        quantity: quantity.into(),
+        ours,
+        p_value: p,
+        test: test.clone(),
+        verdict,
+        reason,
+        seeds,
+    };
+    let Some((st, so)) = pairs.filter(|(a, b)| !a.is_empty() && a.iter().chain(b).all(|x| x.is_finite())) else {
+        return base(None, None, Verdict::NotComparable, missing.into(), 0);
+    };
+    let d: Vec<f64> = st.iter().zip(&so).map(|(a, b)| a - b).collect();
+    let ours = interval(&d);
+    let shown = format!("ST − SO = {} {unit}", fmt_interval(&ours, scale, 2));
+    if d.len() < 2 {
+        return base(Some(ours), None, Verdict::NotComparable, format!("one seed: no test ({shown})"), 1);
+    }
+    let p = paired_t(&st, &so);
+    let Some(pv) = p else {
+        return base(Some(ours), None, Verdict::NotComparable, format!("no test possible ({shown})"), d.len());
+    };
+    let significant = pv < 0.05;
+    let direction = if ours.mean > 0.0 { "higher" } else { "lower" };
+    let (verdict, reason) = match expect {
+        Expect::NoDifference if !significant => {
+            (Verdict::Reproduced, format!("no significant difference ({shown}, {})", fmt_p(pv)))
+        }
+        Expect::NoDifference => {
+            (Verdict::NotReproduced, format!("ST significantly {direction} ({shown}, {})", fmt_p(pv)))
+        }
+        e => {
+            let want = if e == Expect::Higher { ours.mean > 0.0 } else { ours.mean < 0.0 };
+            match (significant, want) {
+                (true, true) => (Verdict::Reproduced, format!("ST significantly {direction} ({shown}, {})", fmt_p(pv))),
+                (true, false) => (
+                    Verdict::NotReproduced,
+                    format!("the opposite: ST significantly {direction} ({shown}, {})", fmt_p(pv)),
+                ),
+                (false, _) => (
+                    Verdict::NotReproduced,
+                    format!("no significant difference ({shown}, {}; {} seeds)", fmt_p(pv), d.len()),
+                ),
+            }
+        }
+    };
+    base(Some(ours), p, verdict, reason, d.len())
+}
+
+/// Per seed, the mean over `days` (0-based) of a per-day figure of each strategy.
+fn per_seed(
+    seeds: &[SeedFigures],
+    days: std::ops::Range<usize>,
+    f: fn(&StrategyFigures) -> &Vec<f64>,
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let mut st = Vec::new();
+    let mut so = Vec::new();
+    for s in seeds {
+        let (a, b) = (s.st.as_ref()?, s.so.as_ref()?);
+        if (s.days as usize) < days.end {
+            return None;
+        }
+        st.push(mean(&f(a)[days.clone()]));
+        so.push(mean(&f(b)[days.clone()]));
+    }
+    Some((st, so))
+}
+
+/// The ratio afternoon / morning of tours that random allotments would give for `tours` tours
+/// per seed among `morning` + `afternoon` allotted slots per seed (each seed's tours drawn
+/// uniformly without replacement): 20,000 draws of the whole set of seeds with a fixed seed;
+/// the 2.5 % and 97.5 % quantiles of the pooled ratio, and the share of draws at or above `ours`.
+pub fn random_allotment(per_seed: &[(usize, usize, usize)], ours: f64) -> ([f64; 2], f64) {
+    let mut rng = crate::kernel::Stream::sub(0x7045_7265, 0);
+    let draws = 20_000;
+    let mut ratios = Vec::with_capacity(draws);
+    for _ in 0..draws {
+        let (mut am, mut aa) = (0usize, 0usize);
+        for &(tours, m, a) in per_seed {
+            // Hypergeometric: draw `tours` of m + a slots one by one.
+            let (mut left_m, mut left) = (m, m + a);
+            for _ in 0..tours.min(m + a) {
+                if rng.below(0, left as i64) < left_m as i64 {
+                    left_m -= 1;
+                    am += 1;
+                } else {
+                    aa += 1;
+                }
+                left -= 1;
+            }
+        }
+        ratios.push(if am == 0 { f64::INFINITY } else { aa as f64 / am as f64 });
+    }
+    let at_or_above = ratios.iter().filter(|&&r| r >= ours).count() as f64 / draws as f64;
+    ratios.sort_by(f64::total_cmp);
+    ([ratios[draws * 25 / 1000], ratios[draws * 975 / 1000]], at_or_above)
+}
+
+/// The paper's six claims, judged over `seeds`.
+pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
+    let need5 = "the run has fewer than the five days the claim needs, or one strategy only";
+    let mut out = vec![
+        difference_claim(
+            "error_day1",
+            "ST's model error significantly higher than SO's on day 1 (Fig. 6)",
+            "model error on the cells both maps observed, day 1, ST − SO (percentage points)",
+            Expect::Higher,
+            per_seed(seeds, 0..1, |f| &f.error),
+            100.0,
+            "pp",
+            need5,
+        ),
+        difference_claim(
+            "error_day2",
+            "no significant difference on day 2 (Fig. 6)",
+            "model error, day 2, ST − SO (percentage points)",
+            Expect::NoDifference,
+            per_seed(seeds, 1..2, |f| &f.error),
+            100.0,
+            "pp",
+            need5,
+        ),
+        difference_claim(
+            "error_days_3_5",
+            "ST's model error significantly lower than SO's on days 3-5 (Fig. 6)",
+            "model error, mean of days 3-5, ST − SO (percentage points)",
+            Expect::Lower,
+            per_seed(seeds, 2..5, |f| &f.error),
+            100.0,
+            "pp",
+            need5,
+        ),
+        difference_claim(
+            "changes_days_3_5",
+            "ST observes more changes per tour than SO from day 3 on (Fig. 3)",
+            "changes observed per tour (the paper's count), mean of days 3-5, ST − SO (cells)",
+            Expect::Higher,
+            per_seed(seeds, 2..5, |f| &f.changes),
+            1.0,
+            "cells",
+            need5,
+        ),
+    ];
+    let table1 = (|| {
+        let mut st = Vec::new();
+        let mut so = Vec::new();
+        for s in seeds {
+            st.push(mean(&s.st.as_ref()?.table1));
+            so.push(mean(&s.so.as_ref()?.table1));
+        }
+        Some((st, so))
+    })();
+    out.push(difference_claim(
+        "table1",
+        "ST 20 ± 4 %, SO 28 ± 8 %: ST's predictions of the six workplaces closer to the truth (Table I)",
+        "mean absolute deviation of predicted from true presence over the six workplaces, ST − SO (percentage points)",
+        Expect::Lower,
+        table1,
+        100.0,
+        "pp",
+        "one strategy only",
+    ));
+    out.push(tours_claim(seeds));
+    out
+}
+
+fn tours_claim(seeds: &[SeedFigures]) -> Claim {
+    let base = Claim {
+        id: "tours_afternoon".into(),
+        paper: "about 30 % more of ST's tours in the afternoon than in the morning after the second day".into(),
+        quantity: "ST's tours after / before noon, days 3-5".into(),
+        ours: None,
+        p_value: None,
+        test: "against random allotments of the same tours among the same slots (one-sided, 20,000 draws)".into(),
+        verdict: Verdict::NotComparable,
+        reason: String::new(),
+        seeds: seeds.len(),
+    };
+    let st: Vec<&StrategyFigures> = seeds.iter().filter_map(|s| s.st.as_ref()).collect();
+    if st.is_empty() || seeds.iter().any(|s| s.days < 3) {
+        return Claim { reason: "the run has fewer than three days, or no ST".into(), ..base };
+    }
+    let ratios: Vec<f64> = st.iter().map(|f| f.afternoon as f64 / f.morning.max(1) as f64).collect();
+    let ours = interval(&ratios);
+    let (m, a): (usize, usize) = st.iter().fold((0, 0), |acc, f| (acc.0 + f.morning, acc.1 + f.afternoon));
+    let pooled = a as f64 / m.max(1) as f64;
+    let per: Vec<(usize, usize, usize)> =
+        st.iter().map(|f| (f.morning + f.afternoon, f.allotted_morning, f.allotted_afternoon)).collect();
+    let (range, p) = random_allotment(&per, pooled);
+    let shown =
+        format!("pooled {pooled:.2} ({a} / {m}); a random allotment gives {:.2}-{:.2} (95 %)", range[0], range[1]);
+    let (verdict, reason) = if p < 0.05 && pooled > 1.0 {
+        (Verdict::Reproduced, format!("more tours in the afternoon than chance gives: {shown}, {}", fmt_p(p)))
+    } else {
+        (Verdict::NotReproduced, format!("no more afternoon tours than chance gives: {shown}, {}", fmt_p(p)))
+    };
+    Claim { ours: Some(ours), p_value: Some(p), verdict, reason, ..base }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intervals_and_tests_match_known_values() {
+        // mean 3, sd 1.5811, t(0.975, 4) = 2.7764: half-width 1.9632.
+        let i = interval(&[1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert!((i.mean - 3.0).abs() < 1e-12);
+        assert!((i.ci95[0] - 1.0368).abs() < 1e-3 && (i.ci95[1] - 4.9632).abs() < 1e-3, "{i:?}");
+        // Paired differences 1, 2, 3: mean 2, sd 1, t = 3.464, df 2: two-sided p = 0.0742.
+        let p = paired_t(&[2.0, 4.0, 6.0], &[1.0, 2.0, 3.0]).unwrap();
+        assert!((p - 0.0742).abs() < 1e-3, "{p}");
+        assert_eq!(paired_t(&[1.0], &[0.0]), None);
+        assert_eq!(paired_t(&[1.0, 2.0], &[1.0, 2.0]), Some(1.0));
+    }
+
+    fn figures(seed: u64, st_err: f64, so_err: f64) -> SeedFigures {
+        let f = |e: f64| StrategyFigures {
+            error: vec![e; 5],
+            error_dynamic: vec![e; 5],
+            error_static: vec![e; 5],
+            slot_error: vec![e; 480],
+            changes: vec![100.0; 5],
+            first: vec![0.0; 5],
+            confirmed: vec![0.0; 5],
+            noise: vec![0.0; 5],
+            table1: vec![0.1; 6],
+            morning: 36,
+            afternoon: 36,
+            allotted_morning: 72,
+            allotted_afternoon: 72,
+        };
+        SeedFigures { seed, days: 5, st: Some(f(st_err)), so: Some(f(so_err)) }
+    }
+
+    #[test]
+    fn verdicts_follow_the_tests() {
+        let seeds: Vec<SeedFigures> =
+            (0..6).map(|i| figures(i, 0.010 + 0.0001 * i as f64, 0.012 + 0.00013 * i as f64)).collect();
+        let c = claims(&seeds);
+        let by = |id: &str| c.iter().find(|c| c.id == id).unwrap().clone();
+        assert_eq!(by("error_day1").verdict, Verdict::NotReproduced, "ST lower, the paper says higher");
+        assert!(by("error_day1").reason.starts_with("the opposite"));
+        assert_eq!(by("error_days_3_5").verdict, Verdict::Reproduced);
+        assert_eq!(by("error_day2").verdict, Verdict::NotReproduced);
+        assert_eq!(by("changes_days_3_5").verdict, Verdict::NotReproduced, "equal changes: no difference");
+        assert_eq!(by("tours_afternoon").verdict, Verdict::NotReproduced, "36 / 36 is chance");
+        let one = claims(&seeds[..1]);
+        assert!(one[..5]
+            .iter()
+            .all(|c| c.verdict == Verdict::NotComparable && c.reason.starts_with("one seed: no test")));
+        assert_eq!(CLAIM_IDS.to_vec(), c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn random_allotment_is_centred_on_one() {
+        let (range, p) = random_allotment(&[(72, 72, 72); 3], 1.0);
+        assert!(range[0] < 1.0 && range[1] > 1.0 && range[0] > 0.7 && range[1] < 1.45, "{range:?}");
+        assert!(p > 0.3 && p < 0.7, "{p}");
+        let (_, p) = random_allotment(&[(72, 72, 72); 3], 1.6);
+        assert!(p < 0.01, "{p}");
+    }
+}

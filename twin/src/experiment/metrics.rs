@@ -1,0 +1,374 @@
+//! The paper's metrics, defined as the paper defines them (`../shared/notes/paper-metrics.md`):
+//!
+//! - the **visible ground truth** of a slot ([`visible_truth`]): what noise-free sweeps from
+//!   everywhere in the office would see, i.e. every free cell and every occupied cell with a free
+//!   face neighbour (a surface); the inside of an object is no part of it;
+//! - the **model error** at a slot ([`score_slots`]): cells of the visible truth observed by every
+//!   map compared, whose state (predicted for the slot, or last observed) differs from it, over
+//!   those cells; split into *dynamic* cells (their true state changes during the run) and static
+//!   ones;
+//! - the **changes observed in a tour** ([`ChangeCount`]): the net change of the last-observed map
+//!   over the tour, thresholded at 0.5 with a never-seen cell at 0.5 (so counted occupied: a first
+//!   observation of free space is a change), split into first observations, flips the ground truth
+//!   confirms (the cell's true state differs between its last two observations) and the others
+//!   (noise);
+//! - **Table I** ([`table1_locations`]): six workplaces with a regular occupant, each by the cells
+//!   of its seated person that a sensor can see.
+
+use crate::kernel::SimTime;
+use crate::map::{CellState, GridGeometry};
+use crate::world::activity::Activity;
+use crate::world::kind::Kind;
+use crate::world::{Scene, World};
+use serde::{Deserialize, Serialize};
+
+/// A cell of the visible truth: not part of it (the inside of an object).
+pub const HIDDEN: u8 = 0;
+/// A cell of the visible truth: free.
+pub const FREE: u8 = 1;
+/// A cell of the visible truth: occupied, at a surface.
+pub const SURFACE: u8 = 2;
+
+/// The visible truth of a voxelized scene (`truth`, linear order of `geom`): [`FREE`] for a free
+/// cell, [`SURFACE`] for an occupied cell with a free face neighbour inside the grid, [`HIDDEN`]
+/// for the others (the inside of objects, and occupied cells walled in at the grid's edge).
+pub fn visible_truth(truth: &[bool], geom: &GridGeometry, out: &mut Vec<u8>) {
+    let [nx, ny, nz] = geom.dims.map(|d| d as usize);
+    out.clear();
+    out.resize(truth.len(), HIDDEN);
+    let (sx, sy) = (1, nx);
+    let sz = nx * ny;
+    for z in 0..nz {
+        for y in 0..ny {
+            let row = sz * z + sy * y;
+            for x in 0..nx {
+                let i = row + x;
+                if !truth[i] {
+                    out[i] = FREE;
+                    continue;
+                }
+                let free = (x > 0 && !truth[i - sx])
+                    || (x + 1 < nx && !truth[i + sx])
+                    || (y > 0 && !truth[i - sy])
+                    || (y + 1 < ny && !truth[i + sy])
+                    || (z > 0 && !truth[i - sz])
+                    || (z + 1 < nz && !truth[i + sz]);
+                if free {
+                    out[i] = SURFACE;
+                }
+            }
+        }
+    }
+}
+
+/// The voxelized truth and visible truth of the office at a time, made again only when the scene
+/// changed (an object's state, its pose noise or the door): the real week changes at most every
+/// half-hour.
+#[derive(Default)]
+pub struct TruthCache {
+    key: Option<Vec<u64>>,
+    /// Occupied per cell (the whole volume of every box).
+    pub truth: Vec<bool>,
+    /// [`visible_truth`] of `truth`.
+    pub visible: Vec<u8>,
+    /// How many times the scene was voxelized.
+    pub made: u64,
+}
+
+impl TruthCache {
+    /// Brings the cache to time `t`; true when it was remade.
+    pub fn at(&mut self, world: &World, activity: &Activity, geom: &GridGeometry, t: SimTime) -> bool {
+        let mut key = Vec::with_capacity(world.file.objects.len() * 5 + 1);
+        key.push(u64::from(activity.door_open(t)));
+        for ob in &world.file.objects {
+            let (s, j) = activity.state(ob.column, t);
+            key.push(s as u64);
+            key.extend(j.iter().map(|v| v.to_bits()));
+        }
+        if self.key.as_ref() == Some(&key) {
+            return false;
+        }
+        world.scene_at(activity, t).voxelize(geom, &mut self.truth);
+        visible_truth(&self.truth, geom, &mut self.visible);
+        self.key = Some(key);
+        self.made += 1;
+        true
+    }
+}
+
+/// The cells whose true state changes during `slots` (times): the dynamic cells, as a bit per
+/// cell; and how many distinct scenes it took.
+pub fn dynamic_cells(world: &World, activity: &Activity, geom: &GridGeometry, slots: &[SimTime]) -> (Vec<bool>, u64) {
+    let mut cache = TruthCache::default();
+    let mut first: Option<Vec<bool>> = None;
+    let mut dynamic = vec![false; geom.len()];
+    for &t in slots {
+        if !cache.at(world, activity, geom, t) {
+            continue;
+        }
+        match &first {
+            None => first = Some(cache.truth.clone()),
+            Some(f) => {
+                for ((d, &a), &b) in dynamic.iter_mut().zip(f).zip(&cache.truth) {
+                    *d |= a != b;
+                }
+            }
+        }
+    }
+    (dynamic, cache.made)
+}
+
+/// What a strategy's map said at one slot, for scoring after the run: which cells it predicted
+/// occupied (p > 0.5), one bit per cell. Which cells it had observed is given by
+/// [`SlotMaps::first_seen`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SlotMaps {
+    /// The slot times, in order.
+    pub times: Vec<SimTime>,
+    /// Per slot, the predicted-occupied bits (`u64` words, cell i at bit i % 64 of word i / 64).
+    pub occupied: Vec<Vec<u64>>,
+    /// Per cell, the index of the slot during which it was first observed (`u32::MAX`: never);
+    /// a cell counts as observed at slot s's measurement when this is below s.
+    pub first_seen: Vec<u32>,
+}
+
+impl SlotMaps {
+    pub fn new(cells: usize) -> Self {
+        SlotMaps { times: Vec::new(), occupied: Vec::new(), first_seen: vec![u32::MAX; cells] }
+    }
+
+    /// Records the map at a slot: `p` the probabilities the strategy plans on.
+    pub fn push(&mut self, t: SimTime, p: &[f32]) {
+        let mut bits = vec![0u64; p.len().div_ceil(64)];
+        for (i, &v) in p.iter().enumerate() {
+            if v > 0.5 {
+                bits[i / 64] |= 1 << (i % 64);
+            }
+        }
+        self.times.push(t);
+        self.occupied.push(bits);
+    }
+
+    /// Marks cell `i` observed during slot `slot` (the first time only).
+    pub fn seen(&mut self, i: usize, slot: u32) {
+        let f = &mut self.first_seen[i];
+        if *f == u32::MAX {
+            *f = slot;
+        }
+    }
+
+    fn occupied_at(&self, k: usize, i: usize) -> bool {
+        self.occupied[k][i / 64] >> (i % 64) & 1 == 1
+    }
+}
+
+/// Errors of one slot, on the cells every scored map had observed: wrong cells and cells scored,
+/// all and dynamic (the static ones are the difference).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SlotScore {
+    pub time: SimTime,
+    pub cells: u64,
+    pub wrong: u64,
+    pub dynamic_cells: u64,
+    pub dynamic_wrong: u64,
+}
+
+impl SlotScore {
+    pub fn error(&self) -> f64 {
+        ratio(self.wrong, self.cells)
+    }
+
+    pub fn dynamic_error(&self) -> f64 {
+        ratio(self.dynamic_wrong, self.dynamic_cells)
+    }
+
+    pub fn static_error(&self) -> f64 {
+        ratio(self.wrong - self.dynamic_wrong, self.cells - self.dynamic_cells)
+    }
+}
+
+fn ratio(a: u64, b: u64) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// Scores every map of `maps` (all recorded at the same slots) at every slot against the visible
+/// truth, on the same cells: those of the visible truth that every map had observed. Returns one
+/// score per map and slot, and how many distinct scenes were voxelized.
+pub fn score_slots(
+    world: &World,
+    activity: &Activity,
+    geom: &GridGeometry,
+    dynamic: &[bool],
+    maps: &[&SlotMaps],
+) -> (Vec<Vec<SlotScore>>, u64) {
+    let Some(first) = maps.first() else { return (Vec::new(), 0) };
+    let mut out = vec![Vec::with_capacity(first.times.len()); maps.len()];
+    let mut cache = TruthCache::default();
+    for (k, &t) in first.times.iter().enumerate() {
+        cache.at(world, activity, geom, t);
+        let mut scores = vec![SlotScore { time: t, ..Default::default() }; maps.len()];
+        let s = k as u32;
+        for (i, &v) in cache.visible.iter().enumerate() {
+            if v == HIDDEN || maps.iter().any(|m| m.first_seen[i] >= s) {
+                continue;
+            }
+            let occ = v == SURFACE;
+            let dynamic = dynamic[i];
+            for (m, sc) in maps.iter().zip(&mut scores) {
+                let wrong = m.occupied_at(k, i) != occ;
+                sc.cells += 1;
+                sc.wrong += u64::from(wrong);
+                sc.dynamic_cells += u64::from(dynamic);
+                sc.dynamic_wrong += u64::from(dynamic && wrong);
+            }
+        }
+        for (o, sc) in out.iter_mut().zip(scores) {
+            o.push(sc);
+        }
+    }
+    (out, cache.made)
+}
+
+/// The changes observed in one tour (the paper's Fig. 3), and their parts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChangeCount {
+    /// The paper's count: cells whose thresholded last-observed state (never seen: 0.5, counted
+    /// occupied) differs after the tour from before it.
+    pub changes: u64,
+    /// Of these, cells never seen before the tour (first seen free).
+    pub first: u64,
+    /// Cells seen before whose true state at their last observation before the tour differs from
+    /// that at their last observation in it: a change of the office.
+    pub confirmed: u64,
+    /// The other flips: the office did not change there (depth noise, a grazing ray).
+    pub noise: u64,
+}
+
+/// The last-observed map before a tour, to count its changes at the end.
+#[derive(Clone, Debug, Default)]
+pub struct TourSnapshot {
+    states: Vec<CellState>,
+    truth_at_obs: Vec<u8>,
+}
+
+impl TourSnapshot {
+    /// Takes the map's states and the truth at each cell's last observation (0 never seen, 1
+    /// free, 2 occupied).
+    pub fn take(states: &[CellState], truth_at_obs: &[u8]) -> Self {
+        TourSnapshot { states: states.to_vec(), truth_at_obs: truth_at_obs.to_vec() }
+    }
+
+    /// The tour's changes, given the states and truths after it.
+    pub fn changes(&self, states: &[CellState], truth_at_obs: &[u8]) -> ChangeCount {
+        let mut c = ChangeCount::default();
+        let occ = |s: CellState| s != CellState::Free;
+        for i in 0..states.len() {
+            let (a, b) = (self.states[i], states[i]);
+            if occ(a) == occ(b) {
+                continue;
+            }
+            c.changes += 1;
+            if a == CellState::Unknown {
+                c.first += 1;
+            } else if self.truth_at_obs[i] != truth_at_obs[i] {
+                c.confirmed += 1;
+            } else {
+                c.noise += 1;
+            }
+        }
+        c
+    }
+}
+
+/// A Table I location: an object column and the cells of its seated person a sensor sees.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table1Location {
+    pub column: usize,
+    pub name: String,
+    /// The share of the run's hours its workplace is in use.
+    pub presence: f64,
+    pub cells: Vec<usize>,
+}
+
+/// The six workplaces with a regular occupant (the largest share of the run's `hours` with
+/// somebody seated; ties to the lower column), each by the cells of its seated person that a
+/// noise-free sensor can see (the surface of the person's box, in the office with only that
+/// person present).
+pub fn table1_locations(
+    world: &World,
+    activity: &Activity,
+    geom: &GridGeometry,
+    hours: &[SimTime],
+) -> Vec<Table1Location> {
+    let mut ranked: Vec<(f64, &crate::world::ObjectSpec)> = world
+        .file
+        .objects_by_column()
+        .into_iter()
+        .filter(|o| o.kind == Kind::Workplace)
+        .map(|o| {
+            let used = hours.iter().filter(|&&t| Kind::Workplace.in_use(activity.state(o.column, t).0)).count();
+            (used as f64 / hours.len().max(1) as f64, o)
+        })
+        .collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.column.cmp(&b.1.column)));
+    ranked
+        .into_iter()
+        .take(6)
+        .map(|(presence, o)| {
+            let mut boxes = Vec::new();
+            crate::world::kind::shapes(o, 1, [0.0; 4], &mut boxes);
+            let person = boxes[boxes.len() - 1];
+            let mut scene = world.statics().to_vec();
+            scene.extend_from_slice(&boxes);
+            let (mut all, mut inside, mut vis) = (Vec::new(), Vec::new(), Vec::new());
+            Scene::new(scene).voxelize(geom, &mut all);
+            visible_truth(&all, geom, &mut vis);
+            Scene::new(vec![person]).voxelize(geom, &mut inside);
+            let cells = (0..all.len()).filter(|&i| inside[i] && vis[i] == SURFACE).collect();
+            Table1Location { column: o.column, name: o.name.clone(), presence, cells }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_visible_truth_is_free_space_and_surfaces() {
+        // A 5 × 5 × 5 grid with a 3 × 3 × 3 block in its middle: 26 surface cells, 1 hidden.
+        let geom = GridGeometry::new([0.0; 3], 1.0, [5, 5, 5]).unwrap();
+        let mut truth = vec![false; 125];
+        for z in 1..4 {
+            for y in 1..4 {
+                for x in 1..4 {
+                    truth[geom.index(x, y, z)] = true;
+                }
+            }
+        }
+        let mut v = Vec::new();
+        visible_truth(&truth, &geom, &mut v);
+        let count = |k: u8| v.iter().filter(|&&c| c == k).count();
+        assert_eq!((count(FREE), count(SURFACE), count(HIDDEN)), (98, 26, 1));
+        assert_eq!(v[geom.index(2, 2, 2)], HIDDEN);
+    }
+
+    #[test]
+    fn tour_changes_are_split_by_hand() {
+        use CellState::*;
+        // Cells: never seen → free (first), free → occupied with the truth changed (confirmed),
+        // occupied → free with the truth the same (noise), unknown → occupied (no change: both
+        // count as occupied), free → free (none).
+        let before = [Unknown, Free, Occupied, Unknown, Free];
+        let truth_before = [0, 1, 2, 0, 1];
+        let after = [Free, Occupied, Free, Occupied, Free];
+        let truth_after = [1, 2, 2, 2, 1];
+        let snap = TourSnapshot::take(&before, &truth_before);
+        let c = snap.changes(&after, &truth_after);
+        assert_eq!(c, ChangeCount { changes: 3, first: 1, confirmed: 1, noise: 1 });
+    }
+}
