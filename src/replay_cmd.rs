@@ -228,8 +228,17 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
 
 fn describe(c: &MapConfig) -> String {
     format!(
-        "{} × {} × {} cells of {} m from ({}, {}, {}), periods `{}`, order {}",
-        c.size[0], c.size[1], c.size[2], c.resolution, c.origin[0], c.origin[1], c.origin[2], c.periods, c.order
+        "{} × {} × {} cells of {} m from ({}, {}, {}), periods `{}`, order {}, components `{}`",
+        c.size[0],
+        c.size[1],
+        c.size[2],
+        c.resolution,
+        c.origin[0],
+        c.origin[1],
+        c.origin[2],
+        c.periods,
+        c.order,
+        c.components
     )
 }
 

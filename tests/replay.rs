@@ -26,10 +26,13 @@ fn a_recorded_run_replays_into_identical_maps() {
         .sum();
     assert!(sweeps > 10 && checked > sweeps, "{checked} digests for {sweeps} sweeps: {text}");
     assert!(text.contains("/st: ") && text.contains("/so: "), "{text}");
-    // Into maps of another order.
+    // Into maps whose components are chosen another way (the paper's plain order 2, no test).
     let m = log.parent().unwrap().join("order0.toml");
-    std::fs::write(&m, "[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\norder = 0\n")
-        .unwrap();
+    std::fs::write(
+        &m,
+        "[map]\norigin = [-5.5, 1.0, -0.2]\nsize = [80, 60, 15]\nresolution = 0.2\ncomponents = \"plain\"\n",
+    )
+    .unwrap();
     let out = log.parent().unwrap().join("cmp-order0");
     let text = twin_ok(&[
         "replay",
@@ -41,7 +44,7 @@ fn a_recorded_run_replays_into_identical_maps() {
     ]);
     assert!(text.contains("sweeps replayed") && text.contains("map digests checked"), "{text}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(report.contains("periods `day`, order 0"), "{report}");
+    assert!(report.contains("periods `day`, order 2, components `plain`"), "{report}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
     let all =
@@ -56,7 +59,7 @@ fn a_recorded_run_replays_into_identical_maps() {
             let e = a[m]["error"].as_f64().unwrap();
             assert!(e > 0.0 && e < 0.5, "{robot} {m}: error {e}");
         }
-        // Order 0 (the mean) is not the recorded order-2 model.
+        // The plain model is not the recorded one (components kept only where significant).
         assert_ne!(a["recorded"]["brier"], a["other"]["brier"], "{robot}");
     }
     // The same settings as recorded score the same, number for number.

@@ -40,12 +40,19 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
     }
     let summary: serde_json::Value = serde_json::from_slice(&read(&a, "summary.json")).unwrap();
     assert_eq!(summary["days"].as_array().unwrap().len(), 1);
-    assert!(summary["days"][0]["st_error"].as_f64().unwrap() > 0.0);
-    assert!(
-        summary["tours"]["st"]["morning"].as_u64().unwrap() + summary["tours"]["st"]["afternoon"].as_u64().unwrap()
-            == 6
-    );
-    assert_eq!(summary["table1"]["so"].as_array().unwrap().len(), 6);
+    assert!(summary["days"][0]["st"]["error"].as_f64().unwrap() > 0.0);
+    assert_eq!(summary["seeds"], serde_json::json!([1]));
+    let ids: Vec<&str> = summary["claims"].as_array().unwrap().iter().map(|c| c["id"].as_str().unwrap()).collect();
+    assert_eq!(ids, ["error_day1", "error_day2", "error_days_3_5", "changes_days_3_5", "table1", "tours_afternoon"]);
+    for c in summary["claims"].as_array().unwrap() {
+        assert_eq!(c["verdict"], "not_comparable", "one day, one seed: {c}");
+    }
+    assert_eq!(summary["figures"]["so"]["table1"].as_array().unwrap().len(), 6);
+    // No wall clock in what a rerun must give again: it is in timings.json.
+    assert!(!read(&a, "timings.json").is_empty());
+    for f in ["report.md", "summary.json", "errors.csv", "tours.csv"] {
+        assert!(read(&a, f) == read(&b, f), "same seed, different {f}");
+    }
     // The MCAP log holds every event of both robots, in time order.
     let logged = events::mcap_log::read_events(&a.join("out/run.mcap")).unwrap();
     let st: Vec<events::Event> = logged.iter().filter(|(t, _)| t == "/st/events").map(|(_, e)| e.clone()).collect();

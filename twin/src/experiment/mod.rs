@@ -865,11 +865,17 @@ mod tests {
             assert_eq!(x.record, y.record);
             assert_eq!(x.events, y.events);
         }
-        let analysis = report::Analysis::new(&a, 2, 0.0);
+        let analysis = report::Analysis::new(&a, &c, "test");
         let day2 = &analysis.day_rows()[1];
-        let (st, so) = (day2.st_error.unwrap(), day2.so_error.unwrap());
+        let (st, so) = (day2.st.unwrap().error, day2.so.unwrap().error);
         assert!(st.is_finite() && so.is_finite() && st > 0.0 && so > 0.0, "{day2:?}");
-        assert!(day2.p_value.is_some_and(|p| (0.0..=1.0).contains(&p)));
+        // Both scored on the same cells.
+        for (x, y) in a[0].scores.iter().zip(&a[1].scores) {
+            assert_eq!((x.time, x.cells, x.dynamic_cells), (y.time, y.cells, y.dynamic_cells));
+        }
+        // One seed: no claim on a difference is judged.
+        let claims = analysis.claims();
+        assert!(claims[..5].iter().all(|c| c.verdict == aggregate::Verdict::NotComparable), "{claims:?}");
         // The two robots share the office's timeline but not their random draws.
         assert_ne!(a[0].events, a[1].events);
     }

@@ -462,7 +462,7 @@ mod tests {
 
     #[test]
     fn tree_covers_the_field_of_view_once() {
-        let fov = FieldOfView { range: 1.0, ..Default::default() };
+        let fov = FieldOfView { range: 1.0, ..FieldOfView::band_90() };
         let t = RayTree::new(&geom(), &fov).unwrap();
         let mut seen = std::collections::BTreeSet::new();
         for d in &t.d {
@@ -492,7 +492,7 @@ mod tests {
     #[test]
     fn the_level_walk_agrees_with_the_checked_one() {
         let g = geom();
-        let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..Default::default() }).unwrap();
+        let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..FieldOfView::band_90() }).unwrap();
         let mut seed = 11u64;
         let prob: Vec<f32> = (0..g.len())
             .map(|_| {
@@ -528,7 +528,7 @@ mod tests {
     #[test]
     fn unknown_map_gains_the_information_of_every_visible_cell_and_walls_block() {
         let g = geom();
-        let fov = FieldOfView { range: 2.0, ..Default::default() };
+        let fov = FieldOfView { range: 2.0, ..FieldOfView::band_90() };
         let t = RayTree::new(&g, &fov).unwrap();
         let mut prob = vec![0.5f32; g.len()];
         let sensor = [5.05, 5.05, 2.05];

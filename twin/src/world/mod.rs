@@ -546,15 +546,18 @@ mod tests {
         // East from x = 9.0 at 1.7 m: the tall cupboards are 2 m high, so the east wall at 10.5.
         let d = scene.cast([9.0, 5.0, 2.5], [1.0, 0.0, 0.0], 4.0).unwrap();
         assert!((d - 1.5).abs() < 1e-4, "{d}");
-        // Up: nothing within 1 m (no ceiling in the file).
+        // Up: nothing within 1 m; the ceiling (at 3 m) 1.3 m away.
         assert!(scene.cast([4.5, 6.5, 1.7], [0.0, 0.0, 1.0], 1.0).is_none());
+        let d = scene.cast([4.5, 6.5, 1.7], [0.0, 0.0, 1.0], 4.0).unwrap();
+        assert!((d - 1.3).abs() < 1e-4, "{d}");
     }
 
     #[test]
     fn a_sweep_lands_on_the_surfaces_and_is_seeded() {
         let w = World::builtin();
         let scene = Scene::new(w.statics().to_vec());
-        let exact = DepthSensor { noise_at_1m: 0.0, dropout: 0.0, ..Default::default() };
+        let exact = DepthSensor { fov: crate::map::FieldOfView::band_90(), ..Default::default() };
+        assert_eq!((exact.noise_at_1m, exact.dropout), (0.0, 0.0), "ideal by default");
         let dirs = [[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
         let mut rng = crate::kernel::Seeds::new(1).stream("robot.sensor");
         let s = exact.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut rng);
@@ -568,8 +571,14 @@ mod tests {
         // +x at 1.7 m: nothing within 4 m; +y: nothing either (the north wall is 6.5 m away).
         assert!(!s.rays[1].hit && (s.rays[1].end[0] - 8.5).abs() < 1e-5);
         assert!(!s.rays[2].hit);
+        // By default (the authors' unit) a ray that returns nothing carves nothing: it is left out.
+        let paper = DepthSensor::default();
+        let s2 = paper.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(1).stream("r"));
+        assert_eq!(s2.rays.len(), 1, "only the ray down returns: {:?}", s2.rays);
+        assert_eq!(s2.origin, [4.5, 6.5, 1.69]);
         // With noise and dropouts, the same seed gives the same sweep.
-        let noisy = DepthSensor::default();
+        let mut noisy = DepthSensor { fov: crate::map::FieldOfView::band_90(), ..Default::default() };
+        noisy.apply_preset(SensorPreset::Xtion);
         let dirs = noisy.fov.directions(360, 91);
         let a = noisy.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(3).stream("s"));
         let b = noisy.sweep(&scene, [4.5, 6.5], SimTime(0), &dirs, &mut crate::kernel::Seeds::new(3).stream("s"));
