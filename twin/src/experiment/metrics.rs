@@ -284,6 +284,32 @@ impl TourSnapshot {
     }
 }
 
+/// What a robot keeps of its observations for the metrics: per cell the true state at its last
+/// observation, and the slot it was first observed in.
+#[derive(Clone, Debug)]
+pub struct Bookkeeping {
+    /// Per cell: 0 never seen, 1 free, 2 occupied (in truth, when last observed).
+    pub truth_at_obs: Vec<u8>,
+    pub slots: SlotMaps,
+}
+
+impl Bookkeeping {
+    pub fn new(cells: usize) -> Self {
+        Bookkeeping { truth_at_obs: vec![0; cells], slots: SlotMaps::new(cells) }
+    }
+
+    /// Cell `i` observed during slot `slot`, truly occupied or not then.
+    pub fn observed(&mut self, i: usize, occupied: bool, slot: u32) {
+        self.truth_at_obs[i] = 1 + u8::from(occupied);
+        self.slots.seen(i, slot);
+    }
+
+    /// The last-observed map (its `states`) at the start of a tour.
+    pub fn snapshot(&self, states: &[CellState]) -> TourSnapshot {
+        TourSnapshot::take(states, &self.truth_at_obs)
+    }
+}
+
 /// A Table I location: an object column and the cells of its seated person a sensor sees.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Table1Location {
@@ -355,6 +381,139 @@ mod tests {
         let count = |k: u8| v.iter().filter(|&&c| c == k).count();
         assert_eq!((count(FREE), count(SURFACE), count(HIDDEN)), (98, 26, 1));
         assert_eq!(v[geom.index(2, 2, 2)], HIDDEN);
+    }
+
+    /// A hand-built world: a row of 1 m cells, x from 0 to 5 and two layers (z 0-1, 1-2), a
+    /// wall in cell x = 4, and a workplace in cell x = 3 whose occupant sits there from 10:00 to
+    /// 11:00 every day (the chair fills the lower cell always, the person the upper one too).
+    /// A perfect sensor at x = 0.5 looks along +x at z = 0.5 (onto the chair's backrest at
+    /// x = 3.23) and at z = 1.2 (onto the seated person at x = 3.3, or the wall at x = 4).
+    fn hand_world() -> (World, Activity, GridGeometry) {
+        let text = r#"
+            [office]
+            name = "row"
+            min = [0.0, 0.0]
+            max = [5.0, 1.0]
+            height = 2.0
+            dock = [0.5, 0.5, 0.0]
+            door = { min = [0.0, -3.0, 0.0], max = [1.0, -2.9, 2.0] }
+            [[solid]]
+            name = "wall"
+            min = [4.0, 0.0, 0.0]
+            max = [5.0, 1.0, 2.0]
+            [[object]]
+            name = "seat"
+            kind = "workplace"
+            column = 0
+            poses = [[3.5, 0.5, 0.0, 0.0], [3.5, 0.5, 0.0, 0.0]]
+            errors = [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
+        "#;
+        let world = World::new(crate::world::WorldFile::parse(text, "row").unwrap());
+        let mut activity =
+            Activity { timelines: vec![Vec::new()], door: Vec::new(), end: SimTime(2 * crate::kernel::DAY_MS) };
+        let mut rng = crate::kernel::Seeds::new(1).stream("t");
+        for d in 0..2 {
+            let at = |h: i64| SimTime(d * crate::kernel::DAY_MS + h * crate::kernel::HOUR_MS);
+            activity.push(&world.file, 0, at(10), 1, &mut rng);
+            activity.push(&world.file, 0, at(11), 0, &mut rng);
+        }
+        let geom = GridGeometry::new([0.0; 3], 1.0, [5, 1, 2]).unwrap();
+        (world, activity, geom)
+    }
+
+    /// The perfect sensor's sweep at `t` (or, with `noise`, the lower ray ending 1 mm past x = 2.5:
+    /// a false hit in a free cell).
+    fn sweep(world: &World, activity: &Activity, t: SimTime, noise: bool) -> crate::map::Sweep {
+        let scene = world.scene_at(activity, t);
+        let rays = [0.5f64, 1.2]
+            .iter()
+            .map(|&z| {
+                let o = [0.5, 0.5, z];
+                let d = if noise && z < 1.0 { 2.0 } else { scene.cast(o, [1.0, 0.0, 0.0], 4.5).unwrap() };
+                crate::map::Ray { end: [(o[0] + d + 0.001) as f32, 0.5, z as f32], hit: true }
+            })
+            .collect();
+        crate::map::Sweep { time: t, origin: [0.5, 0.5, 1.0], rays }
+    }
+
+    #[test]
+    fn a_hand_built_world_is_counted_as_by_hand() {
+        let (world, activity, geom) = hand_world();
+        let h = |d: i64, hh: i64, m: i64| SimTime(d * crate::kernel::DAY_MS + hh * crate::kernel::HOUR_MS + m * 60_000);
+        let cell = |x: u32, z: u32| geom.index(x, 0, z);
+        // The truth: the chair fills cell (3, 0) always, the person (3, 1) from 10:00 to 11:00;
+        // the wall (4, ·). Visible: (4, 1) is hidden behind the person while seated.
+        let mut cache = TruthCache::default();
+        cache.at(&world, &activity, &geom, h(0, 10, 15));
+        assert_eq!((cache.visible[cell(3, 1)], cache.visible[cell(4, 1)], cache.visible[cell(3, 0)]), (SURFACE, HIDDEN, SURFACE));
+        cache.at(&world, &activity, &geom, h(0, 9, 0));
+        assert_eq!((cache.visible[cell(3, 1)], cache.visible[cell(4, 1)], cache.visible[cell(4, 0)]), (FREE, SURFACE, HIDDEN));
+        let times: Vec<SimTime> = (0..2 * 96).map(|s| SimTime(s * 15 * 60_000)).collect();
+        let (dynamic, scenes) = dynamic_cells(&world, &activity, &geom, &times);
+        assert_eq!(scenes, 5, "empty, seated, empty, seated, empty");
+        assert_eq!((0..geom.len()).filter(|&i| dynamic[i]).collect::<Vec<_>>(), vec![cell(3, 1)]);
+
+        // Tours: 09:00 (empty), 10:30 (seated), 12:00 (empty), 13:00 (a false hit in (2, 0)).
+        let mut map = crate::map::MapConfig { origin: [0.0; 3], size: [5, 1, 2], resolution: 1.0, ..Default::default() }.build().unwrap();
+        let mut book = Bookkeeping::new(geom.len());
+        let mut states = vec![CellState::Unknown; geom.len()];
+        let mut tour = |map: &mut crate::map::Map4D, book: &mut Bookkeeping, t: SimTime, noise: bool| {
+            map.states(&mut states).unwrap();
+            let snap = book.snapshot(&states);
+            let mut cache = TruthCache::default();
+            cache.at(&world, &activity, &geom, t);
+            let slot = (t.ms() / (15 * 60_000)) as u32;
+            map.integrate_with(&sweep(&world, &activity, t, noise), |i, _| book.observed(i, cache.truth[i], slot)).unwrap();
+            map.states(&mut states).unwrap();
+            snap.changes(&states, &book.truth_at_obs)
+        };
+        // 09:00: (0..2, 0) free and the backrest's (3, 0) occupied; (0..3, 1) free and the wall's
+        // (4, 1) occupied: 7 first observations of free space (unknown counts as occupied).
+        assert_eq!(tour(&mut map, &mut book, h(0, 9, 0), false), ChangeCount { changes: 7, first: 7, confirmed: 0, noise: 0 });
+        // 10:30: (3, 1) free → occupied, and the office changed there.
+        assert_eq!(tour(&mut map, &mut book, h(0, 10, 30), false), ChangeCount { changes: 1, first: 0, confirmed: 1, noise: 0 });
+        // 12:00: the person gone: (3, 1) occupied → free, confirmed.
+        assert_eq!(tour(&mut map, &mut book, h(0, 12, 0), false), ChangeCount { changes: 1, first: 0, confirmed: 1, noise: 0 });
+        // 13:00: as at 12:00, nothing changes; 13:30: the false hit, (2, 0) free → occupied while
+        // it is free in truth at both observations: noise.
+        assert_eq!(tour(&mut map, &mut book, h(0, 13, 0), false).changes, 0, "the same as 12:00");
+        assert_eq!(tour(&mut map, &mut book, h(0, 13, 30), true), ChangeCount { changes: 1, first: 0, confirmed: 0, noise: 1 });
+
+        // Scoring two maps at a slot of day 2 at 10:15 (the person seated): map A says (3, 1)
+        // occupied, map B says free; both right elsewhere. Cells scored: those of the visible
+        // truth both observed: (0..3, 0), (0..3, 1) = 8 ((4, 1) hidden, (4, 0) hidden).
+        let at = h(1, 10, 15);
+        let k = (at.ms() / (15 * 60_000)) as usize;
+        let mut truth_p = vec![0.05f32; geom.len()];
+        for c in [cell(3, 0), cell(3, 1), cell(4, 0), cell(4, 1)] {
+            truth_p[c] = 0.95;
+        }
+        let mut b_p = truth_p.clone();
+        b_p[cell(3, 1)] = 0.05;
+        let (mut a, mut b) = (SlotMaps::new(geom.len()), SlotMaps::new(geom.len()));
+        for (m, p) in [(&mut a, &truth_p), (&mut b, &b_p)] {
+            m.first_seen = book.slots.first_seen.clone();
+            for &t in &times[..=k] {
+                m.push(t, p);
+            }
+        }
+        let (scores, _) = score_slots(&world, &activity, &geom, &dynamic, &[&a, &b]);
+        let (sa, sb) = (scores[0][k], scores[1][k]);
+        assert_eq!((sa.cells, sa.wrong, sa.dynamic_cells, sa.dynamic_wrong), (8, 0, 1, 0));
+        assert_eq!((sb.cells, sb.wrong, sb.dynamic_cells, sb.dynamic_wrong), (8, 1, 1, 1));
+        assert_eq!((sb.error(), sb.dynamic_error(), sb.static_error()), (1.0 / 8.0, 1.0, 0.0));
+
+        // Table I: the one workplace, by the cells of its person a sensor sees: (3, 0) and (3, 1)
+        // (the person's box reaches into both layers; both have a free neighbour at x = 2).
+        let hours: Vec<SimTime> = (0..48).map(|hh| SimTime(hh * crate::kernel::HOUR_MS)).collect();
+        let locs = table1_locations(&world, &activity, &geom, &hours);
+        assert_eq!(locs.len(), 1);
+        assert_eq!(locs[0].cells, vec![cell(3, 0), cell(3, 1)]);
+        assert!((locs[0].presence - 2.0 / 48.0).abs() < 1e-12, "seated at 10:00 on both days");
+        // Map B at 10:00 (present): mean p = (0.95 + 0.05) / 2 = 0.5, deviation 0.5.
+        let predicted = locs[0].cells.iter().map(|&i| b_p[i] as f64).sum::<f64>() / 2.0;
+        let s = crate::experiment::Table1Sample { time: h(1, 10, 0), predicted, present: true };
+        assert!((s.deviation() - 0.5).abs() < 1e-6);
     }
 
     #[test]

@@ -240,8 +240,8 @@ pub struct Run<'a> {
     locations: Vec<metrics::Table1Location>,
     /// The office's truth and visible truth, remade when the scene changes.
     truth: metrics::TruthCache,
-    /// Per cell, its true state at its last observation (0 never seen, 1 free, 2 occupied).
-    truth_at_obs: Vec<u8>,
+    /// Per cell, its true state at its last observation, and the slot it was first seen in.
+    book: metrics::Bookkeeping,
     /// The slot in progress.
     slot: u32,
     states: Vec<crate::map::CellState>,
@@ -316,14 +316,13 @@ impl<'a> Run<'a> {
             record: Record {
                 table1: vec![Vec::new(); locations.len()],
                 table1_columns: locations.iter().map(|l| l.column).collect(),
-                slots: metrics::SlotMaps::new(n),
                 ..Default::default()
             },
             tour: None,
             snapshot: None,
             locations,
             truth: metrics::TruthCache::default(),
-            truth_at_obs: vec![0; n],
+            book: metrics::Bookkeeping::new(n),
             slot: 0,
             states: vec![crate::map::CellState::Unknown; n],
             cfg,
@@ -428,7 +427,7 @@ impl<'a> Run<'a> {
                         info_bits: 0.0,
                     });
                     self.map.states(&mut self.states)?;
-                    self.snapshot = Some(metrics::TourSnapshot::take(&self.states, &self.truth_at_obs));
+                    self.snapshot = Some(self.book.snapshot(&self.states));
                     if let Some(gain) = gain {
                         let g = &self.reach.grid;
                         let (origin, resolution, cols) = (g.origin, g.resolution, g.dims[0] as u32);
@@ -511,14 +510,12 @@ impl<'a> Run<'a> {
                     // when last seen.
                     self.strategy_map(sweep.time)?;
                     self.truth.at(self.world, self.activity, self.map.geometry(), sweep.time);
-                    let (pred, truth, at_obs, slots, slot) =
-                        (&self.pred, &self.truth.truth, &mut self.truth_at_obs, &mut self.record.slots, self.slot);
+                    let (pred, truth, book, slot) = (&self.pred, &self.truth.truth, &mut self.book, self.slot);
                     let mut bits = 0.0f64;
                     let stats = self.map.integrate_with(&sweep, |i, occupied| {
                         let p = pred[i] as f64;
                         bits -= if occupied { p } else { 1.0 - p }.log2();
-                        at_obs[i] = 1 + u8::from(truth[i]);
-                        slots.seen(i, slot);
+                        book.observed(i, truth[i], slot);
                     })?;
                     self.summary.sweeps += 1;
                     if let Some(tour) = &mut self.tour {
@@ -549,7 +546,7 @@ impl<'a> Run<'a> {
                 if let Some(mut tour) = self.tour.take() {
                     if let Some(snap) = self.snapshot.take() {
                         self.map.states(&mut self.states)?;
-                        tour.changes = snap.changes(&self.states, &self.truth_at_obs);
+                        tour.changes = snap.changes(&self.states, &self.book.truth_at_obs);
                     }
                     self.record.tours.push(tour);
                 }
@@ -575,13 +572,13 @@ impl<'a> Run<'a> {
     /// has observed), the map recorded for scoring after the run, and every hour Table I.
     fn measure(&mut self, t: SimTime) -> Result<(), crate::map::MapError> {
         self.strategy_map(t)?;
-        self.record.slots.push(t, &self.pred);
+        self.book.slots.push(t, &self.pred);
         if self.map.observed_cells() == 0 {
             return Ok(());
         }
         self.truth.at(self.world, self.activity, self.map.geometry(), t);
         let (mut wrong, mut observed) = (0u64, 0u64);
-        let first = &self.record.slots.first_seen;
+        let first = &self.book.slots.first_seen;
         for (i, &v) in self.truth.visible.iter().enumerate() {
             if v != metrics::HIDDEN && first[i] < self.slot {
                 observed += 1;
@@ -788,6 +785,7 @@ impl<'a> Run<'a> {
             self.summary.so_error = so as f64 / n.max(1) as f64;
         }
         self.summary.scenes_voxelized = self.truth.made;
+        self.record.slots = std::mem::replace(&mut self.book.slots, metrics::SlotMaps::new(0));
     }
 }
 
