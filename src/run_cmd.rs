@@ -57,8 +57,8 @@ pub struct RunArgs {
     #[arg(long, value_enum)]
     pub sensor: Option<Sensor>,
     /// Also run the ablations with the same seeds (ST with order 0, plain components, the
-    /// `xtion` sensor, the generated office life), without their logs, and report them beside
-    /// the headline.
+    /// `xtion` sensor, the generated office life, one map shared by both strategies), without
+    /// their logs, and report them beside the headline.
     #[arg(long)]
     pub ablations: bool,
     /// Write no MCAP log, Rerun recording, event files or maps (reports only).
@@ -188,6 +188,9 @@ fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
     } else {
         SensorPreset::Xtion
     });
+    let mut shared = cfg.clone();
+    shared.experiment.shared_map = !cfg.experiment.shared_map;
+    let other_map = if cfg.experiment.shared_map { "a map each" } else { "one map fed by both strategies' tours" };
     let mut life = cfg.clone();
     life.experiment.activity = Some(PathBuf::from(twin::experiment::config::GENERATED));
     let other_sensor = if cfg.robot.sensor.preset == SensorPreset::Xtion {
@@ -209,6 +212,7 @@ fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
         ("components", other_components, plain),
         ("sensor", other_sensor, xtion),
         ("life", other_life, life),
+        ("shared-map", other_map, shared),
     ]
 }
 
@@ -353,7 +357,15 @@ fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64
     };
     // The run's two sinks, fed as the robots go: the MCAP log and the Rerun recording.
     let mcap_path = out.join("run.mcap");
-    let results = if opts.logs {
+    let results = if cfg.experiment.shared_map {
+        if opts.logs {
+            bail!("experiment.shared_map: a run with one shared map writes no logs (give --no-logs)");
+        }
+        if opts.strategies.len() != 2 {
+            bail!("experiment.shared_map: needs both strategies");
+        }
+        twin::experiment::run_shared(cfg, &world, &activity, progress)?
+    } else if opts.logs {
         let (mut mcap, mut rrd) =
             open_sinks(&mcap_path, &out.join("run.rrd"), cfg, &world, &activity, opts.view_stride)?;
         let results = run_experiment(

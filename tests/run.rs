@@ -67,6 +67,69 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
     assert_eq!((n("schedule_made"), n("plan_made")), (1, 6));
 }
 
+/// `--seeds`: each seed's folder is what a single run of that seed writes, byte for byte (but
+/// for its wall-clock timings and the Rerun file's row ids), and the aggregate's figures are the
+/// seeds' own.
+#[test]
+fn seeds_run_as_single_runs_and_aggregate_their_figures() {
+    let (one, many) = (scratch("seeds-one"), scratch("seeds-many"));
+    let o = run_in(&one, SMALL, &["--seed", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run_in(&many, SMALL, &["--seeds", "1..2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = one.join("out");
+    let b = many.join("out/seed-2");
+    let mut files: Vec<String> =
+        std::fs::read_dir(&a).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    files.sort();
+    assert!(files.len() > 15, "{files:?}");
+    for f in &files {
+        if f == "timings.json" || f == "run.rrd" {
+            continue;
+        }
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "seed-2/{f} differs from a single run's"
+        );
+    }
+    let agg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(many.join("out/summary.json")).unwrap()).unwrap();
+    assert_eq!(agg["seeds"], serde_json::json!([1, 2]));
+    for (k, seed) in [1, 2].into_iter().enumerate() {
+        let own: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(many.join(format!("out/seed-{seed}/summary.json"))).unwrap())
+                .unwrap();
+        assert_eq!(agg["figures"][k], own["figures"], "seed {seed}");
+    }
+    // Day 1 over two seeds: its claim is judged (a paired test of two differences).
+    let c = agg["claims"].as_array().unwrap().iter().find(|c| c["id"] == "error_day1").unwrap();
+    assert!(c["p_value"].as_f64().is_some() && c["verdict"] != "not_comparable", "{c}");
+    let ours = c["ours"]["mean"].as_f64().unwrap();
+    let d: Vec<f64> = (0..2)
+        .map(|k| {
+            agg["figures"][k]["st"]["error"][0].as_f64().unwrap()
+                - agg["figures"][k]["so"]["error"][0].as_f64().unwrap()
+        })
+        .collect();
+    assert!((ours - (d[0] + d[1]) / 2.0).abs() < 1e-12, "{ours} {d:?}");
+    assert!(many.join("out/report.md").exists() && many.join("out/model_error.png").exists());
+}
+
+#[test]
+fn one_shared_map_runs_both_strategies() {
+    let d = scratch("shared");
+    let cfg = SMALL.replace("[experiment]\n", "[experiment]\nshared_map = true\n");
+    let o = run_in(&d, &cfg, &[]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--no-logs"));
+    let o = run_in(&d, &cfg, &["--no-logs"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(d.join("out/summary.json")).unwrap()).unwrap();
+    assert_eq!(s["conditions"]["shared_map"], true);
+    // One map: both strategies observed the same cells.
+    assert_eq!(s["runs"]["st"]["cells_observed"], s["runs"]["so"]["cells_observed"]);
+    assert!(s["runs"]["st"]["tours"].as_u64().unwrap() > 0 && s["runs"]["so"]["tours"].as_u64().unwrap() > 0);
+}
+
 #[test]
 fn the_real_activity_database_drives_the_office() {
     let d = scratch("run-ww");

@@ -36,6 +36,11 @@ pub struct StrategyFigures {
     /// Slots allotted before and after noon on days 3 to 5 (for the random allotment).
     pub allotted_morning: usize,
     pub allotted_afternoon: usize,
+    /// Days 3-5: the E_G of the midnight schedule's slots from 9:00 to 18:00 over that of its
+    /// slots from 0:00 to 6:00 (mean over days; NaN without such slots): whether the strategy
+    /// expects more information when the office is in use.
+    #[serde(default)]
+    pub e_g_day_over_night: f64,
 }
 
 /// The figures of one run (one seed).
@@ -84,7 +89,28 @@ impl StrategyFigures {
         let late_days = (days - 2).max(0) as usize;
         let allotted: usize = (0..per_day).filter(|s| s % allotted_every == offset % allotted_every).count();
         let allotted_m = (0..per_day / 2).filter(|s| s % allotted_every == offset % allotted_every).count();
+        let slot_hours = |s: u32| (s % per_day) as f64 * 24.0 / per_day as f64;
+        let ratios: Vec<f64> = r
+            .events
+            .iter()
+            .filter_map(|e| match e {
+                super::Event::ScheduleMade { time, slots, e_g, .. } if late(*time) => {
+                    let pick = |lo: f64, hi: f64| {
+                        let v: Vec<f64> = slots
+                            .iter()
+                            .zip(e_g)
+                            .filter(|(s, _)| (lo..hi).contains(&slot_hours(**s)))
+                            .map(|(_, e)| *e)
+                            .collect();
+                        mean(&v)
+                    };
+                    Some(pick(9.0, 18.0) / pick(0.0, 6.0))
+                }
+                _ => None,
+            })
+            .collect();
         StrategyFigures {
+            e_g_day_over_night: mean_finite(ratios.into_iter()),
             error: by_day(&|s| s.error()),
             error_dynamic: by_day(&|s| s.dynamic_error()),
             error_static: by_day(&|s| s.static_error()),
@@ -347,7 +373,7 @@ pub fn random_allotment(per_seed: &[(usize, usize, usize)], ours: f64) -> ([f64;
 
 /// The paper's six claims, judged over `seeds`.
 pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
-    let need5 = "the run has fewer than the five days the claim needs, or one strategy only";
+    let need5 = "the runs have fewer days than the claim needs, or one strategy only";
     let mut out = vec![
         difference_claim(
             "error_day1",
@@ -438,6 +464,12 @@ fn tours_claim(seeds: &[SeedFigures]) -> Claim {
     let (range, p) = random_allotment(&per, pooled);
     let shown =
         format!("pooled {pooled:.2} ({a} / {m}); a random allotment gives {:.2}-{:.2} (95 %)", range[0], range[1]);
+    let dn: Vec<f64> = st.iter().map(|f| f.e_g_day_over_night).filter(|x| x.is_finite()).collect();
+    let shown = if dn.is_empty() {
+        shown
+    } else {
+        format!("{shown}; ST's E_G from 9:00 to 18:00 over that from 0:00 to 6:00: {:.3}", mean(&dn))
+    };
     let (verdict, reason) = if p < 0.05 && pooled > 1.0 {
         (Verdict::Reproduced, format!("more tours in the afternoon than chance gives: {shown}, {}", fmt_p(p)))
     } else {
@@ -478,6 +510,7 @@ mod tests {
             afternoon: 36,
             allotted_morning: 72,
             allotted_afternoon: 72,
+            e_g_day_over_night: 1.0,
         };
         SeedFigures { seed, days: 5, st: Some(f(st_err)), so: Some(f(so_err)) }
     }

@@ -48,6 +48,9 @@ pub struct ExperimentConfig {
     pub activity: Option<PathBuf>,
     /// A world file; none: the built-in office.
     pub world: Option<PathBuf>,
+    /// One map fed by both strategies' tours (each still plans on its own reading of it),
+    /// instead of a map each: the paper does not say which it did. Runs without logs.
+    pub shared_map: bool,
 }
 
 impl Default for ExperimentConfig {
@@ -60,6 +63,7 @@ impl Default for ExperimentConfig {
             tours_per_day: 24,
             activity: Some(PathBuf::from(WITHAM_JULY)),
             world: None,
+            shared_map: false,
         }
     }
 }

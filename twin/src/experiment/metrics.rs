@@ -149,14 +149,6 @@ impl SlotMaps {
         self.occupied.push(bits);
     }
 
-    /// Marks cell `i` observed during slot `slot` (the first time only).
-    pub fn seen(&mut self, i: usize, slot: u32) {
-        let f = &mut self.first_seen[i];
-        if *f == u32::MAX {
-            *f = slot;
-        }
-    }
-
     fn occupied_at(&self, k: usize, i: usize) -> bool {
         self.occupied[k][i / 64] >> (i % 64) & 1 == 1
     }
@@ -284,24 +276,28 @@ impl TourSnapshot {
     }
 }
 
-/// What a robot keeps of its observations for the metrics: per cell the true state at its last
+/// What is known of a map's observations, for the metrics: per cell the true state at its last
 /// observation, and the slot it was first observed in.
 #[derive(Clone, Debug)]
 pub struct Bookkeeping {
     /// Per cell: 0 never seen, 1 free, 2 occupied (in truth, when last observed).
     pub truth_at_obs: Vec<u8>,
-    pub slots: SlotMaps,
+    /// Per cell, the slot it was first observed in (`u32::MAX`: never).
+    pub first_seen: Vec<u32>,
 }
 
 impl Bookkeeping {
     pub fn new(cells: usize) -> Self {
-        Bookkeeping { truth_at_obs: vec![0; cells], slots: SlotMaps::new(cells) }
+        Bookkeeping { truth_at_obs: vec![0; cells], first_seen: vec![u32::MAX; cells] }
     }
 
     /// Cell `i` observed during slot `slot`, truly occupied or not then.
     pub fn observed(&mut self, i: usize, occupied: bool, slot: u32) {
         self.truth_at_obs[i] = 1 + u8::from(occupied);
-        self.slots.seen(i, slot);
+        let f = &mut self.first_seen[i];
+        if *f == u32::MAX {
+            *f = slot;
+        }
     }
 
     /// The last-observed map (its `states`) at the start of a tour.
@@ -445,16 +441,25 @@ mod tests {
         // the wall (4, ·). Visible: (4, 1) is hidden behind the person while seated.
         let mut cache = TruthCache::default();
         cache.at(&world, &activity, &geom, h(0, 10, 15));
-        assert_eq!((cache.visible[cell(3, 1)], cache.visible[cell(4, 1)], cache.visible[cell(3, 0)]), (SURFACE, HIDDEN, SURFACE));
+        assert_eq!(
+            (cache.visible[cell(3, 1)], cache.visible[cell(4, 1)], cache.visible[cell(3, 0)]),
+            (SURFACE, HIDDEN, SURFACE)
+        );
         cache.at(&world, &activity, &geom, h(0, 9, 0));
-        assert_eq!((cache.visible[cell(3, 1)], cache.visible[cell(4, 1)], cache.visible[cell(4, 0)]), (FREE, SURFACE, HIDDEN));
+        assert_eq!(
+            (cache.visible[cell(3, 1)], cache.visible[cell(4, 1)], cache.visible[cell(4, 0)]),
+            (FREE, SURFACE, HIDDEN)
+        );
         let times: Vec<SimTime> = (0..2 * 96).map(|s| SimTime(s * 15 * 60_000)).collect();
         let (dynamic, scenes) = dynamic_cells(&world, &activity, &geom, &times);
         assert_eq!(scenes, 5, "empty, seated, empty, seated, empty");
         assert_eq!((0..geom.len()).filter(|&i| dynamic[i]).collect::<Vec<_>>(), vec![cell(3, 1)]);
 
         // Tours: 09:00 (empty), 10:30 (seated), 12:00 (empty), 13:00 (a false hit in (2, 0)).
-        let mut map = crate::map::MapConfig { origin: [0.0; 3], size: [5, 1, 2], resolution: 1.0, ..Default::default() }.build().unwrap();
+        let mut map =
+            crate::map::MapConfig { origin: [0.0; 3], size: [5, 1, 2], resolution: 1.0, ..Default::default() }
+                .build()
+                .unwrap();
         let mut book = Bookkeeping::new(geom.len());
         let mut states = vec![CellState::Unknown; geom.len()];
         let mut tour = |map: &mut crate::map::Map4D, book: &mut Bookkeeping, t: SimTime, noise: bool| {
@@ -463,21 +468,34 @@ mod tests {
             let mut cache = TruthCache::default();
             cache.at(&world, &activity, &geom, t);
             let slot = (t.ms() / (15 * 60_000)) as u32;
-            map.integrate_with(&sweep(&world, &activity, t, noise), |i, _| book.observed(i, cache.truth[i], slot)).unwrap();
+            map.integrate_with(&sweep(&world, &activity, t, noise), |i, _| book.observed(i, cache.truth[i], slot))
+                .unwrap();
             map.states(&mut states).unwrap();
             snap.changes(&states, &book.truth_at_obs)
         };
         // 09:00: (0..2, 0) free and the backrest's (3, 0) occupied; (0..3, 1) free and the wall's
         // (4, 1) occupied: 7 first observations of free space (unknown counts as occupied).
-        assert_eq!(tour(&mut map, &mut book, h(0, 9, 0), false), ChangeCount { changes: 7, first: 7, confirmed: 0, noise: 0 });
+        assert_eq!(
+            tour(&mut map, &mut book, h(0, 9, 0), false),
+            ChangeCount { changes: 7, first: 7, confirmed: 0, noise: 0 }
+        );
         // 10:30: (3, 1) free → occupied, and the office changed there.
-        assert_eq!(tour(&mut map, &mut book, h(0, 10, 30), false), ChangeCount { changes: 1, first: 0, confirmed: 1, noise: 0 });
+        assert_eq!(
+            tour(&mut map, &mut book, h(0, 10, 30), false),
+            ChangeCount { changes: 1, first: 0, confirmed: 1, noise: 0 }
+        );
         // 12:00: the person gone: (3, 1) occupied → free, confirmed.
-        assert_eq!(tour(&mut map, &mut book, h(0, 12, 0), false), ChangeCount { changes: 1, first: 0, confirmed: 1, noise: 0 });
+        assert_eq!(
+            tour(&mut map, &mut book, h(0, 12, 0), false),
+            ChangeCount { changes: 1, first: 0, confirmed: 1, noise: 0 }
+        );
         // 13:00: as at 12:00, nothing changes; 13:30: the false hit, (2, 0) free → occupied while
         // it is free in truth at both observations: noise.
         assert_eq!(tour(&mut map, &mut book, h(0, 13, 0), false).changes, 0, "the same as 12:00");
-        assert_eq!(tour(&mut map, &mut book, h(0, 13, 30), true), ChangeCount { changes: 1, first: 0, confirmed: 0, noise: 1 });
+        assert_eq!(
+            tour(&mut map, &mut book, h(0, 13, 30), true),
+            ChangeCount { changes: 1, first: 0, confirmed: 0, noise: 1 }
+        );
 
         // Scoring two maps at a slot of day 2 at 10:15 (the person seated): map A says (3, 1)
         // occupied, map B says free; both right elsewhere. Cells scored: those of the visible
@@ -492,7 +510,7 @@ mod tests {
         b_p[cell(3, 1)] = 0.05;
         let (mut a, mut b) = (SlotMaps::new(geom.len()), SlotMaps::new(geom.len()));
         for (m, p) in [(&mut a, &truth_p), (&mut b, &b_p)] {
-            m.first_seen = book.slots.first_seen.clone();
+            m.first_seen = book.first_seen.clone();
             for &t in &times[..=k] {
                 m.push(t, p);
             }

@@ -81,6 +81,72 @@ pub fn run_experiment(
     Ok(results)
 }
 
+/// The other reading of the paper: one map fed by both strategies' tours. ST and SO still plan
+/// on their own readings of it (predicted for the slot, last observed) and tour in their own
+/// slots; both run on this thread, step by step in time order (ST first at a tie), the map and
+/// what is known of its observations moving to the robot that acts. Without logs.
+pub fn run_shared(
+    cfg: &Config,
+    world: &World,
+    activity: &Activity,
+    progress: impl Fn(u64, u64),
+) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
+    let mut st = Run::with_strategy(cfg, world, activity, Strategy::St, 0)?;
+    let mut so = Run::with_strategy(cfg, world, activity, Strategy::So, 1)?;
+    let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
+    let mut done = 0u64;
+    let mut tick = |_| {
+        done += 1;
+        progress(done, 2 * per_run);
+    };
+    st.start();
+    so.start();
+    // Which robot holds the shared map and bookkeeping (the other holds empty ones).
+    let mut st_holds = true;
+    loop {
+        let (a, b) = (st.queue.peek_time(), so.queue.peek_time());
+        let st_next = match (a, b) {
+            (None, None) => break,
+            (Some(x), Some(y)) => x <= y,
+            (x, _) => x.is_some(),
+        };
+        if st_next != st_holds {
+            std::mem::swap(&mut st.map, &mut so.map);
+            std::mem::swap(&mut st.book, &mut so.book);
+            st_holds = st_next;
+        }
+        let r = if st_next { &mut st } else { &mut so };
+        r.step(&mut tick)?;
+    }
+    if !st_holds {
+        std::mem::swap(&mut st.map, &mut so.map);
+        std::mem::swap(&mut st.book, &mut so.book);
+    }
+    let first_seen = st.book.first_seen.clone();
+    st.finish();
+    // SO's map is the same one: its summary and pictures from it.
+    std::mem::swap(&mut st.map, &mut so.map);
+    so.book.first_seen = first_seen.clone();
+    so.finish();
+    std::mem::swap(&mut st.map, &mut so.map);
+    let mut results: Vec<report::StrategyResult> = [st, so]
+        .into_iter()
+        .map(|mut r| {
+            r.record.slots.first_seen = first_seen.clone();
+            report::StrategyResult {
+                strategy: r.strategy,
+                record: r.record,
+                summary: r.summary,
+                scores: Vec::new(),
+                events: r.events,
+                map: None,
+            }
+        })
+        .collect();
+    score(cfg, world, activity, &mut results)?;
+    Ok(results)
+}
+
 /// Scores every strategy's map at every slot against the visible truth, on the cells all of them
 /// had observed (see [`metrics::score_slots`]), the dynamic cells those whose true state changes
 /// at some slot of the run.
@@ -379,25 +445,35 @@ impl<'a> Run<'a> {
 
     /// Runs every slot, calling `slot_done(slot)` as each slot starts.
     pub fn run_with(&mut self, mut slot_done: impl FnMut(u32)) -> Result<(), crate::map::MapError> {
-        let e = &self.cfg.experiment;
-        let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u32;
-        for s in 0..slots {
-            self.queue.schedule(SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS), Step::Slot(s));
-        }
-        while let Some((t, step)) = self.queue.pop() {
-            if let Step::Slot(s) = step {
-                slot_done(s);
-            }
-            self.handle(t, step)?;
-            if let Some(e) = self.sink_error.take() {
-                return Err(e.into());
-            }
-        }
+        self.start();
+        while self.step(&mut slot_done)? {}
         self.finish();
         match self.sink_error.take() {
             Some(e) => Err(e.into()),
             None => Ok(()),
         }
+    }
+
+    /// Schedules every slot of the configured days.
+    fn start(&mut self) {
+        let e = &self.cfg.experiment;
+        let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u32;
+        for s in 0..slots {
+            self.queue.schedule(SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS), Step::Slot(s));
+        }
+    }
+
+    /// Handles the next step; false when there is none.
+    fn step(&mut self, slot_done: &mut impl FnMut(u32)) -> Result<bool, crate::map::MapError> {
+        let Some((t, step)) = self.queue.pop() else { return Ok(false) };
+        if let Step::Slot(s) = step {
+            slot_done(s);
+        }
+        self.handle(t, step)?;
+        if let Some(e) = self.sink_error.take() {
+            return Err(e.into());
+        }
+        Ok(true)
     }
 
     fn handle(&mut self, t: SimTime, step: Step) -> Result<(), crate::map::MapError> {
@@ -572,13 +648,13 @@ impl<'a> Run<'a> {
     /// has observed), the map recorded for scoring after the run, and every hour Table I.
     fn measure(&mut self, t: SimTime) -> Result<(), crate::map::MapError> {
         self.strategy_map(t)?;
-        self.book.slots.push(t, &self.pred);
+        self.record.slots.push(t, &self.pred);
         if self.map.observed_cells() == 0 {
             return Ok(());
         }
         self.truth.at(self.world, self.activity, self.map.geometry(), t);
         let (mut wrong, mut observed) = (0u64, 0u64);
-        let first = &self.book.slots.first_seen;
+        let first = &self.book.first_seen;
         for (i, &v) in self.truth.visible.iter().enumerate() {
             if v != metrics::HIDDEN && first[i] < self.slot {
                 observed += 1;
@@ -785,7 +861,7 @@ impl<'a> Run<'a> {
             self.summary.so_error = so as f64 / n.max(1) as f64;
         }
         self.summary.scenes_voxelized = self.truth.made;
-        self.record.slots = std::mem::replace(&mut self.book.slots, metrics::SlotMaps::new(0));
+        self.record.slots.first_seen = self.book.first_seen.clone();
     }
 }
 

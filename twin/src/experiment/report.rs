@@ -48,6 +48,7 @@ pub struct Conditions {
     pub order: usize,
     pub periods: String,
     pub components: String,
+    pub shared_map: bool,
 }
 
 impl Conditions {
@@ -65,12 +66,13 @@ impl Conditions {
             order: cfg.map.order,
             periods: cfg.map.periods.clone(),
             components: if cfg.map.order == 0 { "none (order 0)".into() } else { cfg.map.components.clone() },
+            shared_map: cfg.experiment.shared_map,
         }
     }
 
     pub fn line(&self) -> String {
         format!(
-            "{}, activity `{}`, {} day{}; sensor `{}` (noise {} m at 1 m, dropout {}, tilt {:.1}° to {:.1}°, rays with no return {}); map order {}, periods `{}`, components {}; each strategy its own map",
+            "{}, activity `{}`, {} day{}; sensor `{}` (noise {} m at 1 m, dropout {}, tilt {:.1}° to {:.1}°, rays with no return {}); map order {}, periods `{}`, components {}; {}",
             self.office,
             self.activity,
             self.days,
@@ -84,6 +86,7 @@ impl Conditions {
             self.order,
             self.periods,
             self.components,
+            if self.shared_map { "one map fed by both strategies' tours" } else { "each strategy its own map" }
         )
     }
 }

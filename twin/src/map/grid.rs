@@ -1114,6 +1114,50 @@ mod tests {
         Ray { end, hit }
     }
 
+    /// One cell (x = 2 of a 3-cell row) seen `days` days, every 15 minutes from 7:00 to 19:00 at
+    /// a jittered minute, occupied when `state(t)` says so; its model's components.
+    fn one_cell(components: Components, days: i64, state: impl Fn(SimTime, u64) -> bool) -> usize {
+        let mut m = Map4D::new(GridGeometry::new([0.0; 3], 1.0, [3, 1, 1]).unwrap(), preset_day(), 2).unwrap();
+        m.set_components(components).unwrap();
+        let mut seed = 7u64;
+        for d in 0..days {
+            for q in 28..76 {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let t = SimTime(d * DAY_MS + q * 15 * 60_000 + ((seed >> 40) % 600_000) as i64);
+                let occ = state(t, seed >> 20);
+                let end = if occ { [2.5, 0.5, 0.5] } else { [2.9, 0.5, 0.5] };
+                let sweep = Sweep { time: t, origin: [0.5, 0.5, 0.5], rays: vec![ray(end, occ)] };
+                m.integrate(&sweep).unwrap();
+            }
+        }
+        assert_eq!(m.mixed_cells(), 1);
+        m.cell_model([2, 0, 0]).unwrap().components.len()
+    }
+
+    #[test]
+    fn only_significant_components_enter_a_model() {
+        let significant = Components::Significant { alpha: 0.05 };
+        // Coin flips: the plain model fits two components to the noise, the tested one none.
+        let coin = |_: SimTime, r: u64| r % 2 == 0;
+        assert_eq!(one_cell(Components::Plain, 5, coin), 2);
+        assert_eq!(one_cell(significant, 5, coin), 0, "no periodic component in noise");
+        // A desk taken from 9:00 to 17:00 every day: the daily component is there.
+        let desk = |t: SimTime, _: u64| (9.0..17.0).contains(&t.hour_of_day());
+        assert!(one_cell(significant, 5, desk) >= 1);
+        // A map refreshes its cells when the selection changes, and not its digest.
+        let mut m = Map4D::new(GridGeometry::new([0.0; 3], 1.0, [3, 1, 1]).unwrap(), preset_day(), 2).unwrap();
+        for (k, occ) in [true, false, true, false, false, true].into_iter().enumerate() {
+            let t = SimTime(k as i64 * 7 * HOUR_MS);
+            let end = if occ { [2.5, 0.5, 0.5] } else { [2.9, 0.5, 0.5] };
+            m.integrate(&Sweep { time: t, origin: [0.5, 0.5, 0.5], rays: vec![ray(end, occ)] }).unwrap();
+        }
+        let d = m.digest();
+        assert_eq!(m.periodic_cells(), 1);
+        m.set_components(significant).unwrap();
+        assert_eq!((m.periodic_cells(), m.digest()), (0, d), "six observations show no period by chance");
+        assert!(m.set_components(Components::Significant { alpha: 1.5 }).is_err());
+    }
+
     /// Rays ending on cell faces (where the box of the end points' cells and the walks' cells can
     /// round differently) and outside the grid: the cells observed are exactly those the
     /// reference traversal visits, each ray on its own, on one thread and on several.
