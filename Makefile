@@ -7,8 +7,11 @@ ARGS ?=
 
 .PHONY: run test bench lint fmt clean clients golden
 
+# The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
+# (what fits in about three minutes here), and the claims judged over them.
+SEEDS ?= 1..3
 run:
-	$(CARGO) run --release --locked --bin twin -- run $(ARGS)
+	$(CARGO) run --release --locked --bin twin -- run --seeds $(SEEDS) $(ARGS)
 
 test:
 	$(CARGO) test --release --locked --workspace

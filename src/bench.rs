@@ -38,6 +38,9 @@ pub struct Figures {
     pub learned_mixed_cells: usize,
     pub all_mixed_fraction: f64,
     pub truth_ms: f64,
+    pub visible_ms: f64,
+    pub run_truth_ms: f64,
+    pub run_truth_scenes: u64,
     pub sweep_ms: f64,
     pub sweep_rays: usize,
     pub cells: usize,
@@ -232,9 +235,13 @@ pub fn run(runs: usize) -> Figures {
     // The office world: ground truth of the whole grid, and a synthetic 100,000-ray sweep.
     let world = twin::world::World::builtin();
     let seeds = twin::kernel::Seeds::new(1);
-    let ww = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/witham_wharf/ww_july.txt");
-    let activity = twin::world::activity::Activity::read_ww(&ww, &world.file, &mut seeds.stream("world.activity"))
-        .unwrap_or_default();
+    let activity = twin::world::activity::Activity::parse_ww(
+        twin::world::activity::WITHAM_JULY_TEXT,
+        "witham-july",
+        &world.file,
+        &mut seeds.stream("world.activity"),
+    )
+    .expect("the built-in week");
     let office_geom = twin::map::GridGeometry::new([-5.5, 1.0, -0.1], 0.1, [160, 120, 30]).unwrap();
     let busy = SimTime(24 * HOUR_MS + 11 * HOUR_MS);
     let mut truth = Vec::new();
@@ -242,6 +249,36 @@ pub fn run(runs: usize) -> Figures {
         let scene = world.scene_at(&activity, busy);
         scene.voxelize(&office_geom, &mut truth);
         std::hint::black_box(&truth);
+    });
+    // The experiment's ground truth (`twin::experiment::metrics`): the visible truth of one
+    // scene, and the whole of one 5-day run's (the dynamic cells over its 480 slots, then both
+    // maps scored at every slot on the cells both observed; the robots' own per-scene truths
+    // during the run cost the same per scene).
+    let cfg = twin::experiment::Config::default();
+    let rgeom = cfg.map.geometry().unwrap();
+    let mut vis = Vec::new();
+    let visible_ms = time_ms(runs, |_| {
+        world.scene_at(&activity, busy).voxelize(&rgeom, &mut truth);
+        twin::experiment::metrics::visible_truth(&truth, &rgeom, &mut vis);
+        std::hint::black_box(&vis);
+    });
+    let times: Vec<SimTime> = (0..480).map(|k| SimTime(k * 15 * 60_000)).collect();
+    let mut maps =
+        [twin::experiment::metrics::SlotMaps::new(rgeom.len()), twin::experiment::metrics::SlotMaps::new(rgeom.len())];
+    let p: Vec<f32> = (0..rgeom.len()).map(|i| if i % 7 == 0 { 0.9 } else { 0.1 }).collect();
+    for m in &mut maps {
+        m.first_seen = (0..rgeom.len()).map(|i| (i % 200) as u32).collect();
+        for &t in &times {
+            m.push(t, &p);
+        }
+    }
+    let mut run_scenes = 0u64;
+    let run_truth_ms = time_ms(runs.min(3), |_| {
+        let (dynamic, a) = twin::experiment::metrics::dynamic_cells(&world, &activity, &rgeom, &times);
+        let (scores, b) =
+            twin::experiment::metrics::score_slots(&world, &activity, &rgeom, &dynamic, &[&maps[0], &maps[1]]);
+        run_scenes = a + b;
+        std::hint::black_box(scores);
     });
     let sensor = twin::world::DepthSensor::default();
     let (sp, stt) = sensor.fov.steps_for(sensor.rays);
@@ -317,6 +354,9 @@ pub fn run(runs: usize) -> Figures {
         plan_candidates: free.len(),
         schedule_ms,
         truth_ms,
+        visible_ms,
+        run_truth_ms,
+        run_truth_scenes: run_scenes,
         sweep_ms,
         sweep_rays: sdirs.len(),
         predict_ms,
@@ -441,6 +481,14 @@ pub fn print_table(f: &Figures) {
     );
     println!("| a day's schedule, 48 plans (ms) | {:.0} | | | ≤ 2000 |", f.schedule_ms);
     println!("| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms);
+    println!(
+        "| visible truth of one scene (voxelized, then free and surface cells) (ms) | {:.3} | | | |",
+        f.visible_ms
+    );
+    println!(
+        "| the whole ground truth of a 5-day run after it: dynamic cells over 480 slots and both maps scored on their common cells ({} scenes voxelized) (ms) | {:.0} | | | ≤ 6000 |",
+        f.run_truth_scenes, f.run_truth_ms
+    );
     println!("| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |", f.sweep_rays, f.sweep_ms);
     println!("(median of {} runs each; release build)", f.runs);
 }

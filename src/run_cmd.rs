@@ -149,7 +149,22 @@ pub fn run(a: &RunArgs) -> Result<()> {
         conditions: Conditions::of(&cfg, &world.file.office.name),
         ablations: &ablations,
     };
-    let plots = aggregate_plots(&agg, &out)?;
+    let mut plots: Vec<(String, String)> =
+        aggregate_plots(&agg, &out)?.into_iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+    // The map pictures of the first seed: the headline's, and those of the ablations that change the model.
+    let first = format!("seed-{}", seeds[0]);
+    for (dir, what) in [(first.clone(), format!("the headline ({})", describe(&cfg)))].into_iter().chain(
+        ablations
+            .iter()
+            .filter(|v| v.name == "components" || v.name == "order0")
+            .map(|v| (format!("ablations/{}/{first}", v.name), v.description.clone())),
+    ) {
+        let file = format!("{dir}/map_top_st.png");
+        if out.join(&file).exists() {
+            plots.push((file, format!("ST's map from above at the busiest hour of the last day, static green, periodic red: {what}, seed {}", seeds[0])));
+        }
+    }
+    let plots: Vec<(&str, &str)> = plots.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
     let title = format!("The paper's claims over {} seeds: {}", seeds.len(), world.file.office.name);
     agg.write(&out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
     let secs = wall.elapsed().as_secs_f64();

@@ -43,9 +43,13 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
     assert!(summary["days"][0]["st"]["error"].as_f64().unwrap() > 0.0);
     assert_eq!(summary["seeds"], serde_json::json!([1]));
     let ids: Vec<&str> = summary["claims"].as_array().unwrap().iter().map(|c| c["id"].as_str().unwrap()).collect();
-    assert_eq!(ids, ["error_day1", "error_day2", "error_days_3_5", "changes_days_3_5", "table1", "tours_afternoon"]);
+    assert_eq!(
+        ids[..6],
+        ["error_day1", "error_day2", "error_days_3_5", "changes_days_3_5", "table1", "tours_afternoon"]
+    );
     for c in summary["claims"].as_array().unwrap() {
-        assert_eq!(c["verdict"], "not_comparable", "one day, one seed: {c}");
+        assert_eq!(c["verdict"], "not comparable", "one day, one seed: {c}");
+        assert!(c["paper"].is_string() && c["reason"].is_string() && c.get("p_value").is_some(), "{c}");
     }
     assert_eq!(summary["figures"]["so"]["table1"].as_array().unwrap().len(), 6);
     // No wall clock in what a rerun must give again: it is in timings.json.
@@ -103,7 +107,7 @@ fn seeds_run_as_single_runs_and_aggregate_their_figures() {
     }
     // Day 1 over two seeds: its claim is judged (a paired test of two differences).
     let c = agg["claims"].as_array().unwrap().iter().find(|c| c["id"] == "error_day1").unwrap();
-    assert!(c["p_value"].as_f64().is_some() && c["verdict"] != "not_comparable", "{c}");
+    assert!(c["p_value"].as_f64().is_some() && c["verdict"] != "not comparable", "{c}");
     let ours = c["ours"]["mean"].as_f64().unwrap();
     let d: Vec<f64> = (0..2)
         .map(|k| {

@@ -194,10 +194,12 @@ pub fn one_sample_t(v: &[f64], mu: f64) -> Option<f64> {
 
 /// A claim's verdict.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
 pub enum Verdict {
+    #[serde(rename = "reproduced")]
     Reproduced,
+    #[serde(rename = "not reproduced")]
     NotReproduced,
+    #[serde(rename = "not comparable")]
     NotComparable,
 }
 
@@ -243,8 +245,19 @@ pub struct Claim {
 }
 
 /// The claim ids, in the report's order.
-pub const CLAIM_IDS: [&str; 6] =
-    ["error_day1", "error_day2", "error_days_3_5", "changes_days_3_5", "table1", "tours_afternoon"];
+/// The paper's six, then the error claims again on the dynamic cells only (where ST and SO can
+/// differ).
+pub const CLAIM_IDS: [&str; 9] = [
+    "error_day1",
+    "error_day2",
+    "error_days_3_5",
+    "changes_days_3_5",
+    "table1",
+    "tours_afternoon",
+    "error_dynamic_day1",
+    "error_dynamic_day2",
+    "error_dynamic_days_3_5",
+];
 
 fn fmt_p(p: f64) -> String {
     if p < 0.001 {
@@ -436,6 +449,40 @@ pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
         "one strategy only",
     ));
     out.push(tours_claim(seeds));
+    for (id, paper, quantity, expect, days) in [
+        (
+            "error_dynamic_day1",
+            "ST's model error significantly higher than SO's on day 1 (Fig. 6; here on the dynamic cells only)",
+            "model error on the dynamic cells both maps observed, day 1, ST − SO (percentage points)",
+            Expect::Higher,
+            0..1,
+        ),
+        (
+            "error_dynamic_day2",
+            "no significant difference on day 2 (Fig. 6; here on the dynamic cells only)",
+            "model error on the dynamic cells, day 2, ST − SO (percentage points)",
+            Expect::NoDifference,
+            1..2,
+        ),
+        (
+            "error_dynamic_days_3_5",
+            "ST's model error significantly lower than SO's on days 3-5 (Fig. 6; here on the dynamic cells only)",
+            "model error on the dynamic cells, mean of days 3-5, ST − SO (percentage points)",
+            Expect::Lower,
+            2..5,
+        ),
+    ] {
+        out.push(difference_claim(
+            id,
+            paper,
+            quantity,
+            expect,
+            per_seed(seeds, days, |f| &f.error_dynamic),
+            100.0,
+            "pp",
+            need5,
+        ));
+    }
     out
 }
 
@@ -530,6 +577,7 @@ mod tests {
         let one = claims(&seeds[..1]);
         assert!(one[..5]
             .iter()
+            .chain(&one[6..])
             .all(|c| c.verdict == Verdict::NotComparable && c.reason.starts_with("one seed: no test")));
         assert_eq!(CLAIM_IDS.to_vec(), c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>());
     }

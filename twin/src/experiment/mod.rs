@@ -949,7 +949,10 @@ mod tests {
         }
         // One seed: no claim on a difference is judged.
         let claims = analysis.claims();
-        assert!(claims[..5].iter().all(|c| c.verdict == aggregate::Verdict::NotComparable), "{claims:?}");
+        assert!(
+            claims.iter().filter(|c| c.id.starts_with("error")).all(|c| c.verdict == aggregate::Verdict::NotComparable),
+            "{claims:?}"
+        );
         // The two robots share the office's timeline but not their random draws.
         assert_ne!(a[0].events, a[1].events);
     }
