@@ -223,7 +223,7 @@ pub fn run(runs: usize) -> Figures {
     let info_map_ms = time_ms(runs, |_| tree.info_map(&out, fov.occupied_threshold, &mut info));
     let gain_ms = time_ms(runs * 3, |i| {
         let x = 5.0 + (i % 5) as f64 * 0.5;
-        std::hint::black_box(tree.gain(&info, [x, 6.0, fov.height]));
+        std::hint::black_box(tree.gain(&info, [x, 6.0, fov.height]).expect("the tree's own map"));
     });
     let gdirs = fov.directions(360, 91);
     let mut stamp = Vec::new();
@@ -315,7 +315,7 @@ pub fn run(runs: usize) -> Figures {
     let mut plan_at = |t: SimTime| {
         omap.predict(t, &mut opred).unwrap();
         otree.info_map(&opred, sensor.fov.occupied_threshold, &mut oinfo);
-        planner.plan(&oinfo, &reach, threads)
+        planner.plan(&oinfo, &reach, threads).expect("the tree's own information map")
     };
     let plan_ms = time_ms(runs, |i| {
         std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + i as i64 * 15 * 60_000)));

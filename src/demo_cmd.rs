@@ -1,4 +1,4 @@
-//! `twin demo`: the main job for now. Builds a 4D map from synthetic 360° sweeps of the built-in
+//! `twin demo`: the 4D map on a simple room. Builds a 4D map from synthetic 360° sweeps of the built-in
 //! scene taken at several times of day over several days, prints what the map predicts for a few
 //! cells at several hours next to the scene's ground truth, scores the predicted (ST) and last
 //! observed (SO) maps against the truth, and saves the map.

@@ -1,6 +1,8 @@
 //! `twin`: the command-line program of the lifelong-exploration digital twin.
 //!
-//! - `twin run`: the robot in the office for a day (the main job, `make run`).
+//! - `twin run`: the paper's experiment, ST against SO in the office over five days, for one seed or
+//!   many, with its claims judged over the seeds and its ablations (the main job, `make run`).
+//! - `twin replay`: a recorded run or a ROS 2 bag fed again into fresh maps.
 //! - `twin demo`: build a 4D map from synthetic sweeps of a simple room and show what it predicts.
 //! - `twin world profile`: the generated office life beside the real database.
 //! - `twin fremen eval`: score FreMEn orders on binary time series.
@@ -26,7 +28,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run the robot in the office (one day by default) and print a summary.
+    /// The paper's experiment: ST against SO over five days (the real week), for one seed or many.
     Run(run_cmd::RunArgs),
     /// Replay a recorded run's sweeps into fresh maps and check them against its digests.
     Replay(replay_cmd::ReplayArgs),

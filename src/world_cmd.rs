@@ -12,8 +12,8 @@ use twin::world::WorldFile;
 
 #[derive(Args, Debug)]
 pub struct ProfileArgs {
-    /// The real database's activity file.
-    #[arg(long, default_value = "../shared/data/witham_wharf/ww_july.txt")]
+    /// The real database's activity: `witham-july` (built in) or a file of its format.
+    #[arg(long, default_value = "witham-july")]
     pub activity: PathBuf,
     /// Days of generated life (weekends included as they fall).
     #[arg(long, default_value_t = 28)]
@@ -25,7 +25,12 @@ pub struct ProfileArgs {
 pub fn profile(a: &ProfileArgs) -> Result<()> {
     let world = WorldFile::builtin();
     let seeds = Seeds::new(a.seed);
-    let real = Activity::read_ww(&a.activity, &world, &mut seeds.stream("world.activity"))?;
+    let mut rng = seeds.stream("world.activity");
+    let real = if a.activity.as_os_str() == twin::experiment::config::WITHAM_JULY {
+        Activity::parse_ww(twin::world::activity::WITHAM_JULY_TEXT, "witham-july", &world, &mut rng)?
+    } else {
+        Activity::read_ww(&a.activity, &world, &mut rng)?
+    };
     let life = generate(&world, &LifeConfig::default(), a.days, &seeds);
     let wd = [0, 1, 2, 3, 4];
     let kinds = [Kind::Workplace, Kind::SofaSeat, Kind::CupboardDoor];

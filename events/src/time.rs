@@ -69,8 +69,17 @@ impl SimTime {
 
 impl std::ops::Add<i64> for SimTime {
     type Output = SimTime;
+    /// Checked in every build: a run's times are bounded (see the experiment's `days`), so an
+    /// overflow is a bug, stopped here rather than wrapped into a time before the epoch.
     fn add(self, ms: i64) -> SimTime {
-        SimTime(self.0 + ms)
+        SimTime(self.0.checked_add(ms).expect("simulated time out of the range of i64 milliseconds"))
+    }
+}
+
+impl SimTime {
+    /// `self + ms`, or `None` past the range of i64 milliseconds.
+    pub fn checked_add(self, ms: i64) -> Option<SimTime> {
+        self.0.checked_add(ms).map(SimTime)
     }
 }
 

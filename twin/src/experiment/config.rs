@@ -25,6 +25,9 @@ use crate::world::{World, WorldError, WorldFile};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The longest run a config may ask for: what a run keeps per slot is allocated up front.
+pub const MAX_DAYS: i64 = 3650;
+
 /// The name of the built-in real week (`[experiment] activity`, `--activity`).
 pub const WITHAM_JULY: &str = "witham-july";
 /// The name of the generated office life.
@@ -144,8 +147,8 @@ impl Config {
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
         let key = |key: String, reason: String| ConfigError::Key { file: file.into(), key, reason };
         let e = &self.experiment;
-        if e.days < 1 {
-            return Err(key("experiment.days".into(), "must be at least 1".into()));
+        if !(1..=MAX_DAYS).contains(&e.days) {
+            return Err(key("experiment.days".into(), format!("must be from 1 to {MAX_DAYS} (ten years)")));
         }
         if e.slot_minutes == 0 || 24 * 60 % e.slot_minutes != 0 {
             return Err(key("experiment.slot_minutes".into(), "must divide a day (15, 30, 60, ...)".into()));
@@ -165,6 +168,22 @@ impl Config {
             MapError::Config { key: k, reason } => key(k, reason),
             other => key("map".into(), other.to_string()),
         })?;
+        // What a run allocates up front: a bit per cell and slot (the scoring), a few bytes per
+        // cell (the maps), a range per ray.
+        let cells: u64 = self.map.size.iter().map(|&d| d as u64).product();
+        let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u64;
+        if cells > 1 << 27 || cells * slots / 8 > 4 << 30 {
+            return Err(key(
+                "map.size".into(),
+                format!("{cells} cells over {slots} slots: more than a run can score (at most 2^27 cells and 4 GiB of per-slot bits)"),
+            ));
+        }
+        if self.robot.sensor.rays > 10_000_000 {
+            return Err(key("robot.sensor.rays".into(), "at most 10,000,000 rays a sweep".into()));
+        }
+        if self.planner.goals > 1000 {
+            return Err(key("planner.goals".into(), "at most 1000 goals a tour".into()));
+        }
         let world = self.world_file()?;
         let (lo, hi) = self.map.geometry().map_err(|e| key("map".into(), e.to_string()))?.bounds();
         let o = &world.office;
@@ -256,6 +275,9 @@ mod tests {
             ("[map]\norigin = [0.0, 0.0, 0.0]\n", "map.size"),
             ("[map]\nresolution = -0.1\n", "map.resolution"),
             ("[experiment]\nslot_minutes = 7\n", "experiment.slot_minutes"),
+            ("[experiment]\ndays = 4000000000\n", "experiment.days"),
+            ("[map]\nsize = [60000, 60000, 30]\n", "map.size"),
+            ("[robot.sensor]\nrays = 100000000000\n", "robot.sensor.rays"),
             ("[life]\nattendance = 2.0\n", "life.attendance"),
             ("[robot.sensor]\nrays = 0\n", "robot.sensor.rays"),
         ] {

@@ -692,7 +692,7 @@ impl<'a> Run<'a> {
         self.tree.info_map(&self.pred, self.cfg.robot.sensor.fov.occupied_threshold, &mut self.info);
         let p = self.cfg.planner.clone();
         let planner = Planner { tree: &self.tree, height: self.cfg.robot.sensor.fov.height, config: p.clone() };
-        let (cells, points, e) = planner.field_cells(&self.info, &self.reach, self.cfg.robot.threads());
+        let (cells, points, e) = planner.field_cells(&self.info, &self.reach, self.cfg.robot.threads())?;
         let grid = field.then(|| {
             let mut g = vec![0.0f32; self.reach.len()];
             for (&c, &v) in cells.iter().zip(&e) {

@@ -129,9 +129,14 @@ impl Planner<'_> {
     /// E = p_reach · I for every candidate with p_reach > 0, on `map` (ST: predicted for the
     /// slot; SO: the last observations), computed on `threads` threads (the result does not
     /// depend on it).
-    pub fn field(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> (Vec<[f64; 2]>, Vec<f64>) {
-        let (_, points, e) = self.field_cells(map, reach, threads);
-        (points, e)
+    pub fn field(
+        &self,
+        map: &InfoMap,
+        reach: &ReachabilityMap,
+        threads: usize,
+    ) -> Result<(Vec<[f64; 2]>, Vec<f64>), crate::map::MapError> {
+        let (_, points, e) = self.field_cells(map, reach, threads)?;
+        Ok((points, e))
     }
 
     /// `field`, with each candidate's cell index in the reachability map.
@@ -140,12 +145,13 @@ impl Planner<'_> {
         map: &InfoMap,
         reach: &ReachabilityMap,
         threads: usize,
-    ) -> (Vec<usize>, Vec<[f64; 2]>, Vec<f64>) {
+    ) -> Result<(Vec<usize>, Vec<[f64; 2]>, Vec<f64>), crate::map::MapError> {
+        self.tree.check(map)?;
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
         let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();
         let gain = |i: usize| {
             let p = points[i];
-            cands[i].1 * self.tree.gain(map, [p[0], p[1], self.height])
+            cands[i].1 * self.tree.gain_unchecked(map, [p[0], p[1], self.height])
         };
         let threads = threads.clamp(1, 8).min(points.len().max(1));
         let e: Vec<f64> = if threads == 1 {
@@ -165,13 +171,13 @@ impl Planner<'_> {
             });
             e
         };
-        (cands.iter().map(|c| c.0).collect(), points, e)
+        Ok((cands.iter().map(|c| c.0).collect(), points, e))
     }
 
     /// A plan of `config.goals` goals on `map`.
-    pub fn plan(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> Plan {
-        let (points, e) = self.field(map, reach, threads);
-        choose(&points, e, self.config.goals, self.config.suppression_radius)
+    pub fn plan(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> Result<Plan, crate::map::MapError> {
+        let (points, e) = self.field(map, reach, threads)?;
+        Ok(choose(&points, e, self.config.goals, self.config.suppression_radius))
     }
 }
 

@@ -334,7 +334,33 @@ impl RayTree {
 
     /// The expected information (bits) of a sweep from `sensor` (world coordinates of the pan-tilt
     /// unit) on `map`. A sensor outside the grid sees nothing of it and gains 0.
-    pub fn gain(&self, map: &InfoMap, sensor: [f64; 3]) -> f64 {
+    pub fn gain(&self, map: &InfoMap, sensor: [f64; 3]) -> Result<f64, MapError> {
+        self.check(map)?;
+        Ok(self.gain_unchecked(map, sensor))
+    }
+
+    /// Whether `map` was built by this tree's [`RayTree::info_map`] (its margin and size): the
+    /// walk reads it without bounds checks that would otherwise be needed.
+    pub fn check(&self, map: &InfoMap) -> Result<(), MapError> {
+        let [nx, ny, nz] = self.geom.dims.map(|d| d as usize);
+        let padded = [nx + 2 * self.pad, ny + 2 * self.pad];
+        if map.pad != [self.pad, self.pad] || map.padded != padded {
+            return Err(MapError::Config {
+                key: "information map".into(),
+                reason: format!(
+                    "margin {:?} and size {:?}, this tree needs {:?} and {:?}",
+                    map.pad, map.padded, [self.pad; 2], padded
+                ),
+            });
+        }
+        if map.cells.len() != padded[0] * padded[1] * nz {
+            return Err(MapError::BufferSize { expected: padded[0] * padded[1] * nz, got: map.cells.len() });
+        }
+        Ok(())
+    }
+
+    /// [`RayTree::gain`] on a map already [`RayTree::check`]ed.
+    pub(crate) fn gain_unchecked(&self, map: &InfoMap, sensor: [f64; 3]) -> f64 {
         self.walk_padded(map, sensor, false, |_| {})
     }
 
@@ -376,7 +402,6 @@ impl RayTree {
     /// The walk from the sensor's cell, reporting padded indices; `generic` forces the walk that
     /// checks layers (for any sensor height) even where the level tree applies.
     fn walk_padded(&self, map: &InfoMap, sensor: [f64; 3], generic: bool, mut seen: impl FnMut(usize)) -> f64 {
-        debug_assert_eq!(map.pad, [self.pad, self.pad], "an information map built by this tree");
         let Some(c) = self.geom.cell_of(sensor) else {
             return 0.0;
         };
@@ -534,7 +559,7 @@ mod tests {
         let sensor = [5.05, 5.05, 2.05];
         let mut m = InfoMap::default();
         t.info_map(&prob, 0.7, &mut m);
-        let open = t.gain(&m, sensor);
+        let open = t.gain(&m, sensor).unwrap();
         let per_cell = information(0.5);
         assert!((open - per_cell * t.len() as f64).abs() < 1e-6 * open);
         // A certain wall 0.5 m away on +x hides what is behind it.
@@ -544,7 +569,7 @@ mod tests {
             }
         }
         t.info_map(&prob, 0.7, &mut m);
-        let walled = t.gain(&m, sensor);
+        let walled = t.gain(&m, sensor).unwrap();
         assert!(walled < open * 0.75, "{walled} vs {open}");
         // And the naive caster agrees on what the wall hides (to within its sampling).
         // The naive caster counts every cell its rays touch, a slightly larger set than the
@@ -556,6 +581,9 @@ mod tests {
         let (rn, rt) = (naive / naive_open, walled / open);
         assert!((rn - rt).abs() < 0.02, "hidden share: naive {rn} tree {rt}");
         // A sensor outside the grid gains nothing.
-        assert_eq!(t.gain(&m, [-1.0, 0.0, 0.0]), 0.0);
+        assert_eq!(t.gain(&m, [-1.0, 0.0, 0.0]).unwrap(), 0.0);
+        // A map this tree did not build is refused, not read out of bounds.
+        let e = t.gain(&InfoMap::default(), sensor).unwrap_err().to_string();
+        assert!(e.contains("information map"), "{e}");
     }
 }

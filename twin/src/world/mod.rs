@@ -134,6 +134,14 @@ impl WorldFile {
             }
             let _ = n;
         }
+        // Columns 0, 1, ... n − 1, each object one: an activity file's columns and the events'
+        // object numbers are the same thing.
+        if let Some(gap) = (0..self.objects.len()).find(|c| !columns.contains(c)) {
+            return bad(format!(
+                "object columns must be 0 to {} without a gap: column {gap} has no object",
+                self.objects.len() - 1
+            ));
+        }
         Ok(())
     }
 
@@ -534,6 +542,10 @@ mod tests {
         let text = BUILTIN_OFFICE.replacen("min = [-5.6, 0.9, 0.0]", "min = [-5.6, 0.9, 9.0]", 1);
         let e = WorldFile::parse(&text, "w.toml").unwrap_err().to_string();
         assert!(e.contains("solid `wall south (west part)`"), "{e}");
+        // Object columns with a gap (the last object moved from column 39 to 40).
+        let text = BUILTIN_OFFICE.replacen("column = 39", "column = 40", 1);
+        let e = WorldFile::parse(&text, "w.toml").unwrap_err().to_string();
+        assert!(e.starts_with("w.toml: ") && e.contains("column 39 has no object"), "{e}");
     }
 
     #[test]
