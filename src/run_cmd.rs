@@ -64,6 +64,10 @@ pub struct RunArgs {
     /// Write no MCAP log, Rerun recording, event files or maps (reports only).
     #[arg(long)]
     pub no_logs: bool,
+    /// With --seeds: run nothing; judge the claims again from the seeds' folders already in
+    /// --out (each checked: its seed and its conditions must be the ones asked for).
+    #[arg(long, requires = "seeds")]
+    pub aggregate_only: bool,
     /// Output directory (default: runs/<config name, or "default">).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -133,17 +137,25 @@ pub fn run(a: &RunArgs) -> Result<()> {
         return Ok(());
     };
     let wall = Instant::now();
-    let headline = run_seeds("headline", &describe(&cfg), &cfg, &seeds, &out, &opts)?;
+    let world = World::new(cfg.world_file()?);
+    let office = world.file.office.name.clone();
+    let go = |name: &str, desc: &str, c: &Config, dir: &Path, o: &RunOpts| {
+        if a.aggregate_only {
+            read_seeds(name, desc, c, &seeds, dir, &office)
+        } else {
+            run_seeds(name, desc, c, &seeds, dir, o)
+        }
+    };
+    let headline = go("headline", &describe(&cfg), &cfg, &out, &opts)?;
     let mut ablations = Vec::new();
     if a.ablations {
         let quiet = RunOpts { logs: false, quiet: true, ..opts };
         for (name, desc, variant) in ablation_configs(&cfg) {
             variant.validate(&format!("the ablation `{name}`"))?;
             let dir = out.join("ablations").join(name);
-            ablations.push(run_seeds(name, desc, &variant, &seeds, &dir, &quiet)?);
+            ablations.push(go(name, desc, &variant, &dir, &quiet)?);
         }
     }
-    let world = World::new(cfg.world_file()?);
     let agg = Aggregate {
         headline: &headline,
         conditions: Conditions::of(&cfg, &world.file.office.name),
@@ -229,6 +241,28 @@ fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
         ("life", other_life, life),
         ("shared-map", other_map, shared),
     ]
+}
+
+/// The figures of seeds already run in `dir/seed-N`, each checked against what is asked.
+fn read_seeds(name: &str, description: &str, cfg: &Config, seeds: &[u64], dir: &Path, office: &str) -> Result<Variant> {
+    let want = serde_json::to_value(Conditions::of(cfg, office))?;
+    let mut figures = Vec::new();
+    for &seed in seeds {
+        let p = dir.join(format!("seed-{seed}")).join("summary.json");
+        let text = std::fs::read_to_string(&p)
+            .with_context(|| format!("{}: cannot read (run the seed first)", p.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
+        if v["conditions"] != want {
+            bail!("{}: run in other conditions than the {name} asks for ({})", p.display(), v["conditions"]);
+        }
+        let f: SeedFigures =
+            serde_json::from_value(v["figures"].clone()).with_context(|| format!("{}: key `figures`", p.display()))?;
+        if f.seed != seed {
+            bail!("{}: the figures of seed {}, not {seed}", p.display(), f.seed);
+        }
+        figures.push(f);
+    }
+    Ok(Variant { name: name.into(), description: description.into(), seeds: figures })
 }
 
 /// How one run is made.

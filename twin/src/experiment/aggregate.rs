@@ -13,22 +13,40 @@ use crate::kernel::{SimTime, DAY_MS};
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
+/// A number written as `null` (JSON has no NaN) is read back as NaN.
+fn nan_f64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+fn nan_vec<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+}
+
 /// One strategy's figures in one run.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StrategyFigures {
     /// Per day (index 0: day 1), the mean over the day's slots of the model error on the cells
     /// every strategy's map had observed (NaN before any): all cells, dynamic cells, static cells.
+    #[serde(deserialize_with = "nan_vec")]
     pub error: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
     pub error_dynamic: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
     pub error_static: Vec<f64>,
     /// Every slot's model error on those cells (NaN before any), for Fig. 6.
+    #[serde(deserialize_with = "nan_vec")]
     pub slot_error: Vec<f64>,
     /// Per day, the mean per tour of the changes observed (the paper's count), and its parts.
+    #[serde(deserialize_with = "nan_vec")]
     pub changes: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
     pub first: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
     pub confirmed: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
     pub noise: Vec<f64>,
     /// Per Table I location, the mean absolute deviation of predicted from true presence.
+    #[serde(deserialize_with = "nan_vec")]
     pub table1: Vec<f64>,
     /// Tours started before and after noon on days 3 to 5.
     pub morning: usize,
@@ -39,7 +57,7 @@ pub struct StrategyFigures {
     /// Days 3-5: the E_G of the midnight schedule's slots from 9:00 to 18:00 over that of its
     /// slots from 0:00 to 6:00 (mean over days; NaN without such slots): whether the strategy
     /// expects more information when the office is in use.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "nan_f64")]
     pub e_g_day_over_night: f64,
 }
 
@@ -580,6 +598,17 @@ mod tests {
             .chain(&one[6..])
             .all(|c| c.verdict == Verdict::NotComparable && c.reason.starts_with("one seed: no test")));
         assert_eq!(CLAIM_IDS.to_vec(), c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn figures_read_back_as_written_nan_included() {
+        let mut f = figures(3, 0.01, 0.02);
+        f.st.as_mut().unwrap().slot_error[0] = f64::NAN;
+        let text = serde_json::to_string(&f).unwrap();
+        assert!(text.contains("null"));
+        let back: SeedFigures = serde_json::from_str(&text).unwrap();
+        assert!(back.st.as_ref().unwrap().slot_error[0].is_nan());
+        assert_eq!(serde_json::to_string(&back).unwrap(), text);
     }
 
     #[test]
