@@ -13,6 +13,11 @@ use crate::kernel::{SimTime, DAY_MS};
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
+/// A figure an older `summary.json` does not have.
+fn nan() -> f64 {
+    f64::NAN
+}
+
 /// A number written as `null` (JSON has no NaN) is read back as NaN.
 fn nan_f64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
@@ -57,8 +62,12 @@ pub struct StrategyFigures {
     /// Days 3-5: the E_G of the midnight schedule's slots from 9:00 to 18:00 over that of its
     /// slots from 0:00 to 6:00 (mean over days; NaN without such slots): whether the strategy
     /// expects more information when the office is in use.
-    #[serde(default, deserialize_with = "nan_f64")]
+    #[serde(default = "nan", deserialize_with = "nan_f64")]
     pub e_g_day_over_night: f64,
+    /// Days 3-5: the mean over tours of the share of the plan's expected information that comes
+    /// from cells never observed.
+    #[serde(default = "nan", deserialize_with = "nan_f64")]
+    pub unknown_share: f64,
 }
 
 /// The figures of one run (one seed).
@@ -129,6 +138,7 @@ impl StrategyFigures {
             .collect();
         StrategyFigures {
             e_g_day_over_night: mean_finite(ratios.into_iter()),
+            unknown_share: mean_finite(r.record.tours.iter().filter(|t| late(t.start)).map(|t| t.unknown_share)),
             error: by_day(&|s| s.error()),
             error_dynamic: by_day(&|s| s.dynamic_error()),
             error_static: by_day(&|s| s.static_error()),
@@ -533,7 +543,16 @@ fn tours_claim(seeds: &[SeedFigures]) -> Claim {
     let shown = if dn.is_empty() {
         shown
     } else {
-        format!("{shown}; ST's E_G from 9:00 to 18:00 over that from 0:00 to 6:00: {:.3}", mean(&dn))
+        let us: Vec<f64> = st.iter().map(|f| f.unknown_share).filter(|x| x.is_finite()).collect();
+        let share = if us.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", {:.0} % of what its tours expect from cells never observed, the same at every hour",
+                100.0 * mean(&us)
+            )
+        };
+        format!("{shown}; ST's E_G from 9:00 to 18:00 over that from 0:00 to 6:00: {:.3}{share}", mean(&dn))
     };
     let (verdict, reason) = if p < 0.05 && pooled > 1.0 {
         (Verdict::Reproduced, format!("more tours in the afternoon than chance gives: {shown}, {}", fmt_p(p)))
@@ -576,6 +595,7 @@ mod tests {
             allotted_morning: 72,
             allotted_afternoon: 72,
             e_g_day_over_night: 1.0,
+            unknown_share: 0.5,
         };
         SeedFigures { seed, days: 5, st: Some(f(st_err)), so: Some(f(so_err)) }
     }

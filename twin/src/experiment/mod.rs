@@ -224,6 +224,9 @@ pub struct TourRecord {
     pub changes: metrics::ChangeCount,
     /// Σ −log₂ p(observed state) under the map's prediction just before each sweep (bits).
     pub info_bits: f64,
+    /// Of the information the plan expects at its goals, the share from cells never observed
+    /// (a constant of the time planned for: only observed cells' predictions change with it).
+    pub unknown_share: f64,
 }
 
 /// One hour of a Table I location: the mean predicted occupancy of the seated person's visible
@@ -495,14 +498,16 @@ impl<'a> Run<'a> {
                 if tour {
                     let (plan, gain) = self.plan_field(t, self.sink.enabled())?;
                     self.emit(Event::PlanMade { time: t, goals: plan.goals.clone(), e: plan.e.clone(), e_g: plan.e_g });
+                    self.map.states(&mut self.states)?;
+                    let unknown_share = self.unknown_share(&plan.goals)?;
                     self.tour = Some(TourRecord {
                         start: t,
                         e_g: plan.e_g,
                         sweeps: 0,
                         changes: Default::default(),
                         info_bits: 0.0,
+                        unknown_share,
                     });
-                    self.map.states(&mut self.states)?;
                     self.snapshot = Some(self.book.snapshot(&self.states));
                     if let Some(gain) = gain {
                         let g = &self.reach.grid;
@@ -701,6 +706,20 @@ impl<'a> Run<'a> {
             g
         });
         Ok((crate::explore::choose(&points, e, p.goals, p.suppression_radius), grid))
+    }
+
+    /// The share of the information expected at `goals` (on the plan's information map, with
+    /// `states` the map's states) that comes from cells never observed.
+    fn unknown_share(&self, goals: &[[f64; 2]]) -> Result<f64, crate::map::MapError> {
+        let mut masked = self.info.clone();
+        masked.keep_only(self.map.geometry(), |i| self.states[i] == crate::map::CellState::Unknown);
+        let h = self.cfg.robot.sensor.fov.height;
+        let (mut all, mut unknown) = (0.0, 0.0);
+        for g in goals {
+            all += self.tree.gain(&self.info, [g[0], g[1], h])?;
+            unknown += self.tree.gain(&masked, [g[0], g[1], h])?;
+        }
+        Ok(if all > 0.0 { unknown / all } else { f64::NAN })
     }
 
     /// At midnight: E_G at the start of each slot allotted today, and the day's tours drawn in

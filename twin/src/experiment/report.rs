@@ -302,7 +302,7 @@ impl<'a> Analysis<'a> {
                 let c = t.changes;
                 let _ = writeln!(
                     s,
-                    "{},{},{},{:.4},{},{:.3},{:.3},{},{},{},{}",
+                    "{},{},{},{:.4},{},{:.3},{:.3},{},{},{},{},{}",
                     r.strategy.name(),
                     t.start.ms(),
                     t.start.day() + 1,
@@ -310,6 +310,7 @@ impl<'a> Analysis<'a> {
                     t.sweeps,
                     t.e_g,
                     t.info_bits,
+                    num(t.unknown_share, 4),
                     c.changes,
                     c.first,
                     c.confirmed,

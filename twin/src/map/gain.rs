@@ -119,6 +119,24 @@ pub struct InfoMap {
 }
 
 impl InfoMap {
+    /// Keeps the information of the cells of `geom` (linear index) for which `keep` holds, and
+    /// sets the others' to zero; which cells stop rays does not change.
+    pub fn keep_only(&mut self, geom: &GridGeometry, keep: impl Fn(usize) -> bool) {
+        let [nx, ny, nz] = geom.dims.map(|d| d as usize);
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    if !keep(x + nx * (y + ny * z)) {
+                        let at = self.at(x, y, z);
+                        if let Some(c) = self.cells.get_mut(at) {
+                            *c = if c.is_sign_negative() { -0.0 } else { 0.0 };
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// Index in the padded grid of real cell (x, y, z).
     #[inline]
     fn at(&self, x: usize, y: usize, z: usize) -> usize {
