@@ -349,7 +349,7 @@ fn aggregate_plots(agg: &Aggregate, out: &Path) -> Result<Vec<(&'static str, &'s
     let draw = |file: &str,
                 title: &str,
                 y: &str,
-                bands: Vec<(Strategy, Vec<(f64, f64, f64, f64)>)>,
+                bands: Vec<(Strategy, Vec<twin::experiment::report::BandPoint>)>,
                 extra: &str|
      -> Result<()> {
         let names: Vec<String> = bands.iter().map(|(s, _)| format!("{}{extra}", s.name())).collect();

@@ -680,7 +680,7 @@ impl Aggregate<'_> {
         f: fn(&StrategyFigures) -> &Vec<f64>,
         scale: f64,
         x_of: fn(usize) -> f64,
-    ) -> Vec<(Strategy, Vec<(f64, f64, f64, f64)>)> {
+    ) -> Vec<(Strategy, Vec<BandPoint>)> {
         let h = self.headline;
         [Strategy::St, Strategy::So]
             .into_iter()
@@ -714,6 +714,9 @@ impl Aggregate<'_> {
         std::fs::write(dir.join("summary.json"), json)
     }
 }
+
+/// A point of a band: x, mean, low, high.
+pub type BandPoint = (f64, f64, f64, f64);
 
 /// Whether every claim of a set was judged (not `not comparable`): for tests and summaries.
 pub fn judged(claims: &[Claim]) -> usize {

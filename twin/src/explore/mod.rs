@@ -118,6 +118,9 @@ pub fn choose(points: &[[f64; 2]], mut e: Vec<f64>, k: usize, radius: f64) -> Pl
     plan
 }
 
+/// The gain field: each candidate's reachability cell, its centre, and its E.
+pub type FieldCells = (Vec<usize>, Vec<[f64; 2]>, Vec<f64>);
+
 /// The planner: the candidates (reachability cells' centres) and the gain of a sweep from each.
 pub struct Planner<'a> {
     pub tree: &'a RayTree,
@@ -145,7 +148,7 @@ impl Planner<'_> {
         map: &InfoMap,
         reach: &ReachabilityMap,
         threads: usize,
-    ) -> Result<(Vec<usize>, Vec<[f64; 2]>, Vec<f64>), crate::map::MapError> {
+    ) -> Result<FieldCells, crate::map::MapError> {
         self.tree.check(map)?;
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
         let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();

@@ -1138,7 +1138,7 @@ mod tests {
     fn only_significant_components_enter_a_model() {
         let significant = Components::Significant { alpha: 0.05 };
         // Coin flips: the plain model fits two components to the noise, the tested one none.
-        let coin = |_: SimTime, r: u64| r % 2 == 0;
+        let coin = |_: SimTime, r: u64| r.is_multiple_of(2);
         assert_eq!(one_cell(Components::Plain, 5, coin), 2);
         assert_eq!(one_cell(significant, 5, coin), 0, "no periodic component in noise");
         // A desk taken from 9:00 to 17:00 every day: the daily component is there.
