@@ -127,14 +127,23 @@ impl Scored {
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct MapOnly {
+    /// Parsed only to check the file's keys and types.
+    #[allow(dead_code)]
     map: MapConfig,
 }
 
-/// The `[map]` table of a TOML file.
-fn read_map_config(p: &std::path::Path) -> Result<MapConfig> {
+/// The `[map]` table of a TOML file, its keys overriding those of `base` (the others stay).
+fn read_map_config(p: &std::path::Path, base: &MapConfig) -> Result<MapConfig> {
     let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-    let m: MapOnly = toml::from_str(&text).with_context(|| format!("{}: invalid map config", p.display()))?;
-    Ok(m.map)
+    let invalid = || format!("{}: invalid map config", p.display());
+    // Unknown keys and wrong types, with their place in the text.
+    let _: MapOnly = toml::from_str(&text).with_context(invalid)?;
+    let mut over: toml::Table = toml::from_str(&text).with_context(invalid)?;
+    let mut merged = toml::Table::try_from(base).with_context(invalid)?;
+    if let Some(toml::Value::Table(m)) = over.remove("map") {
+        twin::experiment::config::merge(&mut merged, m);
+    }
+    toml::Value::Table(merged).try_into().with_context(invalid)
 }
 
 pub fn replay(a: &ReplayArgs) -> Result<()> {
@@ -154,7 +163,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         .with_context(|| format!("{file}: the recorded sensor field of view"))?;
     let other: Option<MapConfig> = match &a.map_config {
         Some(p) => {
-            let m = read_map_config(p)?;
+            let m = read_map_config(p, &recorded)?;
             m.build().with_context(|| p.display().to_string())?;
             Some(m)
         }
@@ -396,7 +405,7 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
     }
     // The map: the configured one, or a 5 cm grid around everything seen.
     let map_cfg = match &a.map_config {
-        Some(p) => read_map_config(p)?,
+        Some(p) => read_map_config(p, &MapConfig::default())?,
         None => {
             let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
             for f in &bag.frames {

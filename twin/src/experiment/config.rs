@@ -251,7 +251,7 @@ impl Config {
 
 /// Puts `over`'s keys into `base`, table into table: a key `over` names replaces `base`'s, the
 /// others stay.
-fn merge(base: &mut toml::Table, over: toml::Table) {
+pub fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
         match (base.get_mut(&k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
