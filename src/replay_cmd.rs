@@ -343,18 +343,16 @@ fn write_comparison(
             );
         }
     }
-    let _ = writeln!(
-        md,
-        "
-Replay wall time: {wall_s:.1} s."
-    );
+    let _ = writeln!(md, "\nThe replay's wall time is in `timings.json`.");
     let report = serde_json::json!({
         "file": file,
         "recorded": recorded,
         "other": other,
         "robots": json,
-        "wall_s": wall_s,
     });
+    let timings = out.join("timings.json");
+    std::fs::write(&timings, serde_json::to_string_pretty(&serde_json::json!({ "wall_s": wall_s }))?)
+        .with_context(|| format!("{}: cannot write", timings.display()))?;
     std::fs::write(out.join("report.md"), &md).with_context(|| format!("{}: cannot write", out.display()))?;
     std::fs::write(out.join("replay.json"), serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("{}: cannot write", out.display()))?;

@@ -364,11 +364,19 @@ fn aggregate_plots(agg: &Aggregate, out: &Path) -> Result<Vec<(&'static str, &'s
         agg.bands(|f| &f.slot_error, 100.0, slot_days),
         "",
     )?;
+    // The changes fall by two orders of magnitude after the first day: drawn as log10.
+    let log10 = |bands: Vec<(Strategy, Vec<twin::experiment::report::BandPoint>)>| {
+        let l = |v: f64| v.max(1.0).log10();
+        bands
+            .into_iter()
+            .map(|(s, p)| (s, p.into_iter().map(|(x, m, lo, hi)| (x, l(m), l(lo), l(hi))).collect()))
+            .collect()
+    };
     draw(
         "changes_per_tour.png",
         "Changes observed per tour over seeds, 95 % CI (Fig. 3)",
-        "cells per tour",
-        agg.bands(|f| &f.changes, 1.0, day_mid),
+        "log10 of cells per tour",
+        log10(agg.bands(|f| &f.changes, 1.0, day_mid)),
         " (paper's count)",
     )?;
     draw(

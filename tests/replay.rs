@@ -81,6 +81,24 @@ fn a_recorded_run_replays_into_identical_maps() {
         assert_eq!(a["recorded"], a["other"], "{robot}");
         assert_eq!(json2["robots"][robot]["recorded_map"], json2["robots"][robot]["other_map"]);
     }
+    // The same replay again: the same folder, byte for byte, but for its wall-clock timings.
+    let out3 = log.parent().unwrap().join("cmp-order0-again");
+    twin_ok(&["replay", log.to_str().unwrap(), "--map-config", m.to_str().unwrap(), "--out", out3.to_str().unwrap()]);
+    same_folders(&out, &out3);
+}
+
+/// Two folders hold the same files with the same bytes, but for `timings.json`.
+fn same_folders(a: &std::path::Path, b: &std::path::Path) {
+    let names = |d: &std::path::Path| {
+        let mut v: Vec<String> =
+            std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(a), names(b));
+    for f in names(a).into_iter().filter(|f| f != "timings.json") {
+        assert!(std::fs::read(a.join(&f)).unwrap() == std::fs::read(b.join(&f)).unwrap(), "{f} differs on a rerun");
+    }
 }
 
 /// One range of one recorded sweep changed: the replay stops at that sweep's `map_updated`.

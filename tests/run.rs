@@ -52,9 +52,14 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
         assert!(c["paper"].is_string() && c["reason"].is_string() && c.get("p_value").is_some(), "{c}");
     }
     assert_eq!(summary["figures"]["so"]["table1"].as_array().unwrap().len(), 6);
-    // No wall clock in what a rerun must give again: it is in timings.json.
+    // No wall clock in what a rerun must give again: it is in timings.json. Every other file of
+    // the folder is the same bytes (the Rerun file's row ids carry wall time: `make clients`
+    // checks its content).
     assert!(!read(&a, "timings.json").is_empty());
-    for f in ["report.md", "summary.json", "errors.csv", "tours.csv"] {
+    let mut files: Vec<String> =
+        std::fs::read_dir(a.join("out")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    files.sort();
+    for f in files.iter().filter(|f| *f != "timings.json" && *f != "run.rrd") {
         assert!(read(&a, f) == read(&b, f), "same seed, different {f}");
     }
     // The MCAP log holds every event of both robots, in time order.
