@@ -5,7 +5,7 @@
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients golden
+.PHONY: run test bench lint fmt clean clients golden foxglove-schemas
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -22,14 +22,22 @@ test:
 clients:
 	$(CARGO) run --release --locked --bin twin -- run --config recordings/small.toml --out target-clients/run
 	test -x .venv/bin/python || python3 -m venv .venv
-	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0 rerun-sdk==0.36.3
+	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0 rerun-sdk==0.36.3 jsonschema==4.23.0
 	.venv/bin/python tests/clients/check_mcap.py target-clients/run
+	.venv/bin/python tests/clients/check_foxglove.py target-clients/run viewers/schemas
 	.venv/bin/python tests/clients/check_rrd.py target-clients/run/run.rrd
 
 # Regenerate the golden recording on purpose (after a change of behaviour), then commit it.
 golden:
 	$(CARGO) run --release --locked --bin twin -- run --config recordings/small.toml --out target-golden/small
 	cp target-golden/small/run.mcap recordings/small/run.mcap
+
+# Foxglove's official JSON schemas, vendored in viewers/schemas/ (npm @foxglove/schemas, MIT).
+FOXGLOVE_SCHEMAS ?= 2.1.0
+foxglove-schemas:
+	rm -rf target-schemas && mkdir -p target-schemas
+	cd target-schemas && npm install --silent --no-save @foxglove/schemas@$(FOXGLOVE_SCHEMAS)
+	cd target-schemas && node -e 'const j = require("@foxglove/schemas/jsonschema"); const fs = require("fs"); for (const n of ["PoseInFrame", "FrameTransform", "SceneUpdate", "Grid", "PointCloud", "Log"]) fs.writeFileSync("../viewers/schemas/foxglove." + n + ".json", JSON.stringify(j[n], null, 2) + "\n");'
 
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)

@@ -1,4 +1,5 @@
-//! Foxglove's well-known message types, as JSON values with their JSON Schemas, so that Foxglove
+//! Foxglove's well-known message types, as JSON values with Foxglove's official JSON Schemas
+//! (`viewers/schemas/`, from npm `@foxglove/schemas` 2.1.0 by `make foxglove-schemas`), so that Foxglove
 //! shows a run's MCAP log without setup: `foxglove.PoseInFrame` (the robot), `foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate` (the 4D map's occupied cells as cubes: static green, periodic red, as
 //! the paper's Fig. 1), `foxglove.Grid` (the reachability map), `foxglove.PointCloud` (a sweep's
@@ -18,42 +19,9 @@ fn yaw_quaternion(yaw: f64) -> Value {
     json!({ "x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos() })
 }
 
-fn object(props: Value, required: &[&str]) -> Value {
-    json!({ "type": "object", "properties": props, "required": required })
-}
-
-fn time_schema() -> Value {
-    object(json!({ "sec": { "type": "integer" }, "nsec": { "type": "integer" } }), &["sec", "nsec"])
-}
-
-fn vec3_schema() -> Value {
-    object(json!({ "x": { "type": "number" }, "y": { "type": "number" }, "z": { "type": "number" } }), &["x", "y", "z"])
-}
-
-fn pose_schema() -> Value {
-    let q = object(
-        json!({ "x": { "type": "number" }, "y": { "type": "number" }, "z": { "type": "number" }, "w": { "type": "number" } }),
-        &["x", "y", "z", "w"],
-    );
-    object(json!({ "position": vec3_schema(), "orientation": q }), &["position", "orientation"])
-}
-
-/// A schema's text, with its title.
-fn schema(title: &str, body: Value) -> String {
-    let mut b = body;
-    b["$schema"] = json!("https://json-schema.org/draft/2020-12/schema");
-    b["title"] = json!(title);
-    b.to_string()
-}
-
+/// Foxglove's official JSON schema of `foxglove.PoseInFrame` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn pose_in_frame_schema() -> String {
-    schema(
-        "foxglove.PoseInFrame",
-        object(
-            json!({ "timestamp": time_schema(), "frame_id": { "type": "string" }, "pose": pose_schema() }),
-            &["timestamp", "frame_id", "pose"],
-        ),
-    )
+    include_str!("../schemas/foxglove.PoseInFrame.json").to_string()
 }
 
 /// The robot at (x, y) facing `yaw` (radians), in frame `map`.
@@ -65,20 +33,9 @@ pub fn pose_in_frame(ms: i64, x: f64, y: f64, yaw: f64) -> Value {
     })
 }
 
+/// Foxglove's official JSON schema of `foxglove.FrameTransform` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn frame_transform_schema() -> String {
-    schema(
-        "foxglove.FrameTransform",
-        object(
-            json!({
-                "timestamp": time_schema(),
-                "parent_frame_id": { "type": "string" },
-                "child_frame_id": { "type": "string" },
-                "translation": vec3_schema(),
-                "rotation": pose_schema()["properties"]["orientation"].clone()
-            }),
-            &["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
-        ),
-    )
+    include_str!("../schemas/foxglove.FrameTransform.json").to_string()
 }
 
 pub fn frame_transform(ms: i64, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> Value {
@@ -91,21 +48,9 @@ pub fn frame_transform(ms: i64, parent: &str, child: &str, x: f64, y: f64, yaw: 
     })
 }
 
+/// Foxglove's official JSON schema of `foxglove.Log` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn log_schema() -> String {
-    schema(
-        "foxglove.Log",
-        object(
-            json!({
-                "timestamp": time_schema(),
-                "level": { "type": "integer", "description": "1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL" },
-                "message": { "type": "string" },
-                "name": { "type": "string" },
-                "file": { "type": "string" },
-                "line": { "type": "integer" }
-            }),
-            &["timestamp", "level", "message", "name", "file", "line"],
-        ),
-    )
+    include_str!("../schemas/foxglove.Log.json").to_string()
 }
 
 /// A log line; `warning` for the things that went wrong (blocked goals, dropped goals).
@@ -113,35 +58,9 @@ pub fn log(ms: i64, name: &str, message: &str, warning: bool) -> Value {
     json!({ "timestamp": stamp(ms), "level": if warning { 3 } else { 2 }, "message": message, "name": name, "file": "", "line": 0 })
 }
 
+/// Foxglove's official JSON schema of `foxglove.SceneUpdate` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn scene_update_schema() -> String {
-    let color = object(
-        json!({ "r": { "type": "number" }, "g": { "type": "number" }, "b": { "type": "number" }, "a": { "type": "number" } }),
-        &["r", "g", "b", "a"],
-    );
-    let cube =
-        object(json!({ "pose": pose_schema(), "size": vec3_schema(), "color": color }), &["pose", "size", "color"]);
-    let entity = object(
-        json!({
-            "timestamp": time_schema(),
-            "frame_id": { "type": "string" },
-            "id": { "type": "string" },
-            "lifetime": time_schema(),
-            "frame_locked": { "type": "boolean" },
-            "cubes": { "type": "array", "items": cube }
-        }),
-        &["timestamp", "frame_id", "id", "cubes"],
-    );
-    let deletion = object(
-        json!({ "timestamp": time_schema(), "type": { "type": "integer" }, "id": { "type": "string" } }),
-        &["timestamp", "type", "id"],
-    );
-    schema(
-        "foxglove.SceneUpdate",
-        object(
-            json!({ "deletions": { "type": "array", "items": deletion }, "entities": { "type": "array", "items": entity } }),
-            &["deletions", "entities"],
-        ),
-    )
+    include_str!("../schemas/foxglove.SceneUpdate.json").to_string()
 }
 
 /// The map's occupied cells (centres, and whether periodic) as cubes of edge `size`, one entity
@@ -162,42 +81,17 @@ pub fn scene_update(ms: i64, id: &str, cells: &[([f64; 3], bool)], size: f64) ->
         .collect();
     json!({
         "deletions": [],
-        "entities": [{ "timestamp": stamp(ms), "frame_id": "map", "id": id, "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false, "cubes": cubes }]
+        "entities": [{
+            "timestamp": stamp(ms), "frame_id": "map", "id": id, "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false,
+            "metadata": [], "arrows": [], "cubes": cubes, "spheres": [], "cylinders": [], "lines": [], "triangles": [],
+            "texts": [], "models": []
+        }]
     })
 }
 
+/// Foxglove's official JSON schema of `foxglove.Grid` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn grid_schema() -> String {
-    let field = object(
-        json!({ "name": { "type": "string" }, "offset": { "type": "integer" }, "type": { "type": "integer" } }),
-        &["name", "offset", "type"],
-    );
-    schema(
-        "foxglove.Grid",
-        object(
-            json!({
-                "timestamp": time_schema(),
-                "frame_id": { "type": "string" },
-                "pose": pose_schema(),
-                "column_count": { "type": "integer" },
-                "cell_size": object(json!({ "x": { "type": "number" }, "y": { "type": "number" } }), &["x", "y"]),
-                "row_stride": { "type": "integer" },
-                "cell_stride": { "type": "integer" },
-                "fields": { "type": "array", "items": field },
-                "data": { "type": "string", "contentEncoding": "base64" }
-            }),
-            &[
-                "timestamp",
-                "frame_id",
-                "pose",
-                "column_count",
-                "cell_size",
-                "row_stride",
-                "cell_stride",
-                "fields",
-                "data",
-            ],
-        ),
-    )
+    include_str!("../schemas/foxglove.Grid.json").to_string()
 }
 
 /// A 2D grid of `values` (row-major, `columns` a row) with one float field `name`.
@@ -216,28 +110,9 @@ pub fn grid(ms: i64, origin: [f64; 2], resolution: f64, columns: usize, name: &s
     })
 }
 
-fn packed_field_schema() -> Value {
-    object(
-        json!({ "name": { "type": "string" }, "offset": { "type": "integer" }, "type": { "type": "integer" } }),
-        &["name", "offset", "type"],
-    )
-}
-
+/// Foxglove's official JSON schema of `foxglove.PointCloud` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn point_cloud_schema() -> String {
-    schema(
-        "foxglove.PointCloud",
-        object(
-            json!({
-                "timestamp": time_schema(),
-                "frame_id": { "type": "string" },
-                "pose": pose_schema(),
-                "point_stride": { "type": "integer" },
-                "fields": { "type": "array", "items": packed_field_schema() },
-                "data": { "type": "string", "contentEncoding": "base64" }
-            }),
-            &["timestamp", "frame_id", "pose", "point_stride", "fields", "data"],
-        ),
-    )
+    include_str!("../schemas/foxglove.PointCloud.json").to_string()
 }
 
 /// Points (x, y, z in frame `map`, metres) as three FLOAT32 fields, 12 bytes a point.
