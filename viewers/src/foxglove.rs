@@ -134,6 +134,24 @@ pub fn point_cloud(ms: i64, points: &[[f32; 3]]) -> Value {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_layout_opens_the_map_the_robots_the_clouds_the_error_and_the_log() {
+        let l: serde_json::Value = serde_json::from_str(include_str!("../foxglove_layout.json")).unwrap();
+        let c = &l["configById"];
+        let topics = c["3D!map"]["topics"].as_object().unwrap();
+        for t in ["/st/map", "/st/robot", "/so/robot", "/st/cloud"] {
+            assert_eq!(topics[t]["visible"], true, "{t}");
+        }
+        let paths: Vec<&str> =
+            c["Plot!error"]["paths"].as_array().unwrap().iter().map(|p| p["value"].as_str().unwrap()).collect();
+        assert!(paths.iter().any(|p| p.starts_with("/st/events")) && paths.iter().any(|p| p.starts_with("/so/events")));
+        assert_eq!(c["RosOut!log"]["topicToRender"], "/log");
+        let text = l["layout"].to_string();
+        for panel in ["3D!map", "Plot!error", "RosOut!log"] {
+            assert!(text.contains(panel), "{panel} is not in the layout");
+        }
+    }
+
     use super::*;
 
     #[test]
