@@ -183,7 +183,8 @@ pub fn run(a: &RunArgs) -> Result<()> {
     write_timings(&out, &[("wall_s", secs)])?;
     println!("{}", twin::experiment::report::claims_table(&agg.claims(), &agg_ablation_claims(&agg)));
     println!("report over {} seeds in {} ({secs:.1} s)", seeds.len(), out.join("report.md").display());
-    print_open(&out.join(format!("seed-{}", seeds[0])), opts.logs);
+    println!("the claims over the seeds: {}", out.join("report.md").display());
+    print_open(&out.join(format!("seed-{}", seeds[0])), opts.logs && !a.aggregate_only);
     Ok(())
 }
 
@@ -333,7 +334,7 @@ fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {
 
 /// Where to look at a run's results.
 fn print_open(dir: &Path, logs: bool) {
-    println!("open the results:");
+    println!("open the results of {}:", dir.display());
     println!("  report:   {}", dir.join("report.md").display());
     if logs {
         println!("  Rerun:    rerun {}", dir.join("run.rrd").display());

@@ -136,7 +136,7 @@ impl RerunRecording {
     }
 }
 
-/// The Rerun recording as an [`EventSink`]: per robot its pose and path, its sweeps' points, its
+/// The Rerun recording as an [`EventSink`](events::sink::EventSink): per robot its pose and path, its sweeps' points, its
 /// map's occupied cells at every digest, its reachability map at every tour, its model error as
 /// a scalar beside the other robots', and the events as a text log; the `slot` timeline counts
 /// `slot_ms` steps of simulated time, `tour` each robot's tours.
