@@ -3,6 +3,9 @@
 //! by default; the report (`report.md`, `summary.json`, CSVs, PNG plots) goes to `--out`. With
 //! `--seeds A..B` every seed runs in its own folder and the claims are judged over the seeds;
 //! `--ablations` runs each ablation with the same seeds beside the headline.
+//!
+//! (A long file: one run, a set of seeds, the ablations and their plots, all timed with the wall
+//! clock, which only the command line may read.)
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};

@@ -6,6 +6,8 @@
 //! Slots of one run are not independent samples (one map, seen 96 times a day), so no test is
 //! ever made over slots: the samples are seeds. One seed gets no significance claim ("one seed:
 //! no test").
+//!
+//! (Over 600 lines because its tests with known answers live beside the statistics they check.)
 
 use super::report::StrategyResult;
 use super::Strategy;

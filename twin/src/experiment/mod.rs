@@ -8,6 +8,9 @@
 //! its departure, waits at a blocked goal and tries once more, sweeps, folds each sweep into the
 //! 4D map, reports every success or failure to the reachability map, and docks before the slot
 //! ends. Every step is an [`Event`], and a run is a pure function of (config, seed).
+//!
+//! (A long file: the run loop, the tour state machine and the shared-map runner work on `Run`'s
+//! private state, and a third of it is tests; splitting it is open.)
 
 pub mod aggregate;
 pub mod config;

@@ -2,6 +2,9 @@
 //! Every sentence is computed from the results: the claims and their verdicts come from
 //! [`super::aggregate`], the tables from the records; no explanation is written that the figures
 //! did not compute. Files: `report.md`, `summary.json` and the CSV behind every plot.
+//!
+//! (A long file: the report of one run and that of a set of seeds are kept side by side so that
+//! their tables say the same things the same way.)
 
 use super::aggregate::{claims, interval, paired_t, Claim, SeedFigures, StrategyFigures, Verdict};
 use super::metrics::SlotScore;

@@ -13,6 +13,9 @@
 //! - Cells are addressed inside the map in block-major order (block, then x, y, z inside the block);
 //!   every buffer handed to or filled for a caller is in the usual linear order,
 //!   `x + nx·(y + ny·z)`.
+//!
+//! (A long file: geometry, blocks, integration, prediction and the digest share the block layout
+//! the hot paths are designed around, and 300 lines are tests; splitting it by concern is open.)
 
 use super::fremen::{self, Period, P_MAX, P_MIN};
 use super::raycast::{self, Clip};
