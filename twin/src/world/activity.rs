@@ -143,14 +143,9 @@ mod tests {
     use super::*;
     use crate::kernel::Seeds;
 
+    /// The real database, vendored with its licence in `twin/data/witham_wharf/`.
     fn data(f: &str) -> std::path::PathBuf {
-        let d = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/witham_wharf").join(f);
-        assert!(
-            d.exists(),
-            "the real data is absent: expected {} (the project's sibling folder shared/data)",
-            d.display()
-        );
-        d
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/witham_wharf").join(f)
     }
 
     #[test]
@@ -159,6 +154,8 @@ mod tests {
         let mut rng = Seeds::new(1).stream("world.activity");
         let a = Activity::read_ww(&data("ww_july.txt"), &world, &mut rng).unwrap();
         assert_eq!(a.end, SimTime(5 * DAY_MS));
+        // The built-in week is this file.
+        assert_eq!(std::fs::read_to_string(data("ww_july.txt")).unwrap(), WITHAM_JULY_TEXT);
         // The profile, computed independently from the file's rows.
         let text = std::fs::read_to_string(data("ww_july.txt")).unwrap();
         let rows: Vec<Vec<u8>> =
