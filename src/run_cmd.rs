@@ -211,37 +211,25 @@ fn describe(cfg: &Config) -> String {
 fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
     let mut order0 = cfg.clone();
     order0.map.order = 0;
-    let mut plain = cfg.clone();
-    plain.map.components = "plain".into();
-    let mut xtion = cfg.clone();
-    xtion.robot.sensor.apply_preset(if cfg.robot.sensor.preset == SensorPreset::Xtion {
-        SensorPreset::Ideal
-    } else {
-        SensorPreset::Xtion
-    });
+    let plain_now = cfg.map.components == "plain";
+    let mut components = cfg.clone();
+    components.map.components = if plain_now { "significant" } else { "plain" }.into();
+    let other_components =
+        if plain_now { "components `significant`" } else { "components `plain` (the paper's order-k, no test)" };
+    let xtion_now = cfg.robot.sensor.preset == SensorPreset::Xtion;
+    let mut sensor = cfg.clone();
+    sensor.robot.sensor.apply_preset(if xtion_now { SensorPreset::Ideal } else { SensorPreset::Xtion });
+    let other_sensor = if xtion_now { "sensor `ideal`" } else { "sensor `xtion` (noise and dropouts)" };
     let mut shared = cfg.clone();
     shared.experiment.shared_map = !cfg.experiment.shared_map;
     let other_map = if cfg.experiment.shared_map { "a map each" } else { "one map fed by both strategies' tours" };
     let mut life = cfg.clone();
     life.experiment.activity = Some(PathBuf::from(twin::experiment::config::GENERATED));
-    let other_sensor = if cfg.robot.sensor.preset == SensorPreset::Xtion {
-        "sensor `ideal`"
-    } else {
-        "sensor `xtion` (noise and dropouts)"
-    };
     let other_life = "the generated office life instead of the real week";
-    let other_components = if cfg.map.components == "plain" {
-        "components `significant`"
-    } else {
-        "components `plain` (the paper's order-k, no test)"
-    };
-    if cfg.map.components == "plain" {
-        plain.map.components = "significant".into();
-    }
     vec![
         ("order0", "ST's model of order 0 (the mean: averaging without periods)", order0),
-        ("components", other_components, plain),
-        ("sensor", other_sensor, xtion),
+        ("components", other_components, components),
+        ("sensor", other_sensor, sensor),
         ("life", other_life, life),
         ("shared-map", other_map, shared),
     ]
@@ -292,7 +280,6 @@ fn run_seeds(
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let at_once = (cores / (2 * opts.strategies.len()).max(1)).clamp(1, seeds.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut figures: Vec<Option<SeedFigures>> = vec![None; seeds.len()];
     let slots: Vec<std::sync::Mutex<Option<SeedFigures>>> = seeds.iter().map(|_| std::sync::Mutex::new(None)).collect();
     eprintln!(
         "{name}: {} seed{} ({description}), {at_once} at a time",
@@ -322,10 +309,8 @@ fn run_seeds(
         }
         Ok(())
     })?;
-    for (f, s) in figures.iter_mut().zip(slots) {
-        *f = s.into_inner().expect("a seed's slot");
-    }
-    Ok(Variant { name: name.into(), description: description.into(), seeds: figures.into_iter().flatten().collect() })
+    let figures = slots.into_iter().filter_map(|s| s.into_inner().expect("a seed's slot")).collect();
+    Ok(Variant { name: name.into(), description: description.into(), seeds: figures })
 }
 
 fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {

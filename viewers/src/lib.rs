@@ -74,7 +74,7 @@ type Chart<'a, 'b> = ChartContext<
 >;
 
 /// Draws the series' legend, when there is text to draw.
-fn legend<'a>(chart: &mut Chart<'a, 'a>, text: bool) -> Result<(), String> {
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, text: bool) -> Result<(), String> {
     if text {
         chart
             .configure_series_labels()
@@ -86,13 +86,17 @@ fn legend<'a>(chart: &mut Chart<'a, 'a>, text: bool) -> Result<(), String> {
     Ok(())
 }
 
-/// A line plot of `series` to a PNG at `path`.
-pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<(), String> {
-    let text = fonts_found();
-    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (x0, x1, y0, y1) = bounds(series);
-    let mut b = ChartBuilder::on(&root);
+/// The chart of a line or band plot: its caption, axes and mesh over (x0, x1, y0, y1), with
+/// text only when a font was found.
+fn axes<'a, 'b: 'a>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    text: bool,
+) -> Result<Chart<'a, 'b>, String> {
+    let mut b = ChartBuilder::on(root);
     b.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 70 } else { 5 });
     if text {
         b.caption(title, ("sans-serif", 22));
@@ -105,6 +109,15 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
         mesh.disable_x_axis().disable_y_axis();
     }
     mesh.draw().map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// A line plot of `series` to a PNG at `path`.
+pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<(), String> {
+    let text = fonts_found();
+    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let mut chart = axes(&root, title, x_label, y_label, bounds(series), text)?;
     for s in series {
         let c = s.color;
         let drawn = chart
@@ -146,20 +159,7 @@ pub fn band_plot(path: &Path, title: &str, x_label: &str, y_label: &str, bands: 
             color: b.color,
         })
         .collect();
-    let (x0, x1, y0, y1) = bounds(&outline);
-    let mut builder = ChartBuilder::on(&root);
-    builder.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 70 } else { 5 });
-    if text {
-        builder.caption(title, ("sans-serif", 22));
-    }
-    let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| e.to_string())?;
-    let mut mesh = chart.configure_mesh();
-    if text {
-        mesh.x_desc(x_label).y_desc(y_label);
-    } else {
-        mesh.disable_x_axis().disable_y_axis();
-    }
-    mesh.draw().map_err(|e| e.to_string())?;
+    let mut chart = axes(&root, title, x_label, y_label, bounds(&outline), text)?;
     for b in bands {
         let pts = finite(b);
         let c = b.color;

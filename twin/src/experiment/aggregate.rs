@@ -83,7 +83,7 @@ pub struct SeedFigures {
     pub so: Option<StrategyFigures>,
 }
 
-fn mean(v: &[f64]) -> f64 {
+pub(crate) fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -272,6 +272,30 @@ pub struct Claim {
     pub verdict: Verdict,
     pub reason: String,
     pub seeds: usize,
+    /// How reports show `ours`: its values times `scale` (100 for percentage points), with
+    /// `digits` decimals.
+    #[serde(skip, default = "unit_scale")]
+    pub scale: f64,
+    #[serde(skip, default = "two_digits")]
+    pub digits: usize,
+}
+
+fn unit_scale() -> f64 {
+    1.0
+}
+
+fn two_digits() -> usize {
+    2
+}
+
+impl Claim {
+    /// `ours` as reports show it: mean [low, high], scaled (`None` without a value).
+    pub fn ours_text(&self) -> Option<String> {
+        self.ours.map(|i| {
+            let (k, d) = (self.scale, self.digits);
+            format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * k, i.ci95[0] * k, i.ci95[1] * k)
+        })
+    }
 }
 
 /// The claim ids, in the report's order.
@@ -324,6 +348,8 @@ fn difference_claim(
         verdict,
         reason,
         seeds,
+        scale,
+        digits: if unit == "cells" { 0 } else { 2 },
     };
     let Some((st, so)) = pairs.filter(|(a, b)| !a.is_empty() && a.iter().chain(b).all(|x| x.is_finite())) else {
         return base(None, None, Verdict::NotComparable, missing.into(), 0);
@@ -527,6 +553,8 @@ fn tours_claim(seeds: &[SeedFigures]) -> Claim {
         verdict: Verdict::NotComparable,
         reason: String::new(),
         seeds: seeds.len(),
+        scale: 1.0,
+        digits: 2,
     };
     let st: Vec<&StrategyFigures> = seeds.iter().filter_map(|s| s.st.as_ref()).collect();
     if st.is_empty() || seeds.iter().any(|s| s.days < 3) {
@@ -549,10 +577,7 @@ fn tours_claim(seeds: &[SeedFigures]) -> Claim {
         let share = if us.is_empty() {
             String::new()
         } else {
-            format!(
-                ", {:.0} % of what its tours expect from cells never observed, the same at every hour",
-                100.0 * mean(&us)
-            )
+            format!(", {:.0} % of what its tours expect from cells never observed", 100.0 * mean(&us))
         };
         format!("{shown}; ST's E_G from 9:00 to 18:00 over that from 0:00 to 6:00: {:.3}{share}", mean(&dn))
     };

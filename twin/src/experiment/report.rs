@@ -6,7 +6,7 @@
 //! (A long file: the report of one run and that of a set of seeds are kept side by side so that
 //! their tables say the same things the same way.)
 
-use super::aggregate::{claims, interval, paired_t, Claim, SeedFigures, StrategyFigures, Verdict};
+use super::aggregate::{claims, interval, mean, paired_t, Claim, SeedFigures, StrategyFigures, Verdict};
 use super::metrics::SlotScore;
 use super::{Config, Record, Strategy, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
@@ -156,14 +156,6 @@ fn num(v: f64, d: usize) -> String {
     }
 }
 
-fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
-}
-
 fn sd(v: &[f64]) -> f64 {
     if v.len() < 2 {
         return f64::NAN;
@@ -178,11 +170,7 @@ pub fn claims_table(claims: &[Claim], ablations: &[(String, Vec<Claim>)]) -> Str
     let _ = writeln!(m, "| claim | the paper | ours: mean [95 % CI] over seeds | p | verdict | why | ablations that change the verdict |");
     let _ = writeln!(m, "|---|---|---|---:|---|---|---|");
     for c in claims {
-        let ours = c.ours.map_or("–".to_string(), |i| {
-            let scale = if c.quantity.contains("percentage points") { 100.0 } else { 1.0 };
-            let d = if scale == 1.0 && c.id.starts_with("changes") { 0 } else { 2 };
-            format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale, d = d)
-        });
+        let ours = c.ours_text().unwrap_or_else(|| "–".into());
         let changed: Vec<String> = ablations
             .iter()
             .filter_map(|(name, cs)| {
@@ -615,19 +603,9 @@ impl Aggregate<'_> {
             let row = |name: &str, desc: &str, cs: &[Claim]| -> String {
                 let cells: Vec<String> = cs
                     .iter()
-                    .map(|c| {
-                        let scale = if c.quantity.contains("percentage points") { 100.0 } else { 1.0 };
-                        let d = if c.id.starts_with("changes") { 0 } else { 2 };
-                        c.ours.map_or(format!("– ({})", c.verdict), |i| {
-                            format!(
-                                "{:.d$} [{:.d$}, {:.d$}] ({})",
-                                i.mean * scale,
-                                i.ci95[0] * scale,
-                                i.ci95[1] * scale,
-                                c.verdict,
-                                d = d
-                            )
-                        })
+                    .map(|c| match c.ours_text() {
+                        Some(o) => format!("{o} ({})", c.verdict),
+                        None => format!("– ({})", c.verdict),
                     })
                     .collect();
                 format!("| {name} | {desc} | {} |", cells.join(" | "))
