@@ -2,10 +2,11 @@
 # `make test` (every test). Everything builds in release mode, so run, test and bench share one
 # build. Set CARGO_TARGET_DIR to reuse a build directory outside the checkout.
 
+SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients golden foxglove-schemas
+.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -38,6 +39,29 @@ foxglove-schemas:
 	rm -rf target-schemas && mkdir -p target-schemas
 	cd target-schemas && npm install --silent --no-save @foxglove/schemas@$(FOXGLOVE_SCHEMAS)
 	cd target-schemas && node -e 'const j = require("@foxglove/schemas/jsonschema"); const fs = require("fs"); for (const n of ["PoseInFrame", "FrameTransform", "SceneUpdate", "Grid", "PointCloud", "Log"]) fs.writeFileSync("../viewers/schemas/foxglove." + n + ".json", JSON.stringify(j[n], null, 2) + "\n");'
+
+# Coverage-guided fuzzing (cargo-fuzz, libFuzzer, AddressSanitizer, debug assertions) of every
+# reader of untrusted bytes: one target per kind of `twin::inputs`, each for FUZZ_SECONDS, its
+# corpus seeded with the files of fuzz/seeds.txt and fuzz/seeds/<kind>/ and kept in FUZZ_DIR
+# between runs. A crash stops with its input in fuzz/artifacts/<kind>/: add it to
+# fuzz/regressions/<kind>/ once fixed (tests/inputs.rs runs every file there).
+FUZZ_SECONDS ?= 30
+FUZZ_KINDS ?= mcap_log sweep_data event_json ros2_bag ros2_cdr map_file config world_file activity fremen_series
+FUZZ_DIR ?= $(abspath $(if $(CARGO_TARGET_DIR),$(CARGO_TARGET_DIR)/fuzz,fuzz/target))
+FUZZ = cd fuzz && RUSTC_BOOTSTRAP=1 CARGO_TARGET_DIR=$(FUZZ_DIR)/build cargo fuzz
+fuzz-build:
+	command -v cargo-fuzz >/dev/null || $(CARGO) install --locked cargo-fuzz --version 0.13.2
+	$(FUZZ) build --debug-assertions
+fuzz: fuzz-build
+	@set -o pipefail; for k in $(FUZZ_KINDS); do \
+	  mkdir -p $(FUZZ_DIR)/corpus/$$k fuzz/artifacts/$$k && \
+	  if [ -d fuzz/seeds/$$k ]; then cp fuzz/seeds/$$k/* $(FUZZ_DIR)/corpus/$$k/; fi && \
+	  grep "^$$k " fuzz/seeds.txt | while read -r _ f; do cp "$$f" $(FUZZ_DIR)/corpus/$$k/; done && \
+	  echo "== fuzz $$k for $(FUZZ_SECONDS) s" && \
+	  ($(FUZZ) run --debug-assertions $$k $(FUZZ_DIR)/corpus/$$k -- -max_total_time=$(FUZZ_SECONDS) \
+	    -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 -artifact_prefix=artifacts/$$k/ 2>&1 \
+	    | grep -E "^(#[0-9]+[[:space:]]+(INITED|DONE)|stat::|==[0-9]+==|SUMMARY|thread .* panicked|Test unit written)") || exit 1; \
+	done
 
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)

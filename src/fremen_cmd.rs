@@ -1,7 +1,6 @@
 //! `twin fremen eval`: learn a FreMEn model from a binary time series and score every order on
 //! held-back series (error rate and Brier score), with the time to learn and to predict.
 
-use crate::series::{parse_orders, read_series, TimeSource};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
@@ -9,6 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use twin::kernel::SimTime;
 use twin::map::fremen::{parse_periods, Fremen, OrderScore};
+use twin::series::{parse_orders, read_series, TimeSource};
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {

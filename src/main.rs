@@ -13,7 +13,6 @@ mod demo_cmd;
 mod fremen_cmd;
 mod replay_cmd;
 mod run_cmd;
-mod series;
 mod world_cmd;
 
 use anyhow::Result;

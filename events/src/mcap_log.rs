@@ -243,6 +243,10 @@ pub fn read_log(path: &Path) -> Result<Log, LogError> {
     read_log_from(&bytes, &file)
 }
 
+/// The fuzz build (`cfg(fuzzing)`, set by cargo-fuzz) reads past damaged CRCs, so that its
+/// mutations reach the decoders behind them; every other build checks them.
+const CHECK_CRCS: bool = !cfg!(fuzzing);
+
 /// Checks every CRC the file carries: each chunk's, the data section's (which also covers the
 /// records outside chunks, such as the message indexes) and the summary section's, with record
 /// lengths bounded. The error is the reason, for the caller to name the file.
@@ -253,9 +257,9 @@ pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
     let limit = bytes.len().saturating_mul(32).clamp(64 << 20, 4 << 30);
     let options = LinearReaderOptions::default()
         .with_record_length_limit(limit)
-        .with_validate_chunk_crcs(true)
-        .with_validate_data_section_crc(true)
-        .with_validate_summary_section_crc(true);
+        .with_validate_chunk_crcs(CHECK_CRCS)
+        .with_validate_data_section_crc(CHECK_CRCS)
+        .with_validate_summary_section_crc(CHECK_CRCS);
     let mut reader = LinearReader::new_with_options(options);
     let (mut pos, mut records) = (0usize, 0usize);
     while let Some(event) = reader.next_event() {

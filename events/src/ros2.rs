@@ -199,10 +199,16 @@ pub struct Topics {
 pub fn read_bag(path: &Path, topics: &Topics) -> Result<Bag, BagError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| BagError::File { file: file.clone(), reason: e.to_string() })?;
+    read_bag_from(&bytes, &file, topics)
+}
+
+/// Reads a ROS 2 bag in MCAP from its bytes; `file` names it in errors.
+pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, BagError> {
+    let file = file.to_string();
     let ferr = |reason: String| BagError::File { file: file.clone(), reason };
     // Every CRC, and record lengths bounded, before anything is decoded.
-    crate::mcap_log::check_crcs(&bytes).map_err(ferr)?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| ferr(e.to_string()))?;
+    crate::mcap_log::check_crcs(bytes).map_err(ferr)?;
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| ferr(e.to_string()))?;
     let mut msgs = Vec::new();
     for (i, m) in stream.enumerate() {
         msgs.push(m.map_err(|e| ferr(format!("record {i}: {e}")))?);
@@ -304,6 +310,20 @@ pub fn read_bag(path: &Path, topics: &Topics) -> Result<Bag, BagError> {
         }
     }
     Ok(bag)
+}
+
+/// Decodes one message of a schema this reader knows (`sensor_msgs/msg/Image`, `CameraInfo`,
+/// `PointCloud2`, `tf2_msgs/msg/TFMessage`) from its CDR bytes, as [`read_bag_from`] does:
+/// images are projected through the intrinsics `k`, clouds read in their own frame. A frame for
+/// images and clouds, `None` for the others; an error for bytes that do not decode.
+pub fn decode_message(schema: &str, data: &[u8], k: &[f64; 9]) -> Result<Option<Frame>, String> {
+    match schema {
+        "sensor_msgs/msg/Image" => project(&cdr::<Image>(data)?, k, &Pose::IDENTITY, "").map(Some),
+        "sensor_msgs/msg/PointCloud2" => cloud_points(&cdr::<PointCloud2>(data)?, &Pose::IDENTITY, "").map(Some),
+        "sensor_msgs/msg/CameraInfo" => cdr::<CameraInfo>(data).map(|_| None),
+        "tf2_msgs/msg/TFMessage" => cdr::<TfMessage>(data).map(|_| None),
+        s => Err(format!("schema `{s}` is not one this reader decodes")),
+    }
 }
 
 fn stamp_ns(h: &Header) -> i64 {

@@ -313,7 +313,8 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     if r.pos != body.len() {
         return Err(format!("{} bytes of unexpected data after the last block", body.len() - r.pos));
     }
-    if crc32fast::hash(body) != stored {
+    // The fuzz build (`cfg(fuzzing)`) reads past a damaged checksum to reach what follows.
+    if crc32fast::hash(body) != stored && !cfg!(fuzzing) {
         return Err("checksum mismatch: the file is corrupt".into());
     }
     map.end_restore();

@@ -1,0 +1,6 @@
+//! Fuzz target: [`twin::inputs::mcap_log`], the reader as the program drives it.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    let _ = twin::inputs::mcap_log(data);
+});

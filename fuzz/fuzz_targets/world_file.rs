@@ -1,0 +1,6 @@
+//! Fuzz target: [`twin::inputs::world_file`], the reader as the program drives it.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    let _ = twin::inputs::world_file(data);
+});
