@@ -1,12 +1,13 @@
 # The two commands a newcomer needs: `make run` (the main job on the built-in default) and
-# `make test` (every test). Everything builds in release mode, so run, test and bench share one
-# build. Set CARGO_TARGET_DIR to reuse a build directory outside the checkout.
+# `make test` (every test). `run` and `bench` build in release mode; `test` and `clients` in the
+# `checked` profile (release, with our crates' debug assertions and overflow checks). Set
+# CARGO_TARGET_DIR to reuse a build directory outside the checkout.
 
 SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build
+.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -14,19 +15,35 @@ SEEDS ?= 1..3
 run:
 	$(CARGO) run --release --locked --bin twin -- run --seeds $(SEEDS) $(ARGS)
 
+# Every test, our crates with debug assertions and overflow checks (the `checked` profile).
 test:
-	$(CARGO) test --release --locked --workspace
+	$(CARGO) test --profile checked --locked --workspace
 
 # Real third-party clients read our files as users would: the official `mcap` Python package
 # opens a run's MCAP log with CRC validation, and the official `rerun-sdk` (the version of the
 # crate) verifies its Rerun recording (a venv in .venv, made on first use).
 clients:
-	$(CARGO) run --release --locked --bin twin -- run --config recordings/small.toml --out target-clients/run
+	$(CARGO) run --profile checked --locked --bin twin -- run --config recordings/small.toml --out target-clients/run
 	test -x .venv/bin/python || python3 -m venv .venv
-	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0 rerun-sdk==0.36.3 jsonschema==4.23.0
+	.venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0 rerun-sdk==0.36.3 jsonschema==4.23.0 pillow==12.0.0
 	.venv/bin/python tests/clients/check_mcap.py target-clients/run
 	.venv/bin/python tests/clients/check_foxglove.py target-clients/run viewers/schemas
 	.venv/bin/python tests/clients/check_rrd.py target-clients/run/run.rrd
+	$(MAKE) viewer-shots
+
+# The Rerun web viewer (rerun-sdk's) opens the small run's recording in headless Chromium (Debian's
+# `chromium`, driven by npm's puppeteer-core) at three moments; the screenshots are checked for
+# what a person would see, then kept in target-clients/shots/ (`make shots` copies them into
+# recordings/small/ for the README).
+PUPPETEER ?= 25.16.0
+viewer-shots:
+	mkdir -p target-clients/node target-clients/shots
+	test -d target-clients/node/node_modules/puppeteer-core || (cd target-clients/node && npm install --silent --no-save puppeteer-core@$(PUPPETEER))
+	tests/clients/viewer_shots.sh target-clients/run/run.rrd target-clients/shots target-clients/node
+	.venv/bin/python tests/clients/check_viewer.py target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/night.png
+
+shots: viewer-shots
+	cp target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/night.png recordings/small/
 
 # Regenerate the golden recording on purpose (after a change of behaviour), then commit it.
 golden:
@@ -56,7 +73,7 @@ fuzz: fuzz-build
 	@set -o pipefail; for k in $(FUZZ_KINDS); do \
 	  mkdir -p $(FUZZ_DIR)/corpus/$$k fuzz/artifacts/$$k && \
 	  if [ -d fuzz/seeds/$$k ]; then cp fuzz/seeds/$$k/* $(FUZZ_DIR)/corpus/$$k/; fi && \
-	  grep "^$$k " fuzz/seeds.txt | while read -r _ f; do cp "$$f" $(FUZZ_DIR)/corpus/$$k/; done && \
+	  { grep "^$$k " fuzz/seeds.txt || true; } | while read -r _ f; do cp "$$f" $(FUZZ_DIR)/corpus/$$k/; done && \
 	  echo "== fuzz $$k for $(FUZZ_SECONDS) s" && \
 	  ($(FUZZ) run --debug-assertions $$k $(FUZZ_DIR)/corpus/$$k -- -max_total_time=$(FUZZ_SECONDS) \
 	    -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 -artifact_prefix=artifacts/$$k/ 2>&1 \

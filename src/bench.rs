@@ -5,11 +5,11 @@
 
 use serde::Serialize;
 use std::time::Instant;
-use twin::demo::{demo_times, Scene, DEMO_STOPS};
+use twin::demo::{demo_times, Room, DEMO_STOPS};
 use twin::kernel::{SimTime, HOUR_MS};
-use twin::map::fremen::{preset_day, Fremen, Period};
+use twin::map::fremen::Fremen;
 use twin::map::gain::gain_naive;
-use twin::map::{FieldOfView, GridGeometry, InfoMap, Map4D, MapConfig, Ray, RayTree, Sweep};
+use twin::map::{FieldOfView, InfoMap, Map4D, MapConfig, Ray, RayTree, Sweep};
 
 #[derive(Serialize, Debug)]
 pub struct Figures {
@@ -117,12 +117,6 @@ fn full_map(cfg: &MapConfig, sweeps: usize) -> Map4D {
     m
 }
 
-/// The reference's way to predict: per cell, α0 + Σ a·cos(ωt + φ), with ω·t computed per cell.
-struct NaiveCell {
-    alpha0: f64,
-    comps: [(f64, f64, f64); 2], // (ω in rad/s, amplitude, phase)
-}
-
 pub fn run(runs: usize) -> Figures {
     let cfg = MapConfig::default();
     let geom = cfg.geometry().expect("default geometry");
@@ -133,7 +127,7 @@ pub fn run(runs: usize) -> Figures {
     // every two hours for three days (what a robot's map looks like: most cells seen in one
     // state only); `full`, every cell observed in both states at random (the worst case).
     let empty = cfg.build().expect("default map").memory_bytes();
-    let scene = Scene::builtin();
+    let scene = Room::builtin();
     let fov = FieldOfView::band_90();
     let mut learned = cfg.build().unwrap();
     let ldirs = fov.directions(fov.steps_for(40_000).0, fov.steps_for(40_000).1);
@@ -156,25 +150,9 @@ pub fn run(runs: usize) -> Figures {
         full.predict(SimTime(i as i64 * 977 * 1000), &mut out).unwrap();
         std::hint::black_box(&out);
     });
-    let naive: Vec<NaiveCell> = (0..n)
-        .map(|i| {
-            let m = full.cell_model(geom.coords(i)).expect("every cell observed");
-            let mut comps = [(0.0, 0.0, 0.0); 2];
-            for (c, slot) in m.components.iter().zip(comps.iter_mut()) {
-                *slot = (std::f64::consts::TAU / c.period.seconds(), c.amplitude, c.phase);
-            }
-            NaiveCell { alpha0: m.alpha0, comps }
-        })
-        .collect();
+    let naive = twin::map::baseline::naive_cells(&full);
     let predict_naive_ms = time_ms(runs, |i| {
-        let t = i as f64 * 977.0;
-        for (o, c) in out.iter_mut().zip(&naive) {
-            let mut v = c.alpha0;
-            for &(w, a, ph) in &c.comps {
-                v += a * (w * t + ph).cos();
-            }
-            *o = v.clamp(0.05, 0.95) as f32;
-        }
+        twin::map::baseline::predict_naive(&naive, SimTime(i as i64 * 977 * 1000), &mut out);
         std::hint::black_box(&out);
     });
 
@@ -204,7 +182,7 @@ pub fn run(runs: usize) -> Figures {
         std::hint::black_box(m.integrate(&s).unwrap());
     });
     let integrate_naive_ms = time_ms(runs.min(5), |i| {
-        std::hint::black_box(naive_integrate(&geom, &sweep, SimTime::from_hours(10 + i as i64)));
+        std::hint::black_box(twin::map::baseline::integrate_naive(&geom, &sweep, SimTime::from_hours(10 + i as i64)));
     });
 
     // Gain: one location on the predicted map of the demo scene, learned over two days.
@@ -314,8 +292,7 @@ pub fn run(runs: usize) -> Figures {
     let mut oinfo = InfoMap::default();
     let mut plan_at = |t: SimTime| {
         omap.predict(t, &mut opred).unwrap();
-        otree.info_map(&opred, sensor.fov.occupied_threshold, &mut oinfo);
-        planner.plan(&oinfo, &reach, threads).expect("the tree's own information map")
+        planner.plan_on(&opred, sensor.fov.occupied_threshold, &mut oinfo, &reach, threads).expect("the tree's own map")
     };
     let plan_ms = time_ms(runs, |i| {
         std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + i as i64 * 15 * 60_000)));
@@ -326,26 +303,7 @@ pub fn run(runs: usize) -> Figures {
         }
     });
     let plan_naive_ms = time_once(|| {
-        let i = 0;
-        let mut stamp = Vec::new();
-        let e: Vec<f64> = free
-            .iter()
-            .enumerate()
-            .map(|(k, &c)| {
-                let p = reach.center(c);
-                gain_naive(
-                    &omap_geom,
-                    &opred,
-                    &sensor.fov,
-                    &gdirs,
-                    [p[0], p[1], sensor.fov.height],
-                    &mut stamp,
-                    (i * free.len() + k) as u32 + 1,
-                )
-            })
-            .collect();
-        let points: Vec<[f64; 2]> = free.iter().map(|&c| reach.center(c)).collect();
-        std::hint::black_box(twin::explore::choose(&points, e, 6, 4.0));
+        std::hint::black_box(planner.plan_naive(&omap_geom, &opred, &sensor.fov, &gdirs, &reach));
     });
 
     Figures {
@@ -384,33 +342,6 @@ pub fn run(runs: usize) -> Figures {
         order: full.order(),
         runs,
     }
-}
-
-/// The straightforward integration: walk each ray, and update each cell's own f64 learner the
-/// first time the sweep sees it, computing e^(−jωt) per cell (dense array of learners).
-fn naive_integrate(geom: &GridGeometry, sweep: &Sweep, t: SimTime) -> usize {
-    let n = geom.len();
-    let mut cells: Vec<Option<Box<Fremen>>> = (0..n).map(|_| None).collect();
-    let mut stamp = vec![0u8; n];
-    let periods: Vec<Period> = preset_day();
-    let mut updates = 0;
-    for r in &sweep.rays {
-        let end = r.end.map(|v| v as f64);
-        let mut path = Vec::new();
-        twin::map::raycast::traverse(geom, sweep.origin, end, |x, y, z| path.push(geom.index(x, y, z)));
-        for (j, &i) in path.iter().enumerate() {
-            let occupied = r.hit && j + 1 == path.len();
-            if stamp[i] == 2 || (stamp[i] == 1 && !occupied) {
-                continue;
-            }
-            stamp[i] = 1 + occupied as u8;
-            cells[i]
-                .get_or_insert_with(|| Box::new(Fremen::new(periods.clone()).unwrap()))
-                .add(t, occupied as u8 as f64);
-            updates += 1;
-        }
-    }
-    updates
 }
 
 pub fn print_table(f: &Figures) {

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::Deserialize;
 use std::path::PathBuf;
-use twin::demo::{demo_times, Scene, DEMO_STOPS};
+use twin::demo::{demo_times, Room, DEMO_STOPS};
 use twin::kernel::{SimTime, DAY_MS, HOUR_MS};
 use twin::map::{store, CellState, FieldOfView, MapConfig};
 
@@ -66,7 +66,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let fov = cfg.sensor;
     let mut map = cfg.map.build()?;
     let g = *map.geometry();
-    let scene = Scene::builtin();
+    let scene = Room::builtin();
     let (pan, tilt) = fov.steps_for(a.rays);
     let dirs = fov.directions(pan, tilt);
 

@@ -636,19 +636,19 @@ fn open_sinks(
 ) -> Result<(McapSink, viewers::rerun_sink::RerunSink)> {
     let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
     let mut log = events::mcap_log::McapLog::create(mcap_path)?;
-    let config = std::collections::BTreeMap::from([
-        ("map".to_string(), serde_json::to_string(&cfg.map)?),
-        ("sensor_fov".to_string(), serde_json::to_string(&cfg.robot.sensor.fov)?),
-        ("seed".to_string(), cfg.experiment.seed.to_string()),
-        ("days".to_string(), cfg.experiment.days.to_string()),
-    ]);
-    log.write_metadata("twin.config", config)?;
+    let header = twin::replay::RecordingHeader::of(cfg);
+    log.write_metadata(twin::replay::HEADER, header.to_metadata())?;
     let fov = cfg.robot.sensor.fov;
     let mcap = viewers::mcap_sink::McapSink::new(log, world.file.office.dock, points(fov));
 
     use viewers::rerun_sink::{RerunRecording, RerunSink};
     let e = |m: String| anyhow::anyhow!(m);
-    let rr = RerunRecording::create(rrd_path).map_err(e)?;
+    let o = &world.file.office;
+    let frame = viewers::blueprint::Frame {
+        min: [o.min[0] as f32, o.min[1] as f32, 0.0],
+        max: [o.max[0] as f32, o.max[1] as f32, o.height as f32],
+    };
+    let rr = RerunRecording::create(rrd_path, &frame).map_err(e)?;
     let shape = |b: &twin::world::Placed| {
         let (lo, hi) = b.aabb();
         ([0, 1, 2].map(|i| ((lo[i] + hi[i]) / 2.0) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))

@@ -1,6 +1,8 @@
 //! The fuzz corpora's seeds and every input a fuzzer found (`fuzz/regressions/<kind>/`), each run
-//! through the same reader as its fuzz target (`twin::inputs`): the seeds must be read, the
-//! findings must be refused with an error and never crash.
+//! through the same reader as its fuzz target (`twin::inputs`): the seeds must be read, and no
+//! finding may crash its reader again. A finding's file may have a `NAME.expect` beside it:
+//! `read` (a valid input the reader once mishandled) or a phrase its error must contain (the
+//! check that now refuses it).
 
 use std::path::{Path, PathBuf};
 
@@ -56,12 +58,23 @@ fn every_finding_is_refused_without_a_crash() {
     let dir = root().join("fuzz/regressions");
     let mut n = 0;
     for kind in twin::inputs::KINDS {
-        for path in files(&dir.join(kind)) {
+        for path in files(&dir.join(kind)).into_iter().filter(|p| p.extension().is_none_or(|e| e != "expect")) {
             let data = std::fs::read(&path).unwrap();
+            let expect = std::fs::read_to_string(path.with_extension("expect")).ok().map(|s| s.trim().to_string());
             let r = std::panic::catch_unwind(|| twin::inputs::read(kind, &data));
             match r {
-                Ok(Err(e)) => println!("{kind} {}: refused: {e}", path.display()),
-                Ok(Ok(())) => println!("{kind} {}: read", path.display()),
+                Ok(Err(e)) => {
+                    println!("{kind} {}: refused: {e}", path.display());
+                    if let Some(phrase) = &expect {
+                        assert!(e.contains(phrase.as_str()), "{}: `{e}` does not say `{phrase}`", path.display());
+                    }
+                }
+                Ok(Ok(())) => {
+                    println!("{kind} {}: read", path.display());
+                    if let Some(phrase) = &expect {
+                        assert_eq!(phrase, "read", "{}: read, but expected refused with `{phrase}`", path.display());
+                    }
+                }
                 Err(_) => panic!("{kind} {}: the reader panicked", path.display()),
             }
             n += 1;

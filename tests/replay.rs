@@ -17,15 +17,22 @@ fn a_recorded_run_replays_into_identical_maps() {
     let log = recorded("replay-ok");
     let text = twin_ok(&["replay", log.to_str().unwrap()]);
     assert!(text.contains("the replayed maps are identical"), "{text}");
-    // A digest after every sweep, and at midnight and the end.
-    let checked: usize =
-        text.split(" recorded map digests checked").next().unwrap().rsplit('\n').next().unwrap().parse().unwrap();
-    let sweeps: usize = text
-        .lines()
-        .filter_map(|l| l.split(": ").nth(1)?.split(" sweeps replayed").next()?.parse::<usize>().ok())
-        .sum();
-    assert!(sweeps > 10 && checked > sweeps, "{checked} digests for {sweeps} sweeps: {text}");
-    assert!(text.contains("/st: ") && text.contains("/so: "), "{text}");
+    // The library's typed result: a digest after every sweep, and at midnight and the end.
+    let file = log.display().to_string();
+    let r = twin::replay::replay_log(&events::mcap_log::read_log(&log).unwrap(), &file, None).unwrap();
+    let sweeps: usize = r.robots.values().map(|x| x.sweeps).sum();
+    assert_eq!(r.robots.keys().collect::<Vec<_>>(), ["/so", "/st"]);
+    assert_eq!(
+        r.digests_checked,
+        sweeps + 2,
+        "one digest per sweep, and each robot's at the end (one day: no midnight)"
+    );
+    assert!(sweeps > 10, "{sweeps} sweeps");
+    assert!(text.contains(&format!("{} recorded map digests checked", r.digests_checked)), "{text}");
+    let cfg =
+        twin::experiment::Config::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/small.toml"))
+            .unwrap();
+    assert_eq!(r.header, twin::replay::RecordingHeader::of(&cfg), "the header is the run's");
     // Into maps whose components are chosen another way (the paper's plain order 2, no test).
     let m = log.parent().unwrap().join("order0.toml");
     std::fs::write(

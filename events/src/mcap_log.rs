@@ -249,7 +249,10 @@ const CHECK_CRCS: bool = !cfg!(fuzzing);
 
 /// Checks every CRC the file carries: each chunk's, the data section's (which also covers the
 /// records outside chunks, such as the message indexes) and the summary section's, with record
-/// lengths bounded. The error is the reason, for the caller to name the file.
+/// lengths bounded; and, before the `mcap` library reads a chunk, that its records fit it (the
+/// library's reader subtracts a record's length from what is left of its chunk unchecked: a
+/// damaged length wraps in release builds and panics in checked ones). The error is the reason,
+/// for the caller to name the file.
 pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     // No record (nor a chunk's content) can be this long in a log of this size: a damaged length
@@ -257,7 +260,7 @@ pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
     let limit = bytes.len().saturating_mul(32).clamp(64 << 20, 4 << 30);
     let options = LinearReaderOptions::default()
         .with_record_length_limit(limit)
-        .with_validate_chunk_crcs(CHECK_CRCS)
+        .with_emit_chunks(true)
         .with_validate_data_section_crc(CHECK_CRCS)
         .with_validate_summary_section_crc(CHECK_CRCS);
     let mut reader = LinearReader::new_with_options(options);
@@ -270,8 +273,48 @@ pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
                 reader.notify_read(n);
                 pos += n;
             }
-            LinearReadEvent::Record { .. } => records += 1,
+            LinearReadEvent::Record { opcode, data } => {
+                if opcode == mcap::records::op::CHUNK {
+                    check_chunk(data, limit).map_err(|e| format!("record {records} (a chunk): {e}"))?;
+                }
+                records += 1;
+            }
         }
+    }
+    Ok(())
+}
+
+/// A chunk's content: its size, its CRC, and its records each within it.
+fn check_chunk(body: &[u8], limit: usize) -> Result<(), String> {
+    let Ok(mcap::records::Record::Chunk { header, data }) = mcap::parse_record(mcap::records::op::CHUNK, body) else {
+        return Err("a chunk header that does not parse".into());
+    };
+    if header.uncompressed_size > limit as u64 {
+        return Err(format!("{} bytes uncompressed, more than this file can hold", header.uncompressed_size));
+    }
+    let content: std::borrow::Cow<[u8]> = match header.compression.as_str() {
+        "" => data,
+        "zstd" => {
+            zstd::bulk::decompress(&data, header.uncompressed_size as usize).map_err(|e| format!("zstd: {e}"))?.into()
+        }
+        c => return Err(format!("compression `{c}`: this reader reads zstd or none")),
+    };
+    if content.len() as u64 != header.uncompressed_size {
+        return Err(format!("{} bytes uncompressed, the header says {}", content.len(), header.uncompressed_size));
+    }
+    if CHECK_CRCS && header.uncompressed_crc != 0 && crc32fast::hash(&content) != header.uncompressed_crc {
+        return Err("the chunk's CRC does not match: the file is corrupt".into());
+    }
+    let mut rest = &content[..];
+    while !rest.is_empty() {
+        let Some((head, body)) = rest.split_first_chunk::<9>() else {
+            return Err(format!("{} bytes at its end, too few for a record", rest.len()));
+        };
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        if len > body.len() as u64 {
+            return Err(format!("a record (opcode {:#04x}) of {len} bytes where {} are left", head[0], body.len()));
+        }
+        rest = &body[len as usize..];
     }
     Ok(())
 }

@@ -2,10 +2,12 @@
 //! desks, cupboards) with things that come and go on a daily timetable (people at desks, a
 //! door, a chair pushed in or out), and a synthetic depth sensor that casts a 360° sweep against it
 //! at any time. It needs no external file; it is what `twin demo` maps, and what the benchmarks
-//! integrate. The full office world with its generated office life is `world` (a later module).
+//! integrate. Its boxes at any time are a `world::Scene`, the office's kind; the full office world,
+//! with the real week of its life, is `world`.
 
 use crate::kernel::{SimTime, HOUR_MS};
 use crate::map::{FieldOfView, Ray, Sweep};
+use crate::world::{Placed, Scene};
 
 /// How far inside a surface a synthetic hit point lies, metres.
 pub const SURFACE_DEPTH: f64 = 1e-3;
@@ -43,28 +45,29 @@ impl Presence {
     }
 }
 
-/// An axis-aligned box of the scene.
+/// An axis-aligned box of the room, and when it is there.
 #[derive(Clone, Debug, PartialEq)]
-pub struct SceneBox {
+pub struct RoomBox {
     pub name: String,
     pub min: [f64; 3],
     pub max: [f64; 3],
     pub presence: Presence,
 }
 
-/// A scene of boxes.
+/// The room: its boxes on their timetable. At any time it is a world [`Scene`] (the one type of
+/// scene: parry3d cuboids in a BVH).
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct Scene {
-    pub boxes: Vec<SceneBox>,
+pub struct Room {
+    pub boxes: Vec<RoomBox>,
 }
 
-impl Scene {
+impl Room {
     /// The built-in room: floor, four walls with a door gap, six desks with their chairs and
     /// their occupants' hours, two cupboards, and a door closed at night.
     pub fn builtin() -> Self {
-        let mut s = Scene::default();
+        let mut s = Room::default();
         let mut add = |name: &str, min: [f64; 3], max: [f64; 3], presence: Presence| {
-            s.boxes.push(SceneBox { name: name.into(), min, max, presence })
+            s.boxes.push(RoomBox { name: name.into(), min, max, presence })
         };
         let a = Presence::Always;
         add("floor", [-1.0, -1.0, -0.5], [17.0, 13.0, 0.05], a);
@@ -95,7 +98,7 @@ impl Scene {
     }
 
     /// Boxes present at time `t`.
-    pub fn present(&self, t: SimTime) -> impl Iterator<Item = &SceneBox> {
+    pub fn present(&self, t: SimTime) -> impl Iterator<Item = &RoomBox> {
         self.boxes.iter().filter(move |b| b.presence.at(t))
     }
 
@@ -104,28 +107,17 @@ impl Scene {
         self.present(t).any(|b| (0..3).all(|i| p[i] >= b.min[i] && p[i] < b.max[i]))
     }
 
-    /// Distance along unit direction `d` from `o` to the first present box, if within `range`.
-    pub fn cast(&self, present: &[&SceneBox], o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
-        let inv = d.map(|v| 1.0 / v);
-        let mut best = range;
-        let mut hit = false;
-        for b in present {
-            let (mut t0, mut t1) = (0.0f64, best);
-            for i in 0..3 {
-                let (mut a, mut c) = ((b.min[i] - o[i]) * inv[i], (b.max[i] - o[i]) * inv[i]);
-                if a > c {
-                    std::mem::swap(&mut a, &mut c);
-                }
-                // NaN (a ray parallel to and on a slab's plane) leaves the interval as it is.
-                t0 = if a > t0 { a } else { t0 };
-                t1 = if c < t1 { c } else { t1 };
-            }
-            if t0 <= t1 && t0 < best {
-                best = t0;
-                hit = true;
-            }
-        }
-        hit.then_some(best)
+    /// The boxes present at `t` as the world's [`Scene`], whose rays the sensor casts.
+    pub fn scene_at(&self, t: SimTime) -> Scene {
+        Scene::new(
+            self.present(t)
+                .map(|b| Placed {
+                    center: [0, 1, 2].map(|i| (b.min[i] + b.max[i]) / 2.0),
+                    half: [0, 1, 2].map(|i| (b.max[i] - b.min[i]) / 2.0),
+                    yaw: 0.0,
+                })
+                .collect(),
+        )
     }
 
     /// Whether any box present at `t` overlaps the cell `[min, max)` (the scene's ground truth
@@ -139,11 +131,11 @@ impl Scene {
     /// `SURFACE_DEPTH` inside the surface, so the cell that holds the surface is the one observed
     /// occupied even where a face lies exactly on a cell boundary.
     pub fn sweep(&self, origin: [f64; 3], t: SimTime, fov: &FieldOfView, dirs: &[[f64; 3]]) -> Sweep {
-        let present: Vec<&SceneBox> = self.present(t).collect();
+        let scene = self.scene_at(t);
         let rays = dirs
             .iter()
             .map(|d| {
-                let (dist, hit) = match self.cast(&present, origin, *d, fov.range) {
+                let (dist, hit) = match scene.cast(origin, *d, fov.range) {
                     Some(r) => (r + SURFACE_DEPTH, true),
                     None => (fov.range, false),
                 };
@@ -177,7 +169,7 @@ mod tests {
 
     #[test]
     fn a_sweep_hits_where_the_geometry_says() {
-        let s = Scene::builtin();
+        let s = Room::builtin();
         let fov = FieldOfView::default();
         let o = [8.0, 1.0, 1.7];
         // Straight down: the floor top at z = 0.05.
@@ -191,7 +183,7 @@ mod tests {
 
     #[test]
     fn people_come_and_go() {
-        let s = Scene::builtin();
+        let s = Room::builtin();
         let seat = [3.8, 2.7, 1.0];
         assert!(!s.occupied(seat, SimTime::from_hours(3)));
         assert!(s.occupied(seat, SimTime::from_hours(10)));

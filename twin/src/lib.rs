@@ -6,6 +6,7 @@
 //! - [`robot`]: navigation, docking, the battery.
 //! - [`experiment`]: the configuration of a run and the discrete-event runner.
 //! - [`explore`]: the reachability map, the planner, the scheduler, 2-opt.
+//! - [`replay`]: recorded runs and ROS 2 bags replayed into maps, with typed results and the recording header.
 //! - [`inputs`]: every reader of untrusted bytes behind one entry point, for the fuzz targets and their regression tests.
 //! - [`series`]: binary time series read from text, for `twin fremen eval`.
 //! - [`demo`]: the built-in demonstration scene and its synthetic depth sweeps.
@@ -16,6 +17,7 @@ pub mod explore;
 pub mod inputs;
 pub mod kernel;
 pub mod map;
+pub mod replay;
 pub mod robot;
 pub mod series;
 pub mod world;

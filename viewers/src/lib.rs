@@ -7,6 +7,7 @@
 //! looked for in the usual places; without one, plots are drawn without text and
 //! [`fonts_found`] says so.
 
+pub mod blueprint;
 pub mod foxglove;
 pub mod mcap_sink;
 pub mod rerun_sink;

@@ -7,11 +7,13 @@
 //! on a sensible layout. Rerun's files carry wall-clock row ids, so they are checked for their
 //! content, not their bytes.
 
-use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TextLogView, TimeSeriesView, Vertical};
 use rerun::{Boxes3D, Color, LineStrips3D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars, TextLog};
 
 /// A box: centre and half sizes (and a yaw about z, drawn as its axis-aligned box).
 pub type BoxShape = ([f32; 3], [f32; 3]);
+
+/// The application id of our recordings.
+const APP: &str = "lifelong-twin";
 
 pub struct RerunRecording {
     rec: RecordingStream,
@@ -29,21 +31,22 @@ fn periodic_red() -> Color {
     Color::from_rgb(230, 30, 30)
 }
 
+/// Each robot its colour: ST blue, SO orange (others magenta).
+pub fn robot_color(robot: &str) -> Color {
+    match robot.trim_start_matches('/') {
+        "st" => Color::from_rgb(40, 110, 255),
+        "so" => Color::from_rgb(255, 150, 0),
+        _ => Color::from_rgb(220, 0, 220),
+    }
+}
+
 impl RerunRecording {
-    /// A recording saved to `path`, with the default layout.
-    pub fn create(path: &std::path::Path) -> Result<Self, String> {
-        let blueprint = Blueprint::new(Horizontal::new([
-            Spatial3DView::new("office").with_origin("/").into(),
-            Vertical::new([
-                TimeSeriesView::new("model error (ST vs SO)").with_origin("/metrics").into(),
-                TextLogView::new("events").with_origin("/log").into(),
-            ])
-            .into(),
-        ]));
-        let rec = RecordingStreamBuilder::new("lifelong-twin")
-            .with_blueprint(blueprint)
-            .save(path)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+    /// A recording saved to `path`, with the layout of [`crate::blueprint`], its 3D view
+    /// framed on `frame` (the office).
+    pub fn create(path: &std::path::Path, frame: &crate::blueprint::Frame) -> Result<Self, String> {
+        let at = |e: String| format!("{}: {e}", path.display());
+        let rec = RecordingStreamBuilder::new(APP).save(path).map_err(|e| at(e.to_string()))?;
+        crate::blueprint::send(&rec, APP, frame).map_err(at)?;
         Ok(RerunRecording { rec })
     }
 
@@ -75,11 +78,13 @@ impl RerunRecording {
     }
 
     pub fn robot(&self, robot: &str, position: [f32; 3]) -> Result<(), String> {
-        self.rec.log(format!("{robot}/robot"), &Points3D::new([position]).with_radii([0.35])).map_err(err)
+        let points = Points3D::new([position]).with_radii([0.35]).with_colors([robot_color(robot)]);
+        self.rec.log(format!("{robot}/robot"), &points).map_err(err)
     }
 
     pub fn path(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), String> {
-        self.rec.log(format!("{robot}/path"), &LineStrips3D::new([points.to_vec()])).map_err(err)
+        let strip = LineStrips3D::new([points.to_vec()]).with_colors([robot_color(robot)]).with_radii([0.03]);
+        self.rec.log(format!("{robot}/path"), &strip).map_err(err)
     }
 
     pub fn sweep(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), String> {
@@ -133,6 +138,66 @@ impl RerunRecording {
     /// Flushes everything to the file.
     pub fn finish(self) -> Result<(), String> {
         self.rec.flush_blocking().map_err(err)
+    }
+}
+
+/// An event as a person reads it in the log: what happened, with its figures.
+pub fn describe(ev: &events::Event) -> String {
+    use events::Event;
+    let xy = |p: &[f64; 2]| format!("({:.1}, {:.1})", p[0], p[1]);
+    match ev {
+        Event::ScheduleMade { slots, chosen, .. } => {
+            format!("schedule: {} tours drawn among {} allotted slots: {chosen:?}", chosen.len(), slots.len())
+        }
+        Event::PlanMade { goals, e_g, .. } => format!("plan: {} goals, expected gain E_G = {e_g:.0}", goals.len()),
+        Event::SlotStarted { slot, tour, goals, .. } => {
+            if *tour {
+                format!("slot {slot}: a tour of {} goals", goals.len())
+            } else {
+                format!("slot {slot}: no tour")
+            }
+        }
+        Event::Undocked { battery, .. } => format!("undocked, battery {:.0} %", 100.0 * battery),
+        Event::NavigationStarted { goal, to, length, duration_s, .. } => {
+            format!("drives to goal {goal} at {}: {length:.1} m, {duration_s:.0} s", xy(to))
+        }
+        Event::NavigationEnded { goal, success, .. } => {
+            if *success {
+                format!("reached goal {goal}")
+            } else {
+                format!("gave up goal {goal}")
+            }
+        }
+        Event::GoalBlocked { goal, retry, .. } => {
+            if *retry {
+                format!("goal {goal} blocked: waits, then tries again")
+            } else {
+                format!("goal {goal} still blocked")
+            }
+        }
+        Event::SweepTaken { goal, rays, hits, .. } => format!("sweep at goal {goal}: {rays} rays, {hits} hits"),
+        Event::MapUpdated { stats, .. } => format!(
+            "map updated: {} cells free, {} occupied, {} new, {} changed",
+            stats.cells_free, stats.cells_occupied, stats.cells_new, stats.cells_changed
+        ),
+        Event::GoalsDropped { goals, .. } => format!("goals {goals:?} dropped: they no longer fit the slot"),
+        Event::Docked { battery, .. } => format!("docked, battery {:.0} %", 100.0 * battery),
+        Event::Charging { battery, power_w, .. } => format!("charging at {power_w:.0} W from {:.0} %", 100.0 * battery),
+        Event::WorldChanged { changed, door_open, .. } => {
+            let names: Vec<String> = changed.iter().take(4).map(|o| format!("{} → {}", o.name, o.state)).collect();
+            let more = if changed.len() > 4 { format!(" and {} more", changed.len() - 4) } else { String::new() };
+            let door = if *door_open { "open" } else { "closed" };
+            format!(
+                "office: {}{more}; door {door}",
+                if names.is_empty() { "no object changed".into() } else { names.join(", ") }
+            )
+        }
+        Event::MetricsEvaluated { wrong, observed, error, .. } => {
+            format!("model error {:.2} % ({wrong} of {observed} observed cells wrong)", 100.0 * error)
+        }
+        Event::MapDigest { digest, cells_observed, .. } => {
+            format!("map digest {digest:016x}, {cells_observed} cells observed")
+        }
     }
 }
 
@@ -192,7 +257,7 @@ impl RerunSink {
             _ => {}
         }
         let warning = matches!(ev, Event::GoalBlocked { .. } | Event::GoalsDropped { .. });
-        self.rec.text(&format!("{robot}: {}", serde_json::to_string(ev).map_err(err)?), warning)
+        self.rec.text(&format!("{} {}", robot.to_uppercase(), describe(ev)), warning)
     }
 
     /// A sweep's points (for sources whose sweeps are not the twin's own).

@@ -3,10 +3,19 @@
 //! - [`ReachabilityMap`]: per 0.5 m cell, the success rate over its last five attempts.
 //! - [`Planner`]: E = p_reach · I for every candidate location, greedy choice of k goals with
 //!   suppression of the neighbours of each one chosen; E_G, the sum of the chosen E.
-//! - [`schedule`]: exploration slots drawn with probability proportional to their E_G.
-//! - [`two_opt`]: the Executioner's ordering of a tour's goals.
+//! - [`Scheduler`] (`scheduler`): at midnight, the day's exploration slots drawn with
+//!   probability proportional to their E_G ([`schedule`]).
+//! - [`Executioner`] (`executioner`): a tour's goals ordered by 2-opt ([`two_opt`]), and at each
+//!   step what the robot does next: drive to a goal that fits the slot, wait at a blocked one, or
+//!   go home.
 
-use crate::kernel::Stream;
+mod executioner;
+mod scheduler;
+
+pub use executioner::{ms, tour_length, two_opt, Executioner, Next};
+pub use scheduler::{schedule, DaySchedule, Scheduler};
+
+use crate::map::gain::gain_naive;
 use crate::map::{InfoMap, RayTree};
 use crate::robot::nav::{Grid2, NavMap};
 use serde::{Deserialize, Serialize};
@@ -177,82 +186,52 @@ impl Planner<'_> {
         Ok((cands.iter().map(|c| c.0).collect(), points, e))
     }
 
+    /// What a robot does to plan on the cell probabilities `pred` (ST: predicted for the slot;
+    /// SO: the last observations): the information map of `pred` (into `info`, cells of
+    /// p > `occupied_threshold` stopping rays), E of every candidate, and the greedy choice. Also
+    /// the gain field it chose from: each candidate's reachability cell and its E.
+    pub fn plan_on(
+        &self,
+        pred: &[f32],
+        occupied_threshold: f64,
+        info: &mut InfoMap,
+        reach: &ReachabilityMap,
+        threads: usize,
+    ) -> Result<(Plan, Vec<usize>, Vec<f64>), crate::map::MapError> {
+        self.tree.info_map(pred, occupied_threshold, info);
+        let (cells, points, e) = self.field_cells(info, reach, threads)?;
+        let plan = choose(&points, e.clone(), self.config.goals, self.config.suppression_radius);
+        Ok((plan, cells, e))
+    }
+
+    /// The baseline the bench times [`Planner::plan_on`] against: the same plan with every
+    /// candidate's gain cast ray by ray along `dirs` ([`gain_naive`]).
+    pub fn plan_naive(
+        &self,
+        geom: &crate::map::GridGeometry,
+        pred: &[f32],
+        fov: &crate::map::FieldOfView,
+        dirs: &[[f64; 3]],
+        reach: &ReachabilityMap,
+    ) -> Plan {
+        let mut stamp = Vec::new();
+        let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
+        let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();
+        let e: Vec<f64> = cands
+            .iter()
+            .zip(&points)
+            .enumerate()
+            .map(|(k, (c, p))| {
+                c.1 * gain_naive(geom, pred, fov, dirs, [p[0], p[1], self.height], &mut stamp, k as u32 + 1)
+            })
+            .collect();
+        choose(&points, e, self.config.goals, self.config.suppression_radius)
+    }
+
     /// A plan of `config.goals` goals on `map`.
     pub fn plan(&self, map: &InfoMap, reach: &ReachabilityMap, threads: usize) -> Result<Plan, crate::map::MapError> {
         let (points, e) = self.field(map, reach, threads)?;
         Ok(choose(&points, e, self.config.goals, self.config.suppression_radius))
-    }
-}
-
-/// Chooses `n` of the slots whose E_G are `e_g`, at random with probability proportional to E_G,
-/// without replacement (slots of zero E_G only once the others are taken, uniformly). Returns the
-/// chosen indices in increasing order.
-pub fn schedule(e_g: &[f64], n: usize, rng: &mut Stream) -> Vec<usize> {
-    let mut left: Vec<usize> = (0..e_g.len()).collect();
-    let mut chosen = Vec::new();
-    while chosen.len() < n && !left.is_empty() {
-        let total: f64 = left.iter().map(|&i| e_g[i].max(0.0)).sum();
-        let k = if total > 0.0 {
-            let mut r = rng.unit() * total;
-            let mut k = left.len() - 1;
-            for (j, &i) in left.iter().enumerate() {
-                let w = e_g[i].max(0.0);
-                if r < w {
-                    k = j;
-                    break;
-                }
-                r -= w;
-            }
-            // Rounding can leave r past the last weight: take the last slot of positive weight.
-            if e_g[left[k]] <= 0.0 {
-                k = left.iter().rposition(|&i| e_g[i] > 0.0).unwrap_or(k);
-            }
-            k
-        } else {
-            rng.below(0, left.len() as i64) as usize
-        };
-        chosen.push(left.remove(k));
-    }
-    chosen.sort_unstable();
-    chosen
-}
-
-/// Length of the closed tour `start → goals in order → start`.
-pub fn tour_length(start: [f64; 2], goals: &[[f64; 2]]) -> f64 {
-    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
-    let mut len = 0.0;
-    let mut at = start;
-    for &g in goals {
-        len += d(at, g);
-        at = g;
-    }
-    len + d(at, start)
-}
-
-/// 2-opt: reverses segments of the tour from and back to `start` while that shortens it.
-pub fn two_opt(start: [f64; 2], goals: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut t = goals.to_vec();
-    let n = t.len();
-    if n < 3 {
-        return t;
-    }
-    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
-    let at = |t: &[[f64; 2]], i: isize| if i < 0 || i as usize >= t.len() { start } else { t[i as usize] };
-    loop {
-        let mut improved = false;
-        for i in 0..n {
-            for j in i + 1..n {
-                // Reverse t[i..=j]: edges (i-1, i) and (j, j+1) become (i-1, j) and (i, j+1).
-                let (a, b, c, e) = (at(&t, i as isize - 1), t[i], t[j], at(&t, j as isize + 1));
-                if d(a, c) + d(b, e) < d(a, b) + d(c, e) - 1e-9 {
-                    t[i..=j].reverse();
-                    improved = true;
-                }
-            }
-        }
-        if !improved {
-            return t;
-        }
     }
 }
 

@@ -170,6 +170,12 @@ pub fn information(p: f64) -> f64 {
     (entropy(p) - entropy(P_MAX)).max(0.0)
 }
 
+/// The surprise of an observation (bits): −log₂ of the probability `p` of occupancy gave the
+/// state observed. What a sweep tells a map (the experiment's tours), and a replay's bits score.
+pub fn surprisal(p: f64, occupied: bool) -> f64 {
+    -if occupied { p } else { 1.0 - p }.log2()
+}
+
 /// Indices of the `n` largest values of `mags`, largest first; ties go to the lower index, so
 /// the choice is deterministic. `out` receives min(n, mags.len()) indices.
 pub fn top_n<T: PartialOrd + Copy>(mags: &[T], n: usize, out: &mut Vec<usize>) {

@@ -12,7 +12,7 @@
 //! past its subtree. The sensor position is taken at the centre of the cell that contains it.
 
 use super::fremen::{information, P_MAX, P_MIN};
-use super::grid::GridGeometry;
+use super::geometry::GridGeometry;
 use super::raycast;
 use super::MapError;
 use serde::{Deserialize, Serialize};

@@ -3,19 +3,24 @@
 //!
 //! - [`fremen`]: the per-state spectral model (incremental, exact mean removal).
 //! - [`grid`]: the spatio-temporal grid [`Map4D`]: lazy blocks, `integrate`, `predict`, the SO map.
+//! - [`geometry`]: the grid's placement and cell addressing, rays and sweeps.
 //! - [`raycast`]: the exact 3D DDA that walks a ray through the grid.
 //! - [`gain`]: the information a sweep from a position would bring ([`RayTree`]).
 //! - [`store`]: saving and loading a whole map.
+//! - [`baseline`]: the straightforward implementations the bench and tests measure the map against.
 
+pub mod baseline;
 pub mod fremen;
 pub mod gain;
+pub mod geometry;
 pub mod grid;
 pub mod raycast;
 mod records;
 pub mod store;
 
 pub use gain::{FieldOfView, InfoMap, RayTree};
-pub use grid::{CellState, Components, GridGeometry, IntegrateStats, Map4D, Ray, Sweep};
+pub use geometry::{GridGeometry, IntegrateStats, Ray, Sweep};
+pub use grid::{CellState, Components, Map4D};
 
 use crate::kernel::SimTime;
 use serde::{Deserialize, Serialize};

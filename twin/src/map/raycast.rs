@@ -4,7 +4,7 @@
 //! Manhattan distance between the first and last cell), so rounding can never make the walk run
 //! past its end or loop.
 
-use super::grid::GridGeometry;
+use super::geometry::GridGeometry;
 
 /// Where a segment met the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

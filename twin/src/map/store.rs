@@ -19,7 +19,8 @@
 //! code as after an update, so a loaded map predicts bit for bit what the saved one did.
 
 use super::fremen::Period;
-use super::grid::{GridGeometry, Map4D, BLOCK_CELLS};
+use super::geometry::{GridGeometry, BLOCK_CELLS};
+use super::grid::{Map4D, Restorer, SavedBlock};
 use super::MapError;
 use std::path::Path;
 
@@ -56,15 +57,15 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
         w.extend_from_slice(&p.base_ms.to_le_bytes());
         w.extend_from_slice(&p.divisor.to_le_bytes());
     }
-    let blocks: Vec<_> = map.ordered_blocks().collect();
+    let blocks: Vec<SavedBlock> = map.saved_blocks().collect();
     // The histories, numbered as cells first refer to them; equal ones (same count, same bits)
     // once.
     let mut file_of: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
     let mut by_content: std::collections::HashMap<(u32, Vec<u32>), u32> = std::collections::HashMap::new();
     let mut histories: Vec<(u32, &[f32])> = Vec::new();
-    for (_, b) in &blocks {
+    for b in &blocks {
         for l in 0..BLOCK_CELLS {
-            if let Some((h, n, bal)) = map.cell_history(b, l) {
+            if let Some((h, n, bal)) = b.history(l) {
                 if let std::collections::hash_map::Entry::Vacant(slot) = file_of.entry(h) {
                     let key = (n, bal.iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
                     let next = histories.len() as u32;
@@ -86,18 +87,18 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
     }
     let mut sums = Vec::new();
     w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
-    for (bi, b) in blocks {
-        w.extend_from_slice(&bi.to_le_bytes());
-        w.extend_from_slice(&b.state);
-        let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
+    for b in blocks {
+        w.extend_from_slice(&b.index().to_le_bytes());
+        w.extend_from_slice(b.states());
+        let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.observed(l)).collect();
         w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
         for l in observed {
             w.extend_from_slice(&(l as u16).to_le_bytes());
-            if let Some((h, _, _)) = map.cell_history(b, l) {
+            if let Some((h, _, _)) = b.history(l) {
                 w.extend_from_slice(&(HISTORY_BIT | file_of[&h]).to_le_bytes());
                 continue;
             }
-            write_full_record(&mut w, map, b, l, &mut sums);
+            write_full_record(&mut w, &b, l, &mut sums);
         }
     }
     let crc = crc32fast::hash(&w);
@@ -107,8 +108,8 @@ pub fn to_bytes(map: &Map4D) -> Vec<u8> {
 
 /// A cell's two counts and 4K sums, as version 1 wrote every cell and version 2 a cell seen in
 /// both states.
-fn write_full_record(w: &mut Vec<u8>, map: &Map4D, b: &super::grid::Block, l: usize, sums: &mut Vec<f32>) {
-    let [n, o] = map.cell_record(b, l, sums);
+fn write_full_record(w: &mut Vec<u8>, b: &SavedBlock, l: usize, sums: &mut Vec<f32>) {
+    let [n, o] = b.record(l, sums);
     w.extend_from_slice(&n.to_le_bytes());
     w.extend_from_slice(&o.to_le_bytes());
     for v in sums.iter() {
@@ -203,12 +204,13 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     let geom = GridGeometry::new(origin, resolution, dims).map_err(|e| e.to_string())?;
     let mut map = Map4D::new(geom, periods, order).map_err(|e| e.to_string())?;
     map.set_components(components).map_err(|e| e.to_string())?;
+    let mut map = Restorer::new(map).map_err(|e| e.to_string())?;
     // Version 2: the histories (their numbers in the map are those of the file: it is fresh).
     let mut hist_n: Vec<u32> = Vec::new();
     if version >= 2 {
         let nh = r.u32("the history count")? as usize;
-        if nh > map.geometry().len() {
-            return Err(format!("{nh} histories for a grid of {} cells", map.geometry().len()));
+        if nh > geom.len() {
+            return Err(format!("{nh} histories for a grid of {} cells", geom.len()));
         }
         let mut bal = vec![0.0f32; 2 * k];
         for i in 0..nh {
@@ -223,7 +225,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
             if n == 0 || bal.iter().any(|v| !v.is_finite()) {
                 return Err(format!("history {i}: {n} observations or a sum not finite"));
             }
-            let h = map.restore_history(n, &bal);
+            let h = map.history(n, &bal);
             debug_assert_eq!(h as usize, i);
             hist_n.push(n);
         }
@@ -269,7 +271,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
                 if states[l] == 0 {
                     return Err(format!("cell {l} of block {bi}: observed but its state is unknown"));
                 }
-                map.restore_uniform_cell(bi, l, states[l], h as u32);
+                map.uniform_cell(bi, l, states[l], h as u32);
                 hist_refs[h] += 1;
                 continue;
             }
@@ -299,11 +301,11 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
             if sums.iter().any(|v| !v.is_finite()) {
                 return Err(format!("cell {l} of block {bi}: a sum is not finite"));
             }
-            map.restore_cell(bi, l, states[l], [n, o], &sums);
+            map.cell(bi, l, states[l], [n, o], &sums);
         }
         for (l, &s) in states.iter().enumerate() {
             if !observed[l] && s != 0 {
-                map.restore_cell(bi, l, s, [0, 0], &[]);
+                map.cell(bi, l, s, [0, 0], &[]);
             }
         }
     }
@@ -317,14 +319,13 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     if crc32fast::hash(body) != stored && !cfg!(fuzzing) {
         return Err("checksum mismatch: the file is corrupt".into());
     }
-    map.end_restore();
-    Ok(map)
+    Ok(map.finish())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::demo::{demo_times, Scene, DEMO_STOPS};
+    use crate::demo::{demo_times, Room, DEMO_STOPS};
     use crate::kernel::SimTime;
     use crate::map::{FieldOfView, MapConfig};
 
@@ -337,7 +338,7 @@ mod tests {
         let cfg =
             MapConfig { size: [80, 60, 30], resolution: 0.2, components: components.into(), ..Default::default() };
         let mut m = cfg.build().unwrap();
-        let scene = Scene::builtin();
+        let scene = Room::builtin();
         let fov = FieldOfView::band_90();
         let dirs = fov.directions(180, 46);
         for (i, t) in demo_times(2).into_iter().enumerate() {
@@ -379,17 +380,17 @@ mod tests {
         let mut w = v2[..pre].to_vec();
         w.extend_from_slice(&v2[pre + 4..head]);
         w[8..12].copy_from_slice(&1u32.to_le_bytes());
-        let blocks: Vec<_> = map.ordered_blocks().collect();
+        let blocks: Vec<SavedBlock> = map.saved_blocks().collect();
         let mut sums = Vec::new();
         w.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
-        for (bi, b) in blocks {
-            w.extend_from_slice(&bi.to_le_bytes());
-            w.extend_from_slice(&b.state);
-            let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.slot[l] != u32::MAX).collect();
+        for b in blocks {
+            w.extend_from_slice(&b.index().to_le_bytes());
+            w.extend_from_slice(b.states());
+            let observed: Vec<usize> = (0..BLOCK_CELLS).filter(|&l| b.observed(l)).collect();
             w.extend_from_slice(&(observed.len() as u32).to_le_bytes());
             for l in observed {
                 w.extend_from_slice(&(l as u16).to_le_bytes());
-                write_full_record(&mut w, map, b, l, &mut sums);
+                write_full_record(&mut w, &b, l, &mut sums);
             }
         }
         let crc = crc32fast::hash(&w);
@@ -413,7 +414,7 @@ mod tests {
         // Both go on exactly as the original does.
         let fov = FieldOfView::band_90();
         let dirs = fov.directions(180, 46);
-        let scene = Scene::builtin();
+        let scene = Room::builtin();
         let (mut m, mut a) = (m, a);
         for (i, t) in demo_times(1).into_iter().enumerate() {
             let s = DEMO_STOPS[(i + 3) % DEMO_STOPS.len()];

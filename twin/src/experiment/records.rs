@@ -1,0 +1,92 @@
+//! What a run measures: every slot's error, every tour, the Table I samples, the maps for
+//! scoring, and the end-of-run counts.
+
+use super::metrics;
+use crate::kernel::SimTime;
+use serde::{Deserialize, Serialize};
+
+/// The model error at one slot: observed cells whose state, predicted (ST) or last observed
+/// (SO), differs from the ground truth, over the cells observed so far.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SlotError {
+    pub time: SimTime,
+    pub wrong: u64,
+    pub observed: u64,
+}
+
+impl SlotError {
+    pub fn error(&self) -> f64 {
+        self.wrong as f64 / self.observed.max(1) as f64
+    }
+}
+
+/// One tour: when, what was expected (E_G) and what it brought.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TourRecord {
+    pub start: SimTime,
+    pub e_g: f64,
+    pub sweeps: u32,
+    /// The changes observed (the paper's count and its parts; see [`metrics::ChangeCount`]).
+    pub changes: metrics::ChangeCount,
+    /// Σ −log₂ p(observed state) under the map's prediction just before each sweep (bits).
+    pub info_bits: f64,
+    /// Of the information the plan expects at its goals, the share from cells never observed
+    /// (a constant of the time planned for: only observed cells' predictions change with it).
+    pub unknown_share: f64,
+}
+
+/// One hour of a Table I location: the mean predicted occupancy of the seated person's visible
+/// cells, and whether the person was there.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table1Sample {
+    pub time: SimTime,
+    pub predicted: f64,
+    pub present: bool,
+}
+
+impl Table1Sample {
+    pub fn deviation(&self) -> f64 {
+        (self.predicted - f64::from(u8::from(self.present))).abs()
+    }
+}
+
+/// What a run measures.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// Every slot: the robot's own map against the visible truth, on the cells it has observed.
+    pub errors: Vec<SlotError>,
+    pub tours: Vec<TourRecord>,
+    /// Per Table I location (in [`Record::table1_columns`]' order), every hour.
+    pub table1: Vec<Vec<Table1Sample>>,
+    /// The object columns of the Table I locations.
+    pub table1_columns: Vec<usize>,
+    /// What the map said at every slot, for scoring on the cells both maps observed.
+    #[serde(skip)]
+    pub slots: metrics::SlotMaps,
+}
+
+/// Counts for the summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub tours: u32,
+    pub sweeps: u32,
+    pub blocked: u32,
+    pub failed_goals: u32,
+    pub dropped_goals: u32,
+    pub driven_m: f64,
+    pub cells_observed: usize,
+    /// Share of observed cells of the visible truth whose predicted state (p > 0.5) differs from
+    /// it at the end.
+    pub st_error: f64,
+    /// The same for the last observed state.
+    pub so_error: f64,
+    /// The map's memory at the end (bytes), its cells seen in both states, and the histories
+    /// its uniform cells share.
+    pub map_bytes: usize,
+    pub mixed_cells: usize,
+    /// Observed cells whose model has a periodic component at the end.
+    pub periodic_cells: usize,
+    pub histories: usize,
+    /// Distinct scenes the robot voxelized for its ground truth.
+    pub scenes_voxelized: u64,
+}

@@ -1,0 +1,113 @@
+//! The paper's Scheduler: at midnight it asks the Planner for E_G, the gain a tour would bring,
+//! at the start of every slot allotted to the robot that day, and draws the day's tours among
+//! them with probability proportional to E_G, without replacement.
+
+use crate::kernel::{SimTime, Stream, MINUTE_MS};
+
+/// One day's schedule: the allotted slots, their E_G, and the slots drawn for tours.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DaySchedule {
+    pub slots: Vec<u32>,
+    pub e_g: Vec<f64>,
+    pub chosen: Vec<u32>,
+}
+
+/// The Scheduler of one robot: which slots are its own, how many tours a day, its random stream,
+/// and the tours of the day in progress.
+#[derive(Clone, Debug)]
+pub struct Scheduler {
+    /// The robot is allotted the slots s with s % every == offset % every.
+    every: u32,
+    offset: u32,
+    tours_per_day: usize,
+    slot_minutes: u32,
+    rng: Stream,
+    tours: Vec<u32>,
+}
+
+impl Scheduler {
+    /// A Scheduler allotted the slots `offset` modulo `every` (slots of `slot_minutes`), drawing
+    /// `tours_per_day` tours a day from `rng`.
+    pub fn new(every: u32, offset: u32, tours_per_day: usize, slot_minutes: u32, rng: Stream) -> Self {
+        Scheduler { every: every.max(1), offset, tours_per_day, slot_minutes, rng, tours: Vec::new() }
+    }
+
+    /// The slots of the day that starts at slot `first` (`per_day` slots) allotted to the robot.
+    pub fn allotted(&self, first: u32, per_day: u32) -> Vec<u32> {
+        (first..first + per_day).filter(|s| s % self.every == self.offset % self.every).collect()
+    }
+
+    /// When slot `s` starts.
+    pub fn start_of(&self, s: u32) -> SimTime {
+        SimTime(s as i64 * self.slot_minutes as i64 * MINUTE_MS)
+    }
+
+    /// Makes the day's schedule: `e_g(t)` is the Planner's E_G for a tour starting at `t`. With
+    /// `time_independent` (a map that does not change with the time planned for, SO's last
+    /// observed map) every slot's E_G is the same, so it is asked once.
+    pub fn plan_day<E>(
+        &mut self,
+        first: u32,
+        per_day: u32,
+        time_independent: bool,
+        mut e_g: impl FnMut(SimTime) -> Result<f64, E>,
+    ) -> Result<DaySchedule, E> {
+        let slots = self.allotted(first, per_day);
+        let mut values: Vec<f64> = Vec::with_capacity(slots.len());
+        for &s in &slots {
+            let v = match values.first() {
+                Some(&v) if time_independent => v,
+                _ => e_g(self.start_of(s))?,
+            };
+            values.push(v);
+        }
+        Ok(self.draw(slots, values))
+    }
+
+    /// Draws the day's tours among `slots` (allotted, see [`Scheduler::allotted`]) whose E_G are
+    /// `e_g`.
+    pub fn draw(&mut self, slots: Vec<u32>, e_g: Vec<f64>) -> DaySchedule {
+        let chosen: Vec<u32> =
+            schedule(&e_g, self.tours_per_day, &mut self.rng).into_iter().map(|i| slots[i]).collect();
+        self.tours = chosen.clone();
+        DaySchedule { slots, e_g, chosen }
+    }
+
+    /// Whether slot `s` was drawn for a tour today.
+    pub fn is_tour(&self, s: u32) -> bool {
+        self.tours.binary_search(&s).is_ok()
+    }
+}
+
+/// Chooses `n` of the slots whose E_G are `e_g`, at random with probability proportional to E_G,
+/// without replacement (slots of zero E_G only once the others are taken, uniformly). Returns the
+/// chosen indices in increasing order.
+pub fn schedule(e_g: &[f64], n: usize, rng: &mut Stream) -> Vec<usize> {
+    let mut left: Vec<usize> = (0..e_g.len()).collect();
+    let mut chosen = Vec::new();
+    while chosen.len() < n && !left.is_empty() {
+        let total: f64 = left.iter().map(|&i| e_g[i].max(0.0)).sum();
+        let k = if total > 0.0 {
+            let mut r = rng.unit() * total;
+            let mut k = left.len() - 1;
+            for (j, &i) in left.iter().enumerate() {
+                let w = e_g[i].max(0.0);
+                if r < w {
+                    k = j;
+                    break;
+                }
+                r -= w;
+            }
+            // Rounding can leave r past the last weight: take the last slot of positive weight.
+            if e_g[left[k]] <= 0.0 {
+                k = left.iter().rposition(|&i| e_g[i] > 0.0).unwrap_or(k);
+            }
+            k
+        } else {
+            rng.below(0, left.len() as i64) as usize
+        };
+        chosen.push(left.remove(k));
+    }
+    chosen.sort_unstable();
+    chosen
+}

@@ -1,0 +1,87 @@
+//! Predicting the whole grid at a time: cos and sin of each candidate period once, then the
+//! prediction records of every block streamed row by row (specialised for orders 0 to 4).
+
+use super::{Map4D, P_OF_STATE};
+use crate::kernel::SimTime;
+use crate::map::fremen::{P_MAX, P_MIN};
+use crate::map::geometry::BLOCK_CELLS;
+use crate::map::MapError;
+
+impl Map4D {
+    /// Predicts the occupancy probability of every cell at time `t` into `out` (linear order,
+    /// length `geometry().len()`): the ST map. Never-observed cells are 0.5.
+    pub fn predict(&self, t: SimTime, out: &mut [f32]) -> Result<(), MapError> {
+        self.check_len(out.len())?;
+        let k = self.periods.len();
+        let mut cs = vec![0.0f32; 2 * k];
+        for (i, p) in self.periods.iter().enumerate() {
+            let (s, c) = p.phase(t).sin_cos();
+            cs[i] = c as f32;
+            cs[k + i] = s as f32;
+        }
+        let (cos_t, sin_t) = cs.split_at(k);
+        match self.order {
+            0 => self.predict_with::<0>(out, cos_t, sin_t),
+            1 => self.predict_with::<1>(out, cos_t, sin_t),
+            2 => self.predict_with::<2>(out, cos_t, sin_t),
+            3 => self.predict_with::<3>(out, cos_t, sin_t),
+            4 => self.predict_with::<4>(out, cos_t, sin_t),
+            _ => self.predict_generic(out, cos_t, sin_t),
+        }
+        Ok(())
+    }
+
+    fn predict_with<const N: usize>(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
+        self.for_each_row(|block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            let Some(b) = block else {
+                row.fill(0.5);
+                return;
+            };
+            let Some(pr) = &b.pred else {
+                for (dx, o) in row.iter_mut().enumerate() {
+                    *o = P_OF_STATE[b.state[l0 + dx] as usize];
+                }
+                return;
+            };
+            for (dx, o) in row.iter_mut().enumerate() {
+                let l = l0 + dx;
+                let mut v = pr.alpha0[l];
+                for i in 0..N {
+                    let j = i * BLOCK_CELLS + l;
+                    let c = pr.comp[j] as usize;
+                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
+                }
+                // A never-observed cell of an allocated block has α0 = 0.5 and no components.
+                *o = v.clamp(P_MIN as f32, P_MAX as f32);
+            }
+        });
+    }
+
+    fn predict_generic(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
+        let n = self.order;
+        self.for_each_row(|block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            let Some(b) = block else {
+                row.fill(0.5);
+                return;
+            };
+            let Some(pr) = &b.pred else {
+                for (dx, o) in row.iter_mut().enumerate() {
+                    *o = P_OF_STATE[b.state[l0 + dx] as usize];
+                }
+                return;
+            };
+            for (dx, o) in row.iter_mut().enumerate() {
+                let l = l0 + dx;
+                let mut v = pr.alpha0[l];
+                for i in 0..n {
+                    let j = i * BLOCK_CELLS + l;
+                    let c = pr.comp[j] as usize;
+                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
+                }
+                *o = v.clamp(P_MIN as f32, P_MAX as f32);
+            }
+        });
+    }
+}

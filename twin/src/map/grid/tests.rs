@@ -1,0 +1,286 @@
+//! Tests of the 4D map against per-cell references.
+
+use super::*;
+use crate::kernel::{DAY_MS, HOUR_MS};
+use crate::map::fremen::{preset_day, Fremen};
+use crate::map::geometry::{IntegrateStats, Ray, Sweep};
+use crate::map::raycast::{self, Clip};
+
+fn map() -> Map4D {
+    Map4D::new(GridGeometry::new([0.0; 3], 0.1, [40, 30, 20]).unwrap(), preset_day(), 2).unwrap()
+}
+
+fn ray(end: [f32; 3], hit: bool) -> Ray {
+    Ray { end, hit }
+}
+
+/// One cell (x = 2 of a 3-cell row) seen `days` days, every 15 minutes from 7:00 to 19:00 at
+/// a jittered minute, occupied when `state(t)` says so; its model's components.
+fn one_cell(components: Components, days: i64, state: impl Fn(SimTime, u64) -> bool) -> usize {
+    let mut m = Map4D::new(GridGeometry::new([0.0; 3], 1.0, [3, 1, 1]).unwrap(), preset_day(), 2).unwrap();
+    m.set_components(components).unwrap();
+    let mut seed = 7u64;
+    for d in 0..days {
+        for q in 28..76 {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let t = SimTime(d * DAY_MS + q * 15 * 60_000 + ((seed >> 40) % 600_000) as i64);
+            let occ = state(t, seed >> 20);
+            let end = if occ { [2.5, 0.5, 0.5] } else { [2.9, 0.5, 0.5] };
+            let sweep = Sweep { time: t, origin: [0.5, 0.5, 0.5], rays: vec![ray(end, occ)] };
+            m.integrate(&sweep).unwrap();
+        }
+    }
+    assert_eq!(m.mixed_cells(), 1);
+    m.cell_model([2, 0, 0]).unwrap().components.len()
+}
+
+#[test]
+fn only_significant_components_enter_a_model() {
+    let significant = Components::Significant { alpha: 0.05 };
+    // Coin flips: the plain model fits two components to the noise, the tested one none.
+    let coin = |_: SimTime, r: u64| r.is_multiple_of(2);
+    assert_eq!(one_cell(Components::Plain, 5, coin), 2);
+    assert_eq!(one_cell(significant, 5, coin), 0, "no periodic component in noise");
+    // A desk taken from 9:00 to 17:00 every day: the daily component is there.
+    let desk = |t: SimTime, _: u64| (9.0..17.0).contains(&t.hour_of_day());
+    assert!(one_cell(significant, 5, desk) >= 1);
+    // A map refreshes its cells when the selection changes, and not its digest.
+    let mut m = Map4D::new(GridGeometry::new([0.0; 3], 1.0, [3, 1, 1]).unwrap(), preset_day(), 2).unwrap();
+    for (k, occ) in [true, false, true, false, false, true].into_iter().enumerate() {
+        let t = SimTime(k as i64 * 7 * HOUR_MS);
+        let end = if occ { [2.5, 0.5, 0.5] } else { [2.9, 0.5, 0.5] };
+        m.integrate(&Sweep { time: t, origin: [0.5, 0.5, 0.5], rays: vec![ray(end, occ)] }).unwrap();
+    }
+    let d = m.digest();
+    assert_eq!(m.periodic_cells(), 1);
+    m.set_components(significant).unwrap();
+    assert_eq!((m.periodic_cells(), m.digest()), (0, d), "six observations show no period by chance");
+    assert!(m.set_components(Components::Significant { alpha: 1.5 }).is_err());
+}
+
+/// Rays ending on cell faces (where the box of the end points' cells and the walks' cells can
+/// round differently) and outside the grid: the cells observed are exactly those the
+/// reference traversal visits, each ray on its own, on one thread and on several.
+#[test]
+fn integration_observes_exactly_the_cells_of_each_rays_traversal() {
+    let geom = GridGeometry::new([-0.3, 0.7, -0.1], 0.1, [60, 50, 20]).unwrap();
+    let mut rng = crate::kernel::Seeds::new(7).stream("test.rays");
+    let origin = [2.05, 3.15, 1.0];
+    let rays: Vec<Ray> = (0..20_000)
+        .map(|i| {
+            // On a face (a whole number of cells from the origin of the grid), or anywhere,
+            // sometimes past the grid.
+            let end = [0, 1, 2].map(|a| {
+                let cells = rng.below(-5, geom.dims[a] as i64 + 5) as f64;
+                let v = if i % 2 == 0 { cells } else { cells + rng.unit() };
+                (geom.origin[a] + v * geom.resolution) as f32
+            });
+            Ray { end, hit: i % 3 != 0 }
+        })
+        .collect();
+    let mut want = std::collections::BTreeMap::new();
+    for r in &rays {
+        let end = r.end.map(|v| v as f64);
+        let mut last = None;
+        let clip = raycast::traverse(&geom, origin, end, |x, y, z| {
+            want.entry(geom.index(x, y, z)).or_insert(false);
+            last = Some(geom.index(x, y, z));
+        });
+        if r.hit && clip == Clip::Inside {
+            want.insert(last.unwrap(), true);
+        }
+    }
+    for threads in [1, 2, 3] {
+        let mut m = Map4D::new(geom, crate::map::fremen::preset_day(), 2).unwrap();
+        m.set_threads(threads);
+        let mut got = std::collections::BTreeMap::new();
+        let sweep = Sweep { time: SimTime::from_hours(1), origin, rays: rays.clone() };
+        m.integrate_with(&sweep, |i, occ| {
+            got.insert(i, occ);
+        })
+        .unwrap();
+        assert_eq!(got, want, "{threads} threads");
+    }
+}
+
+#[test]
+fn a_ray_frees_what_it_crosses_and_occupies_where_it_hits() {
+    let mut m = map();
+    let sw = Sweep { time: SimTime(0), origin: [0.05, 0.05, 0.05], rays: vec![ray([0.95, 0.05, 0.05], true)] };
+    let st = m.integrate(&sw).unwrap();
+    assert_eq!((st.cells_free, st.cells_occupied, st.cells_new), (9, 1, 10));
+    for x in 0..9 {
+        assert_eq!(m.state([x, 0, 0]), CellState::Free);
+    }
+    assert_eq!(m.state([9, 0, 0]), CellState::Occupied);
+    assert_eq!(m.state([10, 0, 0]), CellState::Unknown);
+    assert_eq!(m.observed_cells(), 10);
+}
+
+#[test]
+fn each_cell_counts_once_per_sweep_and_occupied_wins() {
+    let mut m = map();
+    // The first ray ends in cell (5,0,0); the second passes through it; a third repeats the first.
+    let sw = Sweep {
+        time: SimTime(0),
+        origin: [0.05, 0.05, 0.05],
+        rays: vec![ray([0.55, 0.05, 0.05], true), ray([0.95, 0.05, 0.05], false), ray([0.55, 0.05, 0.05], true)],
+    };
+    m.integrate(&sw).unwrap();
+    assert_eq!(m.state([5, 0, 0]), CellState::Occupied);
+    assert_eq!(m.cell_counts([5, 0, 0]), (1, 1));
+    assert_eq!(m.cell_counts([2, 0, 0]), (1, 0));
+    assert_eq!(m.state([9, 0, 0]), CellState::Free);
+}
+
+#[test]
+fn bad_points_are_dropped_and_counted() {
+    let mut m = map();
+    let sw = Sweep {
+        time: SimTime(0),
+        origin: [1.05, 1.05, 1.05],
+        rays: vec![
+            ray([f32::NAN, 0.0, 0.0], true),
+            ray([f32::INFINITY, 1.0, 1.0], true),
+            ray([9.0, 1.05, 1.05], true),
+            ray([1.55, 1.05, 1.05], true),
+        ],
+    };
+    let st = m.integrate(&sw).unwrap();
+    assert_eq!((st.dropped_nonfinite, st.end_outside, st.missed), (2, 1, 0));
+    // The ray that left the grid still freed the cells it crossed, without occupying any.
+    assert_eq!(m.state([39, 10, 10]), CellState::Free);
+    assert_eq!(m.state([15, 10, 10]), CellState::Occupied);
+    let bad = Sweep { origin: [f64::NAN, 0.0, 0.0], ..sw };
+    assert!(matches!(m.integrate(&bad), Err(MapError::BadSweep { .. })));
+}
+
+#[test]
+fn storage_is_lazy() {
+    let mut m = map();
+    let empty = m.memory_bytes();
+    assert!(empty as f64 / m.geometry().len() as f64 <= 1.0, "{empty} bytes");
+    let sw = Sweep { time: SimTime(0), origin: [0.05, 0.05, 0.05], rays: vec![ray([0.35, 0.05, 0.05], true)] };
+    m.integrate(&sw).unwrap();
+    assert_eq!(m.blocks.len(), 1);
+    let mut p = vec![0.0; m.geometry().len()];
+    m.predict(SimTime(0), &mut p).unwrap();
+    assert_eq!(p.iter().filter(|&&v| v != 0.5).count(), 4);
+    assert_eq!(
+        m.predict(SimTime(0), &mut p[1..]).unwrap_err().to_string(),
+        "buffer of 23999 cells for a grid of 24000"
+    );
+}
+
+#[test]
+fn the_digest_kept_up_to_date_is_the_digest_computed_afresh() {
+    use crate::demo::{demo_times, Room, DEMO_STOPS};
+    let fov = crate::map::FieldOfView::band_90();
+    let dirs = fov.directions(120, 40);
+    let scene = Room::builtin();
+    let mut m = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
+    let mut seen = std::collections::HashSet::new();
+    assert!(seen.insert(m.digest()));
+    for (i, t) in demo_times(2).into_iter().enumerate() {
+        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+        m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+        assert_eq!(m.digest(), m.digest_recomputed(), "after sweep {i}");
+        assert!(seen.insert(m.digest()), "every sweep changes the map and its digest");
+    }
+    assert!(m.mixed_cells() > 50);
+}
+
+#[test]
+fn every_history_counts_the_cells_that_refer_to_it() {
+    use crate::demo::{demo_times, Room, DEMO_STOPS};
+    let fov = crate::map::FieldOfView::band_90();
+    let dirs = fov.directions(120, 40);
+    let scene = Room::builtin();
+    let mut m = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
+    for (i, t) in demo_times(2).into_iter().enumerate() {
+        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+        m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+    }
+    assert!(m.mixed_cells() > 50, "the scene must make cells change state ({})", m.mixed_cells());
+    let (refs, free) = m.records.history_refs();
+    let mut counted = vec![0u32; refs.len()];
+    let mut uniform = 0;
+    for (_, b) in m.ordered_blocks() {
+        for l in 0..BLOCK_CELLS {
+            if let Some(h) = Records::history_of_slot(b.slot[l]).map(|h| h as usize) {
+                counted[h] += 1;
+                uniform += 1;
+            }
+        }
+    }
+    assert_eq!(counted, refs);
+    let mut unused: Vec<u32> = (0..refs.len() as u32).filter(|&h| refs[h as usize] == 0).collect();
+    let mut free = free.to_vec();
+    free.sort_unstable();
+    unused.sort_unstable();
+    assert_eq!(free, unused, "the free histories are exactly those no cell refers to");
+    assert_eq!(uniform + m.mixed_cells(), m.observed_cells());
+    assert!(m.histories() * 20 < uniform, "{} histories for {uniform} uniform cells", m.histories());
+}
+
+#[test]
+fn thread_count_does_not_change_the_map() {
+    use crate::demo::{demo_times, Room, DEMO_STOPS};
+    let fov = crate::map::FieldOfView::band_90();
+    let dirs = fov.directions(200, 60);
+    let scene = Room::builtin();
+    let mut maps: Vec<Map4D> = (1..=3)
+        .map(|n| {
+            let mut m =
+                crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() }.build().unwrap();
+            m.set_threads(n);
+            m
+        })
+        .collect();
+    for (i, t) in demo_times(1).into_iter().enumerate() {
+        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+        let sweep = scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs);
+        assert!(sweep.rays.len() >= 8192, "the sweep must be large enough to be walked in parallel");
+        let stats: Vec<IntegrateStats> = maps.iter_mut().map(|m| m.integrate(&sweep).unwrap()).collect();
+        assert!(stats.windows(2).all(|w| w[0] == w[1]));
+    }
+    assert_eq!(maps[0].digest(), maps[1].digest());
+    assert_eq!(maps[0].digest(), maps[2].digest());
+    assert_eq!(crate::map::store::to_bytes(&maps[0]), crate::map::store::to_bytes(&maps[1]));
+}
+
+/// A cell occupied 09:00-17:00 every day, observed every 90 minutes: the grid's prediction
+/// must follow the f64 reference model of the same observations.
+#[test]
+fn grid_prediction_matches_the_reference_model() {
+    let mut m = map();
+    let mut f = Fremen::new(preset_day()).unwrap();
+    let origin = [0.05, 1.05, 1.05];
+    let mut t = 7 * 60_000;
+    while t < 10 * DAY_MS {
+        let h = SimTime(t).hour_of_day();
+        let busy = (9.0..17.0).contains(&h);
+        let end = if busy { [2.05f32, 1.05, 1.05] } else { [3.95, 1.05, 1.05] };
+        m.integrate(&Sweep { time: SimTime(t), origin, rays: vec![ray(end, true)] }).unwrap();
+        f.add(SimTime(t), busy as u8 as f64);
+        t += 90 * 60_000 + 1234;
+    }
+    let reference = f.model(2).unwrap();
+    let mut p = vec![0.0; m.geometry().len()];
+    let i = m.geometry().index(20, 10, 10);
+    for h in 0..48 {
+        let t = SimTime(10 * DAY_MS + h * HOUR_MS / 2);
+        m.predict(t, &mut p).unwrap();
+        assert!((p[i] as f64 - reference.predict(t)).abs() < 1e-4, "at {t}: {} vs {}", p[i], reference.predict(t));
+    }
+    m.predict(SimTime(10 * DAY_MS + 12 * HOUR_MS), &mut p).unwrap();
+    assert!(p[i] > 0.8);
+    m.predict(SimTime(10 * DAY_MS + 2 * HOUR_MS), &mut p).unwrap();
+    assert!(p[i] < 0.2);
+    // The SO map holds the last observation; the cell model is the reference's.
+    let mut so = vec![0.0; m.geometry().len()];
+    m.observed(&mut so).unwrap();
+    assert!(so[i] == 0.05 || so[i] == 0.95);
+    let cm = m.cell_model([20, 10, 10]).unwrap();
+    assert_eq!(cm.components[0].period, reference.components[0].period);
+}
