@@ -40,10 +40,10 @@ viewer-shots:
 	mkdir -p target-clients/node target-clients/shots
 	test -d target-clients/node/node_modules/puppeteer-core || (cd target-clients/node && npm install --silent --no-save puppeteer-core@$(PUPPETEER))
 	tests/clients/viewer_shots.sh target-clients/run/run.rrd target-clients/shots target-clients/node
-	.venv/bin/python tests/clients/check_viewer.py target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/night.png
+	.venv/bin/python tests/clients/check_viewer.py target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/end.png
 
 shots: viewer-shots
-	cp target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/night.png recordings/small/
+	cp target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/end.png recordings/small/
 
 # Regenerate the golden recording on purpose (after a change of behaviour), then commit it.
 golden:
@@ -61,7 +61,9 @@ foxglove-schemas:
 # reader of untrusted bytes: one target per kind of `twin::inputs`, each for FUZZ_SECONDS, its
 # corpus seeded with the files of fuzz/seeds.txt and fuzz/seeds/<kind>/ and kept in FUZZ_DIR
 # between runs. A crash stops with its input in fuzz/artifacts/<kind>/: add it to
-# fuzz/regressions/<kind>/ once fixed (tests/inputs.rs runs every file there).
+# fuzz/regressions/<kind>/ once fixed. Each target starts with every file there (and so fails
+# again if one crashes it, in the fuzz build: sanitizer, debug assertions, checksums not
+# checked); tests/inputs.rs runs them in the test build too.
 FUZZ_SECONDS ?= 30
 FUZZ_KINDS ?= mcap_log sweep_data event_json ros2_bag ros2_cdr map_file config world_file activity fremen_series
 FUZZ_DIR ?= $(abspath $(if $(CARGO_TARGET_DIR),$(CARGO_TARGET_DIR)/fuzz,fuzz/target))
@@ -75,7 +77,8 @@ fuzz: fuzz-build
 	  if [ -d fuzz/seeds/$$k ]; then cp fuzz/seeds/$$k/* $(FUZZ_DIR)/corpus/$$k/; fi && \
 	  { grep "^$$k " fuzz/seeds.txt || true; } | while read -r _ f; do cp "$$f" $(FUZZ_DIR)/corpus/$$k/; done && \
 	  echo "== fuzz $$k for $(FUZZ_SECONDS) s" && \
-	  ($(FUZZ) run --debug-assertions $$k $(FUZZ_DIR)/corpus/$$k -- -max_total_time=$(FUZZ_SECONDS) \
+	  regressions=$$(test -d fuzz/regressions/$$k && echo $(CURDIR)/fuzz/regressions/$$k) && \
+	  ($(FUZZ) run --debug-assertions $$k $(FUZZ_DIR)/corpus/$$k $$regressions -- -max_total_time=$(FUZZ_SECONDS) \
 	    -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 -artifact_prefix=artifacts/$$k/ 2>&1 \
 	    | grep -E "^(#[0-9]+[[:space:]]+(INITED|DONE)|stat::|==[0-9]+==|SUMMARY|thread .* panicked|Test unit written)") || exit 1; \
 	done

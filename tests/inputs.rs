@@ -2,7 +2,9 @@
 //! through the same reader as its fuzz target (`twin::inputs`): the seeds must be read, and no
 //! finding may crash its reader again. A finding's file may have a `NAME.expect` beside it:
 //! `read` (a valid input the reader once mishandled) or a phrase its error must contain (the
-//! check that now refuses it).
+//! check that now refuses it). The fuzz build reads past checksums; this build does not, so a
+//! finding may be refused here earlier than where it crashed (`make fuzz` runs each target over
+//! its findings too).
 
 use std::path::{Path, PathBuf};
 

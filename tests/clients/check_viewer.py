@@ -1,7 +1,8 @@
 """Checks what a person sees in screenshots of the Rerun web viewer (tests/clients/screenshot_rrd.mjs)
 of a run's recording with our blueprint: the 3D view (left) shows the office, the map's cells in
-their colours and both robots; the plot (top right) has its lines; the log (bottom right) has rows
-of text. Prints the counts each check is made on.
+their colours (the map's cubes at its last digest: a shot named `end`) and both robots; the plot (top right) has both
+robots' lines in their colours; the log (bottom right) has rows of text; and the moments differ.
+Prints the counts each check is made on.
 
 usage: check_viewer.py SHOT.png [SHOT.png ...]"""
 import sys
@@ -30,16 +31,12 @@ def count(img, colour, tol=45):
     return sum(1 for p in img.getdata() if near(p, colour, tol))
 
 
-def saturated(p):
-    mx, mn = max(p[:3]), min(p[:3])
-    return mx > 90 and (mx - mn) > 0.45 * mx
-
-
 def text_rows(img):
-    """Rows of the image holding bright (text) pixels, grouped into lines."""
+    """Lines of text in the image (dark ink on the viewer's light theme): runs of pixel rows
+    holding ink."""
     w, h = img.size
     px = img.load()
-    lit = [sum(1 for x in range(w) if sum(px[x, y][:3]) > 3 * 165) for y in range(h)]
+    lit = [sum(1 for x in range(w) if sum(px[x, y][:3]) < 3 * 120) for y in range(h)]
     rows, inside = 0, False
     for n in lit:
         if n >= 6 and not inside:
@@ -51,24 +48,50 @@ def text_rows(img):
 
 def check(path):
     img = Image.open(path).convert("RGB")
-    view3d = region(img, 0.0, 0.05, 0.58, 0.78)
-    plot = region(img, 0.62, 0.05, 1.0, 0.40)
-    log = region(img, 0.62, 0.44, 1.0, 0.78)
+    view3d = region(img, 0.0, 0.05, 0.58, 0.68)
+    plot = region(img, 0.62, 0.05, 1.0, 0.36)
+    log = region(img, 0.62, 0.43, 1.0, 0.72)
     c = {
         "office": count(view3d, OFFICE, 25),
         "static cells": count(view3d, STATIC),
         "periodic cells": count(view3d, PERIODIC),
         "ST robot": count(view3d, ST, 40),
         "SO robot": count(view3d, SO, 40),
-        "plot line pixels": sum(1 for p in plot.getdata() if saturated(p)),
+        "ST error line": count(plot, ST, 70),
+        "SO error line": count(plot, SO, 70),
     }
     rows, lit = text_rows(log)
     c["log text rows"] = rows
-    need = {"office": 2000, "static cells": 300, "ST robot": 20, "SO robot": 20, "plot line pixels": 150, "log text rows": 6}
+    # The map's cubes are logged at its digests (midnight, and the end: in a one-day run only the
+    # end); a one-day map has no periodic cell yet (none passes the significance test), so the
+    # periodic red is counted, not required.
+    need = {
+        "office": 2000,
+        "static cells": 300 if "end" in path else 0,
+        "ST robot": 20,
+        "SO robot": 20,
+        "ST error line": 150,
+        "SO error line": 150,
+        "log text rows": 6,
+    }
     bad = [f"{k} {c[k]} < {v}" for k, v in need.items() if c[k] < v]
     print(f"{path}: " + ", ".join(f"{k} {v}" for k, v in c.items()) + ("" if not bad else "  FAILED: " + "; ".join(bad)))
     return not bad
 
 
-ok = all([check(p) for p in sys.argv[1:]])
+def differ(a, b):
+    """Mean absolute difference of two screenshots' 3D views, per channel (0-255)."""
+    ia = region(Image.open(a).convert("RGB"), 0.0, 0.05, 0.58, 0.68)
+    ib = region(Image.open(b).convert("RGB"), 0.0, 0.05, 0.58, 0.68)
+    d = [abs(x - y) for pa, pb in zip(ia.getdata(), ib.getdata()) for x, y in zip(pa, pb)]
+    return sum(d) / len(d)
+
+
+shots = sys.argv[1:]
+ok = all([check(p) for p in shots])
+# The moments are distinct: the office and the robots moved between them.
+for a, b in zip(shots, shots[1:]):
+    d = differ(a, b)
+    print(f"{a} → {b}: the 3D view changed by {d:.2f} per channel")
+    ok = ok and d > 0.5
 sys.exit(0 if ok else 1)

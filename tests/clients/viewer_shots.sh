@@ -6,14 +6,20 @@ set -euo pipefail
 rrd="$1"; out="$2"; node_dir="$3"
 here="$(cd "$(dirname "$0")" && pwd)"
 web=19090; grpc=19876
-.venv/bin/rerun --serve-web "$rrd" --web-viewer-port "$web" --port "$grpc" --bind 127.0.0.1 > "$out.server.log" 2>&1 &
+if curl -s "http://127.0.0.1:$web/" > /dev/null; then
+    echo "port $web is taken: another viewer is serving there" >&2
+    exit 1
+fi
+# In its own process group: the `rerun` script starts the viewer's binary, and both must go.
+setsid .venv/bin/rerun --serve-web "$rrd" --web-viewer-port "$web" --port "$grpc" --bind 127.0.0.1 > "$out.server.log" 2>&1 &
 server=$!
-trap 'kill $server 2>/dev/null || true' EXIT
+trap 'kill -- -$server 2>/dev/null || true' EXIT
 for _ in $(seq 1 60); do
     curl -sf "http://127.0.0.1:$web/" > /dev/null && break
     sleep 1
 done
 curl -sf "http://127.0.0.1:$web/" > /dev/null || { cat "$out.server.log"; echo "the web viewer did not start" >&2; exit 1; }
 cp "$here/screenshot_rrd.mjs" "$node_dir/"
-NODE_PATH="$node_dir/node_modules" node "$node_dir/screenshot_rrd.mjs" "http://127.0.0.1:$web" \
-    "rerun+http://127.0.0.1:$grpc/proxy" "$out" morning=36000 afternoon=54000 night=82800
+# The small run is one day: 10:00, 15:00, and its end (23:45, the map's last digest).
+node "$node_dir/screenshot_rrd.mjs" "http://127.0.0.1:$web" "rerun+http://127.0.0.1:$grpc/proxy" "$out" \
+    morning=36000 afternoon=54000 end=85500

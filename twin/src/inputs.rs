@@ -95,9 +95,17 @@ pub fn ros2_cdr(data: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
-/// A saved map: a map that loads predicts, and predicts the same after a save and a load.
+/// The largest grid whose prediction the map-file reader is asked for (4 bytes a cell): a valid
+/// file may declare a grid of up to 2³² − 1 cells, whose prediction buffer alone is 16 GB.
+pub const PREDICT_CELLS_MAX: usize = 1 << 24;
+
+/// A saved map: a map that loads predicts (grids of at most [`PREDICT_CELLS_MAX`] cells), and
+/// predicts the same after a save and a load.
 pub fn map_file(data: &[u8]) -> Result<(), String> {
     let map = store::from_bytes(data)?;
+    if map.geometry().len() > PREDICT_CELLS_MAX {
+        return Ok(());
+    }
     let t = SimTime(36_000_000);
     let mut p = vec![0.0f32; map.geometry().len()];
     map.predict(t, &mut p).map_err(|e| e.to_string())?;

@@ -4,13 +4,15 @@
 //! plot and the events as a log; the time panel on `sim_time`; the blueprint and selection
 //! panels folded. Its ids are fixed, so the same run gives the same blueprint.
 
+use rerun::datatypes::TimeRangeBoundary;
 use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
 use rerun::external::re_sdk_types::blueprint::archetypes::{
-    ContainerBlueprint, EyeControls3D, PanelBlueprint, TimePanelBlueprint, ViewBlueprint, ViewContents,
+    ContainerBlueprint, EyeControls3D, PanelBlueprint, TimeAxis, TimePanelBlueprint, ViewBlueprint, ViewContents,
     ViewportBlueprint,
 };
 use rerun::external::re_sdk_types::blueprint::components::{
-    ColumnShare, ContainerKind, IncludedContent, PanelState, QueryExpression, RootContainer, RowShare, ViewClass,
+    ColumnShare, ContainerKind, IncludedContent, PanelState, PlayState, QueryExpression, RootContainer, RowShare,
+    TimeRange, ViewClass,
 };
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
@@ -68,6 +70,10 @@ fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, String> {
     )
     .map_err(err)?;
     let plot = view(2, "TimeSeries", "model error, % of observed cells (ST and SO)", "/metrics")?;
+    // The whole run on the time axis, not a window around the cursor.
+    let whole =
+        TimeRange(rerun::datatypes::TimeRange { start: TimeRangeBoundary::Infinite, end: TimeRangeBoundary::Infinite });
+    bp.log(format!("{plot}/TimeAxis"), &TimeAxis::new().with_view_range(whole)).map_err(err)?;
     let log = view(3, "TextLog", "events", "/log")?;
     let side = format!("container/{}", hyphenated(id(4)));
     bp.log(
@@ -87,7 +93,12 @@ fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, String> {
     .map_err(err)?;
     bp.log("viewport", &ViewportBlueprint::new().with_root_container(RootContainer(uuid(root))).with_auto_views(false))
         .map_err(err)?;
-    bp.log("time_panel", &TimePanelBlueprint::new().with_timeline("sim_time")).map_err(err)?;
+    // Paused: the viewer opens where it is told (the end, or a URL's `#when=`), not playing.
+    let time_panel = TimePanelBlueprint::new()
+        .with_timeline("sim_time")
+        .with_play_state(PlayState::Paused)
+        .with_state(PanelState::Collapsed);
+    bp.log("time_panel", &time_panel).map_err(err)?;
     // The views get the window: the blueprint and selection panels start folded.
     for panel in ["blueprint_panel", "selection_panel"] {
         bp.log(panel, &PanelBlueprint::new().with_state(PanelState::Collapsed)).map_err(err)?;

@@ -102,12 +102,13 @@ impl RerunRecording {
         self.rec.log(format!("{robot}/map"), &boxes).map_err(err)
     }
 
-    /// A field over the floor (`layer`: reachability, gain): a point per cell, from red (0) to
-    /// green (1).
+    /// A field over the floor (`layer`: reachability, gain): a point per cell, from purple (0) to
+    /// yellow (1), colours the map's cells and the robots do not use.
     pub fn field(&self, robot: &str, layer: &str, cells: &[([f32; 3], f32)]) -> Result<(), String> {
         let colors = cells.iter().map(|c| {
             let p = c.1.clamp(0.0, 1.0);
-            Color::from_rgb((255.0 * (1.0 - p)) as u8, (200.0 * p) as u8, 40)
+            let mix = |a: f32, b: f32| (a + (b - a) * p) as u8;
+            Color::from_rgb(mix(120.0, 250.0), mix(60.0, 220.0), mix(160.0, 60.0))
         });
         self.rec
             .log(
@@ -124,6 +125,13 @@ impl RerunRecording {
         let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), half.iter().copied())
             .with_colors([periodic_red()]);
         self.rec.log(format!("{robot}/predicted"), &boxes).map_err(err)
+    }
+
+    /// How a robot's series is drawn: in the robot's colour, under its name (once, static).
+    pub fn series_style(&self, path: &str, robot: &str) -> Result<(), String> {
+        let name = robot.trim_start_matches('/').to_uppercase();
+        let style = rerun::SeriesLines::new().with_colors([robot_color(robot)]).with_names([name]).with_widths([2.5]);
+        self.rec.log_static(path, &style).map_err(err)
     }
 
     pub fn scalar(&self, path: &str, value: f64) -> Result<(), String> {
@@ -222,6 +230,8 @@ struct RobotTrack {
     /// The predicted cells last logged (the viewer shows the latest: an unchanged set is not
     /// logged again).
     predicted: Option<Vec<[f32; 3]>>,
+    /// Whether its error series has its style.
+    styled: bool,
 }
 
 impl RerunSink {
@@ -252,7 +262,12 @@ impl RerunSink {
                 self.rec.path(robot, &track.path)?;
             }
             Event::MetricsEvaluated { error, .. } => {
-                self.rec.scalar(&format!("metrics/error/{robot}"), 100.0 * error)?
+                let path = format!("metrics/error/{robot}");
+                if !track.styled {
+                    self.rec.series_style(&path, robot)?;
+                    track.styled = true;
+                }
+                self.rec.scalar(&path, 100.0 * error)?
             }
             _ => {}
         }
