@@ -43,7 +43,7 @@ viewer-shots:
 	.venv/bin/python tests/clients/check_viewer.py target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/end.png
 
 shots: viewer-shots
-	cp target-clients/shots/morning.png target-clients/shots/afternoon.png target-clients/shots/end.png recordings/small/
+	for n in morning afternoon end; do .venv/bin/python -c "import sys; from PIL import Image; Image.open(sys.argv[1]).convert('RGB').quantize(128).save(sys.argv[2], optimize=True)" target-clients/shots/$$n.png recordings/small/rerun-$$n.png; done
 
 # Regenerate the golden recording on purpose (after a change of behaviour), then commit it.
 golden:

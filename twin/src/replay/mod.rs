@@ -35,20 +35,27 @@ pub enum ReplayError {
     File { file: String, reason: String },
     #[error("{file}: message {index} on {topic}: {source}")]
     Map { file: String, index: usize, topic: String, source: MapError },
-    #[error(
-        "{file}: divergence at message {index} ({topic}, {event} at {time}): the replayed map's digest is {got}, the recorded one {recorded}"
-    )]
-    Divergence {
-        file: String,
-        index: usize,
-        topic: String,
-        event: &'static str,
-        time: String,
-        got: String,
-        recorded: String,
-    },
+    #[error("{0}")]
+    Divergence(Box<Divergence>),
     #[error("{file}: no map digest recorded: nothing to check the replay against")]
     NoDigest { file: String },
+}
+
+/// Where a replayed map first differs from the recorded one.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "{file}: divergence at message {index} ({topic}, {event} at {time}): the replayed map's digest is {got}, the recorded one {recorded}"
+)]
+pub struct Divergence {
+    pub file: String,
+    /// The message of the log (in file order) whose digest differs.
+    pub index: usize,
+    pub topic: String,
+    /// `map_updated` (after a sweep) or `map_digest` (at midnight, at the end).
+    pub event: &'static str,
+    pub time: String,
+    pub got: String,
+    pub recorded: String,
 }
 
 /// How a recorded run was made, as far as a replay needs it. Stored as the string values of the
@@ -244,7 +251,7 @@ pub fn replay_log(log: &Log, file: &str, other: Option<MapConfig>) -> Result<Rep
                 let robot = topic.trim_end_matches("/events");
                 let got = robots.get(robot).map(|r| r.recorded.map.digest());
                 if got != Some(*digest) {
-                    return Err(ReplayError::Divergence {
+                    return Err(ReplayError::Divergence(Box::new(Divergence {
                         file: file.into(),
                         index,
                         topic: topic.clone(),
@@ -252,7 +259,7 @@ pub fn replay_log(log: &Log, file: &str, other: Option<MapConfig>) -> Result<Rep
                         time: time.to_string(),
                         got: got.map_or("no sweep replayed yet".to_string(), hex),
                         recorded: hex(*digest),
-                    });
+                    })));
                 }
                 checked += 1;
             }
@@ -263,7 +270,7 @@ pub fn replay_log(log: &Log, file: &str, other: Option<MapConfig>) -> Result<Rep
                     None => (header.map.build().map_err(|e| map_err(topic, e))?.digest(), 0),
                 };
                 if got != *digest {
-                    return Err(ReplayError::Divergence {
+                    return Err(ReplayError::Divergence(Box::new(Divergence {
                         file: file.into(),
                         index,
                         topic: topic.clone(),
@@ -271,7 +278,7 @@ pub fn replay_log(log: &Log, file: &str, other: Option<MapConfig>) -> Result<Rep
                         time: time.to_string(),
                         got: format!("{} with {cells} cells observed", hex(got)),
                         recorded: format!("{} with {cells_observed}", hex(*digest)),
-                    });
+                    })));
                 }
                 checked += 1;
             }
