@@ -55,7 +55,7 @@ FOXGLOVE_SCHEMAS ?= 2.1.0
 foxglove-schemas:
 	rm -rf target-schemas && mkdir -p target-schemas
 	cd target-schemas && npm install --silent --no-save @foxglove/schemas@$(FOXGLOVE_SCHEMAS)
-	cd target-schemas && node -e 'const j = require("@foxglove/schemas/jsonschema"); const fs = require("fs"); for (const n of ["PoseInFrame", "FrameTransform", "SceneUpdate", "Grid", "PointCloud", "Log"]) fs.writeFileSync("../viewers/schemas/foxglove." + n + ".json", JSON.stringify(j[n], null, 2) + "\n");'
+	cd target-schemas && node -e 'const j = require("@foxglove/schemas/jsonschema"); const fs = require("fs"); for (const n of ["PoseInFrame", "FrameTransform", "VoxelGrid", "Grid", "PointCloud", "Log"]) fs.writeFileSync("../viewers/schemas/foxglove." + n + ".json", JSON.stringify(j[n], null, 2) + "\n");'
 
 # Coverage-guided fuzzing (cargo-fuzz, libFuzzer, AddressSanitizer, debug assertions) of every
 # reader of untrusted bytes: one target per kind of `twin::inputs`, each for FUZZ_SECONDS, its

@@ -18,7 +18,7 @@ def main(run_dir: str) -> int:
         twin = {"/st/events", "/so/events", "/st/sweeps", "/so/sweeps"}
         foxglove = {
             "/st/robot": "foxglove.PoseInFrame", "/so/robot": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform",
-            "/log": "foxglove.Log", "/st/map": "foxglove.SceneUpdate", "/so/map": "foxglove.SceneUpdate",
+            "/log": "foxglove.Log", "/st/map": "foxglove.VoxelGrid", "/so/map": "foxglove.VoxelGrid",
             "/st/reachability": "foxglove.Grid", "/so/reachability": "foxglove.Grid",
             "/st/cloud": "foxglove.PointCloud", "/so/cloud": "foxglove.PointCloud",
             "/st/gain": "foxglove.Grid", "/so/gain": "foxglove.Grid",

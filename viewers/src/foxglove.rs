@@ -1,8 +1,9 @@
 //! Foxglove's well-known message types, as JSON values with Foxglove's official JSON Schemas
 //! (`viewers/schemas/`, from npm `@foxglove/schemas` 2.1.0 by `make foxglove-schemas`), so that Foxglove
 //! shows a run's MCAP log without setup: `foxglove.PoseInFrame` (the robot), `foxglove.FrameTransform`,
-//! `foxglove.SceneUpdate` (the 4D map's occupied cells as cubes: static green, periodic red, as
-//! the paper's Fig. 1), `foxglove.Grid` (the reachability map), `foxglove.PointCloud` (a sweep's
+//! `foxglove.VoxelGrid` (the 4D map's occupied cells in Foxglove's native 3D grid: static green,
+//! periodic red, as the paper's Fig. 1; a third of the bytes of the same cells as `SceneUpdate`
+//! cubes), `foxglove.Grid` (the reachability map), `foxglove.PointCloud` (a sweep's
 //! points), `foxglove.Log` (the events as text).
 //! Times are the twin's simulated time.
 
@@ -58,37 +59,6 @@ pub fn log(ms: i64, name: &str, message: &str, warning: bool) -> Value {
     json!({ "timestamp": stamp(ms), "level": if warning { 3 } else { 2 }, "message": message, "name": name, "file": "", "line": 0 })
 }
 
-/// Foxglove's official JSON schema of `foxglove.SceneUpdate` (npm `@foxglove/schemas` 2.1.0, MIT).
-pub fn scene_update_schema() -> String {
-    include_str!("../schemas/foxglove.SceneUpdate.json").to_string()
-}
-
-/// The map's occupied cells (centres, and whether periodic) as cubes of edge `size`, one entity
-/// `id` replacing the previous one.
-pub fn scene_update(ms: i64, id: &str, cells: &[([f64; 3], bool)], size: f64) -> Value {
-    // Millimetres are plenty for a cube's place, and keep the JSON short.
-    let mm = |v: f64| (v * 1000.0).round() / 1000.0;
-    let cubes: Vec<Value> = cells
-        .iter()
-        .map(|(c, periodic)| {
-            let (r, g) = if *periodic { (0.9, 0.1) } else { (0.1, 0.7) };
-            json!({
-                "pose": { "position": { "x": mm(c[0]), "y": mm(c[1]), "z": mm(c[2]) }, "orientation": { "x": 0, "y": 0, "z": 0, "w": 1 } },
-                "size": { "x": size, "y": size, "z": size },
-                "color": { "r": r, "g": g, "b": 0.1, "a": 0.8 }
-            })
-        })
-        .collect();
-    json!({
-        "deletions": [],
-        "entities": [{
-            "timestamp": stamp(ms), "frame_id": "map", "id": id, "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false,
-            "metadata": [], "arrows": [], "cubes": cubes, "spheres": [], "cylinders": [], "lines": [], "triangles": [],
-            "texts": [], "models": []
-        }]
-    })
-}
-
 /// Foxglove's official JSON schema of `foxglove.Grid` (npm `@foxglove/schemas` 2.1.0, MIT).
 pub fn grid_schema() -> String {
     include_str!("../schemas/foxglove.Grid.json").to_string()
@@ -107,6 +77,55 @@ pub fn grid(ms: i64, origin: [f64; 2], resolution: f64, columns: usize, name: &s
         "cell_stride": 4,
         "fields": [{ "name": name, "offset": 0, "type": 7 }],
         "data": base64::engine::general_purpose::STANDARD.encode(bytes)
+    })
+}
+
+/// Foxglove's official JSON schema of `foxglove.VoxelGrid` (npm `@foxglove/schemas` 2.1.0, MIT).
+pub fn voxel_grid_schema() -> String {
+    include_str!("../schemas/foxglove.VoxelGrid.json").to_string()
+}
+
+/// The map's occupied cells (centres, and whether periodic) as a voxel grid of edge `size` over
+/// their bounding box: four UINT8 fields per cell, `red`, `green`, `blue`, `alpha` (static green,
+/// periodic red, the other cells transparent), in Foxglove's depth-major, row-major order.
+pub fn voxel_grid(ms: i64, cells: &[([f64; 3], bool)], size: f64) -> Value {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for (c, _) in cells {
+        for i in 0..3 {
+            lo[i] = lo[i].min(c[i]);
+            hi[i] = hi[i].max(c[i]);
+        }
+    }
+    if cells.is_empty() {
+        (lo, hi) = ([0.0; 3], [0.0; 3]);
+    }
+    let dims: [usize; 3] = [0, 1, 2].map(|i| ((hi[i] - lo[i]) / size).round() as usize + 1);
+    let mut data = vec![0u8; 4 * dims[0] * dims[1] * dims[2]];
+    for (c, periodic) in cells {
+        let [x, y, z] = [0, 1, 2].map(|i| (((c[i] - lo[i]) / size).round() as usize).min(dims[i] - 1));
+        let at = 4 * (x + dims[0] * (y + dims[1] * z));
+        let rgba = if *periodic { [230, 30, 30, 255] } else { [30, 180, 30, 255] };
+        data[at..at + 4].copy_from_slice(&rgba);
+    }
+    let corner = [0, 1, 2].map(|i| lo[i] - size / 2.0);
+    json!({
+        "timestamp": stamp(ms),
+        "frame_id": "map",
+        "pose": { "position": { "x": corner[0], "y": corner[1], "z": corner[2] }, "orientation": yaw_quaternion(0.0) },
+        "row_count": dims[1],
+        "column_count": dims[0],
+        "cell_size": { "x": size, "y": size, "z": size },
+        "slice_stride": 4 * dims[0] * dims[1],
+        "row_stride": 4 * dims[0],
+        "cell_stride": 4,
+        "fields": [
+            { "name": "red", "offset": 0, "type": 1 },
+            { "name": "green", "offset": 1, "type": 1 },
+            { "name": "blue", "offset": 2, "type": 1 },
+            { "name": "alpha", "offset": 3, "type": 1 }
+        ],
+        "data": base64::engine::general_purpose::STANDARD.encode(data)
     })
 }
 
@@ -160,7 +179,7 @@ mod tests {
             pose_in_frame_schema(),
             frame_transform_schema(),
             log_schema(),
-            scene_update_schema(),
+            voxel_grid_schema(),
             grid_schema(),
             point_cloud_schema(),
         ] {
@@ -173,8 +192,15 @@ mod tests {
         let g = grid(0, [0.0, 0.0], 0.5, 2, "p", &[1.0, 0.0, 0.5, 0.25]);
         let data = base64::engine::general_purpose::STANDARD.decode(g["data"].as_str().unwrap()).unwrap();
         assert_eq!(data.len(), 16);
-        let s = scene_update(0, "map", &[([1.0, 2.0, 3.0], true)], 0.1);
-        assert_eq!(s["entities"][0]["cubes"].as_array().unwrap().len(), 1);
+        // Two cells 0.2 m apart along x and one above: a 3 × 1 × 2 grid, the corner cell red.
+        let v = voxel_grid(0, &[([1.0, 2.0, 3.0], true), ([1.2, 2.0, 3.0], false), ([1.0, 2.0, 3.1], false)], 0.1);
+        assert_eq!((v["column_count"].as_u64(), v["row_count"].as_u64()), (Some(3), Some(1)));
+        let data = base64::engine::general_purpose::STANDARD.decode(v["data"].as_str().unwrap()).unwrap();
+        assert_eq!(data.len(), 4 * 3 * 2);
+        assert_eq!(&data[0..4], &[230, 30, 30, 255]);
+        assert_eq!(&data[8..12], &[30, 180, 30, 255]);
+        assert_eq!(&data[12..16], &[30, 180, 30, 255], "the cell above, in the next slice");
+        assert!((v["pose"]["position"]["x"].as_f64().unwrap() - 0.95).abs() < 1e-9);
         let c = point_cloud(0, &[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]);
         let data = base64::engine::general_purpose::STANDARD.decode(c["data"].as_str().unwrap()).unwrap();
         assert_eq!(data.len(), 2 * c["point_stride"].as_u64().unwrap() as usize);

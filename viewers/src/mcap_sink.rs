@@ -2,7 +2,7 @@
 //! and sweeps) and, beside them, Foxglove's channels for people: each robot's pose
 //! (`foxglove.PoseInFrame`) and frame (`/tf`, `foxglove.FrameTransform`), the events as a text
 //! log (`/log`, `foxglove.Log`), each sweep's points (`foxglove.PointCloud`), the map's occupied
-//! cells at every digest (`foxglove.SceneUpdate`, static green, periodic red) and the
+//! cells at every digest (`foxglove.VoxelGrid`, static green, periodic red) and the
 //! reachability map and the Planner's gain field at every tour (`foxglove.Grid`). Everything is stamped with simulated time.
 
 use crate::foxglove as fg;
@@ -46,7 +46,7 @@ impl<W: Write + Seek> McapSink<W> {
                 fg::pose_in_frame_schema(),
                 fg::frame_transform_schema(),
                 fg::log_schema(),
-                fg::scene_update_schema(),
+                fg::voxel_grid_schema(),
                 fg::grid_schema(),
                 fg::point_cloud_schema(),
             ],
@@ -115,9 +115,10 @@ impl<W: Write + Seek> EventSink for McapSink<W> {
                 }
             }
             Emitted::MapCells { time, size, cells } => {
-                let msg = fg::scene_update(time.ms(), &format!("{robot}/map"), cells, *size);
+                // Foxglove's native 3D grid (a third of the bytes of the same cells as cubes).
+                let msg = fg::voxel_grid(time.ms(), cells, *size);
                 self.log
-                    .write_json(&format!("/{robot}/map"), "foxglove.SceneUpdate", &self.schemas[3], *time, &msg)
+                    .write_json(&format!("/{robot}/map"), "foxglove.VoxelGrid", &self.schemas[3], *time, &msg)
                     .map_err(err)?;
             }
             Emitted::Grid { time, layer, origin, resolution, cols, values } => {
