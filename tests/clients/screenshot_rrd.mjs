@@ -76,24 +76,45 @@ try {
   page.on('pageerror', (e) => errors.push(String(e)));
   await page.goto(`${viewer}/?url=${encodeURIComponent(data)}&renderer=webgl`, { waitUntil: 'load', timeout: 120000 });
   await page.waitForSelector('canvas', { timeout: 120000 });
-  // The viewer loads its wasm, then the recording, then draws.
+  // The viewer loads its wasm, then the recording, then draws: wait for its time panel.
   await new Promise((r) => setTimeout(r, settle));
-  const y = findTimePanel(decodePng(await page.screenshot()));
+  let y = -1;
+  for (let tries = 0; y < 0 && tries < 30; tries++) {
+    try {
+      y = findTimePanel(decodePng(await page.screenshot()));
+    } catch {
+      await new Promise((r) => setTimeout(r, 3000));
+    }
+  }
+  if (y < 0) throw new Error('the viewer never showed its time panel');
   const x = 1600 - 120;
   console.log(`the time panel is the row at y = ${y}; its time field at x = ${x}`);
+  // The time field's pixels, to see that a typed time took.
+  const field = async () => {
+    const img = decodePng(await page.screenshot());
+    let sum = 0;
+    for (let yy = y - 8; yy <= y + 8; yy++) for (let xx = x - 60; xx < x + 100; xx++) sum = (sum * 31 + img.rgba(xx, yy)[0]) % 1000000007;
+    return sum;
+  };
   for (const m of moments) {
     const [name, secs] = m.split('=');
-    // The time typed into the time field at the panel's right end, as a person types it.
-    await page.mouse.click(x, y);
-    await page.keyboard.down('Control');
-    await page.keyboard.press('KeyA');
-    await page.keyboard.up('Control');
-    await page.keyboard.type(`+${secs}s`);
-    await page.keyboard.press('Enter');
-    // Nothing selected, no tooltip: the pointer leaves for the window's top bar.
-    await page.keyboard.press('Escape');
-    await page.mouse.move(800, 5);
-    await new Promise((r) => setTimeout(r, 6000));
+    // The time typed into the time field at the panel's right end, as a person types it; again
+    // if the field did not change (the viewer busy, the field not yet focused).
+    for (let attempt = 0; ; attempt++) {
+      const before = await field();
+      await page.mouse.click(x, y);
+      await new Promise((r) => setTimeout(r, 500));
+      await page.keyboard.down('Control');
+      await page.keyboard.press('KeyA');
+      await page.keyboard.up('Control');
+      await page.keyboard.type(`+${secs}s`, { delay: 50 });
+      await page.keyboard.press('Enter');
+      // Nothing selected, no tooltip: the pointer leaves for the window's top bar.
+      await page.keyboard.press('Escape');
+      await page.mouse.move(800, 5);
+      await new Promise((r) => setTimeout(r, 6000));
+      if ((await field()) !== before || attempt >= 3) break;
+    }
     await page.screenshot({ path: `${out}/${name}.png` });
     console.log(`${name}: ${out}/${name}.png at sim_time +${secs}s`);
   }
