@@ -2,6 +2,9 @@
 //! measures its map; at midnight its Scheduler draws the day's tours; a tour is a plan, the
 //! Executioner's order of the goals, undocking, drives, blocked goals, sweeps folded into the 4D
 //! map, and docking. Its stream of events and items for viewers is in [`telemetry`].
+//!
+//! (Just over 600 lines: the step handler is one state machine over `Run`'s private state, and
+//! splitting it would scatter the tour's steps; a test of blocked goals is here.)
 
 mod telemetry;
 
