@@ -77,7 +77,7 @@ fuzz: fuzz-build
 	  if [ -d fuzz/seeds/$$k ]; then cp fuzz/seeds/$$k/* $(FUZZ_DIR)/corpus/$$k/; fi && \
 	  { grep "^$$k " fuzz/seeds.txt || true; } | while read -r _ f; do cp "$$f" $(FUZZ_DIR)/corpus/$$k/; done && \
 	  echo "== fuzz $$k for $(FUZZ_SECONDS) s" && \
-	  regressions=$$(test -d fuzz/regressions/$$k && echo $(CURDIR)/fuzz/regressions/$$k) && \
+	  regressions=$$(test -d fuzz/regressions/$$k && echo $(CURDIR)/fuzz/regressions/$$k || true) && \
 	  ($(FUZZ) run --debug-assertions $$k $(FUZZ_DIR)/corpus/$$k $$regressions -- -max_total_time=$(FUZZ_SECONDS) \
 	    -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 -artifact_prefix=artifacts/$$k/ 2>&1 \
 	    | grep -E "^(#[0-9]+[[:space:]]+(INITED|DONE)|stat::|==[0-9]+==|SUMMARY|thread .* panicked|Test unit written)") || exit 1; \
