@@ -125,10 +125,16 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
     let log = events::mcap_log::McapLog::create(&mcap_path)?;
     let mut mcap = viewers::mcap_sink::McapSink::new(log, [0.0; 3], None);
     let rrd_path = out.join("run.rrd");
-    let (lo, hi) = map.geometry().bounds();
-    let frame = viewers::blueprint::Frame { min: lo.map(|v| v as f32), max: hi.map(|v| v as f32) };
-    let rr = viewers::rerun_sink::RerunRecording::create(&rrd_path, &frame).map_err(anyhow::Error::msg)?;
-    let mut rrd = viewers::rerun_sink::RerunSink::new(rr, 60_000, None);
+    #[cfg(feature = "rerun")]
+    let mut rrd = {
+        let (lo, hi) = map.geometry().bounds();
+        let frame = viewers::blueprint::Frame { min: lo.map(|v| v as f32), max: hi.map(|v| v as f32) };
+        let rr = viewers::rerun_sink::RerunRecording::create(&rrd_path, &frame).map_err(anyhow::Error::msg)?;
+        viewers::rerun_sink::RerunSink::new(rr, 60_000, None)
+    };
+    // A build without Rerun writes the MCAP log only.
+    #[cfg(not(feature = "rerun"))]
+    let mut rrd = events::sink::NullSink;
     let sink_err = |e: String| twin::replay::ReplayError::File { file: out.display().to_string(), reason: e };
     let (report, last) = fold_bag(&bag, &file, &map_cfg, &mut map, |f, _| {
         let (time, n) = (f.time, f.frame.points.len());
@@ -141,7 +147,9 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
         // The frame's points for the viewers (one in ten).
         let pts: Vec<[f32; 3]> = f.frame.points.iter().step_by(10).map(|p| p.map(|v| v as f32)).collect();
         mcap.point_cloud("ros2", time, &pts).map_err(|e| sink_err(e.to_string()))?;
-        rrd.points("ros2", time, &pts).map_err(sink_err)
+        #[cfg(feature = "rerun")]
+        rrd.points("ros2", time, &pts).map_err(sink_err)?;
+        Ok(())
     })?;
     let fail = |e: events::sink::SinkError| anyhow::anyhow!("{}: {e}", out.display());
     let (digest, cells_observed) = (map.digest(), map.observed_cells() as u64);
@@ -151,18 +159,22 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
     sinks.emit("ros2", Emitted::Event(Event::MapDigest { time: last, digest, cells_observed })).map_err(fail)?;
     sinks.emit("ros2", Emitted::MapCells { time: last, size: geom.resolution, cells: centres }).map_err(fail)?;
     mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
+    #[cfg(feature = "rerun")]
     rrd.finish().map_err(|e| anyhow::anyhow!("{}: {e}", rrd_path.display()))?;
+    #[cfg(not(feature = "rerun"))]
+    let _ = (&rrd, rrd_path);
     twin::map::store::save(&map, &out.join("map.t4d"))?;
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::write(out.join("replay.json"), &json).with_context(|| format!("{}: cannot write", out.display()))?;
     println!(
-        "{file}: {} frames in `{}`, {} points used, {} dropped, {} cells observed, {} occupied; map, replay.json, run.mcap and run.rrd in {}",
+        "{file}: {} frames in `{}`, {} points used, {} dropped, {} cells observed, {} occupied; map, replay.json, run.mcap{} in {}",
         report.sweeps_integrated,
         report.target_frame,
         report.points_used,
         report.points_dropped,
         report.cells_observed,
         report.cells_occupied,
+        if cfg!(feature = "rerun") { " and run.rrd" } else { "" },
         out.display()
     );
     Ok(())

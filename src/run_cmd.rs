@@ -26,6 +26,27 @@ pub enum Which {
     Both,
 }
 
+/// Which logs a run writes beside its report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Logs {
+    /// Reports only.
+    None,
+    /// The MCAP log, each robot's events and map: everything but the Rerun recording.
+    Mcap,
+    /// Everything: the MCAP log, the Rerun recording, each robot's events and map.
+    All,
+}
+
+impl Logs {
+    pub fn any(self) -> bool {
+        self != Logs::None
+    }
+    pub fn rerun(self) -> bool {
+        self == Logs::All
+    }
+}
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Sensor {
     /// The paper's simulation: exact depth, every ray returns.
@@ -64,8 +85,12 @@ pub struct RunArgs {
     /// their logs, and report them beside the headline.
     #[arg(long)]
     pub ablations: bool,
-    /// Write no MCAP log, Rerun recording, event files or maps (reports only).
-    #[arg(long)]
+    /// Which logs to write beside the report: `all` (the MCAP log, the Rerun recording, each
+    /// robot's events and map), `mcap` (all but the Rerun recording) or `none` (reports only).
+    #[arg(long, value_enum, default_value = "all")]
+    pub logs: Logs,
+    /// The same as `--logs none` (kept for older scripts).
+    #[arg(long, hide = true, conflicts_with = "logs")]
     pub no_logs: bool,
     /// With --seeds: run nothing; judge the claims again from the seeds' folders already in
     /// --out (each checked: its seed and its conditions must be the ones asked for).
@@ -129,7 +154,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
         Which::So => vec![Strategy::So],
         Which::Both => vec![Strategy::St, Strategy::So],
     };
-    let opts = RunOpts { strategies: &strategies, logs: !a.no_logs, view_stride: a.view_stride, quiet: false };
+    let logs = if a.no_logs { Logs::None } else { a.logs };
+    if logs.rerun() && !cfg!(feature = "rerun") {
+        bail!("--logs all: this build has no Rerun (built without the `rerun` feature); give --logs mcap or none");
+    }
+    let opts = RunOpts { strategies: &strategies, logs, view_stride: a.view_stride, quiet: false };
     let Some(seeds) = a.seeds.as_deref().map(parse_seeds).transpose()? else {
         if a.ablations {
             bail!("--ablations needs --seeds");
@@ -152,7 +181,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let headline = go("headline", &describe(&cfg), &cfg, &out, &opts)?;
     let mut ablations = Vec::new();
     if a.ablations {
-        let quiet = RunOpts { logs: false, quiet: true, ..opts };
+        let quiet = RunOpts { logs: Logs::None, quiet: true, ..opts };
         for (name, desc, variant) in ablation_configs(&cfg) {
             variant.validate(&format!("the ablation `{name}`"))?;
             let dir = out.join("ablations").join(name);
@@ -187,7 +216,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     println!("{}", twin::experiment::report::claims_table(&agg.claims(), &agg_ablation_claims(&agg)));
     println!("report over {} seeds in {} ({secs:.1} s)", seeds.len(), out.join("report.md").display());
     println!("the claims over the seeds: {}", out.join("report.md").display());
-    print_open(&out.join(format!("seed-{}", seeds[0])), opts.logs && !a.aggregate_only);
+    print_open(&out.join(format!("seed-{}", seeds[0])), if a.aggregate_only { Logs::None } else { opts.logs });
     Ok(())
 }
 
@@ -261,7 +290,7 @@ fn read_seeds(name: &str, description: &str, cfg: &Config, seeds: &[u64], dir: &
 #[derive(Clone, Copy)]
 struct RunOpts<'a> {
     strategies: &'a [Strategy],
-    logs: bool,
+    logs: Logs,
     view_stride: usize,
     /// No progress bar, no per-run summary lines.
     quiet: bool,
@@ -321,11 +350,13 @@ fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {
 }
 
 /// Where to look at a run's results.
-fn print_open(dir: &Path, logs: bool) {
+fn print_open(dir: &Path, logs: Logs) {
     println!("open the results of {}:", dir.display());
     println!("  report:   {}", dir.join("report.md").display());
-    if logs {
+    if logs.rerun() {
         println!("  Rerun:    rerun {}", dir.join("run.rrd").display());
+    }
+    if logs.any() {
         println!("  Foxglove: open {} with the layout viewers/foxglove_layout.json", dir.join("run.mcap").display());
     }
 }
@@ -404,26 +435,33 @@ fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64
     // The run's two sinks, fed as the robots go: the MCAP log and the Rerun recording.
     let mcap_path = out.join("run.mcap");
     let results = if cfg.experiment.shared_map {
-        if opts.logs {
-            bail!("experiment.shared_map: a run with one shared map writes no logs (give --no-logs)");
+        if opts.logs.any() {
+            bail!("experiment.shared_map: a run with one shared map writes no logs (give --logs none)");
         }
         if opts.strategies.len() != 2 {
             bail!("experiment.shared_map: needs both strategies");
         }
         twin::experiment::run_shared(cfg, &world, &activity, progress)?
-    } else if opts.logs {
-        let (mut mcap, mut rrd) =
-            open_sinks(&mcap_path, &out.join("run.rrd"), cfg, &world, &activity, opts.view_stride)?;
-        let results = run_experiment(
-            cfg,
-            &world,
-            &activity,
-            opts.strategies,
-            progress,
-            &mut events::sink::Fanout(vec![&mut mcap, &mut rrd]),
-        )?;
+    } else if opts.logs.any() {
+        let mut mcap = open_mcap(&mcap_path, cfg, &world, opts.view_stride)?;
+        #[cfg(feature = "rerun")]
+        let mut rrd = match opts.logs.rerun() {
+            true => Some(open_rerun(&out.join("run.rrd"), cfg, &world, &activity, opts.view_stride)?),
+            false => None,
+        };
+        #[cfg_attr(not(feature = "rerun"), allow(unused_mut))]
+        let mut sinks: Vec<&mut dyn events::sink::EventSink> = vec![&mut mcap];
+        #[cfg(feature = "rerun")]
+        if let Some(r) = rrd.as_mut() {
+            sinks.push(r);
+        }
+        let results =
+            run_experiment(cfg, &world, &activity, opts.strategies, progress, &mut events::sink::Fanout(sinks))?;
         mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
-        rrd.finish().map_err(anyhow::Error::msg)?;
+        #[cfg(feature = "rerun")]
+        if let Some(r) = rrd {
+            r.finish().map_err(anyhow::Error::msg)?;
+        }
         results
     } else {
         run_experiment(cfg, &world, &activity, opts.strategies, progress, &mut events::sink::NullSink)?
@@ -509,7 +547,7 @@ fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64
         cfg.experiment.seed
     );
     analysis.write(out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
-    if opts.logs {
+    if opts.logs.any() {
         // Each robot's events and map, side by side.
         std::thread::scope(|scope| -> Result<()> {
             let jobs: Vec<_> = results
@@ -624,24 +662,28 @@ pub fn sweep_points(fov: twin::map::FieldOfView, stride: usize) -> viewers::mcap
 
 type McapSink = viewers::mcap_sink::McapSink<std::io::BufWriter<std::fs::File>>;
 
-/// Opens `run.mcap` (with the configuration a replay needs) and `run.rrd` (with the office: its
-/// static part, and its objects at every slot).
-fn open_sinks(
-    mcap_path: &std::path::Path,
-    rrd_path: &std::path::Path,
-    cfg: &Config,
-    world: &World,
-    activity: &twin::world::activity::Activity,
-    view_stride: usize,
-) -> Result<(McapSink, viewers::rerun_sink::RerunSink)> {
+/// Opens `run.mcap`, with the configuration a replay needs.
+fn open_mcap(mcap_path: &Path, cfg: &Config, world: &World, view_stride: usize) -> Result<McapSink> {
     let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
     let mut log = events::mcap_log::McapLog::create(mcap_path)?;
     let header = twin::replay::RecordingHeader::of(cfg);
     log.write_metadata(twin::replay::HEADER, header.to_metadata())?;
     let fov = cfg.robot.sensor.fov;
-    let mcap = viewers::mcap_sink::McapSink::new(log, world.file.office.dock, points(fov));
+    Ok(viewers::mcap_sink::McapSink::new(log, world.file.office.dock, points(fov)))
+}
 
+/// Opens `run.rrd`, with the office: its static part, and its objects at every slot.
+#[cfg(feature = "rerun")]
+fn open_rerun(
+    rrd_path: &Path,
+    cfg: &Config,
+    world: &World,
+    activity: &twin::world::activity::Activity,
+    view_stride: usize,
+) -> Result<viewers::rerun_sink::RerunSink> {
     use viewers::rerun_sink::{RerunRecording, RerunSink};
+    let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
+    let fov = cfg.robot.sensor.fov;
     let e = |m: String| anyhow::anyhow!(m);
     let o = &world.file.office;
     let frame = viewers::blueprint::Frame {
@@ -666,5 +708,5 @@ fn open_sinks(
         let boxes = world.boxes_at(activity, t);
         rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
     }
-    Ok((mcap, RerunSink::new(rr, slot_ms, points(fov))))
+    Ok(RerunSink::new(rr, slot_ms, points(fov)))
 }

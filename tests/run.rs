@@ -129,8 +129,8 @@ fn one_shared_map_runs_both_strategies() {
     let d = scratch("shared");
     let cfg = SMALL.replace("[experiment]\n", "[experiment]\nshared_map = true\n");
     let o = run_in(&d, &cfg, &[]);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--no-logs"));
-    let o = run_in(&d, &cfg, &["--no-logs"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--logs none"));
+    let o = run_in(&d, &cfg, &["--logs", "none"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(d.join("out/summary.json")).unwrap()).unwrap();
     assert_eq!(s["conditions"]["shared_map"], true);

@@ -7,9 +7,11 @@
 //! looked for in the usual places; without one, plots are drawn without text and
 //! [`fonts_found`] says so.
 
+#[cfg(feature = "rerun")]
 pub mod blueprint;
 pub mod foxglove;
 pub mod mcap_sink;
+#[cfg(feature = "rerun")]
 pub mod rerun_sink;
 
 use plotters::prelude::*;

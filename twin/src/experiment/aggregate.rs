@@ -192,7 +192,7 @@ pub fn interval(v: &[f64]) -> Interval {
     if n < 2 {
         return Interval { mean: m, ci95: [m, m] };
     }
-    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64).sqrt();
     let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).map_or(f64::NAN, |d| d.inverse_cdf(0.975));
     let h = t * sd / (n as f64).sqrt();
     Interval { mean: m, ci95: [m - h, m + h] }
@@ -213,7 +213,7 @@ pub fn one_sample_t(v: &[f64], mu: f64) -> Option<f64> {
         return None;
     }
     let m = mean(v);
-    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64).sqrt();
     if sd == 0.0 {
         return Some(if m == mu { 1.0 } else { 0.0 });
     }

@@ -161,7 +161,7 @@ fn sd(v: &[f64]) -> f64 {
         return f64::NAN;
     }
     let m = mean(v);
-    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
 }
 
 /// The claims table (markdown), with a column saying which ablations change each verdict.

@@ -34,7 +34,7 @@ pub fn ms(s: f64) -> i64 {
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    libm::hypot(a[0] - b[0], a[1] - b[1])
 }
 
 impl Executioner {
@@ -88,7 +88,7 @@ impl Executioner {
 
 /// Length of the closed tour `start → goals in order → start`.
 pub fn tour_length(start: [f64; 2], goals: &[[f64; 2]]) -> f64 {
-    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let d = |a: [f64; 2], b: [f64; 2]| libm::hypot(a[0] - b[0], a[1] - b[1]);
     let mut len = 0.0;
     let mut at = start;
     for &g in goals {
@@ -105,7 +105,7 @@ pub fn two_opt(start: [f64; 2], goals: &[[f64; 2]]) -> Vec<[f64; 2]> {
     if n < 3 {
         return t;
     }
-    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let d = |a: [f64; 2], b: [f64; 2]| libm::hypot(a[0] - b[0], a[1] - b[1]);
     let at = |t: &[[f64; 2]], i: isize| if i < 0 || i as usize >= t.len() { start } else { t[i as usize] };
     loop {
         let mut improved = false;

@@ -118,7 +118,7 @@ pub fn choose(points: &[[f64; 2]], mut e: Vec<f64>, k: usize, radius: f64) -> Pl
         plan.e_g += e[b];
         e[b] = 0.0;
         for (j, p) in points.iter().enumerate() {
-            let d = (p[0] - points[b][0]).hypot(p[1] - points[b][1]);
+            let d = libm::hypot(p[0] - points[b][0], p[1] - points[b][1]);
             if d < radius {
                 e[j] *= d / radius;
             }
@@ -293,7 +293,7 @@ mod tests {
             .zip(e_g)
             .map(|(&c, w)| {
                 let expected = draws as f64 * w / 10.0;
-                (c as f64 - expected).powi(2) / expected
+                (c as f64 - expected) * (c as f64 - expected) / expected
             })
             .sum();
         assert!(chi2 < 16.27, "chi2 {chi2}, counts {counts:?}");

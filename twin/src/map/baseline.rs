@@ -69,7 +69,7 @@ pub fn predict_naive(cells: &[NaiveCell], t: SimTime, out: &mut [f32]) {
     for (o, c) in out.iter_mut().zip(cells) {
         let mut v = c.alpha0;
         for &(w, a, ph) in &c.comps[..c.n] {
-            v += a * (w * t + ph).cos();
+            v += a * libm::cos(w * t + ph);
         }
         *o = v.clamp(P_MIN, P_MAX) as f32;
     }

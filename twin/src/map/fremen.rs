@@ -74,7 +74,7 @@ impl Period {
 
     /// e^(−jωt) as (cos ωt, −sin ωt).
     pub fn unit(&self, t: SimTime) -> [f64; 2] {
-        let (s, c) = self.phase(t).sin_cos();
+        let (s, c) = libm::sincos(self.phase(t));
         [c, -s]
     }
 }
@@ -161,7 +161,7 @@ pub fn entropy(p: f64) -> f64 {
     if p <= 0.0 || p >= 1.0 {
         return 0.0;
     }
-    -(p * p.log2() + (1.0 - p) * (1.0 - p).log2())
+    -(p * libm::log2(p) + (1.0 - p) * libm::log2(1.0 - p))
 }
 
 /// Expected information of observing a cell whose predicted probability is `p`:
@@ -173,7 +173,7 @@ pub fn information(p: f64) -> f64 {
 /// The surprise of an observation (bits): −log₂ of the probability `p` of occupancy gave the
 /// state observed. What a sweep tells a map (the experiment's tours), and a replay's bits score.
 pub fn surprisal(p: f64, occupied: bool) -> f64 {
-    -if occupied { p } else { 1.0 - p }.log2()
+    -libm::log2(if occupied { p } else { 1.0 - p })
 }
 
 /// Indices of the `n` largest values of `mags`, largest first; ties go to the lower index, so
@@ -208,7 +208,7 @@ pub struct Component {
 
 impl Component {
     pub fn value(&self, t: SimTime) -> f64 {
-        self.amplitude * (self.period.phase(t) + self.phase).cos()
+        self.amplitude * libm::cos(self.period.phase(t) + self.phase)
     }
 }
 
@@ -326,7 +326,11 @@ impl Fremen {
         self.gamma()
             .iter()
             .zip(&self.periods)
-            .map(|(g, p)| Component { period: *p, amplitude: 2.0 * g[0].hypot(g[1]), phase: g[1].atan2(g[0]) })
+            .map(|(g, p)| Component {
+                period: *p,
+                amplitude: 2.0 * libm::hypot(g[0], g[1]),
+                phase: libm::atan2(g[1], g[0]),
+            })
             .collect()
     }
 
@@ -410,7 +414,7 @@ mod tests {
         // Fundamental of a square pulse of width w = T/3 centred at 12:00: amplitude
         // (2/π) sin(π/3), maximum at noon, so ω·12h + φ = 0 (mod 2π), φ = −π.
         let c = m.components[0];
-        let expected_amp = 2.0 / std::f64::consts::PI * (std::f64::consts::PI / 3.0).sin();
+        let expected_amp = 2.0 / std::f64::consts::PI * libm::sin(std::f64::consts::PI / 3.0);
         assert!((c.amplitude - expected_amp).abs() < 0.03, "amplitude {}", c.amplitude);
         let peak = (c.period.phase(SimTime(12 * HOUR_MS)) + c.phase).rem_euclid(TAU);
         assert!(peak.min(TAU - peak) < 0.05, "phase off by {peak}");

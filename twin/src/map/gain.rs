@@ -88,7 +88,7 @@ impl FieldOfView {
             let a = std::f64::consts::TAU * i as f64 / pan as f64;
             for j in 0..tilt {
                 let e = if tilt == 1 { 0.0 } else { t0 + (t1 - t0) * j as f64 / (tilt - 1) as f64 };
-                v.push([e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]);
+                v.push([libm::cos(e) * libm::cos(a), libm::cos(e) * libm::sin(a), libm::sin(e)]);
             }
         }
         v
@@ -214,7 +214,7 @@ impl RayTree {
         let side = (2 * ri + 1) as usize;
         let local = GridGeometry { origin: [0.0; 3], resolution: 1.0, dims: [side as u32; 3] };
         let id = |d: [i64; 3]| ((d[0] + ri) as usize) + side * ((d[1] + ri) as usize + side * (d[2] + ri) as usize);
-        let (s0, s1) = (fov.tilt_min_deg.to_radians().sin(), fov.tilt_max_deg.to_radians().sin());
+        let (s0, s1) = (libm::sin(fov.tilt_min_deg.to_radians()), libm::sin(fov.tilt_max_deg.to_radians()));
         // parent[id] = id of the parent cell; usize::MAX for cells not in the tree.
         let mut parent = vec![usize::MAX; side * side * side];
         let root = id([0, 0, 0]);
@@ -499,6 +499,10 @@ pub fn gain_naive(
 mod tests {
     use super::*;
 
+    fn sq(x: f64) -> f64 {
+        x * x
+    }
+
     fn geom() -> GridGeometry {
         GridGeometry::new([0.0; 3], 0.1, [100, 100, 40]).unwrap()
     }
@@ -510,15 +514,15 @@ mod tests {
         let mut seen = std::collections::BTreeSet::new();
         for d in &t.d {
             assert!(seen.insert(*d), "cell {d:?} twice");
-            let len = ((d[0] as f64).powi(2) + (d[1] as f64).powi(2) + (d[2] as f64).powi(2)).sqrt();
+            let len = (sq(d[0] as f64) + sq(d[1] as f64) + sq(d[2] as f64)).sqrt();
             assert!(len <= 10.0 + 1e-9);
         }
         // Every cell in the band within range is there.
         for dz in -10i16..=10 {
             for dy in -10i16..=10 {
                 for dx in -10i16..=10 {
-                    let l2 = (dx as f64).powi(2) + (dy as f64).powi(2) + (dz as f64).powi(2);
-                    let h = ((dx as f64).powi(2) + (dy as f64).powi(2)).sqrt();
+                    let l2 = sq(dx as f64) + sq(dy as f64) + sq(dz as f64);
+                    let h = (sq(dx as f64) + sq(dy as f64)).sqrt();
                     if l2 <= 100.0 && (dz as f64).abs() <= h {
                         assert!(seen.contains(&[dx, dy, dz]), "{dx} {dy} {dz} missing");
                     }
@@ -562,7 +566,7 @@ mod tests {
             assert_eq!(unique.len(), cells.len());
             for &i in &cells {
                 let q = g.center(g.coords(i));
-                let d = ((q[0] - sensor[0]).powi(2) + (q[1] - sensor[1]).powi(2) + (q[2] - 1.75).powi(2)).sqrt();
+                let d = (sq(q[0] - sensor[0]) + sq(q[1] - sensor[1]) + sq(q[2] - 1.75)).sqrt();
                 assert!(d <= 2.0 + 0.15, "{d}");
             }
         }

@@ -469,7 +469,7 @@ mod tests {
         let mut count = vec![[0u32; 2]; cells];
         for step in 0..40usize {
             r.begin_sweep();
-            let e: Vec<f32> = (0..2 * k).map(|j| ((step * 7 + j) as f32 * 0.37).sin()).collect();
+            let e: Vec<f32> = (0..2 * k).map(|j| libm::sinf((step * 7 + j) as f32 * 0.37)).collect();
             for c in 0..cells {
                 // Cells 0-3 seen at every sweep, 4-7 at every other, 8-11 at a pseudo-random
                 // third; cells 0, 4 and 8 change state now and then.

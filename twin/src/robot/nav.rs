@@ -187,7 +187,7 @@ impl NavMap {
         let mut points: Vec<[f64; 2]> = cells.iter().map(|&i| self.grid.center(i)).collect();
         points[0] = from;
         *points.last_mut().unwrap() = to;
-        let length = points.windows(2).map(|p| (p[1][0] - p[0][0]).hypot(p[1][1] - p[0][1])).sum();
+        let length = points.windows(2).map(|p| libm::hypot(p[1][0] - p[0][0], p[1][1] - p[0][1])).sum();
         Some(Path { points, length })
     }
 }
@@ -207,7 +207,7 @@ mod tests {
         let m = NavMap::new(&boxes, [0.0, 0.0], [10.0, 6.0], 0.1, 0.35);
         let p = m.path([1.0, 1.0], [9.0, 1.0]).unwrap();
         // Round the wall's inflated end (y = 4.5 + 0.35): at least twice the straight line there.
-        let around = 2.0 * 4.0f64.hypot(4.85 - 1.0);
+        let around = 2.0 * libm::hypot(4.0, 4.85 - 1.0);
         assert!(p.length > around - 0.05 && p.length < around * 1.05, "must go round the wall: {}", p.length);
         assert!(p.points.iter().all(|q| m.is_free(*q)));
         // The goal inside the wall's inflation is blocked.

@@ -59,7 +59,7 @@ pub fn shapes(ob: &ObjectSpec, state: u8, jitter: [f64; 4], out: &mut Vec<Placed
     };
     let mut put = |pose: [f64; 4], b: &LocalBox| {
         let c = [(b.0[0] + b.1[0]) / 2.0, (b.0[1] + b.1[1]) / 2.0, (b.0[2] + b.1[2]) / 2.0];
-        let (s, co) = pose[3].sin_cos();
+        let (s, co) = libm::sincos(pose[3]);
         out.push(Placed {
             center: [pose[0] + co * c[0] - s * c[1], pose[1] + s * c[0] + co * c[1], pose[2] + c[2]],
             half: [0, 1, 2].map(|i| (b.1[i] - b.0[i]) / 2.0),

@@ -271,7 +271,7 @@ fn poisson(rng: &mut crate::kernel::Stream, mean: f64) -> u32 {
     if mean <= 0.0 {
         return 0;
     }
-    let l = (-mean.min(50.0)).exp();
+    let l = libm::exp(-mean.min(50.0));
     let (mut k, mut p) = (0u32, 1.0);
     loop {
         p *= rng.unit();

@@ -179,7 +179,7 @@ impl Placed {
 
     /// The axis-aligned box around it: (min, max).
     pub fn aabb(&self) -> ([f64; 3], [f64; 3]) {
-        let (c, s) = (self.yaw.cos().abs(), self.yaw.sin().abs());
+        let (c, s) = (libm::cos(self.yaw).abs(), libm::sin(self.yaw).abs());
         let hx = self.half[0] * c + self.half[1] * s;
         let hy = self.half[0] * s + self.half[1] * c;
         let h = [hx, hy, self.half[2]];
@@ -189,7 +189,7 @@ impl Placed {
     /// Whether point `p` lies within the box grown by `margin` along each of its own axes.
     pub fn contains(&self, p: [f64; 3], margin: [f64; 3]) -> bool {
         let d = [p[0] - self.center[0], p[1] - self.center[1], p[2] - self.center[2]];
-        let (s, c) = self.yaw.sin_cos();
+        let (s, c) = libm::sincos(self.yaw);
         let local = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
         (0..3).all(|i| local[i].abs() <= self.half[i] + margin[i])
     }

@@ -65,7 +65,7 @@ pub(super) fn turning_points(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
         if i > 0 && i + 1 < points.len() {
             let (a, b) = (points[i - 1], points[i + 1]);
             let cross = (p[0] - a[0]) * (b[1] - p[1]) - (p[1] - a[1]) * (b[0] - p[0]);
-            let scale = (p[0] - a[0]).hypot(p[1] - a[1]) * (b[0] - p[0]).hypot(b[1] - p[1]);
+            let scale = libm::hypot(p[0] - a[0], p[1] - a[1]) * libm::hypot(b[0] - p[0], b[1] - p[1]);
             if cross.abs() <= 1e-9 * scale {
                 continue;
             }

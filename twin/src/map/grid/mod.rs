@@ -138,7 +138,7 @@ impl Components {
     fn threshold(self, candidates: usize) -> f32 {
         match self {
             Components::Plain => 0.0,
-            Components::Significant { alpha } => (candidates as f64 / alpha).ln().max(0.0) as f32,
+            Components::Significant { alpha } => libm::log(candidates as f64 / alpha).max(0.0) as f32,
         }
     }
 }
@@ -406,8 +406,8 @@ impl Map4D {
                 let (re, im) = (pred.re[j] as f64, pred.im[j] as f64);
                 fremen::Component {
                     period: self.periods[pred.comp[j] as usize],
-                    amplitude: re.hypot(im),
-                    phase: im.atan2(re),
+                    amplitude: libm::hypot(re, im),
+                    phase: libm::atan2(im, re),
                 }
             })
             .filter(|c| c.amplitude > 0.0)

@@ -15,7 +15,7 @@ impl Map4D {
         let k = self.periods.len();
         let mut cs = vec![0.0f32; 2 * k];
         for (i, p) in self.periods.iter().enumerate() {
-            let (s, c) = p.phase(t).sin_cos();
+            let (s, c) = libm::sincos(p.phase(t));
             cs[i] = c as f32;
             cs[k + i] = s as f32;
         }
