@@ -17,7 +17,8 @@ use crate::map::{GridGeometry, Ray, Sweep};
 use activity::Activity;
 use kind::Kind;
 use parry3d::bounding_volume::Aabb;
-use parry3d::math::{Isometry, Point, Vector};
+use parry3d::math::{Isometry, Point, Translation, Vector};
+use parry3d::na::{Quaternion, UnitQuaternion};
 use parry3d::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d::query::{Ray as PRay, RayCast};
 use parry3d::shape::Cuboid;
@@ -170,11 +171,18 @@ impl Placed {
         }
     }
 
+    /// Its pose for parry: nalgebra's `Isometry::new` of the yaw, with the half angle's sine and
+    /// cosine from libm (nalgebra's come from the platform's C library).
     fn iso(&self) -> Isometry<f32> {
-        Isometry::new(
-            Vector::new(self.center[0] as f32, self.center[1] as f32, self.center[2] as f32),
-            Vector::new(0.0, 0.0, self.yaw as f32),
-        )
+        let t = Translation::new(self.center[0] as f32, self.center[1] as f32, self.center[2] as f32);
+        let yaw = self.yaw as f32;
+        let r = if yaw == 0.0 {
+            UnitQuaternion::identity()
+        } else {
+            let half = yaw.abs() / 2.0;
+            UnitQuaternion::new_unchecked(Quaternion::new(libm::cosf(half), 0.0, 0.0, yaw.signum() * libm::sinf(half)))
+        };
+        Isometry::from_parts(t, r)
     }
 
     /// The axis-aligned box around it: (min, max).
@@ -270,12 +278,40 @@ impl Scene {
             Point::new(o[0] as f32, o[1] as f32, o[2] as f32),
             Vector::new(d[0] as f32, d[1] as f32, d[2] as f32),
         );
+        // parry's SIMD BVH (`simd-stable`): its node test is glam's exactly rounded sub, mul, min
+        // and max (SSE2, AVX or NEON alike: no reciprocal estimate, no fused multiply-add), so
+        // the same on every machine; and it only chooses which boxes the scalar ray-cuboid test
+        // sees: `the_bvh_gives_the_bits_of_every_box_tested` checks the nearest hit is the bits
+        // of every box tested (it clamps a direction's near-zero components, which could cull a
+        // node for a ray lying exactly in its face: not in the robot's sweeps).
         self.bvh
             .cast_ray(&ray, range as f32, |i, best| {
                 let (shape, iso) = &self.shapes[i as usize];
                 shape.cast_ray(iso, &ray, best, true)
             })
             .map(|(_, toi)| toi as f64)
+    }
+
+    /// [`Scene::cast`] without the BVH: every box tested with parry's scalar ray-cuboid code, the
+    /// nearest kept. The baseline that shows the BVH's SIMD node tests (built with
+    /// `simd-stable`: glam's exactly rounded sub, mul, min and max, no reciprocal estimate, no
+    /// fused multiply-add) only choose which boxes to test, never change a result.
+    pub fn cast_every_box(&self, o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
+        let ray = PRay::new(
+            Point::new(o[0] as f32, o[1] as f32, o[2] as f32),
+            Vector::new(d[0] as f32, d[1] as f32, d[2] as f32),
+        );
+        // A hit counts below the range, not at it (as in the BVH's search for the best).
+        let mut best: Option<f32> = None;
+        for (shape, iso) in &self.shapes {
+            let max = best.unwrap_or(range as f32);
+            if let Some(toi) = shape.cast_ray(iso, &ray, max, true) {
+                if toi < max {
+                    best = Some(toi);
+                }
+            }
+        }
+        best.map(|t| t as f64)
     }
 
     /// Whether any box overlaps the cell of `geom` at `c` (a cell holding part of a surface is
@@ -546,6 +582,45 @@ mod tests {
         let text = BUILTIN_OFFICE.replacen("column = 39", "column = 40", 1);
         let e = WorldFile::parse(&text, "w.toml").unwrap_err().to_string();
         assert!(e.starts_with("w.toml: ") && e.contains("column 39 has no object"), "{e}");
+    }
+
+    #[test]
+    fn a_pose_is_nalgebras_from_libm() {
+        for yaw in [0.0, 0.3, -1.2, 2.5, std::f64::consts::FRAC_PI_2, -3.0] {
+            let p = Placed { center: [1.0, 2.0, 0.5], half: [0.5, 0.25, 0.5], yaw };
+            let ours = p.iso();
+            let na = Isometry::new(Vector::new(1.0, 2.0, 0.5), Vector::new(0.0, 0.0, yaw as f32));
+            assert_eq!(ours.translation, na.translation);
+            let d = ours.rotation.quaternion().coords - na.rotation.quaternion().coords;
+            assert!(d.amax() <= 2.0 * f32::EPSILON, "yaw {yaw}: {:?} against {:?}", ours.rotation, na.rotation);
+        }
+    }
+
+    #[test]
+    fn the_bvh_gives_the_bits_of_every_box_tested() {
+        // The real week's office at four moments, a robot's whole sweep (the default sensor's
+        // 360 × 91 directions, its ±0 components included) from five places: the BVH's nearest
+        // hit has the bits of the nearest of every box tested with scalar code.
+        let w = World::builtin();
+        let activity = crate::experiment::Config::default().activity(&w).unwrap();
+        let dirs = crate::map::FieldOfView::default().directions(360, 91);
+        let (mut hits, mut misses) = (0, 0);
+        for h in [3, 10, 14, 40] {
+            let scene = w.scene_at(&activity, SimTime(h * crate::kernel::HOUR_MS));
+            for p in [[4.5, 6.5], [1.0, 2.0], [8.0, 9.0], [-3.0, 4.0], [6.0, 1.5]] {
+                let o = [p[0], p[1], 1.69];
+                for d in &dirs {
+                    let (a, b) = (scene.cast(o, *d, 4.0), scene.cast_every_box(o, *d, 4.0));
+                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "from {o:?} along {d:?}");
+                    if a.is_some() {
+                        hits += 1
+                    } else {
+                        misses += 1
+                    }
+                }
+            }
+        }
+        assert!(hits > 100_000 && misses > 1000, "{hits} hits, {misses} misses");
     }
 
     #[test]
