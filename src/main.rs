@@ -2,6 +2,7 @@
 //!
 //! - `twin run`: the paper's experiment, ST against SO in the office over five days, for one seed or
 //!   many, with its claims judged over the seeds and its ablations (the main job, `make run`).
+//! - `twin campaign`: a campaign file's run matrix, run here or on Slurm, and its report.
 //! - `twin replay`: a recorded run or a ROS 2 bag fed again into fresh maps.
 //! - `twin demo`: build a 4D map from synthetic sweeps of a simple room and show what it predicts.
 //! - `twin world profile`: the generated office life beside the real database.
@@ -9,6 +10,7 @@
 //! - `twin bench`: the 4D map's speed and memory figures beside their baselines (`make bench`).
 
 mod bench;
+mod campaign_cmd;
 mod demo_cmd;
 mod fremen_cmd;
 mod replay_cmd;
@@ -29,6 +31,8 @@ struct Cli {
 enum Command {
     /// The paper's experiment: ST against SO over five days (the real week), for one seed or many.
     Run(run_cmd::RunArgs),
+    /// A campaign: a base config and axes expanded into runs, run by a local pool or Slurm.
+    Campaign(campaign_cmd::CampaignArgs),
     /// Replay a recorded run's sweeps into fresh maps and check them against its digests.
     Replay(replay_cmd::ReplayArgs),
     /// Build a 4D map from synthetic sweeps of the built-in scene and print its predictions.
@@ -80,6 +84,7 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(a) => run_cmd::run(&a),
+        Command::Campaign(a) => campaign_cmd::campaign(&a),
         Command::Replay(a) => replay_cmd::replay(&a),
         Command::Demo(a) => demo_cmd::run(&a),
         Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),

@@ -288,12 +288,12 @@ fn read_seeds(name: &str, description: &str, cfg: &Config, seeds: &[u64], dir: &
 
 /// How one run is made.
 #[derive(Clone, Copy)]
-struct RunOpts<'a> {
-    strategies: &'a [Strategy],
-    logs: Logs,
-    view_stride: usize,
+pub struct RunOpts<'a> {
+    pub strategies: &'a [Strategy],
+    pub logs: Logs,
+    pub view_stride: usize,
     /// No progress bar, no per-run summary lines.
-    quiet: bool,
+    pub quiet: bool,
 }
 
 /// Runs every seed (as many at once as the cores allow, each run's two robots counted), each in
@@ -415,7 +415,7 @@ fn aggregate_plots(agg: &Aggregate, out: &Path) -> Result<Vec<(&'static str, &'s
 
 /// One run (one seed) into `out`: its report, and with `logs` its MCAP log, Rerun recording,
 /// event files and maps. Its figures and its wall time.
-fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64)> {
+pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64)> {
     let wall = Instant::now();
     let world = World::new(cfg.world_file()?);
     let activity = cfg.activity(&world)?;
@@ -428,6 +428,10 @@ fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64
         bar.set_draw_target(ProgressDrawTarget::hidden());
     }
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    // The run's whole configuration, every key (what `twin run --config` takes back).
+    let config_path = out.join("config.toml");
+    std::fs::write(&config_path, twin::campaign::config_text(cfg))
+        .with_context(|| format!("{}: cannot write", config_path.display()))?;
     let progress = |done, total| {
         bar.set_length(total);
         bar.set_position(done);
