@@ -7,7 +7,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots
+.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -82,6 +82,15 @@ fuzz: fuzz-build
 	    -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 -artifact_prefix=artifacts/$$k/ 2>&1 \
 	    | grep -E "^(#[0-9]+[[:space:]]+(INITED|DONE)|stat::|==[0-9]+==|SUMMARY|thread .* panicked|Test unit written)") || exit 1; \
 	done
+
+TARGET := $(or $(CARGO_TARGET_DIR),target)
+
+# A one-node Slurm cluster on this machine (tests/slurm/cluster.sh: Debian's slurm-wlm and munge,
+# installed if missing), the small campaign through Slurm and through the local engine, the two
+# folders compared byte for byte (the .rrd by content, with the venv's `rerun`: after `make clients`).
+slurm-check:
+	$(CARGO) build --profile checked --locked --bin twin
+	tests/slurm/campaign.sh $(TARGET)/checked/twin .venv/bin/rerun
 
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)

@@ -169,7 +169,7 @@ impl Plan {
 
     /// [`Plan::load`] of `text` (`file` names it; `base_dir` is where its `base` is looked for).
     pub fn parse(text: &str, file: &str, name: &str, base_dir: &Path) -> Result<Plan, CampaignError> {
-        let raw: RawCampaign = toml::from_str(text).map_err(|e| file_err(file, e.to_string()))?;
+        let raw: RawCampaign = toml::from_str(text).map_err(|e| file_err(file, toml_line(&e, text)))?;
         let seeds = parse_seeds(&raw.seeds, file)?;
         let logs = raw.logs.unwrap_or_else(|| "mcap".into());
         if !["none", "mcap", "all"].contains(&logs.as_str()) {
@@ -181,16 +181,26 @@ impl Plan {
                 let p = base_dir.join(b);
                 let t = std::fs::read_to_string(&p)
                     .map_err(|e| file_err(file, format!("key `base`: {}: {e}", p.display())))?;
-                let table: toml::Table =
-                    toml::from_str(&t).map_err(|e| file_err(file, format!("key `base`: {}: {e}", p.display())))?;
-                Config::parse(&t, &p.display().to_string()).map_err(|e| file_err(file, format!("key `base`: {e}")))?;
+                let table: toml::Table = toml::from_str(&t)
+                    .map_err(|e| file_err(file, format!("key `base`: {}: {}", p.display(), toml_line(&e, &t))))?;
+                Config::parse(&t, &p.display().to_string()).map_err(|e| {
+                    file_err(
+                        file,
+                        format!(
+                            "key `base`: {}: {}",
+                            p.display(),
+                            strip_file(&e.to_string(), &p.display().to_string())
+                        ),
+                    )
+                })?;
                 table
             }
             None => toml::Table::new(),
         };
         crate::experiment::config::merge(&mut base, raw.config);
         let base_text = toml::to_string(&base).map_err(|e| file_err(file, e.to_string()))?;
-        Config::parse(&base_text, file).map_err(|e| file_err(file, format!("table `config`: {e}")))?;
+        Config::parse(&base_text, file)
+            .map_err(|e| file_err(file, format!("table `config`: {}", strip_file(&e.to_string(), file))))?;
         // The axes, in the order of their keys.
         let mut axes = Vec::new();
         for (key, v) in &raw.axes {
@@ -320,8 +330,28 @@ impl Plan {
     }
 }
 
+/// A config error of a generated run's text on one line: its message, without the text's file
+/// name, line and snippet (they are those of the generated text, not of the campaign file).
 fn strip_file(e: &str, file: &str) -> String {
-    e.strip_prefix(&format!("{file}: ")).unwrap_or(e).to_string()
+    let e = e.strip_prefix(&format!("{file}: ")).unwrap_or(e);
+    if e.contains('\n') {
+        e.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or(e).trim().to_string()
+    } else {
+        e.to_string()
+    }
+}
+
+/// A TOML error of the campaign file itself on one line: where, and what.
+fn toml_line(e: &toml::de::Error, text: &str) -> String {
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("line {line}, column {column}: {}", e.message().trim())
+        }
+        None => e.message().trim().to_string(),
+    }
 }
 
 /// The text of a run's `config.toml`: every key of its configuration.
@@ -588,7 +618,7 @@ mod tests {
     #[test]
     fn bad_campaigns_are_one_clear_error() {
         for (text, want) in [
-            ("seeds = 1\ncolour = 2\n", "c.toml: unknown field `colour`"),
+            ("seeds = 1\ncolour = 2\n", "c.toml: line 2, column 1: unknown field `colour`"),
             ("seeds = 1\n[axes]\n\"planner.goals\" = []\n", "c.toml: axis `planner.goals`: an empty list"),
             (
                 "seeds = 1\n[axes]\n\"planner.goals\" = [\"many\"]\n",
