@@ -92,6 +92,11 @@ slurm-check:
 	$(CARGO) build --profile checked --locked --bin twin
 	tests/slurm/campaign.sh $(TARGET)/checked/twin .venv/bin/rerun
 
+# The golden bytes from builds for the baseline x86-64 and for this processor (target-cpu=native),
+# without Rerun, each in its own folder of the target directory.
+same-bytes:
+	tests/same_bytes_isa.sh $(abspath $(TARGET))
+
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)
 

@@ -11,7 +11,6 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use events::mcap_log::read_log;
 use events::Event;
 use std::path::PathBuf;
 use twin::map::MapConfig;
@@ -51,7 +50,23 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         return replay_ros2(a);
     }
     let file = a.log.display().to_string();
-    let log = read_log(&a.log)?;
+    // A log without its end (a killed run) is replayed as far as its complete chunks go.
+    let (log, cut) = events::mcap_log::read_log_or_cut(&a.log)?;
+    if let Some(cut) = &cut {
+        let last = log
+            .entries
+            .iter()
+            .map(|e| match e {
+                events::mcap_log::Entry::Event { event, .. } => event.time(),
+                events::mcap_log::Entry::Sweep { at, .. } => *at,
+            })
+            .max();
+        println!(
+            "{file}: {cut}: {} messages, replayed up to {}",
+            log.entries.len(),
+            last.map_or("the start".to_string(), |t| t.to_string())
+        );
+    }
     let other = match &a.map_config {
         Some(p) => {
             let recorded = twin::replay::RecordingHeader::from_log(&log, &file)?;

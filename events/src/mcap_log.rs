@@ -243,6 +243,92 @@ pub fn read_log(path: &Path) -> Result<Log, LogError> {
     read_log_from(&bytes, &file)
 }
 
+/// Where a log that lost its end (a killed writer: no summary, no footer) stops.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Cut {
+    /// The bytes of complete records kept, and the file's size.
+    pub kept: u64,
+    pub size: u64,
+    /// The complete chunks kept.
+    pub chunks: usize,
+    /// Why the rest was left: what is cut short there.
+    pub reason: String,
+}
+
+impl std::fmt::Display for Cut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "no footer: the log stops at byte {} of {} ({}); {} complete chunk{} read",
+            self.kept,
+            self.size,
+            self.reason,
+            self.chunks,
+            if self.chunks == 1 { "" } else { "s" }
+        )
+    }
+}
+
+/// Reads a whole MCAP log, or, if it ends without its footer (its writer was killed), every
+/// record up to the last complete one, each complete chunk checked, with where and why it stops.
+/// A log damaged anywhere but at its end is an error, as with [`read_log`].
+pub fn read_log_or_cut(path: &Path) -> Result<(Log, Option<Cut>), LogError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
+    read_log_or_cut_from(&bytes, &file)
+}
+
+pub fn read_log_or_cut_from(bytes: &[u8], file: &str) -> Result<(Log, Option<Cut>), LogError> {
+    if bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC) {
+        return Ok((read_log_from(bytes, file)?, None));
+    }
+    let bad = |reason: String| LogError::Mcap { file: file.into(), reason };
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(bad("not an MCAP file (no magic at its start)".into()));
+    }
+    let limit = bytes.len().saturating_mul(32).clamp(64 << 20, 4 << 30);
+    let (mut pos, mut chunks, mut records) = (mcap::MAGIC.len(), 0usize, 0usize);
+    let reason = loop {
+        let rest = &bytes[pos..];
+        if rest.is_empty() {
+            break "nothing after its last complete record".to_string();
+        }
+        let Some((head, body)) = rest.split_first_chunk::<9>() else {
+            break format!("a record's header cut short after {} bytes", rest.len());
+        };
+        let (op, len) = (head[0], u64::from_le_bytes(head[1..].try_into().expect("8 bytes")));
+        if len > body.len() as u64 {
+            let what = if op == mcap::records::op::CHUNK { "a chunk" } else { "a record" };
+            break format!("{what} of {len} bytes with {} left", body.len());
+        }
+        let body = &body[..len as usize];
+        match op {
+            mcap::records::op::FOOTER | mcap::records::op::DATA_END => {
+                return Err(bad(format!("record {records} ends the data, but the file does not end with the magic")));
+            }
+            mcap::records::op::CHUNK => {
+                check_chunk(body, limit).map_err(|e| bad(format!("record {records} (chunk {chunks}): {e}")))?;
+                chunks += 1;
+            }
+            _ => {}
+        }
+        records += 1;
+        pos += 9 + len as usize;
+    };
+    // The complete records, closed as a writer would close them with no summary: a data end
+    // (CRC 0: not checked), a footer pointing at no summary, the magic.
+    let mut whole = bytes[..pos].to_vec();
+    whole.push(mcap::records::op::DATA_END);
+    whole.extend_from_slice(&4u64.to_le_bytes());
+    whole.extend_from_slice(&0u32.to_le_bytes());
+    whole.push(mcap::records::op::FOOTER);
+    whole.extend_from_slice(&20u64.to_le_bytes());
+    whole.extend_from_slice(&[0u8; 20]);
+    whole.extend_from_slice(mcap::MAGIC);
+    let log = read_log_from(&whole, file)?;
+    Ok((log, Some(Cut { kept: pos as u64, size: bytes.len() as u64, chunks, reason })))
+}
+
 /// The fuzz build (`cfg(fuzzing)`, set by cargo-fuzz) reads past damaged CRCs, so that its
 /// mutations reach the decoders behind them; every other build checks them.
 const CHECK_CRCS: bool = !cfg!(fuzzing);
@@ -429,6 +515,39 @@ mod tests {
         assert_eq!(back.entries[1], Entry::Sweep { topic: "/st/sweeps".into(), at: SimTime(6000), sweep });
         assert_eq!(back.metadata["twin.config"]["map"], "{}");
         assert_eq!(back.metadata["twin"]["events_version"], VERSION.to_string());
+    }
+
+    #[test]
+    fn a_log_without_its_end_is_read_to_its_last_chunk() {
+        // Enough events for several chunks.
+        let many: Vec<Event> = (0..40_000)
+            .map(|i| Event::GoalBlocked { time: SimTime(i * 1000), goal: i as usize, retry: i % 2 == 0 })
+            .collect();
+        let whole = write(&many);
+        let (log, cut) = read_log_or_cut_from(&whole, "whole.mcap").unwrap();
+        assert!(cut.is_none() && log.entries.len() == many.len());
+        let half = &whole[..whole.len() / 2];
+        assert!(read_log_from(half, "half.mcap").is_err());
+        let (log, cut) = read_log_or_cut_from(half, "half.mcap").unwrap();
+        let cut = cut.unwrap();
+        assert!(cut.chunks >= 1 && cut.kept < half.len() as u64 && cut.size == half.len() as u64, "{cut}");
+        assert!(cut.to_string().starts_with("no footer: the log stops at byte "), "{cut}");
+        // What is read is a prefix of what was written.
+        let events: Vec<Event> = log.events().into_iter().map(|(_, e)| e).collect();
+        assert!(!events.is_empty() && events.len() < many.len());
+        assert_eq!(events[..], many[..events.len()]);
+        // A damaged chunk before the end is still an error: the first chunk's uncompressed size
+        // made one more.
+        let mut bad = half.to_vec();
+        let mut p = mcap::MAGIC.len();
+        while bad[p] != mcap::records::op::CHUNK {
+            p += 9 + u64::from_le_bytes(bad[p + 1..p + 9].try_into().unwrap()) as usize;
+        }
+        bad[p + 9 + 16] = bad[p + 9 + 16].wrapping_add(1);
+        match read_log_or_cut_from(&bad, "bad.mcap") {
+            Ok(_) => panic!("a damaged chunk was read"),
+            Err(e) => assert!(e.to_string().starts_with("bad.mcap: record "), "{e}"),
+        }
     }
 
     #[test]
