@@ -14,8 +14,9 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use twin::experiment::aggregate::SeedFigures;
+use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, CHECKPOINT, JOURNAL};
 use twin::experiment::report::{day_of, Aggregate, Analysis, Conditions, Variant};
-use twin::experiment::{run_experiment, Config, Strategy};
+use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
 use twin::world::{SensorPreset, World};
 use viewers::{band_plot, hour_bars, line_plot, Band, Series, SO_COLOR, ST_COLOR};
 
@@ -99,6 +100,10 @@ pub struct RunArgs {
     /// Output directory (default: runs/<config name, or "default">).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Go on with the run stopped in DIR (killed, or its machine gone) from its last checkpoint
+    /// (every midnight inside a run): the finished folder is what the run uninterrupted writes.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "seed", "seeds", "days", "activity", "sensor", "ablations", "out", "aggregate_only"])]
+    pub resume: Option<PathBuf>,
     /// Viewers (Foxglove's point clouds, Rerun's sweeps) draw one hit point in this many of
     /// each sweep; 0: no points (the log keeps every ray either way).
     #[arg(long, default_value_t = 20)]
@@ -122,6 +127,11 @@ fn parse_seeds(text: &str) -> Result<Vec<u64>> {
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
+    if let Some(dir) = &a.resume {
+        let wall = resume(dir)?;
+        println!("resumed and finished: report in {} ({wall:.1} s)", dir.join("report.md").display());
+        return Ok(());
+    }
     let mut cfg = match &a.config {
         Some(p) => Config::load(p)?,
         None => Config::default(),
@@ -349,6 +359,38 @@ fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {
     std::fs::write(&p, serde_json::to_string_pretty(&map)?).with_context(|| format!("{}: cannot write", p.display()))
 }
 
+fn robot_names(strategies: &[Strategy]) -> Vec<String> {
+    strategies.iter().map(|s| s.name().to_lowercase()).collect()
+}
+
+/// What every checkpoint of a run shares.
+fn base_checkpoint(cfg: &Config, opts: &RunOpts) -> Checkpoint {
+    Checkpoint {
+        program: twin::experiment::checkpoint::PROGRAM.into(),
+        config: twin::campaign::config_text(cfg),
+        logs: match opts.logs {
+            Logs::None => "none",
+            Logs::Mcap => "mcap",
+            Logs::All => "all",
+        }
+        .into(),
+        view_stride: opts.view_stride as u64,
+        day: 0,
+        items: 0,
+        robots: Vec::new(),
+    }
+}
+
+fn states_of(c: Checkpoint) -> Vec<Vec<u8>> {
+    c.robots.into_iter().map(|(_, s)| s).collect()
+}
+
+fn report_checkpoint_error(c: &Collector) {
+    if let Some(e) = c.error.lock().expect("the error").as_ref() {
+        eprintln!("warning: a checkpoint could not be written ({e}); the run itself is whole");
+    }
+}
+
 /// Where to look at a run's results.
 fn print_open(dir: &Path, logs: Logs) {
     println!("open the results of {}:", dir.display());
@@ -416,6 +458,63 @@ fn aggregate_plots(agg: &Aggregate, out: &Path) -> Result<Vec<(&'static str, &'s
 /// One run (one seed) into `out`: its report, and with `logs` its MCAP log, Rerun recording,
 /// event files and maps. Its figures and its wall time.
 pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures, f64)> {
+    run_one_from(cfg, out, opts, None)
+}
+
+/// A stopped run to go on from: its last checkpoint, and the items of its stream before it.
+pub struct Resumed {
+    pub checkpoint: Checkpoint,
+    pub items: Vec<(String, events::sink::Emitted)>,
+}
+
+/// Reads the checkpoint of the run in `dir` (and its journal, for a run with logs).
+pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
+    let checkpoint = twin::experiment::checkpoint::read(&dir.join(CHECKPOINT))?;
+    let config_path = dir.join("config.toml");
+    let on_disk =
+        std::fs::read_to_string(&config_path).with_context(|| format!("{}: cannot read", config_path.display()))?;
+    if on_disk != checkpoint.config {
+        bail!("{}: not the configuration of {}", config_path.display(), dir.join(CHECKPOINT).display());
+    }
+    let cfg = Config::parse(&checkpoint.config, &config_path.display().to_string())?;
+    let logs = match checkpoint.logs.as_str() {
+        "none" => Logs::None,
+        "mcap" => Logs::Mcap,
+        _ => Logs::All,
+    };
+    let items = if logs.any() {
+        twin::experiment::checkpoint::read_journal(&dir.join(JOURNAL), checkpoint.items)?
+    } else {
+        Vec::new()
+    };
+    let strategies: Vec<Strategy> =
+        checkpoint.robots.iter().map(|(n, _)| if n == "so" { Strategy::So } else { Strategy::St }).collect();
+    let opts = RunOptsOwned { strategies, logs, view_stride: checkpoint.view_stride as usize };
+    Ok((cfg, opts, Resumed { checkpoint, items }))
+}
+
+/// [`RunOpts`] that own their strategies (a resumed run's, from its checkpoint).
+pub struct RunOptsOwned {
+    pub strategies: Vec<Strategy>,
+    pub logs: Logs,
+    pub view_stride: usize,
+}
+
+/// `twin run --resume DIR`: the run in `dir` goes on from its last checkpoint.
+pub fn resume(dir: &Path) -> Result<f64> {
+    let (cfg, o, resumed) = read_resumed(dir)?;
+    eprintln!(
+        "{}: resuming at the start of day {} ({} items of its stream given again to its logs)",
+        dir.display(),
+        resumed.checkpoint.day + 1,
+        resumed.items.len()
+    );
+    let opts = RunOpts { strategies: &o.strategies, logs: o.logs, view_stride: o.view_stride, quiet: false };
+    Ok(run_one_from(&cfg, dir, &opts, Some(resumed))?.1)
+}
+
+/// [`run_one`], or going on from a checkpoint.
+pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Resumed>) -> Result<(SeedFigures, f64)> {
     let wall = Instant::now();
     let world = World::new(cfg.world_file()?);
     let activity = cfg.activity(&world)?;
@@ -447,6 +546,10 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures,
         }
         twin::experiment::run_shared(cfg, &world, &activity, progress)?
     } else if opts.logs.any() {
+        // The journal of the stream (for a resume) goes first: then the logs.
+        let items = resumed.as_ref().map_or(&[][..], |r| &r.items[..]);
+        let mut journal = Journal::create(out, items)?;
+        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, Some(&journal));
         let mut mcap = open_mcap(&mcap_path, cfg, &world, opts.view_stride)?;
         #[cfg(feature = "rerun")]
         let mut rrd = match opts.logs.rerun() {
@@ -459,8 +562,27 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures,
         if let Some(r) = rrd.as_mut() {
             sinks.push(r);
         }
-        let results =
-            run_experiment(cfg, &world, &activity, opts.strategies, progress, &mut events::sink::Fanout(sinks))?;
+        // A resumed run: its logs are given again what they took before the checkpoint.
+        let mut logs = events::sink::Fanout(sinks);
+        for (robot, item) in items {
+            events::sink::EventSink::emit(&mut logs, robot, item.clone())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+        }
+        let events::sink::Fanout(mut sinks) = logs;
+        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
+        let control = RunControl { checkpoint: Some(&hook), resume: resumed.map(|r| states_of(r.checkpoint)) };
+        sinks.insert(0, &mut journal);
+        let results = run_experiment_with(
+            cfg,
+            &world,
+            &activity,
+            opts.strategies,
+            progress,
+            &mut events::sink::Fanout(sinks),
+            &control,
+        )?;
+        journal.finish()?;
+        report_checkpoint_error(&collector);
         mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
         #[cfg(feature = "rerun")]
         if let Some(r) = rrd {
@@ -468,7 +590,20 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures,
         }
         results
     } else {
-        run_experiment(cfg, &world, &activity, opts.strategies, progress, &mut events::sink::NullSink)?
+        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, None);
+        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
+        let control = RunControl { checkpoint: Some(&hook), resume: resumed.map(|r| states_of(r.checkpoint)) };
+        let results = run_experiment_with(
+            cfg,
+            &world,
+            &activity,
+            opts.strategies,
+            progress,
+            &mut events::sink::NullSink,
+            &control,
+        )?;
+        report_checkpoint_error(&collector);
+        results
     };
     bar.finish_and_clear();
     let run_s = wall.elapsed().as_secs_f64();
@@ -577,6 +712,13 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<(SeedFigures,
     }
     if !viewers::fonts_found() && !opts.quiet {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
+    }
+    // The run is over: its checkpoint and journal go (timings.json, written last, says it is whole).
+    for f in [CHECKPOINT, JOURNAL] {
+        let p = out.join(f);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("{}: cannot remove", p.display()))?;
+        }
     }
     let total_s = wall.elapsed().as_secs_f64();
     write_timings(out, &[("experiment_s", run_s), ("wall_s", total_s)])?;

@@ -171,7 +171,7 @@ impl Event {
 /// return; 65535: nothing within the maximum range). 2 bytes a ray: a 100,000-ray sweep is
 /// 200 kB before compression, against 1.6 MB for its end points, and the twin rebuilds the rays
 /// from it bit for bit.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SweepData {
     /// When the sweep was taken.
     pub time: SimTime,

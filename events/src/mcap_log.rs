@@ -297,6 +297,9 @@ pub fn read_log_or_cut_from(bytes: &[u8], file: &str) -> Result<(Log, Option<Cut
             break format!("a record's header cut short after {} bytes", rest.len());
         };
         let (op, len) = (head[0], u64::from_le_bytes(head[1..].try_into().expect("8 bytes")));
+        if len == u64::MAX && op == mcap::records::op::CHUNK {
+            break format!("a chunk still being written ({} bytes of it)", body.len());
+        }
         if len > body.len() as u64 {
             let what = if op == mcap::records::op::CHUNK { "a chunk" } else { "a record" };
             break format!("{what} of {len} bytes with {} left", body.len());

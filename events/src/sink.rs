@@ -12,7 +12,7 @@ use crate::{Event, SimTime, SweepData};
 use std::sync::mpsc::{Receiver, SyncSender};
 
 /// One item of a robot's stream.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Emitted {
     /// An event of the robot's day.
     Event(Event),

@@ -64,7 +64,7 @@ pub fn visible_truth(truth: &[bool], geom: &GridGeometry, out: &mut Vec<u8>) {
 /// The voxelized truth and visible truth of the office at a time, made again only when the scene
 /// changed (an object's state, its pose noise or the door): the real week changes at most every
 /// half-hour.
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct TruthCache {
     key: Option<Vec<u64>>,
     /// Occupied per cell (the whole volume of every box).
@@ -121,7 +121,7 @@ pub fn dynamic_cells(world: &World, activity: &Activity, geom: &GridGeometry, sl
 /// What a strategy's map said at one slot, for scoring after the run: which cells it predicted
 /// occupied (p > 0.5), one bit per cell. Which cells it had observed is given by
 /// [`SlotMaps::first_seen`].
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SlotMaps {
     /// The slot times, in order.
     pub times: Vec<SimTime>,
@@ -241,7 +241,7 @@ pub struct ChangeCount {
 }
 
 /// The last-observed map before a tour, to count its changes at the end.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct TourSnapshot {
     states: Vec<CellState>,
     truth_at_obs: Vec<u8>,
@@ -278,7 +278,7 @@ impl TourSnapshot {
 
 /// What is known of a map's observations, for the metrics: per cell the true state at its last
 /// observation, and the slot it was first observed in.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Bookkeeping {
     /// Per cell: 0 never seen, 1 free, 2 occupied (in truth, when last observed).
     pub truth_at_obs: Vec<u8>,

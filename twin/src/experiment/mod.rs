@@ -18,6 +18,7 @@
 //!   the reports; [`config`]: the run's file.
 
 pub mod aggregate;
+pub mod checkpoint;
 pub mod config;
 pub mod metrics;
 pub mod records;
@@ -47,17 +48,65 @@ pub fn run_experiment(
     progress: impl Fn(u64, u64) + Sync,
     sink: &mut dyn EventSink,
 ) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
+    run_experiment_with(cfg, world, activity, strategies, progress, sink, &RunControl::default())
+}
+
+/// (day, robot index, state, items emitted): see [`RunControl::checkpoint`].
+pub type CheckpointHook<'h> = dyn Fn(u32, usize, Vec<u8>, u64) + Sync + 'h;
+
+/// Checkpoints and resumption of [`run_experiment_with`].
+#[derive(Default)]
+pub struct RunControl<'c> {
+    /// Called at every midnight inside the run with the day, the robot (its index in the
+    /// strategies), its state and the items it had given the sink (`checkpoint::Collector::offer`).
+    pub checkpoint: Option<&'c CheckpointHook<'c>>,
+    /// Each robot's state to go on from (in the strategies' order), from a checkpoint.
+    pub resume: Option<Vec<Vec<u8>>>,
+}
+
+/// [`run_experiment`], with checkpoints at every midnight, or going on from one.
+pub fn run_experiment_with(
+    cfg: &Config,
+    world: &World,
+    activity: &Activity,
+    strategies: &[Strategy],
+    progress: impl Fn(u64, u64) + Sync,
+    sink: &mut dyn EventSink,
+    control: &RunControl,
+) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
     let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
     let total = per_run * strategies.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    let one = |s: Strategy, sink: Box<dyn EventSink + Send>| -> Result<report::StrategyResult, crate::map::MapError> {
+    if let Some(r) = &control.resume {
+        if r.len() != strategies.len() {
+            return Err(crate::map::MapError::Checkpoint(format!(
+                "a checkpoint of {} robots for a run of {}",
+                r.len(),
+                strategies.len()
+            )));
+        }
+    }
+    let one = |k: usize,
+               s: Strategy,
+               sink: Box<dyn EventSink + Send>|
+     -> Result<report::StrategyResult, crate::map::MapError> {
         let offset = match s {
             Strategy::St => 0,
             Strategy::So => 1,
         };
         let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
         run.sink = sink;
-        run.run_with(|_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total))?;
+        if let Some(hook) = control.checkpoint {
+            run.on_midnight = Some(Box::new(move |day, state, emitted| hook(day, k, state, emitted)));
+        }
+        let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
+        match &control.resume {
+            Some(states) => {
+                run.restore_state(&states[k]).map_err(crate::map::MapError::Checkpoint)?;
+                run.resume_with(tick)?;
+            }
+            None => run.run_with(tick)?,
+        }
         Ok(report::StrategyResult {
             strategy: s,
             record: run.record,
@@ -75,9 +124,11 @@ pub fn run_experiment(
         let handles: Vec<_> = strategies
             .iter()
             .zip(senders)
-            .map(|(&s, tx)| {
+            .enumerate()
+            .map(|(k, (&s, tx))| {
                 let sink: Box<dyn EventSink + Send> = if enabled { Box::new(tx) } else { Box::new(NullSink) };
-                scope.spawn(move || one(s, sink))
+                let one = &one;
+                scope.spawn(move || one(k, s, sink))
             })
             .collect();
         // The senders not given to a robot are dropped with the disabled robots' sinks.

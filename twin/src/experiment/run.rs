@@ -6,13 +6,14 @@
 //! (Just over 600 lines: the step handler is one state machine over `Run`'s private state, and
 //! splitting it would scatter the tour's steps; a test of blocked goals is here.)
 
+mod state;
 mod telemetry;
 
 use super::metrics;
 use super::records::{Record, SlotError, Summary, Table1Sample, TourRecord};
 use super::{Config, Strategy};
 use crate::explore::{Executioner, Next, Plan, Planner, ReachabilityMap, Scheduler};
-use crate::kernel::{EventQueue, Seeds, SimTime, Stream, MINUTE_MS};
+use crate::kernel::{EventQueue, Seeds, SimTime, Stream, DAY_MS, MINUTE_MS};
 use crate::map::{InfoMap, Map4D, RayTree};
 use crate::robot::nav::NavMap;
 use crate::robot::{Battery, RobotConfig};
@@ -23,7 +24,7 @@ use events::Event;
 use telemetry::turning_points;
 
 /// The kernel's internal events.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Step {
     Slot(u32),
     Undocked,
@@ -32,6 +33,9 @@ enum Step {
     SweepDone(usize),
     AtDock,
 }
+
+/// What a run calls at every midnight inside it: (day, state, items emitted).
+pub type MidnightHook<'a> = Box<dyn FnMut(u32, Vec<u8>, u64) + Send + 'a>;
 
 /// One robot in one office, for a run.
 pub struct Run<'a> {
@@ -80,6 +84,14 @@ pub struct Run<'a> {
     /// The name of the robot's stream.
     name: String,
     pub summary: Summary,
+    /// Items given to the sink so far.
+    emitted: u64,
+    /// The next midnight (a day number) at which `on_midnight` is called.
+    next_midnight: i64,
+    /// Called at every midnight inside the run (day d >= 1), before the first step of day d,
+    /// with d, the robot's state then ([`Run::save_state`]) and the items it had given its sink:
+    /// what a checkpoint keeps.
+    pub on_midnight: Option<MidnightHook<'a>>,
 }
 
 impl<'a> Run<'a> {
@@ -158,6 +170,9 @@ impl<'a> Run<'a> {
             door_open: None,
             name,
             summary: Summary::default(),
+            emitted: 0,
+            next_midnight: 1,
+            on_midnight: None,
         })
     }
 
@@ -194,9 +209,27 @@ impl<'a> Run<'a> {
     }
 
     /// Runs every slot, calling `slot_done(slot)` as each slot starts.
-    pub fn run_with(&mut self, mut slot_done: impl FnMut(u32)) -> Result<(), crate::map::MapError> {
+    pub fn run_with(&mut self, slot_done: impl FnMut(u32)) -> Result<(), crate::map::MapError> {
         self.start();
-        while self.step(&mut slot_done)? {}
+        self.resume_with(slot_done)
+    }
+
+    /// Goes on from the state the run is in (after [`Run::restore_state`]: from its checkpoint)
+    /// to the end, calling `slot_done(slot)` as each slot starts.
+    pub fn resume_with(&mut self, mut slot_done: impl FnMut(u32)) -> Result<(), crate::map::MapError> {
+        let days = self.cfg.experiment.days;
+        while let Some(t) = self.queue.peek_time() {
+            while self.on_midnight.is_some() && self.next_midnight < days && t.ms() >= self.next_midnight * DAY_MS {
+                let day = self.next_midnight as u32;
+                self.next_midnight += 1;
+                let state = self.save_state();
+                let emitted = self.emitted;
+                if let Some(hook) = self.on_midnight.as_mut() {
+                    hook(day, state, emitted);
+                }
+            }
+            self.step(&mut slot_done)?;
+        }
         self.finish();
         match self.sink_error.take() {
             Some(e) => Err(e.into()),

@@ -21,7 +21,7 @@ pub enum Next {
 
 /// The Executioner of one tour: its goals in the order driven, the next one, and when the slot
 /// ends.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Executioner {
     goals: Vec<[f64; 2]>,
     next: usize,

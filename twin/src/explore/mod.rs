@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 const MEMORY: u8 = 5;
 
 /// The reachability map: a 2D grid of 0.5 m cells over the office.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReachabilityMap {
     pub grid: Grid2,
     /// Per cell: the last attempts as bits (1 = success, newest lowest), and how many there are.

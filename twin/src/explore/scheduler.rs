@@ -14,7 +14,7 @@ pub struct DaySchedule {
 
 /// The Scheduler of one robot: which slots are its own, how many tours a day, its random stream,
 /// and the tours of the day in progress.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Scheduler {
     /// The robot is allotted the slots s with s % every == offset % every.
     every: u32,

@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BinaryHeap};
 pub struct EventId(u64);
 
 /// A queue of events of type `E`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct EventQueue<E> {
     order: BinaryHeap<Reverse<(SimTime, u64)>>,
     pending: BTreeMap<u64, E>,

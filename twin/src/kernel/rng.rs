@@ -34,7 +34,7 @@ impl Seeds {
 }
 
 /// One component's random stream.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Stream(ChaCha12Rng);
 
 impl Stream {

@@ -109,7 +109,7 @@ impl FieldOfView {
 /// visited. The grid is surrounded, in x and y, by a margin as wide as the sensor's range, of
 /// cells that stop rays and hold nothing (−0.0): a ray that leaves the grid stops there, exactly
 /// as if it had been cut off, so the walk needs no bounds check. Built by [`RayTree::info_map`].
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct InfoMap {
     /// ±I(p) per cell of the padded grid (x fastest).
     pub cells: Vec<f32>,

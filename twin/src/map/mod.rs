@@ -42,6 +42,9 @@ pub enum MapError {
     /// The run's event sink (its log) failed.
     #[error("event log: {0}")]
     Sink(#[from] events::sink::SinkError),
+    /// A run's checkpoint that cannot be used.
+    #[error("{0}")]
+    Checkpoint(String),
 }
 
 /// The map's configuration (`[map]` in a config file).

@@ -34,6 +34,26 @@ fn grow<T>(v: &mut Vec<T>, stride: usize) {
     }
 }
 
+/// A pool serialized with its capacity (a run's checkpoint): the map's memory figure counts
+/// capacity, which a resumed run must find as the run left it.
+mod keep_capacity {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<T: Serialize, S: Serializer>(v: &Vec<T>, s: S) -> Result<S::Ok, S::Error> {
+        (v.capacity() as u64, v).serialize(s)
+    }
+
+    pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(d: D) -> Result<Vec<T>, D::Error> {
+        let (cap, mut v): (u64, Vec<T>) = Deserialize::deserialize(d)?;
+        let cap = usize::try_from(cap).map_err(serde::de::Error::custom)?;
+        if cap < v.len() || cap > v.len().saturating_mul(2).max(1 << 20) {
+            return Err(serde::de::Error::custom(format!("a pool of {} records with a capacity of {cap}", v.len())));
+        }
+        v.reserve_exact(cap - v.len());
+        Ok(v)
+    }
+}
+
 /// A 64-bit mix (the finaliser of SplitMix64).
 #[inline]
 pub(crate) fn mix64(mut x: u64) -> u64 {
@@ -63,36 +83,46 @@ fn content_hash(tag: u64, counts: [u32; 2], sums: &[f32]) -> u64 {
 }
 
 /// Per history: what it moves to in the current sweep.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct Next {
     /// The sweep (`Records::sweep`) in which `to` was made; 0 never.
     sweep: u32,
     to: u32,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Records {
     k: usize,
     /// Uniform histories: observation count, cells referring to it (0: free), Re Σe, Im Σe over
     /// the K candidates (2K floats), and what it moves to in the current sweep.
+    #[serde(with = "keep_capacity")]
     hist_n: Vec<u32>,
+    #[serde(with = "keep_capacity")]
     hist_refs: Vec<u32>,
+    #[serde(with = "keep_capacity")]
     hist_bal: Vec<f32>,
+    #[serde(with = "keep_capacity")]
     hist_next: Vec<Next>,
     /// A hash of each history's content (count and sums' bits), for the map's digest.
+    #[serde(with = "keep_capacity")]
     hist_hash: Vec<u64>,
     /// Histories no cell refers to, reused last first.
+    #[serde(with = "keep_capacity")]
     free: Vec<u32>,
     uniform_cells: usize,
     /// The current sweep (1, 2, …), and the history of the cells it observes for the first time.
     sweep: u32,
     first: Next,
     /// While a map is loaded: the history of each (count, Σe bits) seen so far.
+    #[serde(skip)]
     restoring: HashMap<(u32, Vec<u32>), u32>,
     /// Mixed cells: [observations, occupied], and Re Σe, Im Σe, Re Σs·e, Im Σs·e (4K floats).
+    #[serde(with = "keep_capacity")]
     mix_counts: Vec<[u32; 2]>,
+    #[serde(with = "keep_capacity")]
     mix_sums: Vec<f32>,
     /// A hash of each mixed record's content, for the map's digest.
+    #[serde(with = "keep_capacity")]
     mix_hash: Vec<u64>,
 }
 

@@ -13,7 +13,7 @@ use std::collections::BinaryHeap;
 const BAND: (f64, f64) = (0.02, 1.5);
 
 /// A uniform 2D grid over a rectangle of the floor: cells addressed row-major (x fastest).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Grid2 {
     pub origin: [f64; 2],
     pub resolution: f64,

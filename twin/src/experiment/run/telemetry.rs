@@ -29,8 +29,9 @@ impl Run<'_> {
     /// Gives the sink an item (after an error of the sink, nothing more).
     pub(super) fn send(&mut self, item: Emitted) {
         if self.sink_error.is_none() {
-            if let Err(e) = self.sink.emit(&self.name, item) {
-                self.sink_error = Some(e);
+            match self.sink.emit(&self.name, item) {
+                Ok(()) => self.emitted += 1,
+                Err(e) => self.sink_error = Some(e),
             }
         }
     }

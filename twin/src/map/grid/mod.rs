@@ -59,7 +59,7 @@ impl CellState {
 
 /// A block of 8×8×8 cells: the per-cell learning-record slots and last states, and the
 /// prediction records once the block has a cell seen in both states.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Block {
     /// Index of the cell's learning record in the pool, `NONE` if never observed.
     slot: Box<[u32]>,
@@ -70,7 +70,7 @@ struct Block {
 }
 
 /// The prediction records of a block's cells: α0 and the `order` chosen components.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Pred {
     alpha0: Box<[f32]>,
     /// Component `i` of cell `l` at `i * BLOCK_CELLS + l`.
@@ -120,7 +120,7 @@ impl Block {
 }
 
 /// How a cell's periodic components are chosen among the candidates.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Components {
     /// The paper's plain model: the `order` strongest components, however weak.
     Plain,
@@ -143,8 +143,9 @@ impl Components {
     }
 }
 
-/// The spatio-temporal occupancy grid (the paper's 4D map).
-#[derive(Clone, Debug)]
+/// The spatio-temporal occupancy grid (the paper's 4D map). Serializable whole, layout
+/// included (a run's checkpoint): what a saved map file (`store`) keeps is its content.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Map4D {
     geom: GridGeometry,
     periods: Vec<Period>,
@@ -157,7 +158,9 @@ pub struct Map4D {
     records: Records,
     /// Per-sweep scratch over the box of the cells a sweep can touch: 0 unseen, 1 seen free,
     /// 2 seen occupied; and the cells where rays hit.
+    #[serde(skip)]
     marks: integrate::Marks,
+    #[serde(skip)]
     hits: Vec<u32>,
     /// Threads that walk a sweep's rays (results do not depend on it).
     threads: usize,

@@ -1,0 +1,383 @@
+//! A run's checkpoints: at every midnight inside the run, both robots' whole state
+//! (`Run::save_state`) and how far the run's stream had gone, in `checkpoint.bin` (versioned and
+//! checksummed like a map file, written whole or not at all); and `run.journal`, the stream the
+//! run's sinks (its MCAP log, its Rerun recording) were given, so that a resumed run gives its
+//! sinks again exactly what they took before the checkpoint (the MCAP log rewritten from it) and
+//! then goes on. Both files are removed when the run ends.
+//!
+//! `checkpoint.bin`: the magic `TWINCKPT`, the format version (u32), the payload's length (u64)
+//! and CRC-32 (u32), little-endian, then the payload ([`Checkpoint`], postcard).
+//! `run.journal`: a zstd stream of items, each its length (u32), then the robot's name (a length
+//! byte and the name), a kind byte and the item: an event as JSON (its vocabulary is internally
+//! tagged, which postcard does not read), a sweep as its time (i64) and `SweepData` bytes, the rest
+//! as postcard.
+
+use events::sink::{Emitted, EventSink, SinkError};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+pub const CHECKPOINT: &str = "checkpoint.bin";
+pub const JOURNAL: &str = "run.journal";
+const MAGIC: &[u8; 8] = b"TWINCKPT";
+/// The checkpoint format this program writes and reads.
+pub const VERSION: u32 = 1;
+/// The program that wrote a checkpoint: a checkpoint resumes only in the same program.
+pub const PROGRAM: &str = concat!("twin ", env!("CARGO_PKG_VERSION"));
+
+/// A checkpoint that cannot be used: the file and the problem.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {reason}")]
+pub struct CheckpointError {
+    pub file: String,
+    pub reason: String,
+}
+
+/// What a checkpoint holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The program that wrote it.
+    pub program: String,
+    /// The run's configuration (`config.toml`'s text) and how it was run.
+    pub config: String,
+    pub logs: String,
+    pub view_stride: u64,
+    /// The day that starts at the checkpoint (its midnight), and the items of the run's stream
+    /// given to its sinks before it.
+    pub day: u32,
+    pub items: u64,
+    /// Each robot's name and state, in the order of the run's strategies.
+    pub robots: Vec<(String, Vec<u8>)>,
+}
+
+fn err(file: &Path, reason: impl Into<String>) -> CheckpointError {
+    CheckpointError { file: file.display().to_string(), reason: reason.into() }
+}
+
+/// Writes `c` to `path` through a temporary file renamed into place.
+pub fn write(path: &Path, c: &Checkpoint) -> Result<(), CheckpointError> {
+    let payload = postcard::to_stdvec(c).map_err(|e| err(path, e.to_string()))?;
+    let mut bytes = Vec::with_capacity(payload.len() + 24);
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&VERSION.to_le_bytes());
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    bytes.extend_from_slice(&payload);
+    let tmp = path.with_extension("partial");
+    let mut f = std::fs::File::create(&tmp).map_err(|e| err(&tmp, e.to_string()))?;
+    f.write_all(&bytes).and_then(|_| f.sync_all()).map_err(|e| err(&tmp, e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(path, e.to_string()))
+}
+
+/// Reads a checkpoint, checking its magic, version, length, checksum and program.
+pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| err(path, format!("{e} (no checkpoint: the run was not stopped after a midnight)")))?;
+    if bytes.len() < 24 || &bytes[..8] != MAGIC {
+        return Err(err(path, "not a checkpoint of twin (no TWINCKPT magic)"));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != VERSION {
+        return Err(err(path, format!("checkpoint format version {version}; this program reads version {VERSION}")));
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    let payload = &bytes[24..];
+    if payload.len() as u64 != len {
+        return Err(err(
+            path,
+            format!("{} bytes of payload where the header says {len}: the file is damaged", payload.len()),
+        ));
+    }
+    if crc32fast::hash(payload) != crc {
+        return Err(err(path, "the checksum does not match: the file is damaged"));
+    }
+    let c: Checkpoint =
+        postcard::from_bytes(payload).map_err(|e| err(path, format!("the payload does not read: {e}")))?;
+    if c.program != PROGRAM {
+        return Err(err(
+            path,
+            format!(
+                "written by {}; this is {PROGRAM}: a checkpoint resumes only in the program that wrote it",
+                c.program
+            ),
+        ));
+    }
+    Ok(c)
+}
+
+/// Reads the first `n` items of a journal (written by [`Journal`]).
+pub fn read_journal(path: &Path, n: u64) -> Result<Vec<(String, Emitted)>, CheckpointError> {
+    let f = std::fs::File::open(path).map_err(|e| err(path, e.to_string()))?;
+    let mut z = zstd::stream::read::Decoder::new(std::io::BufReader::new(f)).map_err(|e| err(path, e.to_string()))?;
+    let mut items = Vec::with_capacity(n.min(1 << 20) as usize);
+    let mut buf = Vec::new();
+    for k in 0..n {
+        let mut len = [0u8; 4];
+        z.read_exact(&mut len).map_err(|e| err(path, format!("item {k} of the {n} the checkpoint needs: {e}")))?;
+        buf.resize(u32::from_le_bytes(len) as usize, 0);
+        z.read_exact(&mut buf).map_err(|e| err(path, format!("item {k} of the {n} the checkpoint needs: {e}")))?;
+        items.push(decode(&buf).map_err(|e| err(path, format!("item {k}: {e}")))?);
+    }
+    Ok(items)
+}
+
+fn encode(robot: &str, item: &Emitted, out: &mut Vec<u8>) -> Result<(), String> {
+    out.push(u8::try_from(robot.len()).map_err(|_| "a robot's name of more than 255 bytes")?);
+    out.extend_from_slice(robot.as_bytes());
+    match item {
+        Emitted::Event(e) => {
+            out.push(0);
+            serde_json::to_writer(&mut *out, e).map_err(|e| e.to_string())?;
+        }
+        Emitted::Sweep { at, data } => {
+            out.push(1);
+            out.extend_from_slice(&at.ms().to_le_bytes());
+            out.extend_from_slice(&data.to_bytes());
+        }
+        other => {
+            out.push(2);
+            out.extend_from_slice(&postcard::to_stdvec(other).map_err(|e| e.to_string())?);
+        }
+    }
+    Ok(())
+}
+
+fn decode(b: &[u8]) -> Result<(String, Emitted), String> {
+    let short = || "cut short".to_string();
+    let (&n, rest) = b.split_first().ok_or_else(short)?;
+    let name = rest.get(..n as usize).ok_or_else(short)?;
+    let robot = String::from_utf8(name.to_vec()).map_err(|e| e.to_string())?;
+    let (&kind, body) = rest[n as usize..].split_first().ok_or_else(short)?;
+    let item = match kind {
+        0 => Emitted::Event(serde_json::from_slice(body).map_err(|e| e.to_string())?),
+        1 => {
+            let (at, data) = body.split_first_chunk::<8>().ok_or_else(short)?;
+            Emitted::Sweep { at: events::SimTime(i64::from_le_bytes(*at)), data: events::SweepData::from_bytes(data)? }
+        }
+        2 => postcard::from_bytes(body).map_err(|e| e.to_string())?,
+        k => return Err(format!("item kind {k}")),
+    };
+    Ok((robot, item))
+}
+
+/// Checkpoints waiting for the journal to reach them: (items, checkpoint).
+type Pending = Arc<Mutex<VecDeque<Checkpoint>>>;
+
+/// The journal of a run's stream, as a sink placed before the run's other sinks: it writes each
+/// item, and each checkpoint once every item before it is written and flushed.
+pub struct Journal {
+    z: Option<zstd::stream::write::Encoder<'static, std::io::BufWriter<std::fs::File>>>,
+    path: PathBuf,
+    checkpoint: PathBuf,
+    written: u64,
+    pending: Pending,
+    buf: Vec<u8>,
+}
+
+impl Journal {
+    /// A journal at `dir/run.journal`, starting with `items` (those of a resumed run).
+    pub fn create(dir: &Path, items: &[(String, Emitted)]) -> Result<Journal, CheckpointError> {
+        let path = dir.join(JOURNAL);
+        let f = std::fs::File::create(&path).map_err(|e| err(&path, e.to_string()))?;
+        let z =
+            zstd::stream::write::Encoder::new(std::io::BufWriter::new(f), 1).map_err(|e| err(&path, e.to_string()))?;
+        let mut j = Journal {
+            z: Some(z),
+            checkpoint: dir.join(CHECKPOINT),
+            path,
+            written: 0,
+            pending: Arc::new(Mutex::new(VecDeque::new())),
+            buf: Vec::new(),
+        };
+        for (robot, item) in items {
+            j.append(robot, item).map_err(|e| err(&j.path, e.0))?;
+        }
+        Ok(j)
+    }
+
+    /// Where checkpoints are handed to this journal.
+    pub fn pending(&self) -> Pending {
+        self.pending.clone()
+    }
+
+    fn append(&mut self, robot: &str, item: &Emitted) -> Result<(), SinkError> {
+        self.buf.clear();
+        self.buf.extend_from_slice(&[0; 4]);
+        encode(robot, item, &mut self.buf).map_err(SinkError)?;
+        let len = (self.buf.len() - 4) as u32;
+        self.buf[..4].copy_from_slice(&len.to_le_bytes());
+        let z = self.z.as_mut().ok_or_else(|| SinkError("the journal is closed".into()))?;
+        z.write_all(&self.buf).map_err(|e| SinkError(format!("{}: {e}", self.path.display())))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Writes the checkpoints whose items are all in the journal.
+    fn settle(&mut self) -> Result<(), SinkError> {
+        loop {
+            let next = {
+                let mut p = self.pending.lock().expect("the checkpoint queue");
+                match p.front() {
+                    Some(c) if c.items <= self.written => p.pop_front(),
+                    _ => None,
+                }
+            };
+            let Some(c) = next else { return Ok(()) };
+            if c.items < self.written {
+                return Err(SinkError(format!("checkpoint of day {}: the journal is past it", c.day)));
+            }
+            let z = self.z.as_mut().ok_or_else(|| SinkError("the journal is closed".into()))?;
+            z.flush()
+                .and_then(|_| z.get_mut().flush())
+                .map_err(|e| SinkError(format!("{}: {e}", self.path.display())))?;
+            write(&self.checkpoint, &c).map_err(|e| SinkError(e.to_string()))?;
+        }
+    }
+
+    /// Ends the journal (the run is over: it and the checkpoint are removed by the caller).
+    pub fn finish(mut self) -> Result<(), CheckpointError> {
+        if let Some(z) = self.z.take() {
+            z.finish().and_then(|mut w| w.flush()).map_err(|e| err(&self.path, e.to_string()))?;
+        }
+        Ok(())
+    }
+}
+
+impl EventSink for Journal {
+    fn emit(&mut self, robot: &str, item: Emitted) -> Result<(), SinkError> {
+        self.settle()?;
+        self.append(robot, &item)
+    }
+}
+
+/// A robot's state at a midnight, and the items it had emitted.
+type RobotState = (Vec<u8>, u64);
+
+/// Collects the robots' states at each midnight into checkpoints: written at once (a run with no
+/// logs) or handed to the journal.
+pub struct Collector {
+    robots: Vec<String>,
+    base: Checkpoint,
+    days: Mutex<BTreeMap<u32, Vec<Option<RobotState>>>>,
+    target: Target,
+    /// The first error writing a checkpoint (the run goes on; the caller reports it).
+    pub error: Mutex<Option<String>>,
+}
+
+enum Target {
+    File(PathBuf),
+    Journal(Pending),
+}
+
+impl Collector {
+    /// For the robots `robots` (in the order of the run's strategies); `base` holds what every
+    /// checkpoint of the run shares (program, config, logs).
+    pub fn new(robots: Vec<String>, base: Checkpoint, dir: &Path, journal: Option<&Journal>) -> Self {
+        let target = match journal {
+            Some(j) => Target::Journal(j.pending()),
+            None => Target::File(dir.join(CHECKPOINT)),
+        };
+        Collector { robots, base, days: Mutex::new(BTreeMap::new()), target, error: Mutex::new(None) }
+    }
+
+    /// Robot `k`'s state at the midnight starting `day`, with the items it had emitted.
+    pub fn offer(&self, day: u32, k: usize, state: Vec<u8>, emitted: u64) {
+        let done = {
+            let mut days = self.days.lock().expect("the checkpoint states");
+            let slots = days.entry(day).or_insert_with(|| vec![None; self.robots.len()]);
+            slots[k] = Some((state, emitted));
+            if slots.iter().all(|s| s.is_some()) {
+                days.remove(&day)
+            } else {
+                None
+            }
+        };
+        let Some(states) = done else { return };
+        let mut c = self.base.clone();
+        c.day = day;
+        c.items = states.iter().map(|s| s.as_ref().map_or(0, |x| x.1)).sum();
+        c.robots = self.robots.iter().cloned().zip(states.into_iter().map(|s| s.expect("all there").0)).collect();
+        match &self.target {
+            Target::File(p) => {
+                if let Err(e) = write(p, &c) {
+                    self.error.lock().expect("the error").get_or_insert(e.to_string());
+                }
+            }
+            Target::Journal(p) => p.lock().expect("the checkpoint queue").push_back(c),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Checkpoint {
+        Checkpoint {
+            program: PROGRAM.into(),
+            config: "[experiment]\nseed = 3\n".into(),
+            logs: "all".into(),
+            view_stride: 20,
+            day: 2,
+            items: 17,
+            robots: vec![("st".into(), vec![1, 2, 3]), ("so".into(), vec![4, 5])],
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_reads_back_and_a_damaged_one_is_refused() {
+        let d = std::env::temp_dir().join(format!("twin-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join(CHECKPOINT);
+        write(&p, &sample()).unwrap();
+        assert_eq!(read(&p).unwrap(), sample());
+        let good = std::fs::read(&p).unwrap();
+        for (k, (at, value, want)) in [
+            (30, 0x55, "the checksum does not match"),
+            (8, 9, "checkpoint format version 9; this program reads version 1"),
+            (0, b'X', "no TWINCKPT magic"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut b = good.clone();
+            b[at] = value;
+            let q = d.join(format!("bad{k}.bin"));
+            std::fs::write(&q, &b).unwrap();
+            let e = read(&q).unwrap_err().to_string();
+            assert!(e.starts_with(&q.display().to_string()) && e.contains(want), "{e}");
+        }
+        std::fs::write(d.join("cut.bin"), &good[..good.len() - 3]).unwrap();
+        assert!(read(&d.join("cut.bin")).unwrap_err().to_string().contains("the file is damaged"));
+        let mut other = sample();
+        other.program = "twin 0.0.1".into();
+        write(&d.join("other.bin"), &other).unwrap();
+        assert!(read(&d.join("other.bin")).unwrap_err().to_string().contains("written by twin 0.0.1"));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_journal_gives_back_its_items_and_writes_checkpoints_after_them() {
+        let d = std::env::temp_dir().join(format!("twin-journal-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let ev = |t| Emitted::Event(events::Event::Docked { time: events::SimTime(t), battery: 0.5 });
+        let mut j = Journal::create(&d, &[("st".into(), ev(1))]).unwrap();
+        let c = Collector::new(vec!["st".into(), "so".into()], sample(), &d, Some(&j));
+        j.emit("so", ev(2)).unwrap();
+        c.offer(1, 0, vec![7], 1);
+        c.offer(1, 1, vec![8], 2);
+        assert!(!d.join(CHECKPOINT).exists(), "not before its items are written");
+        j.emit("st", ev(3)).unwrap();
+        j.emit("st", ev(4)).unwrap();
+        let back = read(&d.join(CHECKPOINT)).unwrap();
+        assert_eq!((back.day, back.items, back.robots[1].1.clone()), (1, 3, vec![8]));
+        let items = read_journal(&d.join(JOURNAL), 3).unwrap();
+        assert_eq!(items, vec![("st".to_string(), ev(1)), ("so".to_string(), ev(2)), ("st".to_string(), ev(3))]);
+        assert!(read_journal(&d.join(JOURNAL), 9).is_err());
+        j.finish().unwrap();
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
