@@ -7,7 +7,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes
+.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -91,6 +91,12 @@ TARGET := $(or $(CARGO_TARGET_DIR),target)
 slurm-check:
 	$(CARGO) build --profile checked --locked --bin twin
 	tests/slurm/campaign.sh $(TARGET)/checked/twin .venv/bin/rerun
+
+# A run killed (SIGKILL) in its second day and resumed gives the uninterrupted run's folder (the
+# .rrd by content, with the venv's `rerun`: after `make clients`).
+resume-check:
+	$(CARGO) build --profile checked --locked --bin twin
+	tests/resume.sh $(TARGET)/checked/twin .venv/bin/rerun
 
 # The golden bytes from builds for the baseline x86-64 and for this processor (target-cpu=native),
 # without Rerun, each in its own folder of the target directory.

@@ -127,7 +127,23 @@ fn run_index(file: &Path, dir: &Path, index: usize) -> Result<()> {
             return Ok(());
         }
         RunState::Incomplete(why) => {
-            eprintln!("run {index} ({}): incomplete ({why}): made again", run.folder);
+            // A run stopped after a midnight (killed, or requeued by Slurm) goes on from its
+            // checkpoint; any other is made again from nothing.
+            match crate::run_cmd::read_resumed(&folder) {
+                Ok((_, _, r)) if r.checkpoint.config == run.config => {
+                    eprintln!("run {index} ({}): stopped after day {}: resumed", run.folder, r.checkpoint.day);
+                    let wall = crate::run_cmd::resume(&folder)?;
+                    println!("run {index} ({}): done in {wall:.1} s (resumed)", run.folder);
+                    return Ok(());
+                }
+                Ok(_) => {
+                    eprintln!("run {index} ({}): incomplete, its checkpoint of another config: made again", run.folder)
+                }
+                Err(e) => eprintln!(
+                    "run {index} ({}): incomplete ({why}; no checkpoint to resume: {e:#}): made again",
+                    run.folder
+                ),
+            }
             std::fs::remove_dir_all(&folder).with_context(|| format!("{}: cannot remove", folder.display()))?;
         }
         RunState::Missing => {}
