@@ -67,7 +67,7 @@ pub fn write(path: &Path, c: &Checkpoint) -> Result<(), CheckpointError> {
     bytes.extend_from_slice(&payload);
     let tmp = path.with_extension("partial");
     let mut f = std::fs::File::create(&tmp).map_err(|e| err(&tmp, e.to_string()))?;
-    f.write_all(&bytes).and_then(|_| f.sync_all()).map_err(|e| err(&tmp, e.to_string()))?;
+    f.write_all(&bytes).map_err(|e| err(&tmp, e.to_string()))?;
     std::fs::rename(&tmp, path).map_err(|e| err(path, e.to_string()))
 }
 

@@ -92,6 +92,9 @@ pub struct Run<'a> {
     /// with d, the robot's state then ([`Run::save_state`]) and the items it had given its sink:
     /// what a checkpoint keeps.
     pub on_midnight: Option<MidnightHook<'a>>,
+    /// The last plan's information map and gains: a cache (the gains of candidates with no
+    /// change within the sensor's reach are the same bits), not part of the state.
+    last_gains: crate::explore::LastGains,
 }
 
 impl<'a> Run<'a> {
@@ -173,6 +176,7 @@ impl<'a> Run<'a> {
             emitted: 0,
             next_midnight: 1,
             on_midnight: None,
+            last_gains: Default::default(),
         })
     }
 
@@ -476,8 +480,14 @@ impl<'a> Run<'a> {
         let fov = &self.cfg.robot.sensor.fov;
         let planner = Planner { tree: &self.tree, height: fov.height, config: self.cfg.planner.clone() };
         let threads = self.cfg.robot.threads();
-        let (plan, cells, e) =
-            planner.plan_on(&self.pred, fov.occupied_threshold, &mut self.info, &self.reach, threads)?;
+        let (plan, cells, e) = planner.plan_on_reusing(
+            &self.pred,
+            fov.occupied_threshold,
+            &mut self.info,
+            &self.reach,
+            threads,
+            Some(&mut self.last_gains),
+        )?;
         let grid = field.then(|| {
             let mut g = vec![0.0f32; self.reach.len()];
             for (&c, &v) in cells.iter().zip(&e) {

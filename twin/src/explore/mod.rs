@@ -130,6 +130,17 @@ pub fn choose(points: &[[f64; 2]], mut e: Vec<f64>, k: usize, radius: f64) -> Pl
 /// The gain field: each candidate's reachability cell, its centre, and its E.
 pub type FieldCells = (Vec<usize>, Vec<[f64; 2]>, Vec<f64>);
 
+/// An earlier plan's information map and per-candidate gains (before p_reach), for
+/// [`Planner::field_cells_reusing`]; and how many gains were asked for and walked.
+#[derive(Clone, Debug, Default)]
+pub struct LastGains {
+    info: InfoMap,
+    points: Vec<[f64; 2]>,
+    gains: Vec<f64>,
+    pub asked: u64,
+    pub walked: u64,
+}
+
 /// The planner: the candidates (reachability cells' centres) and the gain of a sweep from each.
 pub struct Planner<'a> {
     pub tree: &'a RayTree,
@@ -158,31 +169,55 @@ impl Planner<'_> {
         reach: &ReachabilityMap,
         threads: usize,
     ) -> Result<FieldCells, crate::map::MapError> {
+        self.field_cells_reusing(map, reach, threads, None)
+    }
+
+    /// `field_cells`, taking from `last` (the information map and the gains of an earlier plan)
+    /// the gain of every candidate that has no changed cell within the sensor's reach: the same
+    /// bits as walking it again ([`RayTree::changed_near`]). `last` is then this plan's.
+    pub fn field_cells_reusing(
+        &self,
+        map: &InfoMap,
+        reach: &ReachabilityMap,
+        threads: usize,
+        mut last: Option<&mut LastGains>,
+    ) -> Result<FieldCells, crate::map::MapError> {
         self.tree.check(map)?;
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
         let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();
-        let gain = |i: usize| {
-            let p = points[i];
-            cands[i].1 * self.tree.gain_unchecked(map, [p[0], p[1], self.height])
+        let sensors: Vec<[f64; 3]> = points.iter().map(|p| [p[0], p[1], self.height]).collect();
+        let walk: Vec<bool> = match last.as_deref() {
+            Some(l) if l.points == points && !l.gains.is_empty() => self.tree.changed_near(&l.info, map, &sensors),
+            _ => vec![true; points.len()],
         };
-        let threads = threads.clamp(1, 8).min(points.len().max(1));
-        let e: Vec<f64> = if threads == 1 {
-            (0..points.len()).map(gain).collect()
+        let old: &[f64] = last.as_deref().map_or(&[], |l| &l.gains[..]);
+        let raw = |i: usize| if walk[i] { self.tree.gain_unchecked(map, sensors[i]) } else { old[i] };
+        let gains: Vec<f64> = if threads.clamp(1, 8).min(points.len().max(1)) == 1 {
+            (0..points.len()).map(raw).collect()
         } else {
-            let mut e = vec![0.0; points.len()];
+            let threads = threads.clamp(1, 8).min(points.len().max(1));
+            let mut g = vec![0.0; points.len()];
             let per = points.len().div_ceil(threads);
             std::thread::scope(|s| {
-                for (w, out) in e.chunks_mut(per).enumerate() {
-                    let gain = &gain;
+                for (w, out) in g.chunks_mut(per).enumerate() {
+                    let raw = &raw;
                     s.spawn(move || {
                         for (j, v) in out.iter_mut().enumerate() {
-                            *v = gain(w * per + j);
+                            *v = raw(w * per + j);
                         }
                     });
                 }
             });
-            e
+            g
         };
+        let e: Vec<f64> = cands.iter().zip(&gains).map(|(c, g)| c.1 * g).collect();
+        if let Some(l) = last.as_deref_mut() {
+            l.info.clone_from(map);
+            l.points = points.clone();
+            l.gains = gains;
+            l.walked += walk.iter().filter(|&&w| w).count() as u64;
+            l.asked += walk.len() as u64;
+        }
         Ok((cands.iter().map(|c| c.0).collect(), points, e))
     }
 
@@ -198,8 +233,22 @@ impl Planner<'_> {
         reach: &ReachabilityMap,
         threads: usize,
     ) -> Result<(Plan, Vec<usize>, Vec<f64>), crate::map::MapError> {
+        self.plan_on_reusing(pred, occupied_threshold, info, reach, threads, None)
+    }
+
+    /// [`Planner::plan_on`], taking from `last` the gains that cannot have changed since the
+    /// plan it holds (the same plan, bit for bit: [`Planner::field_cells_reusing`]).
+    pub fn plan_on_reusing(
+        &self,
+        pred: &[f32],
+        occupied_threshold: f64,
+        info: &mut InfoMap,
+        reach: &ReachabilityMap,
+        threads: usize,
+        last: Option<&mut LastGains>,
+    ) -> Result<(Plan, Vec<usize>, Vec<f64>), crate::map::MapError> {
         self.tree.info_map(pred, occupied_threshold, info);
-        let (cells, points, e) = self.field_cells(info, reach, threads)?;
+        let (cells, points, e) = self.field_cells_reusing(info, reach, threads, last)?;
         let plan = choose(&points, e.clone(), self.config.goals, self.config.suppression_radius);
         Ok((plan, cells, e))
     }

@@ -377,6 +377,46 @@ impl RayTree {
         Ok(())
     }
 
+    /// Which candidates' gains may differ between the information maps `a` and `b` (both
+    /// [`RayTree::check`]ed): the walk from a sensor reads only the cells within the tree's reach
+    /// of the sensor's cell, so a sensor with no changed cell (bit for bit) within that reach gets
+    /// the same gain, bit for bit. Returns, per sensor, whether its gain must be walked again.
+    pub fn changed_near(&self, a: &InfoMap, b: &InfoMap, sensors: &[[f64; 3]]) -> Vec<bool> {
+        let [px, py] = a.padded;
+        if a.padded != b.padded || a.cells.len() != b.cells.len() {
+            return vec![true; sensors.len()];
+        }
+        // The columns (x, y) with a changed cell, as a summed-area table.
+        let mut col = vec![0u32; px * py];
+        for (k, (u, v)) in a.cells.iter().zip(&b.cells).enumerate() {
+            if u.to_bits() != v.to_bits() {
+                col[k % (px * py)] = 1;
+            }
+        }
+        let w = px + 1;
+        let mut sat = vec![0u32; w * (py + 1)];
+        for y in 0..py {
+            let mut row = 0;
+            for x in 0..px {
+                row += col[x + px * y];
+                sat[(x + 1) + w * (y + 1)] = sat[(x + 1) + w * y] + row;
+            }
+        }
+        let (rx, ry) = (self.reach[0] as usize, self.reach[1] as usize);
+        sensors
+            .iter()
+            .map(|s| match self.geom.cell_of(*s) {
+                None => false,
+                Some(c) => {
+                    let (cx, cy) = (c[0] as usize + self.pad, c[1] as usize + self.pad);
+                    let (x0, x1) = (cx.saturating_sub(rx), (cx + rx + 1).min(px));
+                    let (y0, y1) = (cy.saturating_sub(ry), (cy + ry + 1).min(py));
+                    sat[x1 + w * y1] + sat[x0 + w * y0] != sat[x0 + w * y1] + sat[x1 + w * y0]
+                }
+            })
+            .collect()
+    }
+
     /// [`RayTree::gain`] on a map already [`RayTree::check`]ed.
     pub(crate) fn gain_unchecked(&self, map: &InfoMap, sensor: [f64; 3]) -> f64 {
         self.walk_padded(map, sensor, false, |_| {})
@@ -534,6 +574,43 @@ mod tests {
         for i in 0..t.len() {
             assert!(t.skip[i] as usize > i && t.skip[i] as usize <= t.len());
         }
+    }
+
+    #[test]
+    fn a_gain_with_no_change_within_reach_is_the_same_bits() {
+        let g = geom();
+        let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..FieldOfView::band_90() }).unwrap();
+        let mut seed = 5u64;
+        let mut prob: Vec<f32> = (0..g.len())
+            .map(|_| {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                [0.05, 0.3, 0.5, 0.75, 0.95][(seed >> 33) as usize % 5]
+            })
+            .collect();
+        let (mut a, mut b) = (InfoMap::default(), InfoMap::default());
+        t.info_map(&prob, 0.7, &mut a);
+        // A few cells change (one of them now stops rays), around (2.0, 2.0).
+        for c in [[20u32, 20, 17], [21, 22, 3], [19, 20, 30]] {
+            let i = g.index(c[0], c[1], c[2]);
+            prob[i] = if prob[i] > 0.7 { 0.1 } else { 0.9 };
+        }
+        t.info_map(&prob, 0.7, &mut b);
+        let sensors: Vec<[f64; 3]> =
+            (0..20).flat_map(|y| (0..20).map(move |x| [0.25 + 0.5 * x as f64, 0.25 + 0.5 * y as f64, 1.75])).collect();
+        let walk = t.changed_near(&a, &b, &sensors);
+        let (mut kept, mut moved) = (0, 0);
+        for (s, w) in sensors.iter().zip(&walk) {
+            let (ga, gb) = (t.gain(&a, *s).unwrap(), t.gain(&b, *s).unwrap());
+            if !w {
+                assert_eq!(ga.to_bits(), gb.to_bits(), "{s:?}: no change within reach, another gain");
+                kept += 1;
+            } else if ga != gb {
+                moved += 1;
+            }
+        }
+        // Both kinds are there: the test means something.
+        assert!(kept > 100 && moved > 0, "{kept} kept, {moved} changed");
+        assert!(t.changed_near(&a, &a, &sensors).iter().all(|w| !w));
     }
 
     #[test]
