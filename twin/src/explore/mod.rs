@@ -180,7 +180,7 @@ impl Planner<'_> {
         map: &InfoMap,
         reach: &ReachabilityMap,
         threads: usize,
-        mut last: Option<&mut LastGains>,
+        last: Option<&mut LastGains>,
     ) -> Result<FieldCells, crate::map::MapError> {
         self.tree.check(map)?;
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
@@ -211,7 +211,7 @@ impl Planner<'_> {
             g
         };
         let e: Vec<f64> = cands.iter().zip(&gains).map(|(c, g)| c.1 * g).collect();
-        if let Some(l) = last.as_deref_mut() {
+        if let Some(l) = last {
             l.info.clone_from(map);
             l.points = points.clone();
             l.gains = gains;
