@@ -106,3 +106,44 @@ fn bad_campaigns_and_a_missing_sbatch_are_one_line_and_write_nothing() {
     let e = one_line_error(&twin(&["campaign", "status", d.join("nothing").to_str().unwrap()]));
     assert!(e.contains("plan.json") && e.contains("not a campaign folder"), "{e}");
 }
+
+/// What Slurm's requeue does to a task: its run killed after a midnight, then started again. The
+/// run goes on from its checkpoint, and ends as the run uninterrupted.
+#[test]
+fn a_killed_run_of_a_campaign_resumes_from_its_checkpoint() {
+    let d = scratch("campaign-resume");
+    std::fs::write(d.join("base.toml"), SMALL.replace("days = 1", "days = 3")).unwrap();
+    let file = d.join("c.toml");
+    std::fs::write(&file, "base = \"base.toml\"\nseeds = [4]\nlogs = \"mcap\"\n").unwrap();
+    let (f, cut, whole) = (file.to_str().unwrap(), d.join("cut"), d.join("whole"));
+    twin_ok(&["campaign", f, "--out", whole.to_str().unwrap()]);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_twin"))
+        .args(["campaign", "run-one", f, "--index", "0", "--out", cut.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = cut.join("base/seed-4/checkpoint.bin");
+    while !ckpt.exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before its first checkpoint");
+        std::thread::sleep(std::time::Duration::from_micros(300));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let status = twin_ok(&["campaign", "status", cut.to_str().unwrap()]);
+    assert!(status.contains("0 complete (checked), 1 incomplete"), "{status}");
+    let again = twin(&["campaign", "run-one", f, "--index", "0", "--out", cut.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success() && err.contains("stopped after day 1: resumed"), "{err}");
+    let (a, b) = (whole.join("base/seed-4"), cut.join("base/seed-4"));
+    let mut files: Vec<String> =
+        std::fs::read_dir(&a).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    files.sort();
+    let mut other: Vec<String> =
+        std::fs::read_dir(&b).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    other.sort();
+    assert_eq!(files, other);
+    for f in files.iter().filter(|f| *f != "timings.json") {
+        assert!(std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(), "{f} differs after the resume");
+    }
+}
