@@ -102,7 +102,7 @@ pub struct RunArgs {
     pub out: Option<PathBuf>,
     /// Go on with the run stopped in DIR (killed, or its machine gone) from its last checkpoint
     /// (every midnight inside a run): the finished folder is what the run uninterrupted writes.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "seed", "seeds", "days", "activity", "sensor", "ablations", "out", "aggregate_only"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "seed", "seeds", "days", "activity", "sensor", "ablations", "out", "aggregate_only", "logs", "no_logs", "strategy", "view_stride"])]
     pub resume: Option<PathBuf>,
     /// Viewers (Foxglove's point clouds, Rerun's sweeps) draw one hit point in this many of
     /// each sweep; 0: no points (the log keeps every ray either way).
@@ -581,6 +581,12 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
             &mut events::sink::Fanout(sinks),
             &control,
         )?;
+        if !journal.skipped.is_empty() {
+            eprintln!(
+                "warning: no checkpoint at the midnights starting days {:?} (the stream was past them)",
+                journal.skipped
+            );
+        }
         journal.finish()?;
         report_checkpoint_error(&collector);
         mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;

@@ -175,6 +175,8 @@ pub struct Journal {
     written: u64,
     pending: Pending,
     buf: Vec<u8>,
+    /// The days whose checkpoint could not be written (see `settle`).
+    pub skipped: Vec<u32>,
 }
 
 impl Journal {
@@ -191,6 +193,7 @@ impl Journal {
             written: 0,
             pending: Arc::new(Mutex::new(VecDeque::new())),
             buf: Vec::new(),
+            skipped: Vec::new(),
         };
         for (robot, item) in items {
             j.append(robot, item).map_err(|e| err(&j.path, e.0))?;
@@ -227,7 +230,10 @@ impl Journal {
             };
             let Some(c) = next else { return Ok(()) };
             if c.items < self.written {
-                return Err(SinkError(format!("checkpoint of day {}: the journal is past it", c.day)));
+                // Not a point the stream can be cut at (it cannot happen while every robot's
+                // items are in time order): this checkpoint is left out, the run goes on.
+                self.skipped.push(c.day);
+                continue;
             }
             let z = self.z.as_mut().ok_or_else(|| SinkError("the journal is closed".into()))?;
             z.flush()
