@@ -103,11 +103,7 @@ pub fn campaign(a: &CampaignArgs) -> Result<()> {
 }
 
 fn logs_of(plan: &Plan) -> Logs {
-    match plan.logs.as_str() {
-        "none" => Logs::None,
-        "all" => Logs::All,
-        _ => Logs::Mcap,
-    }
+    Logs::from_name(&plan.logs).unwrap_or(Logs::Mcap)
 }
 
 /// One run of the plan into its folder; a complete one is left as it is, an incomplete one made
@@ -130,9 +126,9 @@ fn run_index(file: &Path, dir: &Path, index: usize) -> Result<()> {
             // A run stopped after a midnight (killed, or requeued by Slurm) goes on from its
             // checkpoint; any other is made again from nothing.
             match crate::run_cmd::read_resumed(&folder) {
-                Ok((_, _, r)) if r.checkpoint.config == run.config => {
-                    eprintln!("run {index} ({}): stopped after day {}: resumed", run.folder, r.checkpoint.day);
-                    let wall = crate::run_cmd::resume(&folder)?;
+                Ok(read) if read.2.checkpoint.config == run.config => {
+                    eprintln!("run {index} ({}): stopped after day {}: resumed", run.folder, read.2.checkpoint.day);
+                    let wall = crate::run_cmd::resume_from(&folder, read)?;
                     println!("run {index} ({}): done in {wall:.1} s (resumed)", run.folder);
                     return Ok(());
                 }

@@ -46,6 +46,17 @@ impl Logs {
     pub fn rerun(self) -> bool {
         self == Logs::All
     }
+    /// Its name, as `--logs`, a campaign file and a checkpoint say it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Logs::None => "none",
+            Logs::Mcap => "mcap",
+            Logs::All => "all",
+        }
+    }
+    pub fn from_name(name: &str) -> Option<Logs> {
+        [Logs::None, Logs::Mcap, Logs::All].into_iter().find(|l| l.name() == name)
+    }
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -112,18 +123,8 @@ pub struct RunArgs {
 
 /// `A..B` (both included) or `N`.
 fn parse_seeds(text: &str) -> Result<Vec<u64>> {
-    let bad = || anyhow::anyhow!("--seeds `{text}`: expected A..B (both included, A <= B) or one number");
-    let seeds: Vec<u64> = match text.split_once("..") {
-        Some((a, b)) => {
-            let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
-            if a > b || b - a >= 10_000 {
-                return Err(bad());
-            }
-            (a..=b).collect()
-        }
-        None => vec![text.trim().parse().map_err(|_| bad())?],
-    };
-    Ok(seeds)
+    twin::campaign::seed_range(text, 10_000)
+        .ok_or_else(|| anyhow::anyhow!("--seeds `{text}`: expected A..B (both included, A <= B) or one number"))
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
@@ -368,12 +369,7 @@ fn base_checkpoint(cfg: &Config, opts: &RunOpts) -> Checkpoint {
     Checkpoint {
         program: twin::experiment::checkpoint::PROGRAM.into(),
         config: twin::campaign::config_text(cfg),
-        logs: match opts.logs {
-            Logs::None => "none",
-            Logs::Mcap => "mcap",
-            Logs::All => "all",
-        }
-        .into(),
+        logs: opts.logs.name().into(),
         view_stride: opts.view_stride as u64,
         day: 0,
         items: 0,
@@ -477,11 +473,7 @@ pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
         bail!("{}: not the configuration of {}", config_path.display(), dir.join(CHECKPOINT).display());
     }
     let cfg = Config::parse(&checkpoint.config, &config_path.display().to_string())?;
-    let logs = match checkpoint.logs.as_str() {
-        "none" => Logs::None,
-        "mcap" => Logs::Mcap,
-        _ => Logs::All,
-    };
+    let logs = Logs::from_name(&checkpoint.logs).unwrap_or(Logs::All);
     let items = if logs.any() {
         twin::experiment::checkpoint::read_journal(&dir.join(JOURNAL), checkpoint.items)?
     } else {
@@ -502,7 +494,11 @@ pub struct RunOptsOwned {
 
 /// `twin run --resume DIR`: the run in `dir` goes on from its last checkpoint.
 pub fn resume(dir: &Path) -> Result<f64> {
-    let (cfg, o, resumed) = read_resumed(dir)?;
+    resume_from(dir, read_resumed(dir)?)
+}
+
+/// [`resume`] of what [`read_resumed`] read from `dir`.
+pub fn resume_from(dir: &Path, (cfg, o, resumed): (Config, RunOptsOwned, Resumed)) -> Result<f64> {
     eprintln!(
         "{}: resuming at the start of day {} ({} items of its stream given again to its logs)",
         dir.display(),

@@ -94,24 +94,30 @@ pub struct Plan {
     pub runs: Vec<PlannedRun>,
 }
 
+/// `A..B` (both included, A <= B, at most `max_span` apart) or one number: the seeds of a
+/// campaign's `seeds` text and of `twin run --seeds`. `None` for anything else.
+pub fn seed_range(text: &str, max_span: u64) -> Option<Vec<u64>> {
+    match text.split_once("..") {
+        Some((a, b)) => {
+            let (a, b): (u64, u64) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+            (a <= b && b - a < max_span).then(|| (a..=b).collect())
+        }
+        None => Some(vec![text.trim().parse().ok()?]),
+    }
+}
+
 /// The seeds of a campaign: `"A..B"`, `N` or a list of numbers.
 fn parse_seeds(v: &toml::Value, file: &str) -> Result<Vec<u64>, CampaignError> {
     let bad = |why: &str| file_err(file, format!("key `seeds`: {why}"));
     let one = |v: &toml::Value| v.as_integer().and_then(|i| u64::try_from(i).ok());
     let seeds: Vec<u64> = match v {
-        toml::Value::String(s) => match s.split_once("..") {
-            Some((a, b)) => {
-                let (a, b): (u64, u64) = (
-                    a.trim().parse().map_err(|_| bad("expected \"A..B\" (both included, A <= B)"))?,
-                    b.trim().parse().map_err(|_| bad("expected \"A..B\" (both included, A <= B)"))?,
-                );
-                if a > b || b - a >= MAX_RUNS as u64 {
-                    return Err(bad("expected \"A..B\" (both included, A <= B)"));
-                }
-                (a..=b).collect()
-            }
-            None => vec![s.trim().parse().map_err(|_| bad("expected \"A..B\", a number or a list of numbers"))?],
-        },
+        toml::Value::String(s) => seed_range(s, MAX_RUNS as u64).ok_or_else(|| {
+            bad(if s.contains("..") {
+                "expected \"A..B\" (both included, A <= B)"
+            } else {
+                "expected \"A..B\", a number or a list of numbers"
+            })
+        })?,
         toml::Value::Array(a) => a
             .iter()
             .map(|x| one(x).ok_or_else(|| bad("a list of numbers (0 or more each)")))
