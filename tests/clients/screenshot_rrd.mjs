@@ -42,20 +42,29 @@ function decodePng(buf) {
   return { width, height, rgba: (x, y) => px.subarray((y * width + x) * channels, (y * width + x) * channels + 3) };
 }
 
-/** The time panel's row (folded by our blueprint to one row: controls, the events, the time
- * field): the first row from three quarters of the height down with at least 15 separate dark
- * grey marks under the 3D view (its events). */
+/** The time panel's row (folded by our blueprint to one row at the window's bottom: controls,
+ * the events, the time field): the lowest band of rows, below three quarters of the height, with
+ * at least 15 separate dark grey marks (its events) under the 3D view; the band's top row. Found
+ * from the bottom up: the 3D view above it has rows of dark marks too (the floor's cells). */
 function findTimePanel(img) {
   const dark = (x, y) => {
     const [r, g, b] = img.rgba(x, y);
     return r < 150 && g < 150 && b < 150 && Math.max(r, g, b) - Math.min(r, g, b) < 30;
   };
-  for (let y = Math.floor(img.height * 0.75); y < img.height; y++) {
+  const marked = (y) => {
     let marks = 0;
     for (let x = 150; x < 860; x++) if (dark(x, y) && !dark(x - 1, y)) marks++;
-    if (marks >= 15) return y;
+    return marks >= 15;
+  };
+  const top = Math.floor(img.height * 0.75);
+  let y = img.height - 1;
+  while (y >= top && !marked(y)) y--;
+  if (y < top) throw new Error('no time panel found in the screenshot');
+  // Up through the band (its marks are dots on a line: a row or two may miss).
+  for (let gap = 0; y - 1 >= top && gap <= 2; ) {
+    if (marked(y - 1 - gap)) { y -= 1 + gap; gap = 0; } else gap++;
   }
-  throw new Error('no time panel found in the screenshot');
+  return y;
 }
 
 const settle = Number(process.env.SETTLE_MS || 25000);
@@ -78,15 +87,24 @@ try {
   await page.waitForSelector('canvas', { timeout: 120000 });
   // The viewer loads its wasm, then the recording, then draws: wait for its time panel.
   await new Promise((r) => setTimeout(r, settle));
-  let y = -1;
-  for (let tries = 0; y < 0 && tries < 30; tries++) {
-    try {
-      y = findTimePanel(decodePng(await page.screenshot()));
-    } catch {
+  // The panel's row, once the viewer has settled on its layout: the same row found on three
+  // screenshots in a row, 3 s apart (the recording's blueprint arrives after the first frames,
+  // and the default layout before it has another panel there).
+  const panelRow = async () => {
+    const rows = [];
+    for (let tries = 0; tries < 40; tries++) {
+      let row = -1;
+      try {
+        row = findTimePanel(decodePng(await page.screenshot()));
+      } catch {}
+      rows.push(row);
+      const last = rows.slice(-3);
+      if (row >= 0 && last.length === 3 && last.every((r) => r === row)) return row;
       await new Promise((r) => setTimeout(r, 3000));
     }
-  }
-  if (y < 0) throw new Error('the viewer never showed its time panel');
+    throw new Error(`the viewer never showed its time panel in one place (rows found: ${rows.join(' ')})`);
+  };
+  let y = await panelRow();
   const x = 1600 - 120;
   console.log(`the time panel is the row at y = ${y}; its time field at x = ${x}`);
   // The time field's pixels, to see that a typed time took.
@@ -113,7 +131,13 @@ try {
       await page.keyboard.press('Escape');
       await page.mouse.move(800, 5);
       await new Promise((r) => setTimeout(r, 6000));
-      if ((await field()) !== before || attempt >= 3) break;
+      if ((await field()) !== before) break;
+      // The field did not take the time: the layout may have moved since; find the row again.
+      if (attempt >= 4) throw new Error(`${name}: the time field at y = ${y} did not take +${secs}s after ${attempt + 1} tries`);
+      if (attempt >= 1) {
+        y = await panelRow();
+        console.log(`${name}: the time field did not change; the time panel is now found at y = ${y}`);
+      }
     }
     await page.screenshot({ path: `${out}/${name}.png` });
     console.log(`${name}: ${out}/${name}.png at sim_time +${secs}s`);
