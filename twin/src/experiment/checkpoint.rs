@@ -23,7 +23,7 @@ pub const CHECKPOINT: &str = "checkpoint.bin";
 pub const JOURNAL: &str = "run.journal";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
 /// The checkpoint format this program writes and reads.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// The program that wrote a checkpoint: a checkpoint resumes only in the same program.
 pub const PROGRAM: &str = concat!("twin ", env!("CARGO_PKG_VERSION"));
 

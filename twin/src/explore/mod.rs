@@ -16,6 +16,7 @@ pub use executioner::{ms, tour_length, two_opt, Executioner, Next};
 pub use scheduler::{schedule, DaySchedule, Scheduler};
 
 use crate::map::gain::gain_naive;
+use crate::map::gain::KeptWalk;
 use crate::map::{InfoMap, RayTree};
 use crate::robot::nav::{Grid2, NavMap};
 use serde::{Deserialize, Serialize};
@@ -130,15 +131,29 @@ pub fn choose(points: &[[f64; 2]], mut e: Vec<f64>, k: usize, radius: f64) -> Pl
 /// The gain field: each candidate's reachability cell, its centre, and its E.
 pub type FieldCells = (Vec<usize>, Vec<[f64; 2]>, Vec<f64>);
 
-/// An earlier plan's information map and per-candidate gains (before p_reach), for
-/// [`Planner::field_cells_reusing`]; and how many gains were asked for and walked.
+/// The walks of the last plan (its information map, each candidate's kept walk), for
+/// [`Planner::field_cells_reusing`]; and how many gains were asked for and walked again.
 #[derive(Clone, Debug, Default)]
 pub struct LastGains {
     info: InfoMap,
-    points: Vec<[f64; 2]>,
-    gains: Vec<f64>,
+    /// The candidates' reachability cells, and their walks.
+    cells: Vec<usize>,
+    walks: Vec<KeptWalk>,
     pub asked: u64,
     pub walked: u64,
+}
+
+/// Runs `work` on each item, one thread per item (the calling thread for a single one), and
+/// sums what they return.
+fn in_parallel<T: Send>(items: Vec<T>, work: impl Fn(T) -> u64 + Sync) -> u64 {
+    if items.len() <= 1 {
+        return items.into_iter().map(&work).sum();
+    }
+    std::thread::scope(|s| {
+        let work = &work;
+        let handles: Vec<_> = items.into_iter().map(|item| s.spawn(move || work(item))).collect();
+        handles.into_iter().map(|h| h.join().expect("a planner thread panicked")).sum()
+    })
 }
 
 /// The planner: the candidates (reachability cells' centres) and the gain of a sweep from each.
@@ -172,9 +187,9 @@ impl Planner<'_> {
         self.field_cells_reusing(map, reach, threads, None)
     }
 
-    /// `field_cells`, taking from `last` (the information map and the gains of an earlier plan)
-    /// the gain of every candidate that has no changed cell within the sensor's reach: the same
-    /// bits as walking it again ([`RayTree::changed_near`]). `last` is then this plan's.
+    /// `field_cells`, bringing up to date from `last` (the walks of an earlier plan) the gain of
+    /// every candidate it holds from the cells that changed since: the same bits as walking it
+    /// again ([`RayTree::update_walk`]). `last` is then this plan's.
     pub fn field_cells_reusing(
         &self,
         map: &InfoMap,
@@ -186,38 +201,51 @@ impl Planner<'_> {
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
         let points: Vec<[f64; 2]> = cands.iter().map(|c| reach.center(c.0)).collect();
         let sensors: Vec<[f64; 3]> = points.iter().map(|p| [p[0], p[1], self.height]).collect();
-        let walk: Vec<bool> = match last.as_deref() {
-            Some(l) if l.points == points && !l.gains.is_empty() => self.tree.changed_near(&l.info, map, &sensors),
-            _ => vec![true; points.len()],
-        };
-        let old: &[f64] = last.as_deref().map_or(&[], |l| &l.gains[..]);
-        let raw = |i: usize| if walk[i] { self.tree.gain_unchecked(map, sensors[i]) } else { old[i] };
-        let gains: Vec<f64> = if threads.clamp(1, 8).min(points.len().max(1)) == 1 {
-            (0..points.len()).map(raw).collect()
-        } else {
-            let threads = threads.clamp(1, 8).min(points.len().max(1));
-            let mut g = vec![0.0; points.len()];
-            let per = points.len().div_ceil(threads);
-            std::thread::scope(|s| {
-                for (w, out) in g.chunks_mut(per).enumerate() {
-                    let raw = &raw;
-                    s.spawn(move || {
-                        for (j, v) in out.iter_mut().enumerate() {
-                            *v = raw(w * per + j);
-                        }
-                    });
+        let threads = threads.clamp(1, 8).min(points.len().max(1));
+        let per = points.len().div_ceil(threads).max(1);
+        let mut gains = vec![0.0; points.len()];
+        match last {
+            None => {
+                let chunks = gains.chunks_mut(per).enumerate().collect();
+                in_parallel(chunks, |(w, out): (usize, &mut [f64])| {
+                    for (j, v) in out.iter_mut().enumerate() {
+                        *v = self.tree.gain_unchecked(map, sensors[w * per + j]);
+                    }
+                    0
+                });
+            }
+            Some(l) => {
+                let changes = self.tree.changes(&l.info, map);
+                // The kept walks of the candidates still there (both lists ascend).
+                let mut old = std::mem::take(&mut l.walks).into_iter().zip(std::mem::take(&mut l.cells)).peekable();
+                let mut walks: Vec<KeptWalk> = Vec::with_capacity(cands.len());
+                for c in &cands {
+                    while old.next_if(|o| o.1 < c.0).is_some() {}
+                    walks.push(old.next_if(|o| o.1 == c.0).map(|o| o.0).unwrap_or_default());
                 }
-            });
-            g
-        };
-        let e: Vec<f64> = cands.iter().zip(&gains).map(|(c, g)| c.1 * g).collect();
-        if let Some(l) = last {
-            l.info.clone_from(map);
-            l.points = points.clone();
-            l.gains = gains;
-            l.walked += walk.iter().filter(|&&w| w).count() as u64;
-            l.asked += walk.len() as u64;
+                let chunks = gains.chunks_mut(per).enumerate().zip(walks.chunks_mut(per)).collect();
+                let walked = in_parallel(chunks, |((w, out), kept): ((usize, &mut [f64]), &mut [KeptWalk])| {
+                    let mut walked = 0;
+                    for (j, (v, k)) in out.iter_mut().zip(kept).enumerate() {
+                        let s = sensors[w * per + j];
+                        *v = match changes.as_ref().and_then(|ch| self.tree.update_walk(map, ch, s, k)) {
+                            Some(g) => g,
+                            None => {
+                                walked += 1;
+                                self.tree.walk_kept(map, s, k)
+                            }
+                        };
+                    }
+                    walked
+                });
+                l.info.clone_from(map);
+                l.cells = cands.iter().map(|c| c.0).collect();
+                l.walks = walks;
+                l.walked += walked;
+                l.asked += points.len() as u64;
+            }
         }
+        let e: Vec<f64> = cands.iter().zip(&gains).map(|(c, g)| c.1 * g).collect();
         Ok((cands.iter().map(|c| c.0).collect(), points, e))
     }
 
@@ -350,6 +378,44 @@ mod tests {
         assert_eq!(schedule(&e_g, 4, &mut rng), vec![0, 1, 2, 3]);
         assert_eq!(schedule(&[0.0, 0.0, 5.0], 1, &mut rng), vec![2]);
         assert_eq!(schedule(&[0.0, 0.0], 1, &mut rng).len(), 1);
+    }
+
+    #[test]
+    fn a_field_brought_up_to_date_is_the_field_walked_again() {
+        use crate::map::{FieldOfView, GridGeometry};
+        let g = GridGeometry::new([0.0; 3], 0.1, [60, 40, 20]).unwrap();
+        let fov = FieldOfView { range: 1.5, height: 1.0, ..FieldOfView::band_90() };
+        let tree = RayTree::new(&g, &fov).unwrap();
+        let nav = NavMap::new(&[], [0.0, 0.0], [6.0, 4.0], 0.1, 0.35);
+        let mut reach = ReachabilityMap::new([0.0, 0.0], [6.0, 4.0], 0.5, &nav);
+        let planner = Planner { tree: &tree, height: fov.height, config: PlannerConfig::default() };
+        let mut rng = Seeds::new(3).stream("t");
+        let levels = [0.05f32, 0.3, 0.5, 0.6, 0.75, 0.95];
+        let mut prob: Vec<f32> = (0..g.len()).map(|_| levels[rng.below(0, 6) as usize]).collect();
+        let (mut last, mut info) = (LastGains::default(), InfoMap::default());
+        for round in 0..8 {
+            // Some cells change (a few start or stop blocking), and a candidate or two becomes
+            // unreachable or reachable again.
+            for _ in 0..200 {
+                let i = rng.below(0, g.len() as i64) as usize;
+                prob[i] = levels[rng.below(0, 6) as usize];
+            }
+            for _ in 0..2 {
+                let p = [rng.uniform(0.0, 6.0), rng.uniform(0.0, 4.0)];
+                reach.record(p, round % 3 != 0);
+            }
+            let threads = 1 + round % 3;
+            let (plan, cells, e) =
+                planner.plan_on_reusing(&prob, 0.7, &mut info, &reach, threads, Some(&mut last)).unwrap();
+            let (plan0, cells0, e0) = planner.plan_on(&prob, 0.7, &mut InfoMap::default(), &reach, 1).unwrap();
+            assert_eq!(cells, cells0);
+            assert_eq!(
+                e.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                e0.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(plan, plan0);
+        }
+        assert!(last.walked < last.asked / 2, "{} of {} walked again", last.walked, last.asked);
     }
 
     #[test]

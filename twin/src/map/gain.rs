@@ -10,6 +10,10 @@
 //! share nodes, every cell appears once (no "seen" bookkeeping), and an occupied cell prunes the
 //! whole subtree it hides: the tree is stored in depth-first order with, per node, the index just
 //! past its subtree. The sensor position is taken at the centre of the cell that contains it.
+//!
+//! Each cell's information is held in fixed point (I · 2^31, rounded), so a gain is an exact
+//! integer sum: it does not depend on the order of its terms, which lets a [`GainCache`] bring
+//! an earlier walk up to date from the cells that changed since (the same bits as a new walk).
 
 use super::fremen::{information, P_MAX, P_MIN};
 use super::geometry::GridGeometry;
@@ -104,15 +108,22 @@ impl FieldOfView {
     }
 }
 
-/// A map ready for gain queries: per cell, the information I(p) of observing it, its sign bit set
-/// when the cell stops a ray (p at or above the occupied threshold): one 4-byte load per cell
-/// visited. The grid is surrounded, in x and y, by a margin as wide as the sensor's range, of
-/// cells that stop rays and hold nothing (−0.0): a ray that leaves the grid stops there, exactly
-/// as if it had been cut off, so the walk needs no bounds check. Built by [`RayTree::info_map`].
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+/// The fixed point of the information map: a cell holds round(I · 2^31).
+const SCALE: f64 = (1u64 << 31) as f64;
+/// The bit of a cell that stops rays.
+const STOP: u32 = 1 << 31;
+
+/// A map ready for gain queries: per cell, the information I(p) of observing it in fixed point
+/// (round(I · 2^31): I < 0.72 bit, so 31 bits), its top bit set when the cell stops a ray (p at
+/// or above the occupied threshold): one 4-byte load per cell visited, and a gain that is an
+/// exact integer sum. The grid is surrounded, in x and y, by a margin as wide as the sensor's
+/// range, of cells that stop rays and hold nothing: a ray that leaves the grid stops there,
+/// exactly as if it had been cut off, so the walk needs no bounds check. Built by
+/// [`RayTree::info_map`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct InfoMap {
-    /// ±I(p) per cell of the padded grid (x fastest).
-    pub cells: Vec<f32>,
+    /// Per cell of the padded grid (x fastest): the stop bit and the information in fixed point.
+    pub cells: Vec<u32>,
     /// The margin in x and y, and the padded grid's size in x and y.
     pad: [usize; 2],
     padded: [usize; 2],
@@ -129,7 +140,7 @@ impl InfoMap {
                     if !keep(x + nx * (y + ny * z)) {
                         let at = self.at(x, y, z);
                         if let Some(c) = self.cells.get_mut(at) {
-                            *c = if c.is_sign_negative() { -0.0 } else { 0.0 };
+                            *c &= STOP;
                         }
                     }
                 }
@@ -143,9 +154,11 @@ impl InfoMap {
         (x + self.pad[0]) + self.padded[0] * ((y + self.pad[1]) + self.padded[1] * z)
     }
 
-    /// The ±I value of real cell `c`.
-    pub fn value(&self, c: [u32; 3]) -> f32 {
-        self.cells[self.at(c[0] as usize, c[1] as usize, c[2] as usize)]
+    /// Real cell `c`: the information of observing it (bits, as the gain counts it), and whether
+    /// it stops rays.
+    pub fn value(&self, c: [u32; 3]) -> (f64, bool) {
+        let v = self.cells[self.at(c[0] as usize, c[1] as usize, c[2] as usize)];
+        ((v & !STOP) as f64 / SCALE, v & STOP != 0)
     }
 
     pub fn len(&self) -> usize {
@@ -157,22 +170,138 @@ impl InfoMap {
     }
 }
 
-/// ±I(p) of one probability: the information, negative when the cell stops rays.
+/// A sum of fixed-point cells in bits: exact (a walk visits fewer than 2^22 cells, so the sum
+/// is below 2^53).
 #[inline]
-fn signed_information(p: f32, thr: f32, half: f32) -> f32 {
+fn bits_of(sum: u64) -> f64 {
+    sum as f64 / SCALE
+}
+
+/// I(p) in fixed point.
+fn fixed(i: f64) -> u32 {
+    ((i * SCALE).round() as u32).min(STOP - 1)
+}
+
+/// One probability's cell: its information in fixed point, with the stop bit when it stops rays.
+#[inline]
+fn cell_value(p: f32, thr: f32, half: u32) -> u32 {
     // Most cells are certain (0.05 or 0.95: no information) or unknown (0.5).
     let i = if p <= P_MIN as f32 || p >= P_MAX as f32 {
-        0.0
+        0
     } else if p == 0.5 {
         half
     } else {
-        information(p as f64) as f32
+        fixed(information(p as f64))
     };
     if p >= thr {
-        -i
+        i | STOP
     } else {
         i
     }
+}
+
+/// Tiles of columns the changes are gathered by.
+const TILE: usize = 8;
+
+/// The cells that changed between two information maps ([`RayTree::changes`]), gathered by tiles
+/// of 8 × 8 columns of the padded grid.
+#[derive(Clone, Debug, Default)]
+pub struct Changes {
+    /// Tiles in x and y.
+    tiles: [usize; 2],
+    /// Per tile (x fastest), where its changes start in `cells`; and the end.
+    start: Vec<u32>,
+    cells: Vec<Change>,
+}
+
+impl Changes {
+    /// How many cells changed.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
+
+/// A changed cell: its place in the padded grid, its value before and after.
+#[derive(Clone, Copy, Debug)]
+struct Change {
+    x: u32,
+    y: u32,
+    z: u32,
+    old: u32,
+    new: u32,
+}
+
+/// A walk kept for [`RayTree::update_walk`]: the sensor's cell, the fixed-point sum, and which
+/// nodes of the level tree it visited (a bit each).
+#[derive(Clone, Debug, Default)]
+pub struct KeptWalk {
+    cell: Option<[u32; 3]>,
+    sum: u64,
+    visited: Vec<u64>,
+    /// The update's working list (kept for its allocation).
+    flips: Vec<(u32, u32, u32)>,
+    /// Whether the walk was kept (a level walk, or a sensor outside the grid).
+    valid: bool,
+}
+
+/// The level walk of the nodes `from..to` (the whole tree, or a node's subtree) on `map` from
+/// the sensor cell at `base`: the fixed-point sum; with `RECORD`, the visited nodes' bits are
+/// set in `visited` (a register word at a time: the walk only moves forward).
+#[inline(always)]
+fn walk_nodes<const RECORD: bool>(
+    nodes: &[LevelNode],
+    map: &InfoMap,
+    base: i64,
+    from: usize,
+    to: usize,
+    visited: &mut [u64],
+) -> u64 {
+    let (mut sum, mut i) = (0u64, from);
+    let (mut at, mut word) = (from >> 6, 0u64);
+    while i < to {
+        let node = nodes[i];
+        let v = map.cells[(base + node.off as i64) as usize];
+        sum += (v & !STOP) as u64;
+        if RECORD {
+            if i >> 6 != at {
+                visited[at] |= word;
+                (at, word) = (i >> 6, 0);
+            }
+            word |= 1 << (i & 63);
+        }
+        i = if v & STOP != 0 { node.skip as usize } else { i + 1 };
+    }
+    if RECORD && word != 0 {
+        visited[at] |= word;
+    }
+    sum
+}
+
+/// The nodes `from..to` set in `visited`, taken out: their values on `map` summed, their bits
+/// cleared.
+fn take_out(nodes: &[LevelNode], map: &InfoMap, base: i64, from: usize, to: usize, visited: &mut [u64]) -> u64 {
+    let mut sum = 0u64;
+    if from >= to {
+        return 0;
+    }
+    for at in from >> 6..to.div_ceil(64) {
+        // The bits of this word within from..to.
+        let lo = if at == from >> 6 { from & 63 } else { 0 };
+        let hi = if at == (to - 1) >> 6 { ((to - 1) & 63) + 1 } else { 64 };
+        let mask = (u64::MAX >> (64 - (hi - lo))) << lo;
+        let mut bits = visited[at] & mask;
+        visited[at] &= !mask;
+        while bits != 0 {
+            let i = (at << 6) + bits.trailing_zeros() as usize;
+            sum += (map.cells[(base + nodes[i].off as i64) as usize] & !STOP) as u64;
+            bits &= bits - 1;
+        }
+    }
+    sum
 }
 
 /// A node of a level tree: its offset in the padded information map, and the end of its subtree.
@@ -198,6 +327,9 @@ pub struct RayTree {
     /// candidate's sensor is): only the nodes inside the grid's layers, each as its offset and the
     /// end of its subtree — 8 bytes a node, no check at all (x and y are the margin's business).
     level: (u32, Vec<LevelNode>),
+    /// The level tree's node at each offset (dx, dy) within the reach and real layer z, at
+    /// `(dx + rx) + (2 rx + 1) · ((dy + ry) + (2 ry + 1) · z)`; `u32::MAX` where there is none.
+    level_at: Vec<u32>,
 }
 
 impl RayTree {
@@ -270,6 +402,7 @@ impl RayTree {
         let mut t = RayTree {
             pad,
             level: (0, Vec::new()),
+            level_at: Vec::new(),
             geom: *geom,
 
             d: Vec::with_capacity(n),
@@ -309,13 +442,16 @@ impl RayTree {
         }
         let cz = ((fov.height - geom.origin[2]) / geom.resolution).floor();
         if cz >= 0.0 && cz < geom.dims[2] as f64 {
-            t.level = (cz as u32, t.level_tree(cz as i32));
+            let (nodes, at) = t.level_tree(cz as i32);
+            t.level = (cz as u32, nodes);
+            t.level_at = at;
         }
         Ok(t)
     }
 
-    /// The nodes inside the grid's layers for a sensor in layer `cz`, their subtrees remapped.
-    fn level_tree(&self, cz: i32) -> Vec<LevelNode> {
+    /// The nodes inside the grid's layers for a sensor in layer `cz`, their subtrees remapped;
+    /// and each one's index at its offset (`level_at`).
+    fn level_tree(&self, cz: i32) -> (Vec<LevelNode>, Vec<u32>) {
         let n = self.d.len();
         let nz = self.geom.dims[2] as i32;
         let mut kept = vec![false; n];
@@ -335,10 +471,19 @@ impl RayTree {
         for i in 0..n {
             new_at[i + 1] = new_at[i] + kept[i] as u32;
         }
-        (0..n)
+        let [rx, ry] = [self.reach[0] as usize, self.reach[1] as usize];
+        let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
+        let mut at = vec![u32::MAX; wx * wy * nz as usize];
+        for i in (0..n).filter(|&i| kept[i]) {
+            let [dx, dy, dz] = self.d[i].map(|v| v as i32);
+            let (x, y, z) = ((dx + rx as i32) as usize, (dy + ry as i32) as usize, (cz + dz) as usize);
+            at[x + wx * (y + wy * z)] = new_at[i];
+        }
+        let nodes = (0..n)
             .filter(|&i| kept[i])
             .map(|i| LevelNode { off: self.off[i] as i32, skip: new_at[self.skip[i] as usize] })
-            .collect()
+            .collect();
+        (nodes, at)
     }
 
     /// Nodes (cells of the field of view).
@@ -377,44 +522,126 @@ impl RayTree {
         Ok(())
     }
 
-    /// Which candidates' gains may differ between the information maps `a` and `b` (both
-    /// [`RayTree::check`]ed): the walk from a sensor reads only the cells within the tree's reach
-    /// of the sensor's cell, so a sensor with no changed cell (bit for bit) within that reach gets
-    /// the same gain, bit for bit. Returns, per sensor, whether its gain must be walked again.
-    pub fn changed_near(&self, a: &InfoMap, b: &InfoMap, sensors: &[[f64; 3]]) -> Vec<bool> {
+    /// The cells that differ between the information maps `a` and `b` (both built by this
+    /// tree's [`RayTree::info_map`]), by tiles of columns; `None` if they are not of one grid.
+    pub fn changes(&self, a: &InfoMap, b: &InfoMap) -> Option<Changes> {
+        if a.pad != b.pad || a.padded != b.padded || a.cells.len() != b.cells.len() || self.check(a).is_err() {
+            return None;
+        }
         let [px, py] = a.padded;
-        if a.padded != b.padded || a.cells.len() != b.cells.len() {
-            return vec![true; sensors.len()];
-        }
-        // The columns (x, y) with a changed cell, as a summed-area table.
-        let mut col = vec![0u32; px * py];
-        for (k, (u, v)) in a.cells.iter().zip(&b.cells).enumerate() {
-            if u.to_bits() != v.to_bits() {
-                col[k % (px * py)] = 1;
+        let tiles = [px.div_ceil(TILE), py.div_ceil(TILE)];
+        let tile_of = |x: usize, y: usize| x / TILE + tiles[0] * (y / TILE);
+        let mut cells = Vec::new();
+        for (k, (&u, &v)) in a.cells.iter().zip(&b.cells).enumerate() {
+            if u != v {
+                let (x, y, z) = (k % px, (k / px) % py, k / (px * py));
+                cells.push(Change { x: x as u32, y: y as u32, z: z as u32, old: u, new: v });
             }
         }
-        let w = px + 1;
-        let mut sat = vec![0u32; w * (py + 1)];
-        for y in 0..py {
-            let mut row = 0;
-            for x in 0..px {
-                row += col[x + px * y];
-                sat[(x + 1) + w * (y + 1)] = sat[(x + 1) + w * y] + row;
-            }
+        // Gathered by tile (a counting sort, stable).
+        let mut start = vec![0u32; tiles[0] * tiles[1] + 1];
+        for c in &cells {
+            start[tile_of(c.x as usize, c.y as usize) + 1] += 1;
         }
-        let (rx, ry) = (self.reach[0] as usize, self.reach[1] as usize);
-        sensors
-            .iter()
-            .map(|s| match self.geom.cell_of(*s) {
-                None => false,
-                Some(c) => {
-                    let (cx, cy) = (c[0] as usize + self.pad, c[1] as usize + self.pad);
-                    let (x0, x1) = (cx.saturating_sub(rx), (cx + rx + 1).min(px));
-                    let (y0, y1) = (cy.saturating_sub(ry), (cy + ry + 1).min(py));
-                    sat[x1 + w * y1] + sat[x0 + w * y0] != sat[x0 + w * y1] + sat[x1 + w * y0]
+        for t in 1..start.len() {
+            start[t] += start[t - 1];
+        }
+        let mut next = start.clone();
+        let mut sorted = cells.clone();
+        for c in cells {
+            let t = tile_of(c.x as usize, c.y as usize);
+            sorted[next[t] as usize] = c;
+            next[t] += 1;
+        }
+        Some(Changes { tiles, start, cells: sorted })
+    }
+
+    /// The gain from `sensor` on `map` (checked), walked again, with the walk kept in `w` for
+    /// [`RayTree::update_walk`].
+    pub fn walk_kept(&self, map: &InfoMap, sensor: [f64; 3], w: &mut KeptWalk) -> f64 {
+        w.cell = self.geom.cell_of(sensor);
+        w.valid = false;
+        let Some(c) = w.cell else {
+            // Outside the grid: it sees nothing, whatever changes.
+            w.sum = 0;
+            w.valid = true;
+            return 0.0;
+        };
+        if c[2] != self.level.0 || self.level.1.is_empty() {
+            return self.gain_unchecked(map, sensor);
+        }
+        let nodes = &self.level.1;
+        w.visited.clear();
+        w.visited.resize(nodes.len().div_ceil(64), 0);
+        let base = map.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
+        w.sum = walk_nodes::<true>(nodes, map, base, 0, nodes.len(), &mut w.visited);
+        w.valid = true;
+        bits_of(w.sum)
+    }
+
+    /// The gain of the walk `w` (kept by [`RayTree::walk_kept`] on the map the `changes` start
+    /// from) on `new`, the map they end at: the same bits as walking `new` again. Its sum is
+    /// exact, so each changed cell it visited adds the difference of its values; where such a
+    /// cell starts stopping rays, the part of the walk it now hides is taken out, and where it
+    /// stops no longer, the part it uncovers is walked. `None` (and `w` unchanged) for a walk not
+    /// kept for this sensor.
+    pub fn update_walk(&self, new: &InfoMap, changes: &Changes, sensor: [f64; 3], w: &mut KeptWalk) -> Option<f64> {
+        let c = self.geom.cell_of(sensor);
+        if !w.valid || w.cell != c {
+            return None;
+        }
+        let Some(c) = c else { return Some(0.0) };
+        let [rx, ry] = [self.reach[0] as i64, self.reach[1] as i64];
+        let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
+        let (cx, cy) = (c[0] as i64 + self.pad as i64, c[1] as i64 + self.pad as i64);
+        let t = TILE as i64;
+        let (tx0, tx1) = ((cx - rx).max(0) / t, ((cx + rx) / t).min(changes.tiles[0] as i64 - 1));
+        let (ty0, ty1) = ((cy - ry).max(0) / t, ((cy + ry) / t).min(changes.tiles[1] as i64 - 1));
+        // Each changed cell the walk visited adds the difference of its values; those that start
+        // or stop blocking rays are kept, as (node, old, new).
+        let mut flips = std::mem::take(&mut w.flips);
+        flips.clear();
+        let mut sum = w.sum;
+        for ty in ty0..=ty1 {
+            let row = ty * changes.tiles[0] as i64;
+            let (a, b) = (changes.start[(row + tx0) as usize], changes.start[(row + tx1 + 1) as usize]);
+            for ch in &changes.cells[a as usize..b as usize] {
+                let (dx, dy) = (ch.x as i64 - cx, ch.y as i64 - cy);
+                if dx.abs() > rx || dy.abs() > ry {
+                    continue;
                 }
-            })
-            .collect()
+                let node = self.level_at[((dx + rx) + wx * ((dy + ry) + wy * ch.z as i64)) as usize];
+                if node != u32::MAX && (w.visited[node as usize >> 6] >> (node & 63)) & 1 == 1 {
+                    sum = sum.wrapping_sub((ch.old & !STOP) as u64).wrapping_add((ch.new & !STOP) as u64);
+                    if (ch.old ^ ch.new) & STOP != 0 {
+                        flips.push((node, ch.old, ch.new));
+                    }
+                }
+            }
+        }
+        // In the walk's order, the outermost first: a flip inside a part hidden or uncovered is
+        // that part's. A hidden part's cells (seen before, now each at its new value in the sum)
+        // are taken out at their new values; an uncovered part is walked on `new`.
+        flips.sort_unstable_by_key(|h| h.0);
+        let nodes = &self.level.1;
+        let base = new.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
+        let mut until = 0usize;
+        for &(j, o, n) in &flips {
+            let j = j as usize;
+            if j < until {
+                continue;
+            }
+            let end = nodes[j].skip as usize;
+            if o & STOP == 0 && n & STOP != 0 {
+                sum = sum.wrapping_sub(take_out(nodes, new, base, j + 1, end, &mut w.visited));
+            } else if o & STOP != 0 && n & STOP == 0 {
+                sum = sum.wrapping_add(walk_nodes::<true>(nodes, new, base, j + 1, end, &mut w.visited));
+            }
+            until = end;
+        }
+        w.flips = flips;
+        w.sum = sum;
+        Some(bits_of(sum))
     }
 
     /// [`RayTree::gain`] on a map already [`RayTree::check`]ed.
@@ -430,14 +657,14 @@ impl RayTree {
         out.pad = [self.pad, self.pad];
         out.padded = [px, py];
         out.cells.clear();
-        out.cells.resize(px * py * nz, -0.0);
-        let (thr, half) = (occupied_threshold as f32, information(0.5) as f32);
+        out.cells.resize(px * py * nz, STOP);
+        let (thr, half) = (occupied_threshold as f32, fixed(information(0.5)));
         for z in 0..nz {
             for y in 0..ny {
                 let src = &prob[nx * (y + ny * z)..nx * (y + ny * z) + nx];
                 let start = out.at(0, y, z);
                 for (o, &p) in out.cells[start..start + nx].iter_mut().zip(src) {
-                    *o = signed_information(p, thr, half);
+                    *o = cell_value(p, thr, half);
                 }
             }
         }
@@ -470,7 +697,7 @@ impl RayTree {
         }
         // Another height: check the layers as we go.
         let cz = c[2] as i32;
-        let (mut sum, mut i, n) = (0.0f64, 0usize, self.d.len());
+        let (mut sum, mut i, n) = (0u64, 0usize, self.d.len());
         while i < n {
             if ((cz + self.d[i][2] as i32) as u32) >= nz {
                 i = self.skip[i] as usize;
@@ -478,26 +705,26 @@ impl RayTree {
             }
             let idx = (base + self.off[i]) as usize;
             let v = map.cells[idx];
-            sum += v.abs() as f64;
+            sum += (v & !STOP) as u64;
             seen(idx);
-            i = if v.is_sign_negative() { self.skip[i] as usize } else { i + 1 };
+            i = if v & STOP != 0 { self.skip[i] as usize } else { i + 1 };
         }
-        sum
+        bits_of(sum)
     }
 
     /// The walk of a level tree: a ray stops at a cell that stops rays (the margin's included).
     #[inline(always)]
     fn walk_level(nodes: &[LevelNode], map: &InfoMap, base: i64, mut seen: impl FnMut(usize)) -> f64 {
-        let (mut sum, mut i, n) = (0.0f64, 0usize, nodes.len());
+        let (mut sum, mut i, n) = (0u64, 0usize, nodes.len());
         while i < n {
             let node = nodes[i];
             let idx = (base + node.off as i64) as usize;
             let v = map.cells[idx];
-            sum += v.abs() as f64;
+            sum += (v & !STOP) as u64;
             seen(idx);
-            i = if v.is_sign_negative() { node.skip as usize } else { i + 1 };
+            i = if v & STOP != 0 { node.skip as usize } else { i + 1 };
         }
-        sum
+        bits_of(sum)
     }
 }
 
@@ -577,40 +804,89 @@ mod tests {
     }
 
     #[test]
-    fn a_gain_with_no_change_within_reach_is_the_same_bits() {
+    fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
         let g = geom();
         let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..FieldOfView::band_90() }).unwrap();
         let mut seed = 5u64;
-        let mut prob: Vec<f32> = (0..g.len())
-            .map(|_| {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                [0.05, 0.3, 0.5, 0.75, 0.95][(seed >> 33) as usize % 5]
-            })
-            .collect();
-        let (mut a, mut b) = (InfoMap::default(), InfoMap::default());
-        t.info_map(&prob, 0.7, &mut a);
-        // A few cells change (one of them now stops rays), around (2.0, 2.0).
-        for c in [[20u32, 20, 17], [21, 22, 3], [19, 20, 30]] {
-            let i = g.index(c[0], c[1], c[2]);
-            prob[i] = if prob[i] > 0.7 { 0.1 } else { 0.9 };
-        }
-        t.info_map(&prob, 0.7, &mut b);
-        let sensors: Vec<[f64; 3]> =
+        let mut rand = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 33) as usize
+        };
+        let levels = [0.05, 0.3, 0.5, 0.6, 0.75, 0.95];
+        let mut prob: Vec<f32> = (0..g.len()).map(|_| levels[rand() % levels.len()]).collect();
+        // Sensors over the whole grid, in the level layer, and one outside it.
+        let mut sensors: Vec<[f64; 3]> =
             (0..20).flat_map(|y| (0..20).map(move |x| [0.25 + 0.5 * x as f64, 0.25 + 0.5 * y as f64, 1.75])).collect();
-        let walk = t.changed_near(&a, &b, &sensors);
-        let (mut kept, mut moved) = (0, 0);
-        for (s, w) in sensors.iter().zip(&walk) {
-            let (ga, gb) = (t.gain(&a, *s).unwrap(), t.gain(&b, *s).unwrap());
-            if !w {
-                assert_eq!(ga.to_bits(), gb.to_bits(), "{s:?}: no change within reach, another gain");
-                kept += 1;
-            } else if ga != gb {
-                moved += 1;
+        sensors.push([-1.0, 5.0, 1.75]);
+        let mut map = InfoMap::default();
+        t.info_map(&prob, 0.7, &mut map);
+        let mut kept = vec![KeptWalk::default(); sensors.len()];
+        for (s, k) in sensors.iter().zip(&mut kept) {
+            assert_eq!(t.walk_kept(&map, *s, k).to_bits(), t.gain(&map, *s).unwrap().to_bits());
+        }
+        let (mut moved, mut reshaped) = (0, 0);
+        for round in 0..6 {
+            // Cells change: most keep whether they stop rays (0.3 ↔ 0.6, 0.75 ↔ 0.95), some
+            // (fewer each round) start or stop blocking.
+            let mut next = prob.clone();
+            for _ in 0..4000 {
+                let i = rand() % g.len();
+                next[i] = match next[i] {
+                    p if p < 0.7 => [0.3, 0.6, 0.5][rand() % 3],
+                    _ => [0.75, 0.95][rand() % 2],
+                };
+            }
+            for _ in 0..100 * (6 - round) {
+                let i = rand() % g.len();
+                next[i] = if next[i] >= 0.7 { 0.3 } else { 0.95 };
+            }
+            let mut new = InfoMap::default();
+            t.info_map(&next, 0.7, &mut new);
+            let changes = t.changes(&map, &new).unwrap();
+            assert!(!changes.is_empty());
+            for (s, k) in sensors.iter().zip(&mut kept) {
+                let fresh = t.gain(&new, *s).unwrap();
+                let before = t.gain(&map, *s).unwrap();
+                let got = t.update_walk(&new, &changes, *s, k).expect("a kept walk");
+                assert_eq!(got.to_bits(), fresh.to_bits(), "round {round}, sensor {s:?}");
+                moved += (fresh != before) as u32;
+                // Whether the cells seen changed (a cell started or stopped hiding others).
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                t.visit(&map, *s, |i| a.push(i));
+                t.visit(&new, *s, |i| b.push(i));
+                reshaped += (a != b) as u32;
+            }
+            (prob, map) = (next, new);
+        }
+        // Both paths were taken: gains moved by the values of their cells, and walks whose cells
+        // seen changed (parts hidden and uncovered).
+        assert!(moved > 500 && reshaped > 100, "{moved} moved, {reshaped} reshaped");
+        // A walk not kept, or kept for another sensor, is walked again.
+        let changes = t.changes(&map, &map).unwrap();
+        assert!(t.update_walk(&map, &changes, sensors[0], &mut KeptWalk::default()).is_none());
+        assert!(t.update_walk(&map, &changes, sensors[1], &mut kept[0]).is_none());
+        // Maps of another grid have no changes to give.
+        assert!(t.changes(&map, &InfoMap::default()).is_none());
+        let _ = prob;
+    }
+
+    #[test]
+    fn take_out_sums_and_clears_exactly_the_bits_of_its_range() {
+        // 300 nodes, each its own cell of value i + 1; every third one visited.
+        let nodes: Vec<LevelNode> = (0..300).map(|i| LevelNode { off: i, skip: i as u32 + 1 }).collect();
+        let map = InfoMap { cells: (1..=300).collect(), pad: [0, 0], padded: [300, 1] };
+        let all: Vec<u64> =
+            (0..5).map(|w| (0..64).filter(|b| (w * 64 + b) % 3 == 0).fold(0u64, |m, b| m | 1 << b)).collect();
+        for (from, to) in [(0, 300), (5, 5), (63, 64), (64, 128), (10, 200), (127, 129), (299, 300), (1, 2)] {
+            let mut v = all.clone();
+            let got = take_out(&nodes, &map, 0, from, to, &mut v);
+            let want: u64 = (from..to).filter(|i| i % 3 == 0).map(|i| i as u64 + 1).sum();
+            assert_eq!(got, want, "{from}..{to}");
+            for i in 0..320 {
+                let bit = (v[i >> 6] >> (i & 63)) & 1 == 1;
+                assert_eq!(bit, i % 3 == 0 && !(from..to).contains(&i) && i < 320, "{from}..{to}: bit {i}");
             }
         }
-        // Both kinds are there: the test means something.
-        assert!(kept > 100 && moved > 0, "{kept} kept, {moved} changed");
-        assert!(t.changed_near(&a, &a, &sensors).iter().all(|w| !w));
     }
 
     #[test]
