@@ -288,13 +288,14 @@ fn take_out(nodes: &[LevelNode], map: &InfoMap, base: i64, from: usize, to: usiz
     if from >= to {
         return 0;
     }
-    for at in from >> 6..to.div_ceil(64) {
+    let first = from >> 6;
+    for (at, word) in visited.iter_mut().enumerate().take(to.div_ceil(64)).skip(first) {
         // The bits of this word within from..to.
-        let lo = if at == from >> 6 { from & 63 } else { 0 };
+        let lo = if at == first { from & 63 } else { 0 };
         let hi = if at == (to - 1) >> 6 { ((to - 1) & 63) + 1 } else { 64 };
         let mask = (u64::MAX >> (64 - (hi - lo))) << lo;
-        let mut bits = visited[at] & mask;
-        visited[at] &= !mask;
+        let mut bits = *word & mask;
+        *word &= !mask;
         while bits != 0 {
             let i = (at << 6) + bits.trailing_zeros() as usize;
             sum += (map.cells[(base + nodes[i].off as i64) as usize] & !STOP) as u64;
