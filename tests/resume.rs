@@ -108,5 +108,7 @@ fn a_checkpoint_of_another_program_or_none_is_one_clear_line() {
     std::fs::write(d.join("checkpoint.bin"), &bytes).unwrap();
     let e = twin(&["run", "--resume", d.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&e.stderr);
-    assert!(err.contains("checkpoint format version 7; this program reads version 1"), "{err}");
+    let want =
+        format!("checkpoint format version 7; this program reads version {}", twin::experiment::checkpoint::VERSION);
+    assert!(err.contains(&want), "{err}");
 }

@@ -343,7 +343,7 @@ mod tests {
         let good = std::fs::read(&p).unwrap();
         for (k, (at, value, want)) in [
             (30, 0x55, "the checksum does not match"),
-            (8, 9, "checkpoint format version 9; this program reads version 1"),
+            (8, 9, "checkpoint format version 9; this program reads version 2"),
             (0, b'X', "no TWINCKPT magic"),
         ]
         .into_iter()
