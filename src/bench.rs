@@ -17,6 +17,8 @@ pub struct Figures {
     pub plan_naive_ms: f64,
     pub plan_candidates: usize,
     pub schedule_ms: f64,
+    /// The same 48 plans with every gain walked again (no walk kept from plan to plan).
+    pub schedule_walked_ms: f64,
     pub predict_ms: f64,
     pub predict_naive_ms: f64,
     pub integrate_ms: f64,
@@ -290,18 +292,34 @@ pub fn run(runs: usize) -> Figures {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
     let mut opred = vec![0.0f32; omap_geom.len()];
     let mut oinfo = InfoMap::default();
-    let mut plan_at = |t: SimTime| {
+    // A plan with every gain walked (`last` None), or with the walks kept in `last` brought up to
+    // date, as a robot plans.
+    let mut plan_at = |t: SimTime, last: Option<&mut twin::explore::LastGains>| {
         omap.predict(t, &mut opred).unwrap();
-        planner.plan_on(&opred, sensor.fov.occupied_threshold, &mut oinfo, &reach, threads).expect("the tree's own map")
+        planner
+            .plan_on_reusing(&opred, sensor.fov.occupied_threshold, &mut oinfo, &reach, threads, last)
+            .expect("the tree's own map")
     };
     let plan_ms = time_ms(runs, |i| {
-        std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + i as i64 * 15 * 60_000)));
+        std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + i as i64 * 15 * 60_000), None));
     });
+    let mut schedule = |keep: bool| {
+        let mut last = twin::explore::LastGains::default();
+        let plans: Vec<_> =
+            (0..48).map(|s| plan_at(SimTime(5 * 24 * HOUR_MS + s * 30 * 60_000), keep.then_some(&mut last))).collect();
+        (plans, last.walked)
+    };
+    let schedule_walked_ms = time_once(|| {
+        std::hint::black_box(schedule(false));
+    });
+    let (mut kept, mut walked) = (None, 0);
     let schedule_ms = time_once(|| {
-        for s in 0..48 {
-            std::hint::black_box(plan_at(SimTime(5 * 24 * HOUR_MS + s * 30 * 60_000)));
-        }
+        let (plans, w) = schedule(true);
+        (kept, walked) = (Some(plans), w);
     });
+    // Kept or walked, the same plans.
+    assert_eq!(kept, Some(schedule(false).0), "the schedule's plans with the walks kept differ");
+    assert_eq!(walked, free.len() as u64, "a schedule walks each candidate once, its first plan");
     let plan_naive_ms = time_once(|| {
         std::hint::black_box(planner.plan_naive(&omap_geom, &opred, &sensor.fov, &gdirs, &reach));
     });
@@ -311,6 +329,7 @@ pub fn run(runs: usize) -> Figures {
         plan_naive_ms,
         plan_candidates: free.len(),
         schedule_ms,
+        schedule_walked_ms,
         truth_ms,
         visible_ms,
         run_truth_ms,
@@ -410,7 +429,12 @@ pub fn print_table(f: &Figures) {
         f.plan_naive_ms,
         ratio(f.plan_ms, f.plan_naive_ms)
     );
-    println!("| a day's schedule, 48 plans (ms) | {:.0} | | | ≤ 2000 |", f.schedule_ms);
+    println!(
+        "| a day's schedule, 48 plans, the walks kept from plan to plan (baseline: every gain walked) (ms) | {:.0} | {:.0} | {:.1}× | ≤ 2000 |",
+        f.schedule_ms,
+        f.schedule_walked_ms,
+        ratio(f.schedule_ms, f.schedule_walked_ms)
+    );
     println!("| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms);
     println!(
         "| visible truth of one scene (voxelized, then free and surface cells) (ms) | {:.3} | | | |",
