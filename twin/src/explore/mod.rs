@@ -264,8 +264,8 @@ impl Planner<'_> {
         self.plan_on_reusing(pred, occupied_threshold, info, reach, threads, None)
     }
 
-    /// [`Planner::plan_on`], taking from `last` the gains that cannot have changed since the
-    /// plan it holds (the same plan, bit for bit: [`Planner::field_cells_reusing`]).
+    /// [`Planner::plan_on`], with each candidate's walk kept in `last` from plan to plan and
+    /// brought up to date (the same plan, bit for bit: [`Planner::field_cells_reusing`]).
     pub fn plan_on_reusing(
         &self,
         pred: &[f32],

@@ -215,11 +215,7 @@ pub struct Changes {
 }
 
 impl Changes {
-    /// How many cells changed.
-    pub fn len(&self) -> usize {
-        self.cells.len()
-    }
-
+    /// Whether no cell changed.
     pub fn is_empty(&self) -> bool {
         self.cells.is_empty()
     }
@@ -249,23 +245,27 @@ pub struct KeptWalk {
 }
 
 /// The level walk of the nodes `from..to` (the whole tree, or a node's subtree) on `map` from
-/// the sensor cell at `base`: the fixed-point sum; with `RECORD`, the visited nodes' bits are
-/// set in `visited` (a register word at a time: the walk only moves forward).
+/// the sensor cell at `base`, a ray stopping at a cell that stops rays (the margin's included):
+/// the fixed-point sum; `seen` is told each visited cell's padded index, and with `RECORD` the
+/// visited nodes' bits are set in `visited` (a register word at a time: the walk only moves
+/// forward).
 #[inline(always)]
 fn walk_nodes<const RECORD: bool>(
     nodes: &[LevelNode],
     map: &InfoMap,
     base: i64,
-    from: usize,
-    to: usize,
+    (from, to): (usize, usize),
     visited: &mut [u64],
+    mut seen: impl FnMut(usize),
 ) -> u64 {
     let (mut sum, mut i) = (0u64, from);
     let (mut at, mut word) = (from >> 6, 0u64);
     while i < to {
         let node = nodes[i];
-        let v = map.cells[(base + node.off as i64) as usize];
+        let idx = (base + node.off as i64) as usize;
+        let v = map.cells[idx];
         sum += (v & !STOP) as u64;
+        seen(idx);
         if RECORD {
             if i >> 6 != at {
                 visited[at] |= word;
@@ -575,7 +575,7 @@ impl RayTree {
         w.visited.clear();
         w.visited.resize(nodes.len().div_ceil(64), 0);
         let base = map.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
-        w.sum = walk_nodes::<true>(nodes, map, base, 0, nodes.len(), &mut w.visited);
+        w.sum = walk_nodes::<true>(nodes, map, base, (0, nodes.len()), &mut w.visited, |_| {});
         w.valid = true;
         bits_of(w.sum)
     }
@@ -636,7 +636,7 @@ impl RayTree {
             if o & STOP == 0 && n & STOP != 0 {
                 sum = sum.wrapping_sub(take_out(nodes, new, base, j + 1, end, &mut w.visited));
             } else if o & STOP != 0 && n & STOP == 0 {
-                sum = sum.wrapping_add(walk_nodes::<true>(nodes, new, base, j + 1, end, &mut w.visited));
+                sum = sum.wrapping_add(walk_nodes::<true>(nodes, new, base, (j + 1, end), &mut w.visited, |_| {}));
             }
             until = end;
         }
@@ -694,7 +694,8 @@ impl RayTree {
         let nz = self.geom.dims[2];
         let base = map.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
         if !generic && c[2] == self.level.0 && !self.level.1.is_empty() {
-            return Self::walk_level(&self.level.1, map, base, seen);
+            let nodes = &self.level.1;
+            return bits_of(walk_nodes::<false>(nodes, map, base, (0, nodes.len()), &mut [], seen));
         }
         // Another height: check the layers as we go.
         let cz = c[2] as i32;
@@ -709,21 +710,6 @@ impl RayTree {
             sum += (v & !STOP) as u64;
             seen(idx);
             i = if v & STOP != 0 { self.skip[i] as usize } else { i + 1 };
-        }
-        bits_of(sum)
-    }
-
-    /// The walk of a level tree: a ray stops at a cell that stops rays (the margin's included).
-    #[inline(always)]
-    fn walk_level(nodes: &[LevelNode], map: &InfoMap, base: i64, mut seen: impl FnMut(usize)) -> f64 {
-        let (mut sum, mut i, n) = (0u64, 0usize, nodes.len());
-        while i < n {
-            let node = nodes[i];
-            let idx = (base + node.off as i64) as usize;
-            let v = map.cells[idx];
-            sum += (v & !STOP) as u64;
-            seen(idx);
-            i = if v & STOP != 0 { node.skip as usize } else { i + 1 };
         }
         bits_of(sum)
     }
