@@ -288,7 +288,8 @@ pub fn run(runs: usize) -> Figures {
         omap.integrate(&sensor.sweep(&scene, c, t, &pdirs, &mut prng)).unwrap();
     }
     let otree = RayTree::new(&omap_geom, &sensor.fov).unwrap();
-    let planner = twin::explore::Planner { tree: &otree, height: sensor.fov.height, config: Default::default() };
+    let planner =
+        twin::explore::Planner { tree: &otree, height: sensor.fov.height, config: Default::default(), weights: None };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
     let mut opred = vec![0.0f32; omap_geom.len()];
     let mut oinfo = InfoMap::default();

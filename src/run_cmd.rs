@@ -18,6 +18,7 @@ use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, CHECKPOINT, J
 use twin::experiment::report::{day_of, Aggregate, Analysis, Conditions, Variant};
 use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
 use twin::world::{SensorPreset, World};
+use twin::explore::{GainKind, ScheduleKind};
 use viewers::{band_plot, hour_bars, line_plot, Band, Series, SO_COLOR, ST_COLOR};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -60,6 +61,18 @@ impl Logs {
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Gain {
+    Paper,
+    Observable,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Schedule {
+    Proportional,
+    Authors,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Sensor {
     /// The paper's simulation: exact depth, every ray returns.
     Ideal,
@@ -92,6 +105,22 @@ pub struct RunArgs {
     /// The sensor preset (overrides the config's noise and dropout).
     #[arg(long, value_enum)]
     pub sensor: Option<Sensor>,
+    /// The Planner's information estimate (overrides `[planner] gain`): `paper` (the faithful
+    /// headline) or `observable` (each cell weighted by the chance, learned from the robot's own
+    /// sweeps, that a sweep resolves it).
+    #[arg(long, value_enum)]
+    pub gain: Option<Gain>,
+    /// Rays that return nothing carve free space out to the range (the authors' other depth
+    /// callback; overrides `[robot.sensor.fov] carve_no_return`).
+    #[arg(long)]
+    pub carve: bool,
+    /// How the Scheduler draws the day's tours (overrides `[experiment] scheduler`):
+    /// `proportional` (∝ E_G, the paper's text) or `authors` (the largest rand · E_G).
+    #[arg(long, value_enum)]
+    pub scheduler: Option<Schedule>,
+    /// With --ablations: run only the ablations named (repeat the option; default: all).
+    #[arg(long = "ablation", value_name = "NAME", requires = "ablations")]
+    pub only: Vec<String>,
     /// Also run the ablations with the same seeds (ST with order 0, plain components, the
     /// `xtion` sensor, the generated office life, one map shared by both strategies), without
     /// their logs, and report them beside the headline.
@@ -113,7 +142,7 @@ pub struct RunArgs {
     pub out: Option<PathBuf>,
     /// Go on with the run stopped in DIR (killed, or its machine gone) from its last checkpoint
     /// (every midnight inside a run): the finished folder is what the run uninterrupted writes.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "seed", "seeds", "days", "activity", "sensor", "ablations", "out", "aggregate_only", "logs", "no_logs", "strategy", "view_stride"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "seed", "seeds", "days", "activity", "sensor", "gain", "carve", "scheduler", "ablations", "out", "aggregate_only", "logs", "no_logs", "strategy", "view_stride"])]
     pub resume: Option<PathBuf>,
     /// Viewers (Foxglove's point clouds, Rerun's sweeps) draw one hit point in this many of
     /// each sweep; 0: no points (the log keeps every ray either way).
@@ -151,6 +180,21 @@ pub fn run(a: &RunArgs) -> Result<()> {
             Sensor::Ideal => SensorPreset::Ideal,
             Sensor::Xtion => SensorPreset::Xtion,
         });
+    }
+    if let Some(g) = a.gain {
+        cfg.planner.gain = match g {
+            Gain::Paper => GainKind::Paper,
+            Gain::Observable => GainKind::Observable,
+        };
+    }
+    if a.carve {
+        cfg.robot.sensor.fov.carve_no_return = true;
+    }
+    if let Some(k) = a.scheduler {
+        cfg.experiment.scheduler = match k {
+            Schedule::Proportional => ScheduleKind::Proportional,
+            Schedule::Authors => ScheduleKind::Authors,
+        };
     }
     let source = a.config.as_ref().map_or("command line".to_string(), |p| p.display().to_string());
     cfg.validate(&source)?;
@@ -193,7 +237,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let mut ablations = Vec::new();
     if a.ablations {
         let quiet = RunOpts { logs: Logs::None, quiet: true, ..opts };
-        for (name, desc, variant) in ablation_configs(&cfg) {
+        let all = ablation_configs(&cfg);
+        if let Some(bad) = a.only.iter().find(|n| !all.iter().any(|(name, _, _)| name == n)) {
+            let names: Vec<&str> = all.iter().map(|(n, _, _)| *n).collect();
+            bail!("--ablation `{bad}`: no such ablation (there are: {})", names.join(", "));
+        }
+        for (name, desc, variant) in all.into_iter().filter(|(n, _, _)| a.only.is_empty() || a.only.iter().any(|o| o == n)) {
             variant.validate(&format!("the ablation `{name}`"))?;
             let dir = out.join("ablations").join(name);
             ablations.push(go(name, desc, &variant, &dir, &quiet)?);
@@ -239,11 +288,14 @@ fn agg_ablation_claims(agg: &Aggregate) -> Vec<(String, Vec<twin::experiment::ag
 fn describe(cfg: &Config) -> String {
     let s = &cfg.robot.sensor;
     format!(
-        "activity `{}`, sensor `{}`, order {}, components `{}`",
+        "activity `{}`, sensor `{}`, order {}, components `{}`, gain `{}`, scheduler `{}`{}",
         cfg.activity_name(),
         s.preset.name(),
         cfg.map.order,
-        cfg.map.components
+        cfg.map.components,
+        cfg.planner.gain.name(),
+        cfg.experiment.scheduler.name(),
+        if s.fov.carve_no_return { ", rays with no return carve" } else { "" }
     )
 }
 
@@ -266,7 +318,33 @@ fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
     let mut life = cfg.clone();
     life.experiment.activity = Some(PathBuf::from(twin::experiment::config::GENERATED));
     let other_life = "the generated office life instead of the real week";
+    let mut carve = cfg.clone();
+    carve.robot.sensor.fov.carve_no_return = !cfg.robot.sensor.fov.carve_no_return;
+    let other_carve = if cfg.robot.sensor.fov.carve_no_return {
+        "rays with no return carve nothing (the authors' subscribed depth callback)"
+    } else {
+        "rays with no return carve free space to the range (the authors' other depth callback)"
+    };
+    let mut gain = cfg.clone();
+    let observable_now = cfg.planner.gain == GainKind::Observable;
+    gain.planner.gain = if observable_now { GainKind::Paper } else { GainKind::Observable };
+    let other_gain = if observable_now {
+        "the paper's gain (every cell a sweep would see)"
+    } else {
+        "the observable gain (each cell's information weighted by the chance, from the robot's own sweeps, that a sweep resolves it)"
+    };
+    let mut scheduler = cfg.clone();
+    let authors_now = cfg.experiment.scheduler == ScheduleKind::Authors;
+    scheduler.experiment.scheduler = if authors_now { ScheduleKind::Proportional } else { ScheduleKind::Authors };
+    let other_scheduler = if authors_now {
+        "tours drawn ∝ E_G without replacement (the paper's text)"
+    } else {
+        "the authors' schedule creator: the 24 slots of largest rand · E_G"
+    };
     vec![
+        ("carve", other_carve, carve),
+        ("gain", other_gain, gain),
+        ("scheduler", other_scheduler, scheduler),
         ("order0", "ST's model of order 0 (the mean: averaging without periods)", order0),
         ("components", other_components, components),
         ("sensor", other_sensor, sensor),

@@ -70,6 +70,142 @@ pub struct StrategyFigures {
     /// from cells never observed.
     #[serde(default = "nan", deserialize_with = "nan_f64")]
     pub unknown_share: f64,
+    /// Per Table I location, the mean absolute deviation read on the seated person's surface
+    /// cells (the ablation of the authors' box, `table1`).
+    #[serde(default, deserialize_with = "nan_vec")]
+    pub table1_person: Vec<f64>,
+    /// Where the exploration looks, per day (see [`Exploration`]).
+    #[serde(default)]
+    pub exploration: Exploration,
+}
+
+/// Per day, the shares of a plan's expected information by where it comes from (the referee's
+/// [`super::metrics::Census`]), mean over the day's tours (NaN on a day without tours).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CensusByDay {
+    #[serde(deserialize_with = "nan_vec")]
+    pub observed: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
+    pub no_return: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
+    pub occluded: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
+    pub resolvable: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
+    pub inside_objects: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
+    pub unseen_surfaces: Vec<f64>,
+}
+
+/// Where and when one strategy's exploration looks, per day (index 0: day 1): what the
+/// figures of issue 17 are judged by (`summary.json` → `"exploration"`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Exploration {
+    /// The mean over the day's tours of the share of the plan's expected information that comes
+    /// from cells never observed.
+    #[serde(deserialize_with = "nan_vec")]
+    pub never_observed_share: Vec<f64>,
+    /// The distinct goals of the day's tour plans.
+    pub distinct_goals: Vec<usize>,
+    /// The census: all the plan's expected information by where it comes from.
+    pub census: CensusByDay,
+    /// Per Table I location (in `table1_columns` order), per day: the sweeps that resolved a cell
+    /// of its region.
+    pub table1_observations: Vec<Vec<u32>>,
+    /// Per day: Pearson's r between the midnight schedule's E_G per hour (mean of the hour's
+    /// allotted slots) and the office's changes in that hour (objects and the door changing
+    /// state): whether the Scheduler expects most where the office changes most (NaN when
+    /// either does not vary).
+    #[serde(deserialize_with = "nan_vec")]
+    pub e_g_office_r: Vec<f64>,
+    /// Over the run's days, the mean E_G per hour of the day, and the office's mean changes per
+    /// hour of the day.
+    #[serde(deserialize_with = "nan_vec")]
+    pub e_g_by_hour: Vec<f64>,
+    #[serde(deserialize_with = "nan_vec")]
+    pub office_changes_by_hour: Vec<f64>,
+}
+
+/// Pearson's correlation of two series of the same length (NaN if either is constant).
+pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let (ma, mb) = (mean(a), mean(b));
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa <= 0.0 || sbb <= 0.0 {
+        return f64::NAN;
+    }
+    sab / (saa * sbb).sqrt()
+}
+
+impl Exploration {
+    /// From one strategy's results; `per_day` slots a day.
+    pub fn of(r: &StrategyResult, days: i64, per_day: u32) -> Self {
+        let days_u = days.max(0) as usize;
+        let tours_of = |d: usize| r.record.tours.iter().filter(move |t| t.start.day() == d as i64);
+        let census_day = |d: usize, f: fn(&super::metrics::Census) -> f64| {
+            mean_finite(tours_of(d).map(|t| f(&t.census.shares())))
+        };
+        let by_day = |f: fn(&super::metrics::Census) -> f64| (0..days_u).map(|d| census_day(d, f)).collect();
+        let mut distinct = vec![std::collections::BTreeSet::new(); days_u];
+        let mut e_g_hours = vec![vec![Vec::new(); 24]; days_u];
+        for e in &r.events {
+            match e {
+                super::Event::PlanMade { time, goals, .. } => {
+                    if let Some(set) = distinct.get_mut(time.day().max(0) as usize) {
+                        set.extend(goals.iter().map(|g| (g[0].to_bits(), g[1].to_bits())));
+                    }
+                }
+                super::Event::ScheduleMade { time, slots, e_g, .. } => {
+                    if let Some(hours) = e_g_hours.get_mut(time.day().max(0) as usize) {
+                        for (s, v) in slots.iter().zip(e_g) {
+                            let h = ((s % per_day) as usize * 24) / per_day.max(1) as usize;
+                            hours[h.min(23)].push(*v);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        let hourly_e_g: Vec<Vec<f64>> =
+            e_g_hours.iter().map(|hours| hours.iter().map(|v| mean(v)).collect()).collect();
+        let changes: Vec<Vec<f64>> = (0..days_u)
+            .map(|d| (0..24).map(|h| r.record.office_changes.get(d * 24 + h).map_or(f64::NAN, |&c| c as f64)).collect())
+            .collect();
+        let e_g_office_r = (0..days_u)
+            .map(|d| {
+                let (a, b): (Vec<f64>, Vec<f64>) = hourly_e_g[d]
+                    .iter()
+                    .zip(&changes[d])
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .map(|(x, y)| (*x, *y))
+                    .unzip();
+                pearson(&a, &b)
+            })
+            .collect();
+        let over_days = |v: &[Vec<f64>]| -> Vec<f64> {
+            (0..24).map(|h| mean_finite(v.iter().map(|d| d.get(h).copied().unwrap_or(f64::NAN)))).collect()
+        };
+        Exploration {
+            never_observed_share: (0..days_u).map(|d| mean_finite(tours_of(d).map(|t| t.unknown_share))).collect(),
+            distinct_goals: distinct.iter().map(|s| s.len()).collect(),
+            census: CensusByDay {
+                observed: by_day(|c| c.observed),
+                no_return: by_day(|c| c.no_return),
+                occluded: by_day(|c| c.occluded),
+                resolvable: by_day(|c| c.resolvable),
+                inside_objects: by_day(|c| c.inside_objects),
+                unseen_surfaces: by_day(|c| c.unseen_surfaces),
+            },
+            table1_observations: r.record.table1_observations.clone(),
+            e_g_office_r,
+            e_g_by_hour: over_days(&hourly_e_g),
+            office_changes_by_hour: over_days(&changes),
+        }
+    }
 }
 
 /// The figures of one run (one seed).
@@ -159,6 +295,13 @@ impl StrategyFigures {
             afternoon,
             allotted_morning: allotted_m * late_days,
             allotted_afternoon: (allotted - allotted_m) * late_days,
+            table1_person: r
+                .record
+                .table1
+                .iter()
+                .map(|v| mean(&v.iter().map(|s| s.deviation_person()).collect::<Vec<_>>()))
+                .collect(),
+            exploration: Exploration::of(r, days, per_day),
         }
     }
 }
@@ -185,12 +328,12 @@ pub struct Interval {
 }
 
 /// The mean of `v` and its 95 % confidence interval (Student's t with n − 1 degrees of freedom;
-/// with one value, the interval is that value).
+/// with one value there is no interval: NaN bounds, written `null` and never printed).
 pub fn interval(v: &[f64]) -> Interval {
     let n = v.len();
     let m = mean(v);
     if n < 2 {
-        return Interval { mean: m, ci95: [m, m] };
+        return Interval { mean: m, ci95: [f64::NAN, f64::NAN] };
     }
     let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64).sqrt();
     let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).map_or(f64::NAN, |d| d.inverse_cdf(0.975));
@@ -291,17 +434,14 @@ fn two_digits() -> usize {
 impl Claim {
     /// `ours` as reports show it: mean [low, high], scaled (`None` without a value).
     pub fn ours_text(&self) -> Option<String> {
-        self.ours.map(|i| {
-            let (k, d) = (self.scale, self.digits);
-            format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * k, i.ci95[0] * k, i.ci95[1] * k)
-        })
+        self.ours.map(|i| interval_text(&i, self.scale, self.digits))
     }
 }
 
 /// The claim ids, in the report's order.
 /// The paper's six, then the error claims again on the dynamic cells only (where ST and SO can
-/// differ).
-pub const CLAIM_IDS: [&str; 9] = [
+/// differ), then Table I read on the person's surface (the ablation of the authors' boxes).
+pub const CLAIM_IDS: [&str; 10] = [
     "error_day1",
     "error_day2",
     "error_days_3_5",
@@ -311,6 +451,7 @@ pub const CLAIM_IDS: [&str; 9] = [
     "error_dynamic_day1",
     "error_dynamic_day2",
     "error_dynamic_days_3_5",
+    "table1_person",
 ];
 
 fn fmt_p(p: f64) -> String {
@@ -322,7 +463,18 @@ fn fmt_p(p: f64) -> String {
 }
 
 fn fmt_interval(i: &Interval, scale: f64, digits: usize) -> String {
-    format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale, d = digits)
+    interval_text(i, scale, digits)
+}
+
+/// `mean [low, high]` scaled, with `digits` decimals; the mean alone when there is no interval
+/// (one seed).
+pub fn interval_text(i: &Interval, scale: f64, digits: usize) -> String {
+    let d = digits;
+    if i.ci95.iter().all(|v| v.is_finite()) {
+        format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale)
+    } else {
+        format!("{:.d$}", i.mean * scale)
+    }
 }
 
 /// A claim on the paired difference ST − SO of a per-seed figure.
@@ -337,7 +489,35 @@ fn difference_claim(
     unit: &str,
     missing: &str,
 ) -> Claim {
-    let test = "paired t-test over seeds, ST against SO (two-sided)".to_string();
+    paired_claim(id, paper, quantity, expect, pairs, (scale, unit), missing, &ST_AGAINST_SO)
+}
+
+/// What a paired claim compares, as its text says it.
+struct Labels {
+    /// The difference shown (`ST − SO`).
+    diff: &'static str,
+    /// What is higher or lower (`ST`).
+    subject: &'static str,
+    test: &'static str,
+}
+
+const ST_AGAINST_SO: Labels =
+    Labels { diff: "ST − SO", subject: "ST", test: "paired t-test over seeds, ST against SO (two-sided)" };
+
+/// A claim on the paired difference a − b of a per-seed figure (`pairs`: a and b per seed).
+#[allow(clippy::too_many_arguments)]
+fn paired_claim(
+    id: &str,
+    paper: &str,
+    quantity: &str,
+    expect: Expect,
+    pairs: Option<(Vec<f64>, Vec<f64>)>,
+    (scale, unit): (f64, &str),
+    missing: &str,
+    labels: &Labels,
+) -> Claim {
+    let test = labels.test.to_string();
+    let (diff, subject) = (labels.diff, labels.subject);
     let base = |ours, p, verdict, reason: String, seeds| Claim {
         id: id.into(),
         paper: paper.into(),
@@ -356,7 +536,7 @@ fn difference_claim(
     };
     let d: Vec<f64> = st.iter().zip(&so).map(|(a, b)| a - b).collect();
     let ours = interval(&d);
-    let shown = format!("ST − SO = {} {unit}", fmt_interval(&ours, scale, 2));
+    let shown = format!("{diff} = {} {unit}", fmt_interval(&ours, scale, 2));
     if d.len() < 2 {
         return base(Some(ours), None, Verdict::NotComparable, format!("one seed: no test ({shown})"), 1);
     }
@@ -371,15 +551,17 @@ fn difference_claim(
             (Verdict::Reproduced, format!("no significant difference ({shown}, {})", fmt_p(pv)))
         }
         Expect::NoDifference => {
-            (Verdict::NotReproduced, format!("ST significantly {direction} ({shown}, {})", fmt_p(pv)))
+            (Verdict::NotReproduced, format!("{subject} significantly {direction} ({shown}, {})", fmt_p(pv)))
         }
         e => {
             let want = if e == Expect::Higher { ours.mean > 0.0 } else { ours.mean < 0.0 };
             match (significant, want) {
-                (true, true) => (Verdict::Reproduced, format!("ST significantly {direction} ({shown}, {})", fmt_p(pv))),
+                (true, true) => {
+                    (Verdict::Reproduced, format!("{subject} significantly {direction} ({shown}, {})", fmt_p(pv)))
+                }
                 (true, false) => (
                     Verdict::NotReproduced,
-                    format!("the opposite: ST significantly {direction} ({shown}, {})", fmt_p(pv)),
+                    format!("the opposite: {subject} significantly {direction} ({shown}, {})", fmt_p(pv)),
                 ),
                 (false, _) => (
                     Verdict::NotReproduced,
@@ -494,15 +676,11 @@ pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
         }
         Some((st, so))
     })();
-    out.push(difference_claim(
+    out.push(table1_claim(
         "table1",
-        "ST 20 ± 4 %, SO 28 ± 8 %: ST's predictions of the six workplaces closer to the truth (Table I)",
-        "mean absolute deviation of predicted from true presence over the six workplaces, ST − SO (percentage points)",
-        Expect::Lower,
+        "mean absolute deviation of predicted from true presence over the six workplaces (the authors' 1 × 1 m boxes, 0.1-1.6 m), ST − SO (percentage points)",
         table1,
-        100.0,
-        "pp",
-        "one strategy only",
+        table1_levels(seeds, |f| &f.table1),
     ));
     out.push(tours_claim(seeds));
     for (id, paper, quantity, expect, days) in [
@@ -537,6 +715,130 @@ pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
             100.0,
             "pp",
             need5,
+        ));
+    }
+    let person = (|| {
+        let mut st = Vec::new();
+        let mut so = Vec::new();
+        for s in seeds {
+            st.push(mean(&s.st.as_ref()?.table1_person));
+            so.push(mean(&s.so.as_ref()?.table1_person));
+        }
+        Some((st, so))
+    })();
+    out.push(table1_claim(
+        "table1_person",
+        "Table I read on the seated person's surface cells a sensor sees (the ablation of the authors' boxes), ST − SO (percentage points)",
+        person,
+        table1_levels(seeds, |f| &f.table1_person),
+    ));
+    out
+}
+
+/// The paper's Table I: ST 20 ± 4 %, SO 28 ± 8 % (over the six workplaces).
+const TABLE1_PAPER: ([f64; 2], [f64; 2]) = ([0.20, 0.04], [0.28, 0.08]);
+
+/// ST's and SO's mean deviation over seeds (each seed's mean over its locations).
+fn table1_levels(seeds: &[SeedFigures], f: fn(&StrategyFigures) -> &Vec<f64>) -> Option<(f64, f64)> {
+    let st: Vec<f64> = seeds.iter().filter_map(|s| s.st.as_ref()).map(|x| mean(f(x))).collect();
+    let so: Vec<f64> = seeds.iter().filter_map(|s| s.so.as_ref()).map(|x| mean(f(x))).collect();
+    (!st.is_empty() && !so.is_empty()).then(|| (mean(&st), mean(&so)))
+}
+
+/// Table I, judged on the sign, the level and the effect: reproduced when ST is significantly
+/// lower, at a level within the paper's spread (ST 20 ± 4 %), by at least half the paper's
+/// effect (8 pp, so 4 pp).
+fn table1_claim(id: &str, quantity: &str, pairs: Option<(Vec<f64>, Vec<f64>)>, levels: Option<(f64, f64)>) -> Claim {
+    let paper = "ST 20 ± 4 %, SO 28 ± 8 %: ST's predictions of the six workplaces closer to the truth (Table I)";
+    let mut c = difference_claim(id, paper, quantity, Expect::Lower, pairs, 100.0, "pp", "one strategy only");
+    let Some((st, so)) = levels else { return c };
+    let ([pst, sst], [pso, _]) = TABLE1_PAPER;
+    let effect = c.ours.map_or(f64::NAN, |i| i.mean);
+    let level_ok = (st - pst).abs() <= sst;
+    let effect_ok = effect <= -(pso - pst) / 2.0;
+    let levels_text = format!(
+        "ST at {:.1} % (the paper {:.0} ± {:.0}), SO at {:.1} % (the paper {:.0}), effect {:.1} pp (the paper {:.0})",
+        100.0 * st,
+        100.0 * pst,
+        100.0 * sst,
+        100.0 * so,
+        100.0 * pso,
+        100.0 * effect,
+        100.0 * (pst - pso)
+    );
+    if c.verdict == Verdict::Reproduced && !(level_ok && effect_ok) {
+        let what = match (level_ok, effect_ok) {
+            (false, false) => "the level and the effect are not the paper's",
+            (false, true) => "the level is not the paper's",
+            _ => "the effect is less than half the paper's",
+        };
+        c.verdict = Verdict::NotReproduced;
+        c.reason = format!("the sign only: {}; {what}: {levels_text}", c.reason);
+    } else {
+        c.reason = format!("{}; {levels_text}", c.reason);
+    }
+    c
+}
+
+/// Complete weeks of the runs (all seeds), for the lifelong claims.
+fn weeks(seeds: &[SeedFigures]) -> usize {
+    seeds.iter().map(|s| s.days).min().unwrap_or(0).max(0) as usize / 7
+}
+
+/// The lifelong claims (runs of two weeks or more): week after week, ST's mean dynamic-cell
+/// error lower than the week before (paired over seeds), and ST against SO each week. Empty for
+/// shorter runs.
+pub fn lifelong(seeds: &[SeedFigures]) -> Vec<Claim> {
+    let w = weeks(seeds);
+    if w < 2 {
+        return Vec::new();
+    }
+    let week_mean = |f: &StrategyFigures, k: usize| mean_finite(f.error_dynamic[7 * k..7 * k + 7].iter().copied());
+    const WEEK_ON_WEEK: Labels = Labels {
+        diff: "this week − the week before",
+        subject: "ST's error",
+        test: "paired t-test over seeds, ST's week against its week before (two-sided)",
+    };
+    let mut out = Vec::new();
+    for k in 0..w {
+        if k > 0 {
+            let pairs = (|| {
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                for s in seeds {
+                    let st = s.st.as_ref()?;
+                    a.push(week_mean(st, k));
+                    b.push(week_mean(st, k - 1));
+                }
+                Some((a, b))
+            })();
+            out.push(paired_claim(
+                &format!("lifelong_week{}", k + 1),
+                "a model that keeps improving: ST's error lower each week than the week before",
+                &format!("ST's mean model error on the dynamic cells, week {} − week {k} (percentage points)", k + 1),
+                Expect::Lower,
+                pairs,
+                (100.0, "pp"),
+                "one strategy only",
+                &WEEK_ON_WEEK,
+            ));
+        }
+        let pairs = (|| {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for s in seeds {
+                a.push(week_mean(s.st.as_ref()?, k));
+                b.push(week_mean(s.so.as_ref()?, k));
+            }
+            Some((a, b))
+        })();
+        out.push(paired_claim(
+            &format!("st_vs_so_week{}", k + 1),
+            "ST's model error lower than SO's (Fig. 6, from day 3 on)",
+            &format!("mean model error on the dynamic cells, week {}, ST − SO (percentage points)", k + 1),
+            Expect::Lower,
+            pairs,
+            (100.0, "pp"),
+            "one strategy only",
+            &ST_AGAINST_SO,
         ));
     }
     out
@@ -623,6 +925,8 @@ mod tests {
             allotted_afternoon: 72,
             e_g_day_over_night: 1.0,
             unknown_share: 0.5,
+            table1_person: vec![0.1; 6],
+            exploration: Exploration::default(),
         };
         SeedFigures { seed, days: 5, st: Some(f(st_err)), so: Some(f(so_err)) }
     }

@@ -22,8 +22,8 @@ use std::sync::{Arc, Mutex};
 pub const CHECKPOINT: &str = "checkpoint.bin";
 pub const JOURNAL: &str = "run.journal";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
-/// The checkpoint format this program writes and reads.
-pub const VERSION: u32 = 2;
+/// The checkpoint format this program writes and reads (3: with the robot's `Visibility`).
+pub const VERSION: u32 = 3;
 /// The program that wrote a checkpoint: a checkpoint resumes only in the same program.
 pub const PROGRAM: &str = concat!("twin ", env!("CARGO_PKG_VERSION"));
 
@@ -343,7 +343,7 @@ mod tests {
         let good = std::fs::read(&p).unwrap();
         for (k, (at, value, want)) in [
             (30, 0x55, "the checksum does not match"),
-            (8, 9, "checkpoint format version 9; this program reads version 2"),
+            (8, 9, "checkpoint format version 9; this program reads version 3"),
             (0, b'X', "no TWINCKPT magic"),
         ]
         .into_iter()

@@ -3,7 +3,7 @@
 //! and the key named.
 //!
 //! ```toml
-//! [experiment]      # seed, days, slot_minutes, allotted_every_slots, tours_per_day,
+//! [experiment]      # seed, days, slot_minutes, allotted_every_slots, tours_per_day, scheduler,
 //!                   # activity (a ww_july.txt-format file; default: the generated office life),
 //!                   # world (a world file; default: the built-in office)
 //! [map]             # origin, size, resolution, periods, order (see twin::map::MapConfig)
@@ -11,7 +11,7 @@
 //!                   # battery_wh, draw_w, charge_w
 //! [robot.sensor]    # rays, range_min, noise_at_1m, dropout
 //! [robot.sensor.fov] # height, range, tilt_min_deg, tilt_max_deg, occupied_threshold
-//! [planner]         # goals, suppression_radius (see twin::explore::PlannerConfig)
+//! [planner]         # goals, suppression_radius, gain (see twin::explore::PlannerConfig)
 //! [life]            # the office-life generator (see twin::world::life::LifeConfig)
 //! ```
 
@@ -54,6 +54,9 @@ pub struct ExperimentConfig {
     /// One map fed by both strategies' tours (each still plans on its own reading of it),
     /// instead of a map each: the paper does not say which it did. Runs without logs.
     pub shared_map: bool,
+    /// How the Scheduler draws the day's tours: `proportional` (∝ E_G without replacement, the
+    /// paper's text: the headline) or `authors` (the largest rand · E_G, the authors' code).
+    pub scheduler: crate::explore::ScheduleKind,
 }
 
 impl Default for ExperimentConfig {
@@ -67,6 +70,7 @@ impl Default for ExperimentConfig {
             activity: Some(PathBuf::from(WITHAM_JULY)),
             world: None,
             shared_map: false,
+            scheduler: crate::explore::ScheduleKind::Proportional,
         }
     }
 }

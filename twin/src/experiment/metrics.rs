@@ -12,8 +12,12 @@
 //!   observation of free space is a change), split into first observations, flips the ground truth
 //!   confirms (the cell's true state differs between its last two observations) and the others
 //!   (noise);
-//! - **Table I** ([`table1_locations`]): six workplaces with a regular occupant, each by the cells
-//!   of its seated person that a sensor can see.
+//! - **Table I** ([`table1_locations`]): six workplaces with a regular occupant, each by the
+//!   authors' region (a 1 m × 1 m box, 0.1-1.6 m high) or by the cells of its seated person that
+//!   a sensor can see ([`Table1Kind`]);
+//! - the **census** of a plan ([`census`]): where the information it expects comes from (cells
+//!   observed; never observed along directions that return nothing, occluded, resolvable, inside
+//!   objects, unseen surfaces): the referee's, with the truth.
 
 use crate::kernel::SimTime;
 use crate::map::{CellState, GridGeometry};
@@ -306,54 +310,251 @@ impl Bookkeeping {
     }
 }
 
-/// A Table I location: an object column and the cells of its seated person a sensor sees.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Table1Location {
-    pub column: usize,
-    pub name: String,
-    /// The share of the run's hours its workplace is in use.
-    pub presence: f64,
-    pub cells: Vec<usize>,
+/// Which cells a Table I location is read from (`[experiment] table1`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Table1Kind {
+    /// The authors' regions: a box of 1 m × 1 m around the seated person, 0.1 m to 1.6 m high
+    /// (`fremenGrid.cpp`, `roi_*`), its mean predicted occupancy placed on the scale between the
+    /// box as a perfect map sees it with nobody seated (0) and with the person seated (1).
+    #[default]
+    Authors,
+    /// The cells of the seated person's surface a sensor can see: their mean predicted occupancy.
+    Person,
 }
 
-/// The six workplaces with a regular occupant (the largest share of the run's `hours` with
-/// somebody seated; ties to the lower column), each by the cells of its seated person that a
-/// noise-free sensor can see (the surface of the person's box, in the office with only that
-/// person present).
+/// A Table I location: the workplaces (object columns) whose person sits there, and the cells
+/// each reading of it takes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table1Location {
+    /// The first of the workplaces seated there (the report's name for the location).
+    pub column: usize,
+    /// Every workplace whose seated pose is this one: the person is present when any of them is
+    /// in use.
+    pub columns: Vec<usize>,
+    pub name: String,
+    /// The share of the run's hours somebody is seated there.
+    pub presence: f64,
+    /// The authors' box: its cells, and its mean as a perfect map sees it empty and seated.
+    pub cells: Vec<usize>,
+    pub empty: f64,
+    pub seated: f64,
+    /// The seated person's surface cells a sensor sees.
+    pub person_cells: Vec<usize>,
+}
+
+impl Table1Location {
+    /// Whether somebody is seated there at `t`.
+    pub fn present(&self, activity: &Activity, t: SimTime) -> bool {
+        self.columns.iter().any(|&c| Kind::Workplace.in_use(activity.state(c, t).0))
+    }
+
+    /// The authors' reading of the map `p`: the box's mean on the scale empty (0) to seated (1),
+    /// clamped to [0, 1].
+    pub fn authors_reading(&self, p: &[f32]) -> f64 {
+        let n = self.cells.len().max(1) as f64;
+        let m = self.cells.iter().map(|&i| p[i] as f64).sum::<f64>() / n;
+        let span = self.seated - self.empty;
+        if span.abs() < 1e-12 {
+            return f64::NAN;
+        }
+        ((m - self.empty) / span).clamp(0.0, 1.0)
+    }
+
+    /// The person reading of `p`: the mean predicted occupancy of the person's surface cells.
+    pub fn person_reading(&self, p: &[f32]) -> f64 {
+        let n = self.person_cells.len().max(1) as f64;
+        self.person_cells.iter().map(|&i| p[i] as f64).sum::<f64>() / n
+    }
+}
+
+/// What a perfect map says of a cell of the visible truth: free 0.05, surface 0.95, and never
+/// observed (the inside of an object) 0.5.
+fn perfect(v: u8) -> f64 {
+    match v {
+        FREE => 0.05,
+        SURFACE => 0.95,
+        _ => 0.5,
+    }
+}
+
+/// The six workplaces with a regular occupant: the six seated places with the largest share of
+/// the run's `hours` with somebody seated (ties to the lower column). Workplaces whose seated
+/// pose is the same place (the real database gives workplaces 3 and 4 of `ww_objects.txt` the
+/// same seated pose, 8.2, 2.7) are one location, present when either is in use: two locations
+/// of the same cells would count one person twice, and the next busiest place is taken instead.
+/// Each is read two ways ([`Table1Kind`]): the authors' box and the person's surface.
 pub fn table1_locations(
     world: &World,
     activity: &Activity,
     geom: &GridGeometry,
     hours: &[SimTime],
 ) -> Vec<Table1Location> {
-    let mut ranked: Vec<(f64, &crate::world::ObjectSpec)> = world
-        .file
-        .objects_by_column()
+    let mut places: Vec<(Vec<&crate::world::ObjectSpec>, [f64; 2])> = Vec::new();
+    for o in world.file.objects_by_column().into_iter().filter(|o| o.kind == Kind::Workplace) {
+        let seat = o.poses.get(1).or(o.poses.first()).map_or([0.0; 2], |p| [p[0], p[1]]);
+        match places.iter_mut().find(|(_, at)| (at[0] - seat[0]).abs() < 0.01 && (at[1] - seat[1]).abs() < 0.01) {
+            Some((objs, _)) => objs.push(o),
+            None => places.push((vec![o], seat)),
+        }
+    }
+    let mut ranked: Vec<(f64, Vec<&crate::world::ObjectSpec>, [f64; 2])> = places
         .into_iter()
-        .filter(|o| o.kind == Kind::Workplace)
-        .map(|o| {
-            let used = hours.iter().filter(|&&t| Kind::Workplace.in_use(activity.state(o.column, t).0)).count();
-            (used as f64 / hours.len().max(1) as f64, o)
+        .map(|(objs, seat)| {
+            let used = hours
+                .iter()
+                .filter(|&&t| objs.iter().any(|o| Kind::Workplace.in_use(activity.state(o.column, t).0)))
+                .count();
+            (used as f64 / hours.len().max(1) as f64, objs, seat)
         })
         .collect();
-    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.column.cmp(&b.1.column)));
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1[0].column.cmp(&b.1[0].column)));
     ranked
         .into_iter()
         .take(6)
-        .map(|(presence, o)| {
-            let mut boxes = Vec::new();
-            crate::world::kind::shapes(o, 1, [0.0; 4], &mut boxes);
-            let person = boxes[boxes.len() - 1];
-            let mut scene = world.statics().to_vec();
-            scene.extend_from_slice(&boxes);
-            let (mut all, mut inside, mut vis) = (Vec::new(), Vec::new(), Vec::new());
-            Scene::new(scene).voxelize(geom, &mut all);
-            visible_truth(&all, geom, &mut vis);
+        .map(|(presence, objs, seat)| {
+            let o = objs[0];
+            let (mut empty_boxes, mut seated_boxes) = (Vec::new(), Vec::new());
+            crate::world::kind::shapes(o, 0, [0.0; 4], &mut empty_boxes);
+            crate::world::kind::shapes(o, 1, [0.0; 4], &mut seated_boxes);
+            let person = seated_boxes[seated_boxes.len() - 1];
+            let voxel = |extra: &[crate::world::Placed]| {
+                let mut scene = world.statics().to_vec();
+                scene.extend_from_slice(extra);
+                let (mut all, mut vis) = (Vec::new(), Vec::new());
+                Scene::new(scene).voxelize(geom, &mut all);
+                visible_truth(&all, geom, &mut vis);
+                vis
+            };
+            let (vis_empty, vis_seated) = (voxel(&empty_boxes), voxel(&seated_boxes));
+            let mut inside = Vec::new();
             Scene::new(vec![person]).voxelize(geom, &mut inside);
-            let cells = (0..all.len()).filter(|&i| inside[i] && vis[i] == SURFACE).collect();
-            Table1Location { column: o.column, name: o.name.clone(), presence, cells }
+            let person_cells = (0..inside.len()).filter(|&i| inside[i] && vis_seated[i] == SURFACE).collect();
+            let cells: Vec<usize> = (0..geom.len())
+                .filter(|&i| {
+                    let c = geom.center(geom.coords(i));
+                    (c[0] - seat[0]).abs() <= 0.5 && (c[1] - seat[1]).abs() <= 0.5 && c[2] >= 0.1 && c[2] <= 1.6
+                })
+                .collect();
+            let mean = |vis: &[u8]| cells.iter().map(|&i| perfect(vis[i])).sum::<f64>() / cells.len().max(1) as f64;
+            Table1Location {
+                column: o.column,
+                columns: objs.iter().map(|o| o.column).collect(),
+                name: o.name.clone(),
+                presence,
+                empty: mean(&vis_empty),
+                seated: mean(&vis_seated),
+                cells,
+                person_cells,
+            }
         })
         .collect()
+}
+
+/// Where a plan's expected information comes from (bits), split by what the referee knows of
+/// each cell the plan's sweeps would see: observed before, or never observed and then free along
+/// a direction with no surface within range (a ray there returns nothing and resolves nothing),
+/// free but behind a surface from there (occluded), free with a surface behind it within range
+/// (resolvable: a ray should carve it), the inside of an object, or an object's surface never
+/// seen. Only the referee computes it: the robot never sees the truth.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Census {
+    pub observed: f64,
+    pub no_return: f64,
+    pub inside_objects: f64,
+    pub occluded: f64,
+    pub unseen_surfaces: f64,
+    pub resolvable: f64,
+}
+
+impl Census {
+    pub fn total(&self) -> f64 {
+        self.observed + self.never_observed()
+    }
+
+    pub fn never_observed(&self) -> f64 {
+        self.no_return + self.inside_objects + self.occluded + self.unseen_surfaces + self.resolvable
+    }
+
+    /// Each part as a share of the whole (NaN when there is nothing).
+    pub fn shares(&self) -> Census {
+        let t = self.total();
+        let s = |v: f64| if t > 0.0 { v / t } else { f64::NAN };
+        Census {
+            observed: s(self.observed),
+            no_return: s(self.no_return),
+            inside_objects: s(self.inside_objects),
+            occluded: s(self.occluded),
+            unseen_surfaces: s(self.unseen_surfaces),
+            resolvable: s(self.resolvable),
+        }
+    }
+
+    pub fn add(&mut self, o: &Census) {
+        self.observed += o.observed;
+        self.no_return += o.no_return;
+        self.inside_objects += o.inside_objects;
+        self.occluded += o.occluded;
+        self.unseen_surfaces += o.unseen_surfaces;
+        self.resolvable += o.resolvable;
+    }
+}
+
+/// The referee's census of a plan ([`Census`]): the sweeps of `goals` walked on the plan's
+/// information map `info`, each never-observed cell classified by the truth `truth` and by a
+/// noise-free sweep of the true `scene` from the goal (on `dirs`, a `pan` × `tilt` grid of the
+/// field of view `fov`: a cell takes the nearest direction's range).
+#[allow(clippy::too_many_arguments)]
+pub fn census(
+    tree: &crate::map::RayTree,
+    info: &crate::map::InfoMap,
+    geom: &GridGeometry,
+    states: &[CellState],
+    truth: &TruthCache,
+    scene: &Scene,
+    fov: &crate::map::FieldOfView,
+    (dirs, pan, tilt): (&[[f64; 3]], usize, usize),
+    goals: &[[f64; 2]],
+) -> Census {
+    let mut c = Census::default();
+    let (t0, t1) = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
+    let diag = 0.87 * geom.resolution;
+    for g in goals {
+        let o = [g[0], g[1], fov.height];
+        let ranges: Vec<Option<f64>> = dirs.iter().map(|d| scene.cast(o, *d, fov.range)).collect();
+        tree.visit(info, o, |i| {
+            let (bits, _) = info.value(geom.coords(i));
+            if bits <= 0.0 {
+                return;
+            }
+            if states[i] != CellState::Unknown {
+                c.observed += bits;
+                return;
+            }
+            if truth.truth[i] {
+                if truth.visible[i] == SURFACE {
+                    c.unseen_surfaces += bits;
+                } else {
+                    c.inside_objects += bits;
+                }
+                return;
+            }
+            let p = geom.center(geom.coords(i));
+            let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+            let flat = libm::hypot(d[0], d[1]);
+            let dist = libm::hypot(flat, d[2]);
+            let az = libm::atan2(d[1], d[0]).rem_euclid(std::f64::consts::TAU);
+            let a = ((az / std::f64::consts::TAU * pan as f64).round() as usize) % pan.max(1);
+            let e = libm::atan2(d[2], flat);
+            let j = if tilt <= 1 { 0 } else { (((e - t0) / (t1 - t0)) * (tilt - 1) as f64).round().clamp(0.0, (tilt - 1) as f64) as usize };
+            match ranges[a * tilt + j] {
+                None => c.no_return += bits,
+                Some(r) if r < dist - diag => c.occluded += bits,
+                Some(_) => c.resolvable += bits,
+            }
+        });
+    }
+    c
 }
 
 #[cfg(test)]

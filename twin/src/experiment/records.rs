@@ -30,23 +30,32 @@ pub struct TourRecord {
     pub changes: metrics::ChangeCount,
     /// Σ −log₂ p(observed state) under the map's prediction just before each sweep (bits).
     pub info_bits: f64,
-    /// Of the information the plan expects at its goals, the share from cells never observed
-    /// (a constant of the time planned for: only observed cells' predictions change with it).
+    /// Of the information the plan expects at its goals, the share from cells never observed.
     pub unknown_share: f64,
+    /// Where that information comes from (bits; the referee's census, see [`metrics::census`]).
+    pub census: metrics::Census,
 }
 
-/// One hour of a Table I location: the mean predicted occupancy of the seated person's visible
-/// cells, and whether the person was there.
+/// One hour of a Table I location: the predicted presence read the authors' way (their box) and
+/// the person's way (its surface cells; see [`metrics::Table1Kind`]), and whether the person was
+/// there.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Table1Sample {
     pub time: SimTime,
     pub predicted: f64,
+    pub person: f64,
     pub present: bool,
 }
 
 impl Table1Sample {
+    /// |the authors' reading − presence|.
     pub fn deviation(&self) -> f64 {
         (self.predicted - f64::from(u8::from(self.present))).abs()
+    }
+
+    /// |the person reading − presence|.
+    pub fn deviation_person(&self) -> f64 {
+        (self.person - f64::from(u8::from(self.present))).abs()
     }
 }
 
@@ -60,6 +69,11 @@ pub struct Record {
     pub table1: Vec<Vec<Table1Sample>>,
     /// The object columns of the Table I locations.
     pub table1_columns: Vec<usize>,
+    /// Per Table I location, per day: the sweeps that resolved a cell of its region.
+    pub table1_observations: Vec<Vec<u32>>,
+    /// Per hour of the run, the office's changes: objects (and the door) changing state (the
+    /// referee's, from the activity).
+    pub office_changes: Vec<u32>,
     /// What the map said at every slot, for scoring on the cells both maps observed.
     #[serde(skip)]
     pub slots: metrics::SlotMaps,

@@ -6,13 +6,16 @@
 //! (A long file: the report of one run and that of a set of seeds are kept side by side so that
 //! their tables say the same things the same way.)
 
-use super::aggregate::{claims, interval, mean, paired_t, Claim, SeedFigures, StrategyFigures, Verdict};
+use super::aggregate::{claims, interval, interval_text, lifelong, mean, paired_t, Claim, Exploration, SeedFigures, StrategyFigures, Verdict};
 use super::metrics::SlotScore;
 use super::{Config, Record, Strategy, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
+
+/// The header of `tours.csv` (one name per column: a test checks it against the rows).
+pub const TOURS_CSV_HEADER: &str = "strategy,start_ms,day,hour,sweeps,e_g_bits,surprisal_bits,never_observed_share,share_observed,share_no_return,share_occluded,share_resolvable,share_inside_objects,share_unseen_surfaces,changes,first,confirmed,noise";
 
 /// The record and summary of one strategy's run.
 #[derive(Clone, Debug, Serialize)]
@@ -52,6 +55,11 @@ pub struct Conditions {
     pub periods: String,
     pub components: String,
     pub shared_map: bool,
+    /// The Planner's information estimate and the Scheduler's draw.
+    #[serde(default)]
+    pub gain: String,
+    #[serde(default)]
+    pub scheduler: String,
 }
 
 impl Conditions {
@@ -70,12 +78,14 @@ impl Conditions {
             periods: cfg.map.periods.clone(),
             components: if cfg.map.order == 0 { "none (order 0)".into() } else { cfg.map.components.clone() },
             shared_map: cfg.experiment.shared_map,
+            gain: cfg.planner.gain.name().into(),
+            scheduler: cfg.experiment.scheduler.name().into(),
         }
     }
 
     pub fn line(&self) -> String {
         format!(
-            "{}, activity `{}`, {} day{}; sensor `{}` (noise {} m at 1 m, dropout {}, tilt {:.1}° to {:.1}°, rays with no return {}); map order {}, periods `{}`, components {}; {}",
+            "{}, activity `{}`, {} day{}; sensor `{}` (noise {} m at 1 m, dropout {}, tilt {:.1}° to {:.1}°, rays with no return {}); map order {}, periods `{}`, components {}; {}; gain `{}`, scheduler `{}`",
             self.office,
             self.activity,
             self.days,
@@ -89,7 +99,9 @@ impl Conditions {
             self.order,
             self.periods,
             self.components,
-            if self.shared_map { "one map fed by both strategies' tours" } else { "each strategy its own map" }
+            if self.shared_map { "one map fed by both strategies' tours" } else { "each strategy its own map" },
+            self.gain,
+            self.scheduler
         )
     }
 }
@@ -138,6 +150,9 @@ pub struct SummaryJson {
     pub table1_columns: Vec<usize>,
     /// Each robot's counts, and its map's memory at the end.
     pub runs: ByStrategy<Summary>,
+    /// Per strategy and day, where its exploration looks (the census of its plans, distinct
+    /// goals, observations of each Table I location, E_G against the office's changes).
+    pub exploration: ByStrategy<Exploration>,
 }
 
 fn pct(v: f64) -> String {
@@ -200,6 +215,45 @@ pub fn claims_table(claims: &[Claim], ablations: &[(String, Vec<Claim>)]) -> Str
     m
 }
 
+/// The exploration per day of each strategy (one run, or the mean over seeds of a figure: the
+/// figures given): never-observed share of the plans' expected information and its census,
+/// distinct goals, Table I observations, E_G against the office's changes.
+fn exploration_table(per: &[(&str, &Option<StrategyFigures>)]) -> String {
+    let mut m = String::new();
+    let _ = writeln!(
+        m,
+        "Per day: of the information the tour plans expect (the census of the cells their sweeps would see, on the map planned on), the share from cells never observed, and that from cells observed before, and never observed: free along directions where nothing stands within range (no ray returns there: nothing resolves them), free behind a surface from the goal (occluded), free with a surface behind within range (resolvable), inside objects, unseen surfaces (mean over the day's tours; the referee's, with the truth). Distinct goals of the day's tour plans; sweeps that resolved a cell of each Table I location; Pearson's r of the midnight schedule's E_G per hour against the office's changes per hour.\n"
+    );
+    let _ = writeln!(m, "| day | strategy | never observed | observed | no return | occluded | resolvable | inside objects | unseen surfaces | distinct goals | Table I observations | r(E_G, changes) |");
+    let _ = writeln!(m, "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    let days = per.iter().filter_map(|(_, f)| f.as_ref()).map(|f| f.exploration.distinct_goals.len()).max().unwrap_or(0);
+    for d in 0..days {
+        for (name, f) in per {
+            let Some(f) = f else { continue };
+            let x = &f.exploration;
+            let c = &x.census;
+            let g = |v: &Vec<f64>| v.get(d).map_or("–".to_string(), |v| pct(*v));
+            let obs: Vec<String> = x.table1_observations.iter().map(|v| v.get(d).map_or("–".into(), |n| n.to_string())).collect();
+            let _ = writeln!(
+                m,
+                "| {} | {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                d + 1,
+                g(&x.never_observed_share),
+                g(&c.observed),
+                g(&c.no_return),
+                g(&c.occluded),
+                g(&c.resolvable),
+                g(&c.inside_objects),
+                g(&c.unseen_surfaces),
+                x.distinct_goals.get(d).map_or("–".into(), |n| n.to_string()),
+                obs.join(", "),
+                x.e_g_office_r.get(d).map_or("–".to_string(), |v| num(*v, 2))
+            );
+        }
+    }
+    m
+}
+
 /// Everything the report of one run says, computed from its results.
 pub struct Analysis<'a> {
     pub st: Option<&'a StrategyResult>,
@@ -244,6 +298,10 @@ impl<'a> Analysis<'a> {
             days: self.day_rows(),
             table1_columns: self.results().first().map_or(Vec::new(), |r| r.record.table1_columns.clone()),
             runs: ByStrategy { st: self.st.map(|r| r.summary), so: self.so.map(|r| r.summary) },
+            exploration: ByStrategy {
+                st: self.figures.st.as_ref().map(|f| f.exploration.clone()),
+                so: self.figures.so.as_ref().map(|f| f.exploration.clone()),
+            },
         }
     }
 
@@ -284,16 +342,19 @@ impl<'a> Analysis<'a> {
         s
     }
 
-    /// `tours.csv`: every tour, with E_G expected, the information it brought and its changes.
+    /// `tours.csv`: every tour, with E_G (the plan's expected information: entropy, bits), the
+    /// surprisal of what its sweeps observed (bits), the census of E_G's cells (shares), and its
+    /// changes.
     pub fn tours_csv(&self) -> String {
-        let mut s =
-            String::from("strategy,start_ms,day,hour,sweeps,e_g_bits,info_bits,changes,first,confirmed,noise\n");
+        let mut s = String::from(TOURS_CSV_HEADER);
+        s.push('\n');
         for r in self.results() {
             for t in &r.record.tours {
                 let c = t.changes;
+                let sh = t.census.shares();
                 let _ = writeln!(
                     s,
-                    "{},{},{},{:.4},{},{:.3},{:.3},{},{},{},{},{}",
+                    "{},{},{},{:.4},{},{:.3},{:.3},{},{},{},{},{},{},{},{},{},{},{}",
                     r.strategy.name(),
                     t.start.ms(),
                     t.start.day() + 1,
@@ -302,6 +363,12 @@ impl<'a> Analysis<'a> {
                     t.e_g,
                     t.info_bits,
                     num(t.unknown_share, 4),
+                    num(sh.observed, 4),
+                    num(sh.no_return, 4),
+                    num(sh.occluded, 4),
+                    num(sh.resolvable, 4),
+                    num(sh.inside_objects, 4),
+                    num(sh.unseen_surfaces, 4),
                     c.changes,
                     c.first,
                     c.confirmed,
@@ -400,7 +467,11 @@ impl<'a> Analysis<'a> {
             }
         }
         let _ = writeln!(m, "\n## Tours\n");
-        let _ = writeln!(m, "| strategy | tours | before noon, days 3-5 | after noon, days 3-5 | E_G expected (bits, mean) | information gained (bits, mean) |");
+        let _ = writeln!(
+            m,
+            "E_G: the information the plan expects, Σ of the chosen goals' E (entropy of the map's cells the sweeps would see, bits). Surprisal: Σ −log₂ p(observed state) of the cells the tour's sweeps observed, under the map planned on (bits): what the observations told the map, a different quantity.\n"
+        );
+        let _ = writeln!(m, "| strategy | tours | before noon, days 3-5 | after noon, days 3-5 | E_G (bits, mean per tour) | surprisal of the observations (bits, mean per tour) |");
         let _ = writeln!(m, "|---|---:|---:|---:|---:|---:|");
         for (r, f) in self.results().iter().zip([&self.figures.st, &self.figures.so].into_iter().flatten()) {
             let t = &r.record.tours;
@@ -416,10 +487,12 @@ impl<'a> Analysis<'a> {
                 num(g(|t| t.info_bits), 0)
             );
         }
+        let _ = writeln!(m, "\n## Where the exploration looks\n");
+        let _ = writeln!(m, "{}", exploration_table(&[("ST", &self.figures.st), ("SO", &self.figures.so)]));
         let _ = writeln!(m, "\n## Table I: the six workplaces with a regular occupant\n");
         let _ = writeln!(
             m,
-            "Every hour, the mean predicted occupancy of the cells of the seated person a sensor can see, against that person's presence (0 or 1); the mean absolute deviation per location.\n"
+            "Every hour, the predicted presence at each place against that person's presence (0 or 1); the mean absolute deviation per location. Read the authors' way: the mean prediction of a 1 m × 1 m box around the seated person, 0.1-1.6 m high, on the scale from the box as a perfect map sees it with nobody seated (0) to the person seated (1). Workplaces seated at the same place (the database gives two the same seated pose) are one location. The person reading (the mean of the person's surface cells a sensor sees) is the last row of each strategy.\n"
         );
         if let Some(r) = self.results().first() {
             let head: Vec<String> = r.record.table1_columns.iter().map(|c| format!("column {c}")).collect();
@@ -438,6 +511,15 @@ impl<'a> Analysis<'a> {
                 100.0 * sd(&f.table1)
             );
             t1.push((r.strategy, f.table1.clone()));
+            let person: Vec<String> = f.table1_person.iter().map(|x| format!("{:.0} %", 100.0 * x)).collect();
+            let _ = writeln!(
+                m,
+                "| {} (person) | {} | {:.0} ± {:.0} % |",
+                r.strategy.name(),
+                person.join(" | "),
+                100.0 * mean(&f.table1_person),
+                100.0 * sd(&f.table1_person)
+            );
         }
         if let [(_, a), (_, b)] = &t1[..] {
             let p = paired_t(a, b);
@@ -512,6 +594,8 @@ pub struct AggregateJson {
     pub conditions: Conditions,
     pub claims: Vec<Claim>,
     pub ablations: Vec<AblationJson>,
+    /// The lifelong claims (runs of two weeks or more; empty otherwise).
+    pub lifelong: Vec<Claim>,
     /// Per seed, the figures the claims are made of.
     pub figures: Vec<SeedFigures>,
 }
@@ -553,6 +637,7 @@ impl Aggregate<'_> {
                     claims: claims(&v.seeds),
                 })
                 .collect(),
+            lifelong: lifelong(&self.headline.seeds),
             figures: self.headline.seeds.clone(),
         }
     }
@@ -622,9 +707,7 @@ impl Aggregate<'_> {
         let _ = writeln!(m, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
         let days = h.seeds.iter().map(|s| s.days).min().unwrap_or(0) as usize;
         let show = |i: Option<super::aggregate::Interval>, scale: f64, d: usize| {
-            i.map_or("–".to_string(), |i| {
-                format!("{:.d$} [{:.d$}, {:.d$}]", i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale, d = d)
-            })
+            i.map_or("–".to_string(), |i| interval_text(&i, scale, d))
         };
         for d in 0..days {
             let g = |s, f| self.day_interval(h, d, s, f);
@@ -643,6 +726,60 @@ impl Aggregate<'_> {
                 show(g(Strategy::St, |f| &f.confirmed), 1.0, 1),
                 show(g(Strategy::So, |f| &f.confirmed), 1.0, 1),
             );
+        }
+        let _ = writeln!(m, "\n## Where the exploration looks, over seeds\n");
+        let _ = writeln!(
+            m,
+            "Per day, mean [95 % CI] over seeds: of the information ST's and SO's tour plans expect, the share from cells never observed, and of it the part along directions that return nothing; distinct goals of the day's plans; r of E_G per hour against the office's changes per hour (each seed's own report splits the census further).\n"
+        );
+        let _ = writeln!(m, "| day | ST never observed | SO never observed | ST no return | SO no return | ST distinct goals | SO distinct goals | ST r(E_G, changes) | SO r(E_G, changes) |");
+        let _ = writeln!(m, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for d in 0..days {
+            let f = |s: Strategy, k: usize| -> String {
+                let vals: Vec<f64> = h
+                    .seeds
+                    .iter()
+                    .filter_map(|x| if s == Strategy::St { x.st.as_ref() } else { x.so.as_ref() })
+                    .map(|f_| {
+                        let e = &f_.exploration;
+                        match k {
+                            0 => e.never_observed_share.get(d).copied().unwrap_or(f64::NAN),
+                            1 => e.census.no_return.get(d).copied().unwrap_or(f64::NAN),
+                            2 => e.distinct_goals.get(d).map_or(f64::NAN, |&n| n as f64),
+                            _ => e.e_g_office_r.get(d).copied().unwrap_or(f64::NAN),
+                        }
+                    })
+                    .filter(|v| v.is_finite())
+                    .collect();
+                let (scale, digits) = match k {
+                    0 | 1 => (100.0, 1),
+                    2 => (1.0, 1),
+                    _ => (1.0, 2),
+                };
+                show((!vals.is_empty()).then(|| interval(&vals)), scale, digits)
+            };
+            let _ = writeln!(
+                m,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                d + 1,
+                f(Strategy::St, 0),
+                f(Strategy::So, 0),
+                f(Strategy::St, 1),
+                f(Strategy::So, 1),
+                f(Strategy::St, 2),
+                f(Strategy::So, 2),
+                f(Strategy::St, 3),
+                f(Strategy::So, 3)
+            );
+        }
+        let life = lifelong(&h.seeds);
+        if !life.is_empty() {
+            let _ = writeln!(m, "\n## The lifelong claim\n");
+            let _ = writeln!(
+                m,
+                "Week after week, ST's mean model error on the dynamic cells (the mean of the week's days) against the week before, and ST against SO each week; paired over seeds.\n"
+            );
+            let _ = writeln!(m, "{}", claims_table(&life, &[]));
         }
         if !plots.is_empty() {
             let _ = writeln!(m, "\n## Plots\n");

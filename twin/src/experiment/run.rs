@@ -12,7 +12,7 @@ mod telemetry;
 use super::metrics;
 use super::records::{Record, SlotError, Summary, Table1Sample, TourRecord};
 use super::{Config, Strategy};
-use crate::explore::{Executioner, Next, Plan, Planner, ReachabilityMap, Scheduler};
+use crate::explore::{Executioner, GainKind, Next, Plan, Planner, ReachabilityMap, Scheduler, Visibility};
 use crate::kernel::{EventQueue, Seeds, SimTime, Stream, DAY_MS, MINUTE_MS};
 use crate::map::{InfoMap, Map4D, RayTree};
 use crate::robot::nav::NavMap;
@@ -95,6 +95,15 @@ pub struct Run<'a> {
     /// The last plan's information map and gains: a cache (the gains of candidates with no
     /// change within the sensor's reach are the same bits), not part of the state.
     last_gains: crate::explore::LastGains,
+    /// Per cell, the robot's sweeps that had it in view and those that resolved it (the
+    /// observable gain's chance that a sweep resolves it).
+    vis: Visibility,
+    /// The observable gain's weights (made from `vis` before each plan; not part of the state).
+    weights: Vec<f32>,
+    /// Per cell, the Table I location whose region holds it (+1; 0: none).
+    table1_of: Vec<u8>,
+    /// The referee's noise-free direction grid for the census (pan, tilt steps).
+    census_dirs: (Vec<[f64; 3]>, usize, usize),
 }
 
 impl<'a> Run<'a> {
@@ -134,7 +143,24 @@ impl<'a> Run<'a> {
             e.tours_per_day,
             e.slot_minutes,
             seeds.stream(&format!("explore.schedule.{name}")),
-        );
+        )
+        .with_kind(e.scheduler);
+        let mut table1_of = vec![0u8; n];
+        for (k, loc) in locations.iter().enumerate() {
+            for &i in &loc.cells {
+                table1_of[i] = k as u8 + 1;
+            }
+        }
+        let days = e.days.max(0) as usize;
+        let mut office_changes = vec![0u32; days * 24];
+        let hour_of = |t: SimTime| (t.ms().max(0) / crate::kernel::HOUR_MS) as usize;
+        for c in activity.timelines.iter().flatten().map(|c| c.time).chain(activity.door.iter().map(|d| d.0)) {
+            if let Some(h) = office_changes.get_mut(hour_of(c)) {
+                *h += 1;
+            }
+        }
+        let (cp, ct) = r.sensor.fov.steps_for(20_000);
+        let census_dirs = (r.sensor.fov.directions(cp, ct), cp, ct);
         Ok(Run {
             strategy,
             scheduler,
@@ -142,6 +168,8 @@ impl<'a> Run<'a> {
             record: Record {
                 table1: vec![Vec::new(); locations.len()],
                 table1_columns: locations.iter().map(|l| l.column).collect(),
+                table1_observations: vec![vec![0; days]; locations.len()],
+                office_changes,
                 ..Default::default()
             },
             tour: None,
@@ -177,6 +205,10 @@ impl<'a> Run<'a> {
             next_midnight: 1,
             on_midnight: None,
             last_gains: Default::default(),
+            vis: Visibility::new(n),
+            weights: Vec::new(),
+            table1_of,
+            census_dirs,
         })
     }
 
@@ -285,14 +317,16 @@ impl<'a> Run<'a> {
                     let (plan, gain) = self.plan_field(t, self.sink.enabled())?;
                     self.emit(Event::PlanMade { time: t, goals: plan.goals.clone(), e: plan.e.clone(), e_g: plan.e_g });
                     self.map.states(&mut self.states)?;
-                    let unknown_share = self.unknown_share(&plan.goals)?;
+                    let census = self.census(t, &plan.goals);
+                    let never = census.never_observed();
                     self.tour = Some(TourRecord {
                         start: t,
                         e_g: plan.e_g,
                         sweeps: 0,
                         changes: Default::default(),
                         info_bits: 0.0,
-                        unknown_share,
+                        unknown_share: if census.total() > 0.0 { never / census.total() } else { f64::NAN },
+                        census,
                     });
                     self.snapshot = Some(self.book.snapshot(&self.states));
                     if let Some(gain) = gain {
@@ -375,12 +409,31 @@ impl<'a> Run<'a> {
                     self.strategy_map(sweep.time)?;
                     self.truth.at(self.world, self.activity, self.map.geometry(), sweep.time);
                     let (pred, truth, book, slot) = (&self.pred, &self.truth.truth, &mut self.book, self.slot);
+                    let (vis, table1_of) = (&mut self.vis, &self.table1_of);
+                    let mut seen_locations = [false; 256];
+                    vis.begin_sweep();
                     let mut bits = 0.0f64;
                     let stats = self.map.integrate_with(&sweep, |i, occupied| {
                         let p = pred[i] as f64;
                         bits += crate::map::fremen::surprisal(p, occupied);
                         book.observed(i, truth[i], slot);
+                        vis.resolved(i);
+                        seen_locations[table1_of[i] as usize] = true;
                     })?;
+                    // The cells the tour's plan expected this sweep to see: in view, resolved or
+                    // not (on the plan's information map: which cells stop rays).
+                    if self.info.len() > 0 && self.tree.check(&self.info).is_ok() {
+                        let vis = &mut self.vis;
+                        self.tree.visit(&self.info, sweep.origin, |i| vis.in_view(i));
+                    }
+                    let day = sweep.time.day().max(0) as usize;
+                    for (k, obs) in self.record.table1_observations.iter_mut().enumerate() {
+                        if seen_locations[k + 1] {
+                            if let Some(d) = obs.get_mut(day) {
+                                *d += 1;
+                            }
+                        }
+                    }
                     self.summary.sweeps += 1;
                     if let Some(tour) = &mut self.tour {
                         tour.sweeps += 1;
@@ -459,10 +512,10 @@ impl<'a> Run<'a> {
         self.emit(Event::MetricsEvaluated { time: t, wrong, observed, error });
         if t.time_of_day_ms() % crate::kernel::HOUR_MS == 0 {
             for (k, loc) in self.locations.iter().enumerate() {
-                let n = loc.cells.len().max(1) as f64;
-                let predicted = loc.cells.iter().map(|&i| self.pred[i] as f64).sum::<f64>() / n;
-                let present = crate::world::kind::Kind::Workplace.in_use(self.activity.state(loc.column, t).0);
-                self.record.table1[k].push(Table1Sample { time: t, predicted, present });
+                let predicted = loc.authors_reading(&self.pred);
+                let person = loc.person_reading(&self.pred);
+                let present = loc.present(self.activity, t);
+                self.record.table1[k].push(Table1Sample { time: t, predicted, person, present });
             }
         }
         Ok(())
@@ -478,7 +531,14 @@ impl<'a> Run<'a> {
     fn plan_field(&mut self, t: SimTime, field: bool) -> Result<(Plan, Option<Vec<f32>>), crate::map::MapError> {
         self.strategy_map(t)?;
         let fov = &self.cfg.robot.sensor.fov;
-        let planner = Planner { tree: &self.tree, height: fov.height, config: self.cfg.planner.clone() };
+        let weights = match self.cfg.planner.gain {
+            GainKind::Paper => None,
+            GainKind::Observable => {
+                self.vis.weights(&mut self.weights);
+                Some(&self.weights[..])
+            }
+        };
+        let planner = Planner { tree: &self.tree, height: fov.height, config: self.cfg.planner.clone(), weights };
         let threads = self.cfg.robot.threads();
         let (plan, cells, e) = planner.plan_on_reusing(
             &self.pred,
@@ -498,18 +558,24 @@ impl<'a> Run<'a> {
         Ok((plan, grid))
     }
 
-    /// The share of the information expected at `goals` (on the plan's information map, with
-    /// `states` the map's states) that comes from cells never observed.
-    fn unknown_share(&self, goals: &[[f64; 2]]) -> Result<f64, crate::map::MapError> {
-        let mut masked = self.info.clone();
-        masked.keep_only(self.map.geometry(), |i| self.states[i] == crate::map::CellState::Unknown);
-        let h = self.cfg.robot.sensor.fov.height;
-        let (mut all, mut unknown) = (0.0, 0.0);
-        for g in goals {
-            all += self.tree.gain(&self.info, [g[0], g[1], h])?;
-            unknown += self.tree.gain(&masked, [g[0], g[1], h])?;
-        }
-        Ok(if all > 0.0 { unknown / all } else { f64::NAN })
+    /// The referee's census of the plan just made for `t` at `goals` (on the plan's information
+    /// map, with `states` the map's states): where the information it expects comes from.
+    fn census(&mut self, t: SimTime, goals: &[[f64; 2]]) -> metrics::Census {
+        let geom = *self.map.geometry();
+        self.truth.at(self.world, self.activity, &geom, t);
+        let scene = self.scene(t);
+        let (dirs, pan, tilt) = &self.census_dirs;
+        metrics::census(
+            &self.tree,
+            &self.info,
+            &geom,
+            &self.states,
+            &self.truth,
+            &scene,
+            &self.cfg.robot.sensor.fov,
+            (dirs, *pan, *tilt),
+            goals,
+        )
     }
 
     /// At midnight, the Scheduler: E_G at the start of each slot allotted today, and the day's

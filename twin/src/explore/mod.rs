@@ -5,15 +5,20 @@
 //!   suppression of the neighbours of each one chosen; E_G, the sum of the chosen E.
 //! - [`Scheduler`] (`scheduler`): at midnight, the day's exploration slots drawn with
 //!   probability proportional to their E_G ([`schedule`]).
+//! - [`Visibility`] (`visibility`): per cell, the robot's sweeps that had it in view and those
+//!   that resolved it: the chance that a sweep resolves it, for the `observable` gain
+//!   ([`GainKind`]).
 //! - [`Executioner`] (`executioner`): a tour's goals ordered by 2-opt ([`two_opt`]), and at each
 //!   step what the robot does next: drive to a goal that fits the slot, wait at a blocked one, or
 //!   go home.
 
 mod executioner;
 mod scheduler;
+mod visibility;
 
 pub use executioner::{ms, tour_length, two_opt, Executioner, Next};
-pub use scheduler::{schedule, DaySchedule, Scheduler};
+pub use scheduler::{schedule, schedule_authors, DaySchedule, ScheduleKind, Scheduler};
+pub use visibility::{GainKind, Visibility};
 
 use crate::map::gain::gain_naive;
 use crate::map::gain::KeptWalk;
@@ -86,11 +91,15 @@ pub struct PlannerConfig {
     pub goals: usize,
     /// Radius within which a chosen goal lowers its neighbours' E, metres.
     pub suppression_radius: f64,
+    /// The information estimate: `paper` (the faithful headline: every cell a sweep would see)
+    /// or `observable` (each cell's information weighted by the chance, learned from the robot's
+    /// own sweeps, that a sweep resolves it: [`Visibility`]).
+    pub gain: GainKind,
 }
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        PlannerConfig { goals: 6, suppression_radius: 4.0 }
+        PlannerConfig { goals: 6, suppression_radius: 4.0, gain: GainKind::Paper }
     }
 }
 
@@ -161,6 +170,9 @@ pub struct Planner<'a> {
     pub tree: &'a RayTree,
     pub height: f64,
     pub config: PlannerConfig,
+    /// Per cell, the weight of its information (the observable gain's chance of resolving it;
+    /// `None`: the paper's gain, every weight 1).
+    pub weights: Option<&'a [f32]>,
 }
 
 impl Planner<'_> {
@@ -275,7 +287,7 @@ impl Planner<'_> {
         threads: usize,
         last: Option<&mut LastGains>,
     ) -> Result<(Plan, Vec<usize>, Vec<f64>), crate::map::MapError> {
-        self.tree.info_map(pred, occupied_threshold, info);
+        self.tree.info_map_weighted(pred, occupied_threshold, self.weights, info);
         let (cells, points, e) = self.field_cells_reusing(info, reach, threads, last)?;
         let plan = choose(&points, e.clone(), self.config.goals, self.config.suppression_radius);
         Ok((plan, cells, e))
@@ -388,7 +400,7 @@ mod tests {
         let tree = RayTree::new(&g, &fov).unwrap();
         let nav = NavMap::new(&[], [0.0, 0.0], [6.0, 4.0], 0.1, 0.35);
         let mut reach = ReachabilityMap::new([0.0, 0.0], [6.0, 4.0], 0.5, &nav);
-        let planner = Planner { tree: &tree, height: fov.height, config: PlannerConfig::default() };
+        let planner = Planner { tree: &tree, height: fov.height, config: PlannerConfig::default(), weights: None };
         let mut rng = Seeds::new(3).stream("t");
         let levels = [0.05f32, 0.3, 0.5, 0.6, 0.75, 0.95];
         let mut prob: Vec<f32> = (0..g.len()).map(|_| levels[rng.below(0, 6) as usize]).collect();

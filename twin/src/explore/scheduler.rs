@@ -1,8 +1,35 @@
 //! The paper's Scheduler: at midnight it asks the Planner for E_G, the gain a tour would bring,
 //! at the start of every slot allotted to the robot that day, and draws the day's tours among
-//! them with probability proportional to E_G, without replacement.
+//! them: with probability proportional to E_G, without replacement (the paper's text, and our
+//! headline: [`ScheduleKind::Proportional`]), or as the authors' schedule creator does it, the
+//! slots with the largest bets rand · E_G ([`ScheduleKind::Authors`]).
+//!
+//! The two differ: the authors' top half of rand · E_G favours high E_G far more than in
+//! proportion (two slots of E_G 1 and 2 with one to choose: 2/3 for the second in proportion, 3/4
+//! with the bets). The headline follows the paper's text, which states the method; the authors'
+//! draw is an ablation.
 
 use crate::kernel::{SimTime, Stream, MINUTE_MS};
+
+/// How the day's tours are drawn among the allotted slots (`[experiment] scheduler`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ScheduleKind {
+    /// With probability proportional to E_G, without replacement (the paper's text).
+    #[default]
+    Proportional,
+    /// The slots with the largest bets rand · E_G (the authors' `exploration_schedule_creator`).
+    Authors,
+}
+
+impl ScheduleKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ScheduleKind::Proportional => "proportional",
+            ScheduleKind::Authors => "authors",
+        }
+    }
+}
 
 /// One day's schedule: the allotted slots, their E_G, and the slots drawn for tours.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,13 +50,29 @@ pub struct Scheduler {
     slot_minutes: u32,
     rng: Stream,
     tours: Vec<u32>,
+    #[serde(default)]
+    kind: ScheduleKind,
 }
 
 impl Scheduler {
     /// A Scheduler allotted the slots `offset` modulo `every` (slots of `slot_minutes`), drawing
     /// `tours_per_day` tours a day from `rng`.
     pub fn new(every: u32, offset: u32, tours_per_day: usize, slot_minutes: u32, rng: Stream) -> Self {
-        Scheduler { every: every.max(1), offset, tours_per_day, slot_minutes, rng, tours: Vec::new() }
+        Scheduler {
+            every: every.max(1),
+            offset,
+            tours_per_day,
+            slot_minutes,
+            rng,
+            tours: Vec::new(),
+            kind: ScheduleKind::Proportional,
+        }
+    }
+
+    /// The same Scheduler drawing its tours the `kind` way.
+    pub fn with_kind(mut self, kind: ScheduleKind) -> Self {
+        self.kind = kind;
+        self
     }
 
     /// The slots of the day that starts at slot `first` (`per_day` slots) allotted to the robot.
@@ -67,8 +110,11 @@ impl Scheduler {
     /// Draws the day's tours among `slots` (allotted, see [`Scheduler::allotted`]) whose E_G are
     /// `e_g`.
     pub fn draw(&mut self, slots: Vec<u32>, e_g: Vec<f64>) -> DaySchedule {
-        let chosen: Vec<u32> =
-            schedule(&e_g, self.tours_per_day, &mut self.rng).into_iter().map(|i| slots[i]).collect();
+        let picked = match self.kind {
+            ScheduleKind::Proportional => schedule(&e_g, self.tours_per_day, &mut self.rng),
+            ScheduleKind::Authors => schedule_authors(&e_g, self.tours_per_day, &mut self.rng),
+        };
+        let chosen: Vec<u32> = picked.into_iter().map(|i| slots[i]).collect();
         self.tours = chosen.clone();
         DaySchedule { slots, e_g, chosen }
     }
@@ -108,6 +154,18 @@ pub fn schedule(e_g: &[f64], n: usize, rng: &mut Stream) -> Vec<usize> {
         };
         chosen.push(left.remove(k));
     }
+    chosen.sort_unstable();
+    chosen
+}
+
+/// The authors' draw: each slot bets rand · E_G (rand uniform in [0, 1), one draw per slot in
+/// order), and the `n` largest bets are explored (ties: the lower index). Returns the chosen
+/// indices in increasing order.
+pub fn schedule_authors(e_g: &[f64], n: usize, rng: &mut Stream) -> Vec<usize> {
+    let bets: Vec<f64> = e_g.iter().map(|&e| rng.unit() * e.max(0.0)).collect();
+    let mut order: Vec<usize> = (0..e_g.len()).collect();
+    order.sort_by(|&a, &b| bets[b].total_cmp(&bets[a]).then(a.cmp(&b)));
+    let mut chosen: Vec<usize> = order.into_iter().take(n).collect();
     chosen.sort_unstable();
     chosen
 }

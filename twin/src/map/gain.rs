@@ -12,8 +12,8 @@
 //! past its subtree. The sensor position is taken at the centre of the cell that contains it.
 //!
 //! Each cell's information is held in fixed point (I · 2^31, rounded), so a gain is an exact
-//! integer sum: it does not depend on the order of its terms, which lets a [`GainCache`] bring
-//! an earlier walk up to date from the cells that changed since (the same bits as a new walk).
+//! integer sum: it does not depend on the order of its terms, which lets a kept walk ([`KeptWalk`]) be
+//! brought up to date from the cells that changed since (the same bits as a new walk).
 
 use super::fremen::{information, P_MAX, P_MIN};
 use super::geometry::GridGeometry;
@@ -180,6 +180,17 @@ fn bits_of(sum: u64) -> f64 {
 /// I(p) in fixed point.
 fn fixed(i: f64) -> u32 {
     ((i * SCALE).round() as u32).min(STOP - 1)
+}
+
+/// A cell of the weighted information map: round(I(p) · w · 2^31), with the stop bit.
+#[inline]
+fn weighted_value(p: f32, thr: f32, w: f32) -> u32 {
+    let i = if p <= P_MIN as f32 || p >= P_MAX as f32 { 0 } else { fixed(information(p as f64) * w as f64) };
+    if p >= thr {
+        i | STOP
+    } else {
+        i
+    }
 }
 
 /// One probability's cell: its information in fixed point, with the stop bit when it stops rays.
@@ -653,6 +664,13 @@ impl RayTree {
     /// The information map of `prob` (from `Map4D::predict` or `Map4D::observed`) for this tree,
     /// rays stopping at `p >= occupied_threshold`, reusing `out`'s buffer.
     pub fn info_map(&self, prob: &[f32], occupied_threshold: f64, out: &mut InfoMap) {
+        self.info_map_weighted(prob, occupied_threshold, None, out)
+    }
+
+    /// [`RayTree::info_map`], each cell's information multiplied by its weight in `weights`
+    /// (linear order, as `prob`; the chance that a sweep resolves the cell, for the observable
+    /// gain: `explore::Visibility`). Which cells stop rays does not depend on the weights.
+    pub fn info_map_weighted(&self, prob: &[f32], occupied_threshold: f64, weights: Option<&[f32]>, out: &mut InfoMap) {
         let [nx, ny, nz] = self.geom.dims.map(|d| d as usize);
         let (px, py) = (nx + 2 * self.pad, ny + 2 * self.pad);
         out.pad = [self.pad, self.pad];
@@ -664,8 +682,18 @@ impl RayTree {
             for y in 0..ny {
                 let src = &prob[nx * (y + ny * z)..nx * (y + ny * z) + nx];
                 let start = out.at(0, y, z);
-                for (o, &p) in out.cells[start..start + nx].iter_mut().zip(src) {
-                    *o = cell_value(p, thr, half);
+                match weights {
+                    None => {
+                        for (o, &p) in out.cells[start..start + nx].iter_mut().zip(src) {
+                            *o = cell_value(p, thr, half);
+                        }
+                    }
+                    Some(w) => {
+                        let w = &w[nx * (y + ny * z)..nx * (y + ny * z) + nx];
+                        for ((o, &p), &w) in out.cells[start..start + nx].iter_mut().zip(src).zip(w) {
+                            *o = weighted_value(p, thr, w);
+                        }
+                    }
                 }
             }
         }

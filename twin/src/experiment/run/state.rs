@@ -7,7 +7,7 @@
 use super::{Run, Step};
 use crate::experiment::metrics::{Bookkeeping, SlotMaps, TourSnapshot, TruthCache};
 use crate::experiment::records::{Record, Summary, TourRecord};
-use crate::explore::{Executioner, ReachabilityMap, Scheduler};
+use crate::explore::{Executioner, ReachabilityMap, Scheduler, Visibility};
 use crate::kernel::{EventQueue, Stream};
 use crate::map::{CellState, InfoMap, Map4D, Sweep};
 use crate::robot::Battery;
@@ -42,6 +42,7 @@ struct Out<'a> {
     summary: &'a Summary,
     emitted: u64,
     next_midnight: i64,
+    vis: &'a Visibility,
 }
 
 #[derive(Deserialize)]
@@ -71,6 +72,7 @@ struct In {
     summary: Summary,
     emitted: u64,
     next_midnight: i64,
+    vis: Visibility,
 }
 
 impl Run<'_> {
@@ -102,6 +104,7 @@ impl Run<'_> {
             summary: &self.summary,
             emitted: self.emitted,
             next_midnight: self.next_midnight,
+            vis: &self.vis,
         };
         postcard::to_stdvec(&out).expect("a run's state serializes")
     }
@@ -140,6 +143,7 @@ impl Run<'_> {
         self.summary = s.summary;
         self.emitted = s.emitted;
         self.next_midnight = s.next_midnight;
+        self.vis = s.vis;
         Ok(())
     }
 }
