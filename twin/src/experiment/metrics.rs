@@ -521,12 +521,10 @@ pub fn census(
     let diag = 0.87 * geom.resolution;
     for g in goals {
         let o = [g[0], g[1], fov.height];
-        let ranges: Vec<Option<f64>> = dirs.iter().map(|d| scene.cast(o, *d, fov.range)).collect();
-        tree.visit(info, o, |i| {
-            let (bits, _) = info.value(geom.coords(i));
-            if bits <= 0.0 {
-                return;
-            }
+        // Each direction cast once, when a cell first needs it (NaN: not cast yet; infinite: no
+        // surface within range).
+        let mut ranges = vec![f64::NAN; dirs.len()];
+        tree.visit_values(info, o, false, |i, bits| {
             if states[i] != CellState::Unknown {
                 c.observed += bits;
                 return;
@@ -547,10 +545,14 @@ pub fn census(
             let a = ((az / std::f64::consts::TAU * pan as f64).round() as usize) % pan.max(1);
             let e = libm::atan2(d[2], flat);
             let j = if tilt <= 1 { 0 } else { (((e - t0) / (t1 - t0)) * (tilt - 1) as f64).round().clamp(0.0, (tilt - 1) as f64) as usize };
-            match ranges[a * tilt + j] {
-                None => c.no_return += bits,
-                Some(r) if r < dist - diag => c.occluded += bits,
-                Some(_) => c.resolvable += bits,
+            let k = a * tilt + j;
+            if ranges[k].is_nan() {
+                ranges[k] = scene.cast(o, dirs[k], fov.range).unwrap_or(f64::INFINITY);
+            }
+            match ranges[k] {
+                r if r.is_infinite() => c.no_return += bits,
+                r if r < dist - diag => c.occluded += bits,
+                _ => c.resolvable += bits,
             }
         });
     }

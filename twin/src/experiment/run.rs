@@ -98,8 +98,6 @@ pub struct Run<'a> {
     /// Per cell, the robot's sweeps that had it in view and those that resolved it (the
     /// observable gain's chance that a sweep resolves it).
     vis: Visibility,
-    /// The observable gain's weights (made from `vis` before each plan; not part of the state).
-    weights: Vec<f32>,
     /// Per cell, the Table I location whose region holds it (+1; 0: none).
     table1_of: Vec<u8>,
     /// The referee's noise-free direction grid for the census (pan, tilt steps).
@@ -206,7 +204,6 @@ impl<'a> Run<'a> {
             on_midnight: None,
             last_gains: Default::default(),
             vis: Visibility::new(n),
-            weights: Vec::new(),
             table1_of,
             census_dirs,
         })
@@ -533,10 +530,7 @@ impl<'a> Run<'a> {
         let fov = &self.cfg.robot.sensor.fov;
         let weights = match self.cfg.planner.gain {
             GainKind::Paper => None,
-            GainKind::Observable => {
-                self.vis.weights(&mut self.weights);
-                Some(&self.weights[..])
-            }
+            GainKind::Observable => Some(self.vis.weights()),
         };
         let planner = Planner { tree: &self.tree, height: fov.height, config: self.cfg.planner.clone(), weights };
         let threads = self.cfg.robot.threads();

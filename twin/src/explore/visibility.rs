@@ -43,24 +43,41 @@ impl GainKind {
     }
 }
 
-/// Per cell, sweeps that had it in view and sweeps that resolved it (saturating counts).
+/// Per cell, sweeps that had it in view and sweeps that resolved it (saturating counts), and
+/// the weights made of them.
+///
+/// A weight is the chance rounded to a quarter of an octave (2^(−k/4), the nearest in log scale):
+/// a cell's weight then changes only when its chance moves by a factor of 2^(1/4) (a cell looked
+/// at in vain some 16 times in its first 60 sweeps, not at each), so the plans' kept walks have
+/// few cells to bring up to date.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Visibility {
     in_view: Vec<u16>,
     resolved: Vec<u16>,
-    /// The sweep that last counted each cell (so a cell counts once a sweep).
-    stamp: Vec<u32>,
     sweeps: u32,
+    /// The sweep that last counted each cell (so a cell counts once a sweep; within a sweep only,
+    /// so not kept).
+    #[serde(skip)]
+    stamp: Vec<u32>,
+    /// The weights, and the cells whose counts changed since they were made (remade from the
+    /// counts when absent: not kept).
+    #[serde(skip)]
+    weight: Vec<f32>,
+    #[serde(skip)]
+    dirty: Vec<u32>,
 }
 
 impl Visibility {
     pub fn new(cells: usize) -> Self {
-        Visibility { in_view: vec![0; cells], resolved: vec![0; cells], stamp: vec![0; cells], sweeps: 0 }
+        Visibility { in_view: vec![0; cells], resolved: vec![0; cells], ..Default::default() }
     }
 
     /// Starts counting a new sweep.
     pub fn begin_sweep(&mut self) {
         self.sweeps += 1;
+        if self.stamp.len() != self.in_view.len() {
+            self.stamp = vec![0; self.in_view.len()];
+        }
     }
 
     /// Cell `i` was resolved by the sweep in progress (a ray carved or hit it).
@@ -69,6 +86,7 @@ impl Visibility {
             self.stamp[i] = self.sweeps;
             self.in_view[i] = self.in_view[i].saturating_add(1);
             self.resolved[i] = self.resolved[i].saturating_add(1);
+            self.dirty.push(i as u32);
         }
     }
 
@@ -77,6 +95,7 @@ impl Visibility {
         if self.stamp[i] != self.sweeps {
             self.stamp[i] = self.sweeps;
             self.in_view[i] = self.in_view[i].saturating_add(1);
+            self.dirty.push(i as u32);
         }
     }
 
@@ -86,10 +105,26 @@ impl Visibility {
         (self.resolved[i] as f64 + 1.0) / (self.in_view[i] as f64 + 2.0)
     }
 
-    /// Every cell's [`Visibility::p_resolve`], as weights for the information map.
-    pub fn weights(&self, out: &mut Vec<f32>) {
-        out.clear();
-        out.extend((0..self.in_view.len()).map(|i| self.p_resolve(i) as f32));
+    /// Cell `i`'s weight: [`Visibility::p_resolve`] rounded to the nearest 2^(−k/4).
+    pub fn weight(&self, i: usize) -> f32 {
+        let k = (-4.0 * libm::log2(self.p_resolve(i))).round();
+        libm::exp2(-k / 4.0) as f32
+    }
+
+    /// Every cell's [`Visibility::weight`], for the information map (brought up to date from
+    /// the cells counted since the last call).
+    pub fn weights(&mut self) -> &[f32] {
+        if self.weight.len() != self.in_view.len() {
+            self.weight = (0..self.in_view.len()).map(|i| self.weight(i)).collect();
+            self.dirty.clear();
+        }
+        let dirty = std::mem::take(&mut self.dirty);
+        for &i in &dirty {
+            self.weight[i as usize] = self.weight(i as usize);
+        }
+        self.dirty = dirty;
+        self.dirty.clear();
+        &self.weight
     }
 
     /// Sweeps counted, and per cell (in view, resolved).
@@ -130,9 +165,16 @@ mod tests {
         assert!((v.p_resolve(0) - 0.1).abs() < 1e-12);
         assert!((v.p_resolve(1) - 0.9).abs() < 1e-12);
         assert_eq!(v.p_resolve(2), 0.5);
-        let mut w = Vec::new();
-        v.weights(&mut w);
-        assert_eq!(w.len(), 3);
+        // 0.1 is nearest 2^(-13/4) = 0.105, 0.9 is nearest 2^(-1/4) = 0.841 (in log scale).
+        assert_eq!(v.weights().to_vec(), vec![libm::exp2(-3.25) as f32, libm::exp2(-0.25) as f32, 0.5]);
+        // Brought up to date from the cells counted since, and the same as made afresh.
+        v.begin_sweep();
+        v.in_view(2);
+        let kept = v.weights().to_vec();
+        let mut fresh = v.clone();
+        fresh.weight.clear();
+        assert_eq!(kept, fresh.weights().to_vec());
+        assert_eq!(kept[2], libm::exp2(-0.5) as f32, "1/3 is nearest 2^(-2/4)");
         assert_eq!(GainKind::from_name(GainKind::Observable.name()), Some(GainKind::Observable));
     }
 }

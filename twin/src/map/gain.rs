@@ -184,8 +184,14 @@ fn fixed(i: f64) -> u32 {
 
 /// A cell of the weighted information map: round(I(p) · w · 2^31), with the stop bit.
 #[inline]
-fn weighted_value(p: f32, thr: f32, w: f32) -> u32 {
-    let i = if p <= P_MIN as f32 || p >= P_MAX as f32 { 0 } else { fixed(information(p as f64) * w as f64) };
+fn weighted_value(p: f32, thr: f32, w: f32, half_bits: f64) -> u32 {
+    let i = if p <= P_MIN as f32 || p >= P_MAX as f32 {
+        0
+    } else if p == 0.5 {
+        fixed(half_bits * w as f64)
+    } else {
+        fixed(information(p as f64) * w as f64)
+    };
     if p >= thr {
         i | STOP
     } else {
@@ -342,6 +348,8 @@ pub struct RayTree {
     /// The level tree's node at each offset (dx, dy) within the reach and real layer z, at
     /// `(dx + rx) + (2 rx + 1) · ((dy + ry) + (2 ry + 1) · z)`; `u32::MAX` where there is none.
     level_at: Vec<u32>,
+    /// Per node of the level tree, its offset from the sensor's cell (for [`RayTree::visit`]).
+    level_d: Vec<[i16; 3]>,
 }
 
 impl RayTree {
@@ -415,6 +423,7 @@ impl RayTree {
             pad,
             level: (0, Vec::new()),
             level_at: Vec::new(),
+            level_d: Vec::new(),
             geom: *geom,
 
             d: Vec::with_capacity(n),
@@ -454,16 +463,17 @@ impl RayTree {
         }
         let cz = ((fov.height - geom.origin[2]) / geom.resolution).floor();
         if cz >= 0.0 && cz < geom.dims[2] as f64 {
-            let (nodes, at) = t.level_tree(cz as i32);
+            let (nodes, at, d) = t.level_tree(cz as i32);
             t.level = (cz as u32, nodes);
             t.level_at = at;
+            t.level_d = d;
         }
         Ok(t)
     }
 
     /// The nodes inside the grid's layers for a sensor in layer `cz`, their subtrees remapped;
-    /// and each one's index at its offset (`level_at`).
-    fn level_tree(&self, cz: i32) -> (Vec<LevelNode>, Vec<u32>) {
+    /// each one's index at its offset (`level_at`); and each one's offset.
+    fn level_tree(&self, cz: i32) -> (Vec<LevelNode>, Vec<u32>, Vec<[i16; 3]>) {
         let n = self.d.len();
         let nz = self.geom.dims[2] as i32;
         let mut kept = vec![false; n];
@@ -495,7 +505,8 @@ impl RayTree {
             .filter(|&i| kept[i])
             .map(|i| LevelNode { off: self.off[i] as i32, skip: new_at[self.skip[i] as usize] })
             .collect();
-        (nodes, at)
+        let d = (0..n).filter(|&i| kept[i]).map(|i| self.d[i]).collect();
+        (nodes, at, d)
     }
 
     /// Nodes (cells of the field of view).
@@ -677,7 +688,7 @@ impl RayTree {
         out.padded = [px, py];
         out.cells.clear();
         out.cells.resize(px * py * nz, STOP);
-        let (thr, half) = (occupied_threshold as f32, fixed(information(0.5)));
+        let (thr, half, half_bits) = (occupied_threshold as f32, fixed(information(0.5)), information(0.5));
         for z in 0..nz {
             for y in 0..ny {
                 let src = &prob[nx * (y + ny * z)..nx * (y + ny * z) + nx];
@@ -691,7 +702,7 @@ impl RayTree {
                     Some(w) => {
                         let w = &w[nx * (y + ny * z)..nx * (y + ny * z) + nx];
                         for ((o, &p), &w) in out.cells[start..start + nx].iter_mut().zip(src).zip(w) {
-                            *o = weighted_value(p, thr, w);
+                            *o = weighted_value(p, thr, w, half_bits);
                         }
                     }
                 }
@@ -702,13 +713,44 @@ impl RayTree {
     /// Like `gain`, also calling `seen(linear index)` for every cell of the grid the sweep would
     /// see.
     pub fn visit(&self, map: &InfoMap, sensor: [f64; 3], mut seen: impl FnMut(usize)) -> f64 {
+        self.visit_values(map, sensor, true, |i, _| seen(i))
+    }
+
+    /// Like [`RayTree::visit`], telling `seen(linear index, cell value in bits)`; with `all`
+    /// false, only the cells of nonzero value.
+    pub fn visit_values(&self, map: &InfoMap, sensor: [f64; 3], all: bool, mut seen: impl FnMut(usize, f64)) -> f64 {
         let [nx, ny, _] = self.geom.dims.map(|d| d as usize);
+        if let Some(c) = self.geom.cell_of(sensor) {
+            if c[2] == self.level.0 && !self.level.1.is_empty() && self.check(map).is_ok() {
+                // The level tree: each node's offset gives its cell without a division.
+                let nodes = &self.level.1;
+                let base = map.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
+                let (cx, cy, cz) = (c[0] as i64, c[1] as i64, c[2] as i64);
+                let (mut sum, mut i) = (0u64, 0usize);
+                while i < nodes.len() {
+                    let node = nodes[i];
+                    let v = map.cells[(base + node.off as i64) as usize];
+                    let value = v & !STOP;
+                    sum += value as u64;
+                    if all || value != 0 {
+                        let [dx, dy, dz] = self.level_d[i].map(|d| d as i64);
+                        let (x, y) = (cx + dx, cy + dy);
+                        if x >= 0 && y >= 0 && (x as usize) < nx && (y as usize) < ny {
+                            seen(x as usize + nx * (y as usize + ny * (cz + dz) as usize), value as f64 / SCALE);
+                        }
+                    }
+                    i = if v & STOP != 0 { node.skip as usize } else { i + 1 };
+                }
+                return bits_of(sum);
+            }
+        }
         let [px, py] = map.padded;
         let pad = self.pad;
         self.walk_padded(map, sensor, false, |idx| {
             let (x, y, z) = (idx % px, (idx / px) % py, idx / (px * py));
-            if (pad..pad + nx).contains(&x) && (pad..pad + ny).contains(&y) {
-                seen((x - pad) + nx * ((y - pad) + ny * z));
+            let value = map.cells[idx] & !STOP;
+            if (pad..pad + nx).contains(&x) && (pad..pad + ny).contains(&y) && (all || value != 0) {
+                seen((x - pad) + nx * ((y - pad) + ny * z), value as f64 / SCALE);
             }
         })
     }
@@ -927,9 +969,23 @@ mod tests {
             assert_eq!(a, b);
             assert_eq!(level, generic);
             assert!(!a.is_empty());
-            // `visit` reports real cells only, each once, all within range.
+            // `visit` reports real cells only, each once, all within range: those of the checked
+            // walk inside the grid, in its order (the level path finds them from its offsets).
             let mut cells = Vec::new();
             t.visit(&m, sensor, |i| cells.push(i));
+            let [nx, ny, _] = g.dims.map(|d| d as usize);
+            let [px, py] = m.padded;
+            let real: Vec<usize> = b
+                .iter()
+                .map(|&idx| (idx % px, (idx / px) % py, idx / (px * py)))
+                .filter(|&(x, y, _)| (t.pad..t.pad + nx).contains(&x) && (t.pad..t.pad + ny).contains(&y))
+                .map(|(x, y, z)| (x - t.pad) + nx * ((y - t.pad) + ny * z))
+                .collect();
+            assert_eq!(cells, real);
+            let mut valued = Vec::new();
+            t.visit_values(&m, sensor, false, |i, v| valued.push((i, v)));
+            assert!(valued.iter().all(|&(i, v)| v > 0.0 && v == m.value(g.coords(i)).0));
+            assert_eq!(valued.len(), real.iter().filter(|&&i| m.value(g.coords(i)).0 > 0.0).count());
             let unique: std::collections::BTreeSet<usize> = cells.iter().copied().collect();
             assert_eq!(unique.len(), cells.len());
             for &i in &cells {
