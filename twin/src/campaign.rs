@@ -21,7 +21,7 @@
 //! seeds innermost; run `i` is in `<cell>/seed-<N>/`, where the cell's folder is `key=value`
 //! for each axis, joined by `,` (`base` with no axis).
 
-use crate::experiment::aggregate::{claims, Claim, SeedFigures};
+use crate::experiment::aggregate::{claims, lifelong, Claim, SeedFigures};
 use crate::experiment::Config;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -496,6 +496,7 @@ impl CampaignReport {
         for c in &mut cells {
             if let Some(f) = figures.get(&c.cell) {
                 c.claims = claims(f);
+                c.claims.extend(lifelong(f));
             }
         }
         Ok(CampaignReport {

@@ -729,12 +729,45 @@ mod tests {
         let hours: Vec<SimTime> = (0..48).map(|hh| SimTime(hh * crate::kernel::HOUR_MS)).collect();
         let locs = table1_locations(&world, &activity, &geom, &hours);
         assert_eq!(locs.len(), 1);
-        assert_eq!(locs[0].cells, vec![cell(3, 0), cell(3, 1)]);
+        assert_eq!(locs[0].person_cells, vec![cell(3, 0), cell(3, 1)]);
+        assert_eq!(locs[0].cells, vec![cell(3, 0), cell(3, 1)], "the 1 m box, 0.1-1.6 m: both layers' centres");
         assert!((locs[0].presence - 2.0 / 48.0).abs() < 1e-12, "seated at 10:00 on both days");
         // Map B at 10:00 (present): mean p = (0.95 + 0.05) / 2 = 0.5, deviation 0.5.
         let predicted = locs[0].cells.iter().map(|&i| b_p[i] as f64).sum::<f64>() / 2.0;
-        let s = crate::experiment::Table1Sample { time: h(1, 10, 0), predicted, present: true };
+        let s = crate::experiment::Table1Sample { time: h(1, 10, 0), predicted, person: predicted, present: true };
         assert!((s.deviation() - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn workplaces_seated_at_one_place_are_one_table1_location() {
+        let c = crate::experiment::Config::default();
+        let world = World::new(c.world_file().unwrap());
+        let activity = c.activity(&world).unwrap();
+        let geom = c.map.geometry().unwrap();
+        let hours: Vec<SimTime> = (0..120).map(|h| SimTime(h * crate::kernel::HOUR_MS)).collect();
+        let locs = table1_locations(&world, &activity, &geom, &hours);
+        assert_eq!(locs.len(), 6);
+        // The real database seats workplaces 3 and 4 (columns) at 8.2, 2.7: one location.
+        let shared: Vec<&Table1Location> = locs.iter().filter(|l| l.columns.contains(&3) || l.columns.contains(&4)).collect();
+        assert_eq!(shared.len(), 1, "{:?}", locs.iter().map(|l| &l.columns).collect::<Vec<_>>());
+        assert_eq!(shared[0].columns, vec![3, 4]);
+        for l in &locs {
+            // The authors' box: 1 m × 1 m of 0.1 m cells, 0.1-1.6 m high.
+            assert_eq!(l.cells.len(), 10 * 10 * 16, "{}", l.name);
+            assert!(l.seated > l.empty && !l.person_cells.is_empty(), "{}: {} {}", l.name, l.empty, l.seated);
+            // A perfect map reads 0 empty and 1 seated.
+            let mut truth = Vec::new();
+            let mut vis = Vec::new();
+            for (state, want) in [(0u8, 0.0), (1, 1.0)] {
+                let mut boxes = world.statics().to_vec();
+                let o = world.file.objects.iter().find(|o| o.column == l.column).unwrap();
+                crate::world::kind::shapes(o, state, [0.0; 4], &mut boxes);
+                Scene::new(boxes).voxelize(&geom, &mut truth);
+                visible_truth(&truth, &geom, &mut vis);
+                let p: Vec<f32> = vis.iter().map(|&v| perfect(v) as f32).collect();
+                assert!((l.authors_reading(&p) - want).abs() < 1e-3, "{}: state {state}", l.name);
+            }
+        }
     }
 
     #[test]

@@ -326,6 +326,52 @@ mod tests {
         );
         // The two robots share the office's timeline but not their random draws.
         assert_ne!(a[0].events, a[1].events);
+        // `tours.csv`: one header name per column, a row per tour.
+        let csv = analysis.tours_csv();
+        let mut lines = csv.lines();
+        let names = lines.next().unwrap().split(',').count();
+        assert_eq!(names, report::TOURS_CSV_HEADER.split(',').count());
+        let rows: Vec<&str> = lines.collect();
+        assert_eq!(rows.len(), a.iter().map(|r| r.record.tours.len()).sum::<usize>());
+        assert!(rows.iter().all(|r| r.split(',').count() == names), "{csv}");
+        // The exploration's figures, per day: every tour's census adds up, goals counted.
+        let ex = &analysis.figures.st.as_ref().unwrap().exploration;
+        assert_eq!((ex.never_observed_share.len(), ex.distinct_goals.len()), (2, 2));
+        assert!(ex.distinct_goals.iter().all(|&n| n >= 3), "{ex:?}");
+        for t in &a[0].record.tours {
+            let sh = t.census.shares();
+            let sum = sh.observed + sh.no_return + sh.occluded + sh.resolvable + sh.inside_objects + sh.unseen_surfaces;
+            assert!((sum - 1.0).abs() < 1e-9 && (t.unknown_share - (1.0 - sh.observed)).abs() < 1e-9, "{t:?}");
+        }
+        let json = serde_json::to_value(analysis.summary_json()).unwrap();
+        assert!(json["exploration"]["st"]["never_observed_share"].is_array());
+        assert!(json["exploration"]["so"]["distinct_goals"].is_array());
+    }
+
+    #[test]
+    fn st_schedule_follows_the_activity_with_the_observable_gain() {
+        // Day 2's schedule is made on the map of day 1: another office life, another map, another
+        // schedule (the same random stream draws both).
+        let schedule = |activity: &str| {
+            let mut c = small();
+            c.experiment.days = 2;
+            c.planner.gain = crate::explore::GainKind::Observable;
+            c.experiment.activity = Some(activity.into());
+            let world = World::new(c.world_file().unwrap());
+            let act = c.activity(&world).unwrap();
+            let r = run_experiment(&c, &world, &act, &[Strategy::St], |_, _| {}, &mut NullSink).unwrap();
+            r[0].events
+                .iter()
+                .filter_map(|e| match e {
+                    Event::ScheduleMade { time, chosen, e_g, .. } if time.day() == 1 => Some((chosen.clone(), e_g.clone())),
+                    _ => None,
+                })
+                .next()
+                .unwrap()
+        };
+        let (real, generated) = (schedule(config::WITHAM_JULY), schedule(config::GENERATED));
+        assert_ne!(real.1, generated.1, "E_G per slot");
+        assert_ne!(real.0, generated.0, "the slots chosen");
     }
 
     #[test]

@@ -393,6 +393,26 @@ mod tests {
     }
 
     #[test]
+    fn the_authors_schedule_keeps_the_largest_bets() {
+        // Two slots of E_G 1 and 2, one to choose: the bets rand · E_G take the second with
+        // probability 3/4 (in proportion to E_G it would be 2/3).
+        let mut rng = Seeds::new(9).stream("explore.schedule");
+        let draws = 20_000;
+        let second = (0..draws).filter(|_| schedule_authors(&[1.0, 2.0], 1, &mut rng) == vec![1]).count();
+        let share = second as f64 / draws as f64;
+        // 3/4 ± 4.5 standard errors (sd of the share: 0.0031).
+        assert!((share - 0.75).abs() < 0.014, "{share}");
+        // The n largest, in increasing order; zero E_G bets zero and comes last.
+        assert_eq!(schedule_authors(&[0.0, 5.0, 0.0, 7.0], 2, &mut rng), vec![1, 3]);
+        assert_eq!(schedule_authors(&[1.0, 1.0, 1.0], 3, &mut rng), vec![0, 1, 2]);
+        // A Scheduler of that kind draws that way, from the same stream.
+        let mut a = Scheduler::new(2, 0, 1, 15, Seeds::new(4).stream("s")).with_kind(ScheduleKind::Authors);
+        let mut b = Seeds::new(4).stream("s");
+        let day = a.draw(vec![0, 2, 4], vec![1.0, 3.0, 2.0]);
+        assert_eq!(day.chosen, schedule_authors(&[1.0, 3.0, 2.0], 1, &mut b).iter().map(|&i| [0, 2, 4][i]).collect::<Vec<_>>());
+    }
+
+    #[test]
     fn a_field_brought_up_to_date_is_the_field_walked_again() {
         use crate::map::{FieldOfView, GridGeometry};
         let g = GridGeometry::new([0.0; 3], 0.1, [60, 40, 20]).unwrap();

@@ -1,0 +1,202 @@
+//! Hand-built worlds with a perfect sensor, to check where the exploration goes, when, and why:
+//!
+//! - a closed room (a floor, four walls, a ceiling: every ray returns) whose door to a closet
+//!   opens at 10:00 every day for an hour: both gains draw ST's tours to the door by day 3, more
+//!   often than the share of candidate places near it (chance);
+//! - the same room with a window in the far wall onto a void (a ray through it returns nothing,
+//!   so the cells beyond stay unknown for ever): the paper's gain is drawn to the window day after
+//!   day, and the observable gain, which learns from its own sweeps that they resolve nothing
+//!   there, still finds the door;
+//! - the schedule follows the office: ST's schedule of the real office changes when its activity
+//!   does.
+
+use twin::experiment::{Config, Run};
+use twin::explore::GainKind;
+use twin::kernel::{SimTime, DAY_MS, HOUR_MS};
+use twin::world::activity::Activity;
+use twin::world::{World, WorldFile};
+
+const DOOR: [f64; 2] = [8.0, 3.0];
+const WINDOW: [f64; 2] = [0.0, 3.0];
+
+/// The room: 8 × 6 m, 3 m high, its door (y 2.5-3.5 in the east wall) onto a closet; with
+/// `window`, a window (y 2-4, z 0.8-2.5) in the west wall onto nothing.
+fn world(window: bool) -> World {
+    let west = if window {
+        r#"
+            [[solid]]
+            name = "west wall, south"
+            min = [-0.1, -0.1, 0.0]
+            max = [0.0, 2.0, 3.0]
+            [[solid]]
+            name = "west wall, north"
+            min = [-0.1, 4.0, 0.0]
+            max = [0.0, 6.1, 3.0]
+            [[solid]]
+            name = "west wall, sill"
+            min = [-0.1, 2.0, 0.0]
+            max = [0.0, 4.0, 0.8]
+            [[solid]]
+            name = "west wall, lintel"
+            min = [-0.1, 2.0, 2.5]
+            max = [0.0, 4.0, 3.0]
+        "#
+    } else {
+        r#"
+            [[solid]]
+            name = "west wall"
+            min = [-0.1, -0.1, 0.0]
+            max = [0.0, 6.1, 3.0]
+        "#
+    };
+    let text = format!(
+        r#"
+            [office]
+            name = "room"
+            min = [0.0, 0.0]
+            max = [8.0, 6.0]
+            height = 3.0
+            dock = [4.0, 0.6, 0.0]
+            door = {{ min = [8.0, 2.5, 0.0], max = [8.1, 3.5, 2.1] }}
+            [[solid]]
+            name = "floor"
+            min = [-0.1, -0.1, -0.1]
+            max = [9.7, 6.1, 0.0]
+            [[solid]]
+            name = "ceiling"
+            min = [-0.1, -0.1, 3.0]
+            max = [9.7, 6.1, 3.1]
+            [[solid]]
+            name = "south wall"
+            min = [-0.1, -0.1, 0.0]
+            max = [8.1, 0.0, 3.0]
+            [[solid]]
+            name = "north wall"
+            min = [-0.1, 6.0, 0.0]
+            max = [8.1, 6.1, 3.0]
+            [[solid]]
+            name = "east wall, south"
+            min = [8.0, 0.0, 0.0]
+            max = [8.1, 2.5, 3.0]
+            [[solid]]
+            name = "east wall, north"
+            min = [8.0, 3.5, 0.0]
+            max = [8.1, 6.0, 3.0]
+            [[solid]]
+            name = "east wall, over the door"
+            min = [8.0, 2.5, 2.1]
+            max = [8.1, 3.5, 3.0]
+            [[solid]]
+            name = "closet, south"
+            min = [8.1, 2.3, 0.0]
+            max = [9.6, 2.4, 3.0]
+            [[solid]]
+            name = "closet, north"
+            min = [8.1, 3.6, 0.0]
+            max = [9.6, 3.7, 3.0]
+            [[solid]]
+            name = "closet, back"
+            min = [9.6, 2.3, 0.0]
+            max = [9.7, 3.7, 3.0]
+            {west}
+        "#
+    );
+    World::new(WorldFile::parse(&text, "room").unwrap())
+}
+
+/// The door opens at 10:00 and closes at 11:00 every day.
+fn activity(days: i64) -> Activity {
+    let mut door = Vec::new();
+    for d in 0..days {
+        door.push((SimTime(d * DAY_MS + 10 * HOUR_MS), true));
+        door.push((SimTime(d * DAY_MS + 11 * HOUR_MS), false));
+    }
+    Activity { timelines: Vec::new(), door, end: SimTime(days * DAY_MS) }
+}
+
+fn config(gain: GainKind, days: i64) -> Config {
+    let mut c = Config::default();
+    c.experiment.days = days;
+    c.planner.goals = 3;
+    c.planner.gain = gain;
+    c.robot.sensor.rays = 8000;
+    c.map.resolution = 0.2;
+    // From the void beyond the window (x down to -4.5) to the closet's back wall, floor to
+    // ceiling, surfaces in the middle of cells.
+    c.map.origin = [-4.5, -0.5, -0.1];
+    c.map.size = [72, 35, 17];
+    c
+}
+
+/// ST's tour goals on days 3 on (from its plans), and the shares of them within 2 m of the door
+/// and of the window.
+struct Goals {
+    late: Vec<[f64; 2]>,
+}
+
+impl Goals {
+    fn share_near(&self, p: [f64; 2]) -> f64 {
+        let near = self.late.iter().filter(|g| (g[0] - p[0]).hypot(g[1] - p[1]) < 2.0).count();
+        near as f64 / self.late.len().max(1) as f64
+    }
+}
+
+fn st_goals(window: bool, gain: GainKind, days: i64) -> Goals {
+    let w = world(window);
+    let a = activity(days);
+    let c = config(gain, days);
+    let mut r = Run::new(&c, &w, &a).unwrap();
+    r.run().unwrap();
+    let late = r
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            events::Event::PlanMade { time, goals, .. } if time.day() >= 2 => Some(goals.clone()),
+            _ => None,
+        })
+        .flatten()
+        .collect();
+    Goals { late }
+}
+
+/// Chance: the share of the candidate places (the reachability map's 0.5 m cells of the room)
+/// within 2 m of `p`.
+fn chance(p: [f64; 2]) -> f64 {
+    let (mut near, mut all) = (0, 0);
+    for i in 0..16 {
+        for j in 0..12 {
+            let c = [0.25 + 0.5 * i as f64, 0.25 + 0.5 * j as f64];
+            all += 1;
+            near += usize::from((c[0] - p[0]).hypot(c[1] - p[1]) < 2.0);
+        }
+    }
+    near as f64 / all as f64
+}
+
+#[test]
+fn in_a_closed_room_both_gains_draw_st_to_the_door_that_opens_at_ten() {
+    for gain in [GainKind::Paper, GainKind::Observable] {
+        let g = st_goals(false, gain, 4);
+        assert!(g.late.len() > 30, "{gain:?}: {} goals", g.late.len());
+        let (door, base) = (g.share_near(DOOR), chance(DOOR));
+        assert!(door > 1.5 * base, "{gain:?}: {:.2} of the goals near the door, chance {base:.2}", door);
+    }
+}
+
+#[test]
+fn beside_a_window_that_never_returns_the_paper_gain_stays_there_and_observable_finds_the_door() {
+    let paper = st_goals(true, GainKind::Paper, 4);
+    let (window, base) = (paper.share_near(WINDOW), chance(WINDOW));
+    assert!(
+        window > 1.5 * base && window > paper.share_near(DOOR),
+        "paper: {window:.2} of the goals near the window (chance {base:.2}), {:.2} near the door",
+        paper.share_near(DOOR)
+    );
+    let observable = st_goals(true, GainKind::Observable, 4);
+    let (door, base) = (observable.share_near(DOOR), chance(DOOR));
+    assert!(
+        door > 1.5 * base && observable.share_near(WINDOW) < window,
+        "observable: {door:.2} near the door (chance {base:.2}), {:.2} near the window (paper {window:.2})",
+        observable.share_near(WINDOW)
+    );
+}
