@@ -17,8 +17,8 @@ use twin::experiment::aggregate::SeedFigures;
 use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, CHECKPOINT, JOURNAL};
 use twin::experiment::report::{day_of, Aggregate, Analysis, Conditions, Variant};
 use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
-use twin::world::{SensorPreset, World};
 use twin::explore::{GainKind, ScheduleKind};
+use twin::world::{SensorPreset, World};
 use viewers::{band_plot, hour_bars, line_plot, Band, Series, SO_COLOR, ST_COLOR};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -242,7 +242,9 @@ pub fn run(a: &RunArgs) -> Result<()> {
             let names: Vec<&str> = all.iter().map(|(n, _, _)| *n).collect();
             bail!("--ablation `{bad}`: no such ablation (there are: {})", names.join(", "));
         }
-        for (name, desc, variant) in all.into_iter().filter(|(n, _, _)| a.only.is_empty() || a.only.iter().any(|o| o == n)) {
+        for (name, desc, variant) in
+            all.into_iter().filter(|(n, _, _)| a.only.is_empty() || a.only.iter().any(|o| o == n))
+        {
             variant.validate(&format!("the ablation `{name}`"))?;
             let dir = out.join("ablations").join(name);
             ablations.push(go(name, desc, &variant, &dir, &quiet)?);

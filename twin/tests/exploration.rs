@@ -136,7 +136,7 @@ struct Goals {
 
 impl Goals {
     fn share_near(&self, p: [f64; 2]) -> f64 {
-        let near = self.late.iter().filter(|g| (g[0] - p[0]).hypot(g[1] - p[1]) < 2.0).count();
+        let near = self.late.iter().filter(|g| libm::hypot(g[0] - p[0], g[1] - p[1]) < 2.0).count();
         near as f64 / self.late.len().max(1) as f64
     }
 }
@@ -167,7 +167,7 @@ fn chance(p: [f64; 2]) -> f64 {
         for j in 0..12 {
             let c = [0.25 + 0.5 * i as f64, 0.25 + 0.5 * j as f64];
             all += 1;
-            near += usize::from((c[0] - p[0]).hypot(c[1] - p[1]) < 2.0);
+            near += usize::from(libm::hypot(c[0] - p[0], c[1] - p[1]) < 2.0);
         }
     }
     near as f64 / all as f64

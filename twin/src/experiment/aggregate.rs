@@ -146,9 +146,8 @@ impl Exploration {
     pub fn of(r: &StrategyResult, days: i64, per_day: u32) -> Self {
         let days_u = days.max(0) as usize;
         let tours_of = |d: usize| r.record.tours.iter().filter(move |t| t.start.day() == d as i64);
-        let census_day = |d: usize, f: fn(&super::metrics::Census) -> f64| {
-            mean_finite(tours_of(d).map(|t| f(&t.census.shares())))
-        };
+        let census_day =
+            |d: usize, f: fn(&super::metrics::Census) -> f64| mean_finite(tours_of(d).map(|t| f(&t.census.shares())));
         let by_day = |f: fn(&super::metrics::Census) -> f64| (0..days_u).map(|d| census_day(d, f)).collect();
         let mut distinct = vec![std::collections::BTreeSet::new(); days_u];
         let mut e_g_hours = vec![vec![Vec::new(); 24]; days_u];
@@ -170,8 +169,7 @@ impl Exploration {
                 _ => {}
             }
         }
-        let hourly_e_g: Vec<Vec<f64>> =
-            e_g_hours.iter().map(|hours| hours.iter().map(|v| mean(v)).collect()).collect();
+        let hourly_e_g: Vec<Vec<f64>> = e_g_hours.iter().map(|hours| hours.iter().map(|v| mean(v)).collect()).collect();
         let changes: Vec<Vec<f64>> = (0..days_u)
             .map(|d| (0..24).map(|h| r.record.office_changes.get(d * 24 + h).map_or(f64::NAN, |&c| c as f64)).collect())
             .collect();

@@ -544,7 +544,11 @@ pub fn census(
             let az = libm::atan2(d[1], d[0]).rem_euclid(std::f64::consts::TAU);
             let a = ((az / std::f64::consts::TAU * pan as f64).round() as usize) % pan.max(1);
             let e = libm::atan2(d[2], flat);
-            let j = if tilt <= 1 { 0 } else { (((e - t0) / (t1 - t0)) * (tilt - 1) as f64).round().clamp(0.0, (tilt - 1) as f64) as usize };
+            let j = if tilt <= 1 {
+                0
+            } else {
+                (((e - t0) / (t1 - t0)) * (tilt - 1) as f64).round().clamp(0.0, (tilt - 1) as f64) as usize
+            };
             let k = a * tilt + j;
             if ranges[k].is_nan() {
                 ranges[k] = scene.cast(o, dirs[k], fov.range).unwrap_or(f64::INFINITY);
@@ -748,7 +752,8 @@ mod tests {
         let locs = table1_locations(&world, &activity, &geom, &hours);
         assert_eq!(locs.len(), 6);
         // The real database seats workplaces 3 and 4 (columns) at 8.2, 2.7: one location.
-        let shared: Vec<&Table1Location> = locs.iter().filter(|l| l.columns.contains(&3) || l.columns.contains(&4)).collect();
+        let shared: Vec<&Table1Location> =
+            locs.iter().filter(|l| l.columns.contains(&3) || l.columns.contains(&4)).collect();
         assert_eq!(shared.len(), 1, "{:?}", locs.iter().map(|l| &l.columns).collect::<Vec<_>>());
         assert_eq!(shared[0].columns, vec![3, 4]);
         for l in &locs {

@@ -363,7 +363,9 @@ mod tests {
             r[0].events
                 .iter()
                 .filter_map(|e| match e {
-                    Event::ScheduleMade { time, chosen, e_g, .. } if time.day() == 1 => Some((chosen.clone(), e_g.clone())),
+                    Event::ScheduleMade { time, chosen, e_g, .. } if time.day() == 1 => {
+                        Some((chosen.clone(), e_g.clone()))
+                    }
                     _ => None,
                 })
                 .next()

@@ -6,7 +6,10 @@
 //! (A long file: the report of one run and that of a set of seeds are kept side by side so that
 //! their tables say the same things the same way.)
 
-use super::aggregate::{claims, interval, interval_text, lifelong, mean, paired_t, Claim, Exploration, SeedFigures, StrategyFigures, Verdict};
+use super::aggregate::{
+    claims, interval, interval_text, lifelong, mean, paired_t, Claim, Exploration, SeedFigures, StrategyFigures,
+    Verdict,
+};
 use super::metrics::SlotScore;
 use super::{Config, Record, Strategy, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
@@ -226,14 +229,16 @@ fn exploration_table(per: &[(&str, &Option<StrategyFigures>)]) -> String {
     );
     let _ = writeln!(m, "| day | strategy | never observed | observed | no return | occluded | resolvable | inside objects | unseen surfaces | distinct goals | Table I observations | r(E_G, changes) |");
     let _ = writeln!(m, "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
-    let days = per.iter().filter_map(|(_, f)| f.as_ref()).map(|f| f.exploration.distinct_goals.len()).max().unwrap_or(0);
+    let days =
+        per.iter().filter_map(|(_, f)| f.as_ref()).map(|f| f.exploration.distinct_goals.len()).max().unwrap_or(0);
     for d in 0..days {
         for (name, f) in per {
             let Some(f) = f else { continue };
             let x = &f.exploration;
             let c = &x.census;
             let g = |v: &Vec<f64>| v.get(d).map_or("–".to_string(), |v| pct(*v));
-            let obs: Vec<String> = x.table1_observations.iter().map(|v| v.get(d).map_or("–".into(), |n| n.to_string())).collect();
+            let obs: Vec<String> =
+                x.table1_observations.iter().map(|v| v.get(d).map_or("–".into(), |n| n.to_string())).collect();
             let _ = writeln!(
                 m,
                 "| {} | {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
@@ -817,7 +822,9 @@ impl Aggregate<'_> {
                             return (x_of(k), f64::NAN, f64::NAN, f64::NAN);
                         }
                         let i = interval(&vals);
-                        (x_of(k), i.mean * scale, i.ci95[0] * scale, i.ci95[1] * scale)
+                        // One seed has no interval: the band is the line.
+                        let (lo, hi) = if i.ci95[0].is_finite() { (i.ci95[0], i.ci95[1]) } else { (i.mean, i.mean) };
+                        (x_of(k), i.mean * scale, lo * scale, hi * scale)
                     })
                     .collect();
                 Some((s, pts))

@@ -419,7 +419,7 @@ impl<'a> Run<'a> {
                     })?;
                     // The cells the tour's plan expected this sweep to see: in view, resolved or
                     // not (on the plan's information map: which cells stop rays).
-                    if self.info.len() > 0 && self.tree.check(&self.info).is_ok() {
+                    if !self.info.is_empty() && self.tree.check(&self.info).is_ok() {
                         let vis = &mut self.vis;
                         self.tree.visit(&self.info, sweep.origin, |i| vis.in_view(i));
                     }

@@ -409,7 +409,10 @@ mod tests {
         let mut a = Scheduler::new(2, 0, 1, 15, Seeds::new(4).stream("s")).with_kind(ScheduleKind::Authors);
         let mut b = Seeds::new(4).stream("s");
         let day = a.draw(vec![0, 2, 4], vec![1.0, 3.0, 2.0]);
-        assert_eq!(day.chosen, schedule_authors(&[1.0, 3.0, 2.0], 1, &mut b).iter().map(|&i| [0, 2, 4][i]).collect::<Vec<_>>());
+        assert_eq!(
+            day.chosen,
+            schedule_authors(&[1.0, 3.0, 2.0], 1, &mut b).iter().map(|&i| [0, 2, 4][i]).collect::<Vec<_>>()
+        );
     }
 
     #[test]
