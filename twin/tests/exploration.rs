@@ -16,88 +16,92 @@ use twin::kernel::{SimTime, DAY_MS, HOUR_MS};
 use twin::world::activity::Activity;
 use twin::world::{World, WorldFile};
 
-const DOOR: [f64; 2] = [8.0, 3.0];
-const WINDOW: [f64; 2] = [0.0, 3.0];
+const DOOR: [f64; 2] = [6.0, 2.0];
+const WINDOW: [f64; 2] = [0.0, 2.0];
+/// "Near": within this distance of the door or the window (metres).
+const NEAR: f64 = 1.5;
 
-/// The room: 8 × 6 m, 3 m high, its door (y 2.5-3.5 in the east wall) onto a closet; with
-/// `window`, a window (y 2-4, z 0.8-2.5) in the west wall onto nothing.
+/// The room: 6 × 4 m, 2.5 m high (with the sensor's 8 m range every ray inside it returns), its
+/// door (y 1.5-2.5 in the east wall) onto a closet; with `window`, a window (y 1-3, z 0.8-2.2) in
+/// the west wall onto nothing (no floor, no wall: a ray through it returns nothing).
 fn world(window: bool) -> World {
     let west = if window {
         r#"
             [[solid]]
             name = "west wall, south"
             min = [-0.1, -0.1, 0.0]
-            max = [0.0, 2.0, 3.0]
+            max = [0.0, 1.0, 2.5]
             [[solid]]
             name = "west wall, north"
-            min = [-0.1, 4.0, 0.0]
-            max = [0.0, 6.1, 3.0]
+            min = [-0.1, 3.0, 0.0]
+            max = [0.0, 4.1, 2.5]
             [[solid]]
             name = "west wall, sill"
-            min = [-0.1, 2.0, 0.0]
-            max = [0.0, 4.0, 0.8]
+            min = [-0.1, 1.0, 0.0]
+            max = [0.0, 3.0, 0.8]
             [[solid]]
             name = "west wall, lintel"
-            min = [-0.1, 2.0, 2.5]
-            max = [0.0, 4.0, 3.0]
+            min = [-0.1, 1.0, 2.2]
+            max = [0.0, 3.0, 2.5]
         "#
     } else {
         r#"
             [[solid]]
             name = "west wall"
             min = [-0.1, -0.1, 0.0]
-            max = [0.0, 6.1, 3.0]
+            max = [0.0, 4.1, 2.5]
         "#
     };
     let text = format!(
         r#"
+            object = []
             [office]
             name = "room"
             min = [0.0, 0.0]
-            max = [8.0, 6.0]
-            height = 3.0
-            dock = [4.0, 0.6, 0.0]
-            door = {{ min = [8.0, 2.5, 0.0], max = [8.1, 3.5, 2.1] }}
+            max = [6.0, 4.0]
+            height = 2.5
+            dock = [3.0, 0.5, 0.0]
+            door = {{ min = [6.0, 1.5, 0.0], max = [6.1, 2.5, 2.1] }}
             [[solid]]
             name = "floor"
             min = [-0.1, -0.1, -0.1]
-            max = [9.7, 6.1, 0.0]
+            max = [7.1, 4.1, 0.0]
             [[solid]]
             name = "ceiling"
-            min = [-0.1, -0.1, 3.0]
-            max = [9.7, 6.1, 3.1]
+            min = [-0.1, -0.1, 2.5]
+            max = [7.1, 4.1, 2.6]
             [[solid]]
             name = "south wall"
             min = [-0.1, -0.1, 0.0]
-            max = [8.1, 0.0, 3.0]
+            max = [6.1, 0.0, 2.5]
             [[solid]]
             name = "north wall"
-            min = [-0.1, 6.0, 0.0]
-            max = [8.1, 6.1, 3.0]
+            min = [-0.1, 4.0, 0.0]
+            max = [6.1, 4.1, 2.5]
             [[solid]]
             name = "east wall, south"
-            min = [8.0, 0.0, 0.0]
-            max = [8.1, 2.5, 3.0]
+            min = [6.0, 0.0, 0.0]
+            max = [6.1, 1.5, 2.5]
             [[solid]]
             name = "east wall, north"
-            min = [8.0, 3.5, 0.0]
-            max = [8.1, 6.0, 3.0]
+            min = [6.0, 2.5, 0.0]
+            max = [6.1, 4.0, 2.5]
             [[solid]]
             name = "east wall, over the door"
-            min = [8.0, 2.5, 2.1]
-            max = [8.1, 3.5, 3.0]
+            min = [6.0, 1.5, 2.1]
+            max = [6.1, 2.5, 2.5]
             [[solid]]
             name = "closet, south"
-            min = [8.1, 2.3, 0.0]
-            max = [9.6, 2.4, 3.0]
+            min = [6.1, 1.3, 0.0]
+            max = [7.0, 1.4, 2.5]
             [[solid]]
             name = "closet, north"
-            min = [8.1, 3.6, 0.0]
-            max = [9.6, 3.7, 3.0]
+            min = [6.1, 2.6, 0.0]
+            max = [7.0, 2.7, 2.5]
             [[solid]]
             name = "closet, back"
-            min = [9.6, 2.3, 0.0]
-            max = [9.7, 3.7, 3.0]
+            min = [7.0, 1.3, 0.0]
+            max = [7.1, 2.7, 2.5]
             {west}
         "#
     );
@@ -120,23 +124,24 @@ fn config(gain: GainKind, days: i64) -> Config {
     c.planner.goals = 3;
     c.planner.gain = gain;
     c.robot.sensor.rays = 8000;
+    c.robot.sensor.fov.range = 8.0;
     c.map.resolution = 0.2;
-    // From the void beyond the window (x down to -4.5) to the closet's back wall, floor to
-    // ceiling, surfaces in the middle of cells.
-    c.map.origin = [-4.5, -0.5, -0.1];
-    c.map.size = [72, 35, 17];
+    // From the void beyond the window (x down to -8.1, the sensor's range) to the closet's back
+    // wall, floor to above the ceiling.
+    c.map.origin = [-8.1, -0.5, -0.1];
+    c.map.size = [78, 25, 15];
     c
 }
 
-/// ST's tour goals on days 3 on (from its plans), and the shares of them within 2 m of the door
-/// and of the window.
+/// ST's tour goals on days 3 on (from its plans), and the shares of them near the door and near
+/// the window.
 struct Goals {
     late: Vec<[f64; 2]>,
 }
 
 impl Goals {
     fn share_near(&self, p: [f64; 2]) -> f64 {
-        let near = self.late.iter().filter(|g| libm::hypot(g[0] - p[0], g[1] - p[1]) < 2.0).count();
+        let near = self.late.iter().filter(|g| libm::hypot(g[0] - p[0], g[1] - p[1]) < NEAR).count();
         near as f64 / self.late.len().max(1) as f64
     }
 }
@@ -156,18 +161,25 @@ fn st_goals(window: bool, gain: GainKind, days: i64) -> Goals {
         })
         .flatten()
         .collect();
+    if std::env::var("EXPLORATION_DEBUG").is_ok() {
+        for e in &r.events {
+            if let events::Event::PlanMade { time, goals, e, .. } = e {
+                eprintln!("{gain:?} window {window} {} {:?} {:?}", time.ms() / 60_000, goals, e);
+            }
+        }
+    }
     Goals { late }
 }
 
 /// Chance: the share of the candidate places (the reachability map's 0.5 m cells of the room)
-/// within 2 m of `p`.
+/// near `p`.
 fn chance(p: [f64; 2]) -> f64 {
     let (mut near, mut all) = (0, 0);
-    for i in 0..16 {
-        for j in 0..12 {
+    for i in 0..12 {
+        for j in 0..8 {
             let c = [0.25 + 0.5 * i as f64, 0.25 + 0.5 * j as f64];
             all += 1;
-            near += usize::from(libm::hypot(c[0] - p[0], c[1] - p[1]) < 2.0);
+            near += usize::from(libm::hypot(c[0] - p[0], c[1] - p[1]) < NEAR);
         }
     }
     near as f64 / all as f64
@@ -179,6 +191,7 @@ fn in_a_closed_room_both_gains_draw_st_to_the_door_that_opens_at_ten() {
         let g = st_goals(false, gain, 4);
         assert!(g.late.len() > 30, "{gain:?}: {} goals", g.late.len());
         let (door, base) = (g.share_near(DOOR), chance(DOOR));
+        eprintln!("closed room, {gain:?}: {door:.2} of {} goals near the door, chance {base:.2}", g.late.len());
         assert!(door > 1.5 * base, "{gain:?}: {:.2} of the goals near the door, chance {base:.2}", door);
     }
 }
@@ -194,6 +207,12 @@ fn beside_a_window_that_never_returns_the_paper_gain_stays_there_and_observable_
     );
     let observable = st_goals(true, GainKind::Observable, 4);
     let (door, base) = (observable.share_near(DOOR), chance(DOOR));
+    eprintln!(
+        "with the window: paper {window:.2} near the window, {:.2} near the door; observable {door:.2} near the door, {:.2} near the window; chance {base:.2} and {:.2}",
+        paper.share_near(DOOR),
+        observable.share_near(WINDOW),
+        chance(WINDOW)
+    );
     assert!(
         door > 1.5 * base && observable.share_near(WINDOW) < window,
         "observable: {door:.2} near the door (chance {base:.2}), {:.2} near the window (paper {window:.2})",
