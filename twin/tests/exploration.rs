@@ -7,8 +7,8 @@
 //!   so the cells beyond stay unknown for ever): the paper's gain is drawn to the window day after
 //!   day, and the observable gain, which learns from its own sweeps that they resolve nothing
 //!   there, still finds the door;
-//! - the schedule follows the office: ST's schedule of the real office changes when its activity
-//!   does.
+//! - the schedule follows the office: with the door opening at 15:00 instead of 10:00, ST's
+//!   schedule (the slots drawn at midnight from E_G) changes.
 
 use twin::experiment::{Config, Run};
 use twin::explore::GainKind;
@@ -110,10 +110,15 @@ fn world(window: bool) -> World {
 
 /// The door opens at 10:00 and closes at 11:00 every day.
 fn activity(days: i64) -> Activity {
+    activity_at(days, 10)
+}
+
+/// The door opens at `hour` and closes an hour later every day.
+fn activity_at(days: i64, hour: i64) -> Activity {
     let mut door = Vec::new();
     for d in 0..days {
-        door.push((SimTime(d * DAY_MS + 10 * HOUR_MS), true));
-        door.push((SimTime(d * DAY_MS + 11 * HOUR_MS), false));
+        door.push((SimTime(d * DAY_MS + hour * HOUR_MS), true));
+        door.push((SimTime(d * DAY_MS + (hour + 1) * HOUR_MS), false));
     }
     Activity { timelines: Vec::new(), door, end: SimTime(days * DAY_MS) }
 }
@@ -218,4 +223,28 @@ fn beside_a_window_that_never_returns_the_paper_gain_stays_there_and_observable_
         "observable: {door:.2} near the door (chance {base:.2}), {:.2} near the window (paper {window:.2})",
         observable.share_near(WINDOW)
     );
+}
+
+#[test]
+fn st_schedule_changes_when_the_activity_does() {
+    let schedule = |hour: i64, gain: GainKind| {
+        let (w, a, c) = (world(false), activity_at(4, hour), config(gain, 4));
+        let mut r = Run::new(&c, &w, &a).unwrap();
+        r.run().unwrap();
+        let (mut chosen, mut e_g) = (Vec::new(), Vec::new());
+        for e in &r.events {
+            if let events::Event::ScheduleMade { time, chosen: ch, e_g: v, .. } = e {
+                if time.day() >= 2 {
+                    chosen.extend(ch.iter().copied());
+                    e_g.extend(v.iter().copied());
+                }
+            }
+        }
+        (chosen, e_g)
+    };
+    for gain in [GainKind::Paper, GainKind::Observable] {
+        let (ten, three) = (schedule(10, gain), schedule(15, gain));
+        assert_ne!(ten.1, three.1, "{gain:?}: E_G per slot");
+        assert_ne!(ten.0, three.0, "{gain:?}: the slots drawn");
+    }
 }

@@ -432,8 +432,12 @@ pub fn table1_locations(
             let person_cells = (0..inside.len()).filter(|&i| inside[i] && vis_seated[i] == SURFACE).collect();
             let cells: Vec<usize> = (0..geom.len())
                 .filter(|&i| {
+                    // Half-open, [min, max): exactly 1 m × 1 m × 1.5 m of cells.
                     let c = geom.center(geom.coords(i));
-                    (c[0] - seat[0]).abs() <= 0.5 && (c[1] - seat[1]).abs() <= 0.5 && c[2] >= 0.1 && c[2] <= 1.6
+                    let within = |v: f64, lo: f64, hi: f64| v >= lo - 1e-6 && v < hi - 1e-6;
+                    within(c[0], seat[0] - 0.5, seat[0] + 0.5)
+                        && within(c[1], seat[1] - 0.5, seat[1] + 0.5)
+                        && within(c[2], 0.1, 1.6)
                 })
                 .collect();
             let mean = |vis: &[u8]| cells.iter().map(|&i| perfect(vis[i])).sum::<f64>() / cells.len().max(1) as f64;
@@ -758,7 +762,7 @@ mod tests {
         assert_eq!(shared[0].columns, vec![3, 4]);
         for l in &locs {
             // The authors' box: 1 m × 1 m of 0.1 m cells, 0.1-1.6 m high.
-            assert_eq!(l.cells.len(), 10 * 10 * 16, "{}", l.name);
+            assert_eq!(l.cells.len(), 10 * 10 * 15, "{}", l.name);
             assert!(l.seated > l.empty && !l.person_cells.is_empty(), "{}: {} {}", l.name, l.empty, l.seated);
             // A perfect map reads 0 empty and 1 seated.
             let mut truth = Vec::new();

@@ -349,34 +349,6 @@ mod tests {
     }
 
     #[test]
-    fn st_schedule_follows_the_activity_with_the_observable_gain() {
-        // Day 2's schedule is made on the map of day 1: another office life, another map, another
-        // schedule (the same random stream draws both).
-        let schedule = |activity: &str| {
-            let mut c = small();
-            c.experiment.days = 2;
-            c.planner.gain = crate::explore::GainKind::Observable;
-            c.experiment.activity = Some(activity.into());
-            let world = World::new(c.world_file().unwrap());
-            let act = c.activity(&world).unwrap();
-            let r = run_experiment(&c, &world, &act, &[Strategy::St], |_, _| {}, &mut NullSink).unwrap();
-            r[0].events
-                .iter()
-                .filter_map(|e| match e {
-                    Event::ScheduleMade { time, chosen, e_g, .. } if time.day() == 1 => {
-                        Some((chosen.clone(), e_g.clone()))
-                    }
-                    _ => None,
-                })
-                .next()
-                .unwrap()
-        };
-        let (real, generated) = (schedule(config::WITHAM_JULY), schedule(config::GENERATED));
-        assert_ne!(real.1, generated.1, "E_G per slot");
-        assert_ne!(real.0, generated.0, "the slots chosen");
-    }
-
-    #[test]
     fn the_sink_gets_every_robot_stream_in_time_order_and_changes_nothing() {
         let c = small();
         let world = World::new(c.world_file().unwrap());

@@ -174,7 +174,7 @@ mod tests {
         let mut fresh = v.clone();
         fresh.weight.clear();
         assert_eq!(kept, fresh.weights().to_vec());
-        assert_eq!(kept[2], libm::exp2(-0.5) as f32, "1/3 is nearest 2^(-2/4)");
+        assert_eq!(kept[2], libm::exp2(-1.5) as f32, "1/3 is nearest 2^(-6/4) in log scale");
         assert_eq!(GainKind::from_name(GainKind::Observable.name()), Some(GainKind::Observable));
     }
 }
