@@ -665,15 +665,7 @@ pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
             need5,
         ),
     ];
-    let table1 = (|| {
-        let mut st = Vec::new();
-        let mut so = Vec::new();
-        for s in seeds {
-            st.push(mean(&s.st.as_ref()?.table1));
-            so.push(mean(&s.so.as_ref()?.table1));
-        }
-        Some((st, so))
-    })();
+    let table1 = pairs(seeds, |s| Some((mean(&s.st.as_ref()?.table1), mean(&s.so.as_ref()?.table1))));
     out.push(table1_claim(
         "table1",
         "mean absolute deviation of predicted from true presence over the six workplaces (the authors' 1 × 1 m boxes, 0.1-1.6 m), ST − SO (percentage points)",
@@ -715,15 +707,7 @@ pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
             need5,
         ));
     }
-    let person = (|| {
-        let mut st = Vec::new();
-        let mut so = Vec::new();
-        for s in seeds {
-            st.push(mean(&s.st.as_ref()?.table1_person));
-            so.push(mean(&s.so.as_ref()?.table1_person));
-        }
-        Some((st, so))
-    })();
+    let person = pairs(seeds, |s| Some((mean(&s.st.as_ref()?.table1_person), mean(&s.so.as_ref()?.table1_person))));
     out.push(table1_claim(
         "table1_person",
         "Table I read on the seated person's surface cells a sensor sees (the ablation of the authors' boxes), ST − SO (percentage points)",
@@ -731,6 +715,12 @@ pub fn claims(seeds: &[SeedFigures]) -> Vec<Claim> {
         table1_levels(seeds, |f| &f.table1_person),
     ));
     out
+}
+
+/// Per seed, the pair `f` gives (ST's figure and the other), as two lists; `None` if a seed has
+/// none.
+fn pairs(seeds: &[SeedFigures], f: impl Fn(&SeedFigures) -> Option<(f64, f64)>) -> Option<(Vec<f64>, Vec<f64>)> {
+    seeds.iter().map(f).collect::<Option<Vec<_>>>().map(|v| v.into_iter().unzip())
 }
 
 /// The paper's Table I: ST 20 ± 4 %, SO 28 ± 8 % (over the six workplaces).
@@ -800,40 +790,25 @@ pub fn lifelong(seeds: &[SeedFigures]) -> Vec<Claim> {
     let mut out = Vec::new();
     for k in 0..w {
         if k > 0 {
-            let pairs = (|| {
-                let (mut a, mut b) = (Vec::new(), Vec::new());
-                for s in seeds {
-                    let st = s.st.as_ref()?;
-                    a.push(week_mean(st, k));
-                    b.push(week_mean(st, k - 1));
-                }
-                Some((a, b))
-            })();
+            let st = |s: &SeedFigures| s.st.as_ref().map(|f| (week_mean(f, k), week_mean(f, k - 1)));
             out.push(paired_claim(
                 &format!("lifelong_week{}", k + 1),
                 "a model that keeps improving: ST's error lower each week than the week before",
                 &format!("ST's mean model error on the dynamic cells, week {} − week {k} (percentage points)", k + 1),
                 Expect::Lower,
-                pairs,
+                pairs(seeds, st),
                 (100.0, "pp"),
                 "one strategy only",
                 &WEEK_ON_WEEK,
             ));
         }
-        let pairs = (|| {
-            let (mut a, mut b) = (Vec::new(), Vec::new());
-            for s in seeds {
-                a.push(week_mean(s.st.as_ref()?, k));
-                b.push(week_mean(s.so.as_ref()?, k));
-            }
-            Some((a, b))
-        })();
+        let both = |s: &SeedFigures| Some((week_mean(s.st.as_ref()?, k), week_mean(s.so.as_ref()?, k)));
         out.push(paired_claim(
             &format!("st_vs_so_week{}", k + 1),
             "ST's model error lower than SO's (Fig. 6, from day 3 on)",
             &format!("mean model error on the dynamic cells, week {}, ST − SO (percentage points)", k + 1),
             Expect::Lower,
-            pairs,
+            pairs(seeds, both),
             (100.0, "pp"),
             "one strategy only",
             &ST_AGAINST_SO,
