@@ -20,7 +20,7 @@ pub use executioner::{ms, tour_length, two_opt, Executioner, Next};
 pub use scheduler::{schedule, schedule_authors, DaySchedule, ScheduleKind, Scheduler};
 pub use visibility::{GainKind, Visibility};
 
-use crate::map::gain::gain_naive;
+use crate::map::baseline::gain_naive;
 use crate::map::gain::KeptWalk;
 use crate::map::{InfoMap, RayTree};
 use crate::robot::nav::{Grid2, NavMap};

@@ -1,10 +1,11 @@
 //! The straightforward implementations the fast map is measured against (`twin bench` times
 //! both side by side) and checked against in tests: a dense array of f64 FreMEn learners
 //! updated cell by cell, and a per-cell prediction that evaluates each component's cosine with
-//! its own ω·t. (The gain's baseline is [`crate::map::gain::gain_naive`].)
+//! its own ω·t. and the gain of a sweep that casts every ray.
 
+use super::fremen::information;
 use super::fremen::{preset_day, Fremen, Period, P_MAX, P_MIN};
-use super::{raycast, GridGeometry, Map4D, Sweep};
+use super::{raycast, FieldOfView, GridGeometry, Map4D, Sweep};
 use crate::kernel::SimTime;
 
 /// Integrates `sweep` at time `t` the straightforward way: walk each ray, and update each cell's
@@ -111,4 +112,38 @@ mod tests {
         fresh.integrate_with(&sweep, |_, _| seen += 1).unwrap();
         assert_eq!(integrate_naive(fresh.geometry(), &sweep, sweep.time), seen);
     }
+}
+
+/// The straightforward gain, for comparison: cast every ray of `dirs` with the DDA, compute
+/// I(p) of each cell the first time any ray sees it, stop each ray at the first occupied cell.
+pub fn gain_naive(
+    geom: &GridGeometry,
+    prob: &[f32],
+    fov: &FieldOfView,
+    dirs: &[[f64; 3]],
+    sensor: [f64; 3],
+    stamp: &mut Vec<u32>,
+    epoch: u32,
+) -> f64 {
+    stamp.resize(geom.len(), 0);
+    let mut sum = 0.0;
+    let thr = fov.occupied_threshold as f32;
+    for d in dirs {
+        let to = [0, 1, 2].map(|i| sensor[i] + d[i] * fov.range);
+        let mut stopped = false;
+        raycast::traverse(geom, sensor, to, |x, y, z| {
+            if stopped {
+                return;
+            }
+            let i = geom.index(x, y, z);
+            if stamp[i] != epoch {
+                stamp[i] = epoch;
+                sum += information(prob[i] as f64);
+            }
+            if prob[i] >= thr {
+                stopped = true;
+            }
+        });
+    }
+    sum
 }

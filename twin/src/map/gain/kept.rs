@@ -1,0 +1,204 @@
+//! Kept walks: a candidate's walk kept ([`KeptWalk`]) and brought up to date from the cells that
+//! changed since ([`Changes`]), the same bits as a new walk.
+
+use super::info::{bits_of, InfoMap, STOP};
+use super::tree::{walk_nodes, LevelNode, RayTree};
+
+/// Tiles of columns the changes are gathered by.
+pub(super) const TILE: usize = 8;
+
+/// The cells that changed between two information maps ([`RayTree::changes`]), gathered by tiles
+/// of 8 × 8 columns of the padded grid.
+#[derive(Clone, Debug, Default)]
+pub struct Changes {
+    /// Tiles in x and y.
+    pub(super) tiles: [usize; 2],
+    /// Per tile (x fastest), where its changes start in `cells`; and the end.
+    pub(super) start: Vec<u32>,
+    pub(super) cells: Vec<Change>,
+}
+
+impl Changes {
+    /// Whether no cell changed.
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
+
+/// A changed cell: its place in the padded grid, its value before and after.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Change {
+    pub(super) x: u32,
+    pub(super) y: u32,
+    pub(super) z: u32,
+    pub(super) old: u32,
+    pub(super) new: u32,
+}
+
+/// A walk kept for [`RayTree::update_walk`]: the sensor's cell, the fixed-point sum, and which
+/// nodes of the level tree it visited (a bit each).
+#[derive(Clone, Debug, Default)]
+pub struct KeptWalk {
+    pub(super) cell: Option<[u32; 3]>,
+    pub(super) sum: u64,
+    pub(super) visited: Vec<u64>,
+    /// The update's working list (kept for its allocation).
+    pub(super) flips: Vec<(u32, u32, u32)>,
+    /// Whether the walk was kept (a level walk, or a sensor outside the grid).
+    pub(super) valid: bool,
+}
+
+/// The nodes `from..to` set in `visited`, taken out: their values on `map` summed, their bits
+/// cleared.
+pub(super) fn take_out(
+    nodes: &[LevelNode],
+    map: &InfoMap,
+    base: i64,
+    from: usize,
+    to: usize,
+    visited: &mut [u64],
+) -> u64 {
+    let mut sum = 0u64;
+    if from >= to {
+        return 0;
+    }
+    let first = from >> 6;
+    for (at, word) in visited.iter_mut().enumerate().take(to.div_ceil(64)).skip(first) {
+        // The bits of this word within from..to.
+        let lo = if at == first { from & 63 } else { 0 };
+        let hi = if at == (to - 1) >> 6 { ((to - 1) & 63) + 1 } else { 64 };
+        let mask = (u64::MAX >> (64 - (hi - lo))) << lo;
+        let mut bits = *word & mask;
+        *word &= !mask;
+        while bits != 0 {
+            let i = (at << 6) + bits.trailing_zeros() as usize;
+            sum += (map.cells[(base + nodes[i].off as i64) as usize] & !STOP) as u64;
+            bits &= bits - 1;
+        }
+    }
+    sum
+}
+
+impl RayTree {
+    /// The cells that differ between the information maps `a` and `b` (both built by this
+    /// tree's [`RayTree::info_map`]), by tiles of columns; `None` if they are not of one grid.
+    pub fn changes(&self, a: &InfoMap, b: &InfoMap) -> Option<Changes> {
+        if a.pad != b.pad || a.padded != b.padded || a.cells.len() != b.cells.len() || self.check(a).is_err() {
+            return None;
+        }
+        let [px, py] = a.padded;
+        let tiles = [px.div_ceil(TILE), py.div_ceil(TILE)];
+        let tile_of = |x: usize, y: usize| x / TILE + tiles[0] * (y / TILE);
+        let mut cells = Vec::new();
+        for (k, (&u, &v)) in a.cells.iter().zip(&b.cells).enumerate() {
+            if u != v {
+                let (x, y, z) = (k % px, (k / px) % py, k / (px * py));
+                cells.push(Change { x: x as u32, y: y as u32, z: z as u32, old: u, new: v });
+            }
+        }
+        // Gathered by tile (a counting sort, stable).
+        let mut start = vec![0u32; tiles[0] * tiles[1] + 1];
+        for c in &cells {
+            start[tile_of(c.x as usize, c.y as usize) + 1] += 1;
+        }
+        for t in 1..start.len() {
+            start[t] += start[t - 1];
+        }
+        let mut next = start.clone();
+        let mut sorted = cells.clone();
+        for c in cells {
+            let t = tile_of(c.x as usize, c.y as usize);
+            sorted[next[t] as usize] = c;
+            next[t] += 1;
+        }
+        Some(Changes { tiles, start, cells: sorted })
+    }
+
+    /// The gain from `sensor` on `map` (checked), walked again, with the walk kept in `w` for
+    /// [`RayTree::update_walk`].
+    pub fn walk_kept(&self, map: &InfoMap, sensor: [f64; 3], w: &mut KeptWalk) -> f64 {
+        w.cell = self.geom.cell_of(sensor);
+        w.valid = false;
+        let Some(c) = w.cell else {
+            // Outside the grid: it sees nothing, whatever changes.
+            w.sum = 0;
+            w.valid = true;
+            return 0.0;
+        };
+        if c[2] != self.level.0 || self.level.1.is_empty() {
+            return self.gain_unchecked(map, sensor);
+        }
+        let nodes = &self.level.1;
+        w.visited.clear();
+        w.visited.resize(nodes.len().div_ceil(64), 0);
+        let base = map.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
+        w.sum = walk_nodes::<true>(nodes, map, base, (0, nodes.len()), &mut w.visited, |_| {});
+        w.valid = true;
+        bits_of(w.sum)
+    }
+
+    /// The gain of the walk `w` (kept by [`RayTree::walk_kept`] on the map the `changes` start
+    /// from) on `new`, the map they end at: the same bits as walking `new` again. Its sum is
+    /// exact, so each changed cell it visited adds the difference of its values; where such a
+    /// cell starts stopping rays, the part of the walk it now hides is taken out, and where it
+    /// stops no longer, the part it uncovers is walked. `None` (and `w` unchanged) for a walk not
+    /// kept for this sensor.
+    pub fn update_walk(&self, new: &InfoMap, changes: &Changes, sensor: [f64; 3], w: &mut KeptWalk) -> Option<f64> {
+        let c = self.geom.cell_of(sensor);
+        if !w.valid || w.cell != c {
+            return None;
+        }
+        let Some(c) = c else { return Some(0.0) };
+        let [rx, ry] = [self.reach[0] as i64, self.reach[1] as i64];
+        let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
+        let (cx, cy) = (c[0] as i64 + self.pad as i64, c[1] as i64 + self.pad as i64);
+        let t = TILE as i64;
+        let (tx0, tx1) = ((cx - rx).max(0) / t, ((cx + rx) / t).min(changes.tiles[0] as i64 - 1));
+        let (ty0, ty1) = ((cy - ry).max(0) / t, ((cy + ry) / t).min(changes.tiles[1] as i64 - 1));
+        // Each changed cell the walk visited adds the difference of its values; those that start
+        // or stop blocking rays are kept, as (node, old, new).
+        let mut flips = std::mem::take(&mut w.flips);
+        flips.clear();
+        let mut sum = w.sum;
+        for ty in ty0..=ty1 {
+            let row = ty * changes.tiles[0] as i64;
+            let (a, b) = (changes.start[(row + tx0) as usize], changes.start[(row + tx1 + 1) as usize]);
+            for ch in &changes.cells[a as usize..b as usize] {
+                let (dx, dy) = (ch.x as i64 - cx, ch.y as i64 - cy);
+                if dx.abs() > rx || dy.abs() > ry {
+                    continue;
+                }
+                let node = self.level_at[((dx + rx) + wx * ((dy + ry) + wy * ch.z as i64)) as usize];
+                if node != u32::MAX && (w.visited[node as usize >> 6] >> (node & 63)) & 1 == 1 {
+                    sum = sum.wrapping_sub((ch.old & !STOP) as u64).wrapping_add((ch.new & !STOP) as u64);
+                    if (ch.old ^ ch.new) & STOP != 0 {
+                        flips.push((node, ch.old, ch.new));
+                    }
+                }
+            }
+        }
+        // In the walk's order, the outermost first: a flip inside a part hidden or uncovered is
+        // that part's. A hidden part's cells (seen before, now each at its new value in the sum)
+        // are taken out at their new values; an uncovered part is walked on `new`.
+        flips.sort_unstable_by_key(|h| h.0);
+        let nodes = &self.level.1;
+        let base = new.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
+        let mut until = 0usize;
+        for &(j, o, n) in &flips {
+            let j = j as usize;
+            if j < until {
+                continue;
+            }
+            let end = nodes[j].skip as usize;
+            if o & STOP == 0 && n & STOP != 0 {
+                sum = sum.wrapping_sub(take_out(nodes, new, base, j + 1, end, &mut w.visited));
+            } else if o & STOP != 0 && n & STOP == 0 {
+                sum = sum.wrapping_add(walk_nodes::<true>(nodes, new, base, (j + 1, end), &mut w.visited, |_| {}));
+            }
+            until = end;
+        }
+        w.flips = flips;
+        w.sum = sum;
+        Some(bits_of(sum))
+    }
+}
