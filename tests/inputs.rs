@@ -68,7 +68,11 @@ fn every_finding_is_refused_without_a_crash() {
                 Ok(Err(e)) => {
                     println!("{kind} {}: refused: {e}", path.display());
                     if let Some(phrase) = &expect {
-                        assert!(e.contains(phrase.as_str()), "{}: `{e}` does not say `{phrase}`", path.display());
+                        assert!(
+                            e.to_string().contains(phrase.as_str()),
+                            "{}: `{e}` does not say `{phrase}`",
+                            path.display()
+                        );
                     }
                 }
                 Ok(Ok(())) => {

@@ -213,14 +213,14 @@ impl SweepData {
     }
 
     /// Parses `to_bytes`'s layout; the error says what is wrong.
-    pub fn from_bytes(b: &[u8]) -> Result<Self, String> {
+    pub fn from_bytes(b: &[u8]) -> Result<Self, SweepError> {
         let mut r = Bytes { b, pos: 0 };
         if r.take(4, "the magic")? != SWEEP_MAGIC {
-            return Err("not a twin sweep (bad magic)".into());
+            return Err(SweepError::Magic);
         }
         let version = u16::from_le_bytes(r.array(2, "the version")?);
         if version != SWEEP_VERSION {
-            return Err(format!("sweep format version {version}, this program reads {SWEEP_VERSION}"));
+            return Err(SweepError::Version(version));
         }
         let time = SimTime(i64::from_le_bytes(r.array(8, "the time")?));
         let origin = [r.f64("the origin")?, r.f64("the origin")?, r.f64("the origin")?];
@@ -230,14 +230,29 @@ impl SweepData {
         let range = r.f64("the range")?;
         let n = u32::from_le_bytes(r.array(4, "the ray count")?) as usize;
         if n as u64 != pan as u64 * tilt as u64 {
-            return Err(format!("{n} ranges for {pan} × {tilt} directions"));
+            return Err(SweepError::Count { ranges: n, pan, tilt });
         }
         let ranges = r.take(2 * n, "the ranges")?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
         if origin.iter().chain([tilt_min_deg, tilt_max_deg, range].iter()).any(|v| !v.is_finite()) {
-            return Err("a non-finite origin, tilt or range".into());
+            return Err(SweepError::NotFinite);
         }
         Ok(SweepData { time, origin, pan, tilt, tilt_min_deg, tilt_max_deg, range, ranges })
     }
+}
+
+/// Why bytes are not a sweep ([`SweepData::from_bytes`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SweepError {
+    #[error("not a twin sweep (bad magic)")]
+    Magic,
+    #[error("sweep format version {0}, this program reads {SWEEP_VERSION}")]
+    Version(u16),
+    #[error("truncated sweep ({len} bytes) while reading {what}")]
+    Truncated { len: usize, what: &'static str },
+    #[error("{ranges} ranges for {pan} × {tilt} directions")]
+    Count { ranges: usize, pan: u32, tilt: u32 },
+    #[error("a non-finite origin, tilt or range")]
+    NotFinite,
 }
 
 /// A little-endian reader that says what it was reading when the bytes ran out.
@@ -247,17 +262,17 @@ struct Bytes<'a> {
 }
 
 impl<'a> Bytes<'a> {
-    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+    fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8], SweepError> {
         if self.b.len() - self.pos < n {
-            return Err(format!("truncated sweep ({} bytes) while reading {what}", self.b.len()));
+            return Err(SweepError::Truncated { len: self.b.len(), what });
         }
         self.pos += n;
         Ok(&self.b[self.pos - n..self.pos])
     }
-    fn array<const N: usize>(&mut self, n: usize, what: &str) -> Result<[u8; N], String> {
+    fn array<const N: usize>(&mut self, n: usize, what: &'static str) -> Result<[u8; N], SweepError> {
         Ok(self.take(n, what)?.try_into().expect("n == N"))
     }
-    fn f64(&mut self, what: &str) -> Result<f64, String> {
+    fn f64(&mut self, what: &'static str) -> Result<f64, SweepError> {
         Ok(f64::from_le_bytes(self.array(8, what)?))
     }
 }
@@ -280,7 +295,7 @@ mod tests {
         };
         let b = s.to_bytes();
         assert_eq!(SweepData::from_bytes(&b).unwrap(), s);
-        assert!(SweepData::from_bytes(&b[..b.len() - 1]).unwrap_err().contains("truncated"));
-        assert!(SweepData::from_bytes(b"XXXX").unwrap_err().contains("bad magic"));
+        assert!(SweepData::from_bytes(&b[..b.len() - 1]).unwrap_err().to_string().contains("truncated"));
+        assert_eq!(SweepData::from_bytes(b"XXXX").unwrap_err(), SweepError::Magic);
     }
 }

@@ -56,8 +56,40 @@ pub enum LogError {
     Io { file: String, source: std::io::Error },
     #[error("{file}: {reason}")]
     Mcap { file: String, reason: String },
+    #[error("{file}: {source}")]
+    Integrity { file: String, source: IntegrityError },
     #[error("{file}: message {index} on {topic}: {reason}")]
     Decode { file: String, topic: String, index: usize, reason: String },
+}
+
+/// What [`check_crcs`] found wrong with a file's bytes.
+#[derive(Debug, thiserror::Error)]
+pub enum IntegrityError {
+    #[error("record {index}: {source}")]
+    Record { index: usize, source: mcap::McapError },
+    #[error("record {index} (a chunk): {source}")]
+    Chunk { index: usize, source: ChunkError },
+}
+
+/// What is wrong with one chunk.
+#[derive(Debug, thiserror::Error)]
+pub enum ChunkError {
+    #[error("a chunk header that does not parse")]
+    Header,
+    #[error("{0} bytes uncompressed, more than this file can hold")]
+    TooLarge(u64),
+    #[error("zstd: {0}")]
+    Zstd(std::io::Error),
+    #[error("compression `{0}`: this reader reads zstd or none")]
+    Compression(String),
+    #[error("{got} bytes uncompressed, the header says {header}")]
+    Size { got: usize, header: u64 },
+    #[error("the chunk's CRC does not match: the file is corrupt")]
+    Crc,
+    #[error("{0} bytes at its end, too few for a record")]
+    Tail(usize),
+    #[error("a record (opcode {opcode:#04x}) of {len} bytes where {left} are left")]
+    Record { opcode: u8, len: u64, left: usize },
 }
 
 /// The lossless channels as a sink: robot `r`'s events on `/r/events`, its sweeps on
@@ -342,7 +374,7 @@ const CHECK_CRCS: bool = !cfg!(fuzzing);
 /// library's reader subtracts a record's length from what is left of its chunk unchecked: a
 /// damaged length wraps in release builds and panics in checked ones). The error is the reason,
 /// for the caller to name the file.
-pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
+pub fn check_crcs(bytes: &[u8]) -> Result<(), IntegrityError> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     // No record (nor a chunk's content) can be this long in a log of this size: a damaged length
     // is an error, not an attempt to allocate it.
@@ -355,7 +387,7 @@ pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
     let mut reader = LinearReader::new_with_options(options);
     let (mut pos, mut records) = (0usize, 0usize);
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| format!("record {records}: {e}"))? {
+        match event.map_err(|source| IntegrityError::Record { index: records, source })? {
             LinearReadEvent::ReadRequest(n) => {
                 let n = n.min(bytes.len() - pos);
                 reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
@@ -364,7 +396,7 @@ pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
             }
             LinearReadEvent::Record { opcode, data } => {
                 if opcode == mcap::records::op::CHUNK {
-                    check_chunk(data, limit).map_err(|e| format!("record {records} (a chunk): {e}"))?;
+                    check_chunk(data, limit).map_err(|source| IntegrityError::Chunk { index: records, source })?;
                 }
                 records += 1;
             }
@@ -374,34 +406,32 @@ pub fn check_crcs(bytes: &[u8]) -> Result<(), String> {
 }
 
 /// A chunk's content: its size, its CRC, and its records each within it.
-fn check_chunk(body: &[u8], limit: usize) -> Result<(), String> {
+fn check_chunk(body: &[u8], limit: usize) -> Result<(), ChunkError> {
     let Ok(mcap::records::Record::Chunk { header, data }) = mcap::parse_record(mcap::records::op::CHUNK, body) else {
-        return Err("a chunk header that does not parse".into());
+        return Err(ChunkError::Header);
     };
     if header.uncompressed_size > limit as u64 {
-        return Err(format!("{} bytes uncompressed, more than this file can hold", header.uncompressed_size));
+        return Err(ChunkError::TooLarge(header.uncompressed_size));
     }
     let content: std::borrow::Cow<[u8]> = match header.compression.as_str() {
         "" => data,
-        "zstd" => {
-            zstd::bulk::decompress(&data, header.uncompressed_size as usize).map_err(|e| format!("zstd: {e}"))?.into()
-        }
-        c => return Err(format!("compression `{c}`: this reader reads zstd or none")),
+        "zstd" => zstd::bulk::decompress(&data, header.uncompressed_size as usize).map_err(ChunkError::Zstd)?.into(),
+        c => return Err(ChunkError::Compression(c.into())),
     };
     if content.len() as u64 != header.uncompressed_size {
-        return Err(format!("{} bytes uncompressed, the header says {}", content.len(), header.uncompressed_size));
+        return Err(ChunkError::Size { got: content.len(), header: header.uncompressed_size });
     }
     if CHECK_CRCS && header.uncompressed_crc != 0 && crc32fast::hash(&content) != header.uncompressed_crc {
-        return Err("the chunk's CRC does not match: the file is corrupt".into());
+        return Err(ChunkError::Crc);
     }
     let mut rest = &content[..];
     while !rest.is_empty() {
         let Some((head, body)) = rest.split_first_chunk::<9>() else {
-            return Err(format!("{} bytes at its end, too few for a record", rest.len()));
+            return Err(ChunkError::Tail(rest.len()));
         };
         let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
         if len > body.len() as u64 {
-            return Err(format!("a record (opcode {:#04x}) of {len} bytes where {} are left", head[0], body.len()));
+            return Err(ChunkError::Record { opcode: head[0], len, left: body.len() });
         }
         rest = &body[len as usize..];
     }
@@ -410,7 +440,7 @@ fn check_chunk(body: &[u8], limit: usize) -> Result<(), String> {
 
 pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
     let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
-    check_crcs(bytes).map_err(|reason| LogError::Mcap { file: file.into(), reason })?;
+    check_crcs(bytes).map_err(|source| LogError::Integrity { file: file.into(), source })?;
     let mut log = Log::default();
     for (index, m) in mcap::MessageStream::new(bytes).map_err(mcap_err)?.enumerate() {
         let m = m.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })?;
@@ -423,7 +453,7 @@ pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
                 log.entries.push(Entry::Event { topic, event });
             }
             ("", SweepData::ENCODING) => {
-                let sweep = SweepData::from_bytes(&m.data).map_err(bad)?;
+                let sweep = SweepData::from_bytes(&m.data).map_err(|e| bad(e.to_string()))?;
                 let at = crate::SimTime((m.log_time / 1_000_000) as i64);
                 log.entries.push(Entry::Sweep { topic, at, sweep });
             }

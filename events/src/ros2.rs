@@ -14,7 +14,40 @@ pub enum BagError {
     #[error("{file}: {reason}")]
     File { file: String, reason: String },
     #[error("{file}: message {index} on {topic}: {reason}")]
-    Message { file: String, topic: String, index: usize, reason: String },
+    Message { file: String, topic: String, index: usize, reason: MessageError },
+}
+
+/// Why one message of a bag cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum MessageError {
+    #[error("shorter than a CDR encapsulation header")]
+    NoHeader,
+    #[error("CDR encapsulation kind {0} is not plain CDR")]
+    Encapsulation(u8),
+    #[error("{0}")]
+    Cdr(#[from] cdr_encoding::Error),
+    #[error("schema `{0}` is not one this reader decodes")]
+    Schema(String),
+    #[error("a depth image before any camera info")]
+    NoCameraInfo,
+    #[error("no transform from frame `{frame}` towards `{target}`")]
+    NoTransform { frame: String, target: String },
+    #[error("the transforms from `{0}` loop")]
+    TransformLoop(String),
+    #[error("camera intrinsics fx = {fx}, fy = {fy}")]
+    Intrinsics { fx: f64, fy: f64 },
+    #[error("depth encoding `{0}` (16UC1 millimetres or 32FC1 metres expected)")]
+    Encoding(String),
+    #[error("{bytes} bytes for {width} × {height} pixels with a row step of {step}")]
+    ImageSize { bytes: usize, width: usize, height: usize, step: usize },
+    #[error("no `{0}` field")]
+    NoField(String),
+    #[error("field `{name}` of datatype {datatype}: FLOAT32 (7) or FLOAT64 (8) expected")]
+    FieldType { name: String, datatype: u8 },
+    #[error("field `{name}` at offset {offset} does not fit the point step {step}")]
+    FieldOffset { name: String, offset: u32, step: usize },
+    #[error("{bytes} bytes for {points} points of {step} bytes (row step {row_step})")]
+    CloudSize { bytes: usize, points: usize, step: usize, row_step: u32 },
 }
 
 #[derive(Deserialize, Debug, Clone)]
@@ -119,14 +152,16 @@ struct PointCloud2 {
 }
 
 /// Decodes a CDR message (after its 4-byte encapsulation header).
-fn cdr<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, String> {
+fn cdr<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, MessageError> {
     if data.len() < 4 {
-        return Err("shorter than a CDR encapsulation header".into());
+        return Err(MessageError::NoHeader);
     }
     match data[1] {
-        1 => cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(&data[4..]).map(|r| r.0).map_err(|e| e.to_string()),
-        0 => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(&data[4..]).map(|r| r.0).map_err(|e| e.to_string()),
-        k => Err(format!("CDR encapsulation kind {k} is not plain CDR")),
+        1 => {
+            cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(&data[4..]).map(|r| r.0).map_err(MessageError::from)
+        }
+        0 => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(&data[4..]).map(|r| r.0).map_err(MessageError::from),
+        k => Err(MessageError::Encapsulation(k)),
     }
 }
 
@@ -207,7 +242,7 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
     let file = file.to_string();
     let ferr = |reason: String| BagError::File { file: file.clone(), reason };
     // Every CRC, and record lengths bounded, before anything is decoded.
-    crate::mcap_log::check_crcs(bytes).map_err(ferr)?;
+    crate::mcap_log::check_crcs(bytes).map_err(|e| ferr(e.to_string()))?;
     let stream = mcap::MessageStream::new(bytes).map_err(|e| ferr(e.to_string()))?;
     let mut msgs = Vec::new();
     for (i, m) in stream.enumerate() {
@@ -245,7 +280,7 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
     if depth.is_some() && info.is_none() {
         return Err(ferr("depth images but no sensor_msgs/msg/CameraInfo topic to project them".into()));
     }
-    let merr = |m: &mcap::Message, index: usize, reason: String| BagError::Message {
+    let merr = |m: &mcap::Message, index: usize, reason: MessageError| BagError::Message {
         file: file.clone(),
         topic: m.channel.topic.clone(),
         index,
@@ -278,7 +313,7 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
         }
     };
     bag.target_frame = target.clone();
-    let pose_of = |frame: &str| -> Result<Pose, String> {
+    let pose_of = |frame: &str| -> Result<Pose, MessageError> {
         let mut pose = Pose::IDENTITY;
         let mut f = frame.trim_start_matches('/').to_string();
         for _ in 0..64 {
@@ -286,11 +321,11 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
                 return Ok(pose);
             }
             let (parent, p) =
-                tree.get(&f).ok_or_else(|| format!("no transform from frame `{f}` towards `{target}`"))?;
+                tree.get(&f).ok_or_else(|| MessageError::NoTransform { frame: f.clone(), target: target.clone() })?;
             pose = p.then(&pose);
             f = parent.clone();
         }
-        Err(format!("the transforms from `{frame}` loop"))
+        Err(MessageError::TransformLoop(frame.into()))
     };
     let mut k: Option<[f64; 9]> = None;
     for (i, m) in msgs.iter().enumerate() {
@@ -300,7 +335,7 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
             k = Some(ci.k);
         } else if Some(topic) == depth.as_ref() {
             let img: Image = cdr(&m.data).map_err(|r| merr(m, i, r))?;
-            let k = k.ok_or_else(|| merr(m, i, "a depth image before any camera info".into()))?;
+            let k = k.ok_or_else(|| merr(m, i, MessageError::NoCameraInfo))?;
             let pose = pose_of(&img.header.frame_id).map_err(|r| merr(m, i, r))?;
             bag.frames.push(project(&img, &k, &pose, topic).map_err(|r| merr(m, i, r))?);
         } else if Some(topic) == cloud.as_ref() {
@@ -316,13 +351,13 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
 /// `PointCloud2`, `tf2_msgs/msg/TFMessage`) from its CDR bytes, as [`read_bag_from`] does:
 /// images are projected through the intrinsics `k`, clouds read in their own frame. A frame for
 /// images and clouds, `None` for the others; an error for bytes that do not decode.
-pub fn decode_message(schema: &str, data: &[u8], k: &[f64; 9]) -> Result<Option<Frame>, String> {
+pub fn decode_message(schema: &str, data: &[u8], k: &[f64; 9]) -> Result<Option<Frame>, MessageError> {
     match schema {
         "sensor_msgs/msg/Image" => project(&cdr::<Image>(data)?, k, &Pose::IDENTITY, "").map(Some),
         "sensor_msgs/msg/PointCloud2" => cloud_points(&cdr::<PointCloud2>(data)?, &Pose::IDENTITY, "").map(Some),
         "sensor_msgs/msg/CameraInfo" => cdr::<CameraInfo>(data).map(|_| None),
         "tf2_msgs/msg/TFMessage" => cdr::<TfMessage>(data).map(|_| None),
-        s => Err(format!("schema `{s}` is not one this reader decodes")),
+        s => Err(MessageError::Schema(s.into())),
     }
 }
 
@@ -331,19 +366,19 @@ fn stamp_ns(h: &Header) -> i64 {
 }
 
 /// Back-projects a depth image through the pinhole intrinsics `k` into the target frame.
-fn project(img: &Image, k: &[f64; 9], pose: &Pose, topic: &str) -> Result<Frame, String> {
+fn project(img: &Image, k: &[f64; 9], pose: &Pose, topic: &str) -> Result<Frame, MessageError> {
     let (fx, fy, cx, cy) = (k[0], k[4], k[2], k[5]);
     if !(fx > 0.0 && fy > 0.0) {
-        return Err(format!("camera intrinsics fx = {fx}, fy = {fy}"));
+        return Err(MessageError::Intrinsics { fx, fy });
     }
     let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
     let bpp = match img.encoding.as_str() {
         "16UC1" | "mono16" => 2,
         "32FC1" => 4,
-        e => return Err(format!("depth encoding `{e}` (16UC1 millimetres or 32FC1 metres expected)")),
+        e => return Err(MessageError::Encoding(e.into())),
     };
     if step < w * bpp || img.data.len() < step * h {
-        return Err(format!("{} bytes for {w} × {h} pixels with a row step of {step}", img.data.len()));
+        return Err(MessageError::ImageSize { bytes: img.data.len(), width: w, height: h, step });
     }
     let mut points = Vec::with_capacity(w * h);
     let mut dropped = 0;
@@ -374,23 +409,23 @@ fn project(img: &Image, k: &[f64; 9], pose: &Pose, topic: &str) -> Result<Frame,
 }
 
 /// The x, y, z fields of a point cloud (FLOAT32 or FLOAT64), in the target frame.
-fn cloud_points(pc: &PointCloud2, pose: &Pose, topic: &str) -> Result<Frame, String> {
-    let field = |n: &str| pc.fields.iter().find(|f| f.name == n).ok_or_else(|| format!("no `{n}` field"));
+fn cloud_points(pc: &PointCloud2, pose: &Pose, topic: &str) -> Result<Frame, MessageError> {
+    let field = |n: &str| pc.fields.iter().find(|f| f.name == n).ok_or_else(|| MessageError::NoField(n.into()));
     let (fx, fy, fz) = (field("x")?, field("y")?, field("z")?);
     let size = |f: &PointField| match f.datatype {
         7 => Ok(4),
         8 => Ok(8),
-        t => Err(format!("field `{}` of datatype {t}: FLOAT32 (7) or FLOAT64 (8) expected", f.name)),
+        t => Err(MessageError::FieldType { name: f.name.clone(), datatype: t }),
     };
     let step = pc.point_step as usize;
     for f in [fx, fy, fz] {
         if f.offset as usize + size(f)? > step {
-            return Err(format!("field `{}` at offset {} does not fit the point step {step}", f.name, f.offset));
+            return Err(MessageError::FieldOffset { name: f.name.clone(), offset: f.offset, step });
         }
     }
     let n = pc.width as usize * pc.height as usize;
     if pc.row_step as usize != pc.width as usize * step && pc.height > 1 || pc.data.len() < n * step {
-        return Err(format!("{} bytes for {n} points of {step} bytes (row step {})", pc.data.len(), pc.row_step));
+        return Err(MessageError::CloudSize { bytes: pc.data.len(), points: n, step, row_step: pc.row_step });
     }
     let read = |o: usize, f: &PointField| -> f64 {
         let o = o + f.offset as usize;

@@ -137,15 +137,24 @@ fn parse_seeds(v: &toml::Value, file: &str) -> Result<Vec<u64>, CampaignError> {
 }
 
 /// `value` at the dotted `key` of `table` (tables made on the way).
-fn set_key(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+/// Why a dotted key cannot be set.
+#[derive(Debug, thiserror::Error)]
+enum KeyError {
+    #[error("not a config key (expected e.g. `planner.goals`)")]
+    NotAKey,
+    #[error("`{0}` is a value, not a table")]
+    NotATable(String),
+}
+
+fn set_key(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), KeyError> {
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err("not a config key (expected e.g. `planner.goals`)".into());
+        return Err(KeyError::NotAKey);
     }
     let mut t = table;
     for p in &parts[..parts.len() - 1] {
         let entry = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        t = entry.as_table_mut().ok_or_else(|| format!("`{p}` is a value, not a table"))?;
+        t = entry.as_table_mut().ok_or_else(|| KeyError::NotATable(p.to_string()))?;
     }
     t.insert(parts[parts.len() - 1].to_string(), value);
     Ok(())
@@ -257,13 +266,13 @@ impl Plan {
                 set_key(&mut table, &a.key, v.clone()).map_err(|reason| CampaignError::Axis {
                     file: file.into(),
                     key: a.key.clone(),
-                    reason,
+                    reason: reason.to_string(),
                 })?;
             }
             for &seed in &seeds {
                 let mut t = table.clone();
                 set_key(&mut t, "experiment.seed", toml::Value::Integer(seed as i64))
-                    .map_err(|reason| file_err(file, reason))?;
+                    .map_err(|reason| file_err(file, reason.to_string()))?;
                 let text = toml::to_string(&t).map_err(|e| file_err(file, e.to_string()))?;
                 let cfg = Config::parse(&text, file).map_err(|e| match axes.first() {
                     Some(_) => CampaignError::Axis {
@@ -395,46 +404,51 @@ pub fn check_run(dir: &Path, run: &PlannedRun, logs: &str) -> RunState {
     }
     match check_files(&d, run, logs) {
         Ok(()) => RunState::Complete,
-        Err(why) => RunState::Incomplete(why),
+        Err(why) => RunState::Incomplete(why.to_string()),
     }
 }
 
-fn check_files(d: &Path, run: &PlannedRun, logs: &str) -> Result<(), String> {
-    let read = |f: &str| std::fs::read(d.join(f)).map_err(|e| format!("{f}: {e}"));
+/// Why a run's folder is not a complete run of its plan: the file and the problem, for a person.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct Incomplete(String);
+
+fn check_files(d: &Path, run: &PlannedRun, logs: &str) -> Result<(), Incomplete> {
+    let read = |f: &str| std::fs::read(d.join(f)).map_err(|e| Incomplete(format!("{f}: {e}")));
     if read("config.toml")? != run.config.as_bytes() {
-        return Err("config.toml is not the plan's configuration of this run".into());
+        return Err(Incomplete("config.toml is not the plan's configuration of this run".into()));
     }
     let timings: serde_json::Value =
-        serde_json::from_slice(&read("timings.json")?).map_err(|e| format!("timings.json: {e}"))?;
+        serde_json::from_slice(&read("timings.json")?).map_err(|e| Incomplete(format!("timings.json: {e}")))?;
     if !timings.is_object() {
-        return Err("timings.json: not an object".into());
+        return Err(Incomplete("timings.json: not an object".into()));
     }
     let summary: serde_json::Value =
-        serde_json::from_slice(&read("summary.json")?).map_err(|e| format!("summary.json: {e}"))?;
-    let figures: SeedFigures =
-        serde_json::from_value(summary["figures"].clone()).map_err(|e| format!("summary.json: key `figures`: {e}"))?;
+        serde_json::from_slice(&read("summary.json")?).map_err(|e| Incomplete(format!("summary.json: {e}")))?;
+    let figures: SeedFigures = serde_json::from_value(summary["figures"].clone())
+        .map_err(|e| Incomplete(format!("summary.json: key `figures`: {e}")))?;
     if figures.seed != run.seed {
-        return Err(format!("summary.json: the figures of seed {}, not {}", figures.seed, run.seed));
+        return Err(Incomplete(format!("summary.json: the figures of seed {}, not {}", figures.seed, run.seed)));
     }
     read("report.md")?;
     if logs == "none" {
         return Ok(());
     }
     let mcap = d.join("run.mcap");
-    let log = events::mcap_log::read_log(&mcap).map_err(|e| e.to_string())?;
-    let cfg = Config::parse(&run.config, "config.toml").map_err(|e| e.to_string())?;
+    let log = events::mcap_log::read_log(&mcap).map_err(|e| Incomplete(e.to_string()))?;
+    let cfg = Config::parse(&run.config, "config.toml").map_err(|e| Incomplete(e.to_string()))?;
     let header = crate::replay::RecordingHeader::of(&cfg).to_metadata();
     if log.metadata.get(crate::replay::HEADER) != Some(&header) {
-        return Err("run.mcap: its header is not this run's configuration".into());
+        return Err(Incomplete("run.mcap: its header is not this run's configuration".into()));
     }
     let strategies = ["st", "so"];
     for s in strategies {
         let f = format!("events_{s}.json");
-        let _: Vec<events::Event> = serde_json::from_slice(&read(&f)?).map_err(|e| format!("{f}: {e}"))?;
-        crate::map::store::load(&d.join(format!("map_{s}.t4d"))).map_err(|e| e.to_string())?;
+        let _: Vec<events::Event> = serde_json::from_slice(&read(&f)?).map_err(|e| Incomplete(format!("{f}: {e}")))?;
+        crate::map::store::load(&d.join(format!("map_{s}.t4d"))).map_err(|e| Incomplete(e.to_string()))?;
     }
     if logs == "all" && std::fs::metadata(d.join("run.rrd")).map(|m| m.len()).unwrap_or(0) == 0 {
-        return Err("run.rrd: missing or empty".into());
+        return Err(Incomplete("run.rrd: missing or empty".into()));
     }
     Ok(())
 }

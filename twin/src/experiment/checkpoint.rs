@@ -124,13 +124,32 @@ pub fn read_journal(path: &Path, n: u64) -> Result<Vec<(String, Emitted)>, Check
     Ok(items)
 }
 
-fn encode(robot: &str, item: &Emitted, out: &mut Vec<u8>) -> Result<(), String> {
-    out.push(u8::try_from(robot.len()).map_err(|_| "a robot's name of more than 255 bytes")?);
+/// Why a journal item cannot be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum ItemError {
+    #[error("a robot's name of more than 255 bytes")]
+    LongName,
+    #[error("cut short")]
+    Short,
+    #[error("a robot's name that is not UTF-8: {0}")]
+    Name(#[from] std::string::FromUtf8Error),
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    #[error("{0}")]
+    Sweep(#[from] events::SweepError),
+    #[error("{0}")]
+    Postcard(#[from] postcard::Error),
+    #[error("item kind {0}")]
+    Kind(u8),
+}
+
+fn encode(robot: &str, item: &Emitted, out: &mut Vec<u8>) -> Result<(), ItemError> {
+    out.push(u8::try_from(robot.len()).map_err(|_| ItemError::LongName)?);
     out.extend_from_slice(robot.as_bytes());
     match item {
         Emitted::Event(e) => {
             out.push(0);
-            serde_json::to_writer(&mut *out, e).map_err(|e| e.to_string())?;
+            serde_json::to_writer(&mut *out, e)?;
         }
         Emitted::Sweep { at, data } => {
             out.push(1);
@@ -139,26 +158,26 @@ fn encode(robot: &str, item: &Emitted, out: &mut Vec<u8>) -> Result<(), String> 
         }
         other => {
             out.push(2);
-            out.extend_from_slice(&postcard::to_stdvec(other).map_err(|e| e.to_string())?);
+            out.extend_from_slice(&postcard::to_stdvec(other)?);
         }
     }
     Ok(())
 }
 
-fn decode(b: &[u8]) -> Result<(String, Emitted), String> {
-    let short = || "cut short".to_string();
+fn decode(b: &[u8]) -> Result<(String, Emitted), ItemError> {
+    let short = || ItemError::Short;
     let (&n, rest) = b.split_first().ok_or_else(short)?;
     let name = rest.get(..n as usize).ok_or_else(short)?;
-    let robot = String::from_utf8(name.to_vec()).map_err(|e| e.to_string())?;
+    let robot = String::from_utf8(name.to_vec())?;
     let (&kind, body) = rest[n as usize..].split_first().ok_or_else(short)?;
     let item = match kind {
-        0 => Emitted::Event(serde_json::from_slice(body).map_err(|e| e.to_string())?),
+        0 => Emitted::Event(serde_json::from_slice(body)?),
         1 => {
             let (at, data) = body.split_first_chunk::<8>().ok_or_else(short)?;
             Emitted::Sweep { at: events::SimTime(i64::from_le_bytes(*at)), data: events::SweepData::from_bytes(data)? }
         }
-        2 => postcard::from_bytes(body).map_err(|e| e.to_string())?,
-        k => return Err(format!("item kind {k}")),
+        2 => postcard::from_bytes(body)?,
+        k => return Err(ItemError::Kind(k)),
     };
     Ok((robot, item))
 }
@@ -209,7 +228,7 @@ impl Journal {
     fn append(&mut self, robot: &str, item: &Emitted) -> Result<(), SinkError> {
         self.buf.clear();
         self.buf.extend_from_slice(&[0; 4]);
-        encode(robot, item, &mut self.buf).map_err(SinkError)?;
+        encode(robot, item, &mut self.buf).map_err(|e| SinkError(e.to_string()))?;
         let len = (self.buf.len() - 4) as u32;
         self.buf[..4].copy_from_slice(&len.to_le_bytes());
         let z = self.z.as_mut().ok_or_else(|| SinkError("the journal is closed".into()))?;

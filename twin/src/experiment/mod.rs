@@ -102,7 +102,7 @@ pub fn run_experiment_with(
         let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         match &control.resume {
             Some(states) => {
-                run.restore_state(&states[k]).map_err(crate::map::MapError::Checkpoint)?;
+                run.restore_state(&states[k]).map_err(|e| crate::map::MapError::Checkpoint(e.to_string()))?;
                 run.resume_with(tick)?;
             }
             None => run.run_with(tick)?,

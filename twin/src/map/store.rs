@@ -130,7 +130,23 @@ pub fn save(map: &Map4D, path: &Path) -> Result<(), MapError> {
 /// Loads a map saved by [`save`].
 pub fn load(path: &Path) -> Result<Map4D, MapError> {
     let bytes = std::fs::read(path).map_err(|source| MapError::Io { path: path.to_path_buf(), source })?;
-    from_bytes(&bytes).map_err(|reason| MapError::File { path: path.to_path_buf(), reason })
+    from_bytes(&bytes).map_err(|e| MapError::File { path: path.to_path_buf(), reason: e.to_string() })
+}
+
+/// Why bytes are not a map file ([`from_bytes`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MapFileError {
+    #[error("not a twin 4D map file (bad magic)")]
+    Magic,
+    #[error("format version {0}, this program reads versions 1 to {VERSION}")]
+    Version(u32),
+    #[error("truncated at byte {at} while reading {what}")]
+    Truncated { at: usize, what: &'static str },
+    #[error("checksum mismatch: the file is corrupt")]
+    Checksum,
+    /// Values that do not fit together (a count out of range, a cell repeated, a sum not finite).
+    #[error("{0}")]
+    Invalid(String),
 }
 
 struct Reader<'a> {
@@ -139,39 +155,39 @@ struct Reader<'a> {
 }
 
 impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+    fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8], MapFileError> {
         if self.b.len() - self.pos < n {
-            return Err(format!("truncated at byte {} while reading {what}", self.b.len()));
+            return Err(MapFileError::Truncated { at: self.b.len(), what });
         }
         let s = &self.b[self.pos..self.pos + n];
         self.pos += n;
         Ok(s)
     }
-    fn u16(&mut self, what: &str) -> Result<u16, String> {
+    fn u16(&mut self, what: &'static str) -> Result<u16, MapFileError> {
         Ok(u16::from_le_bytes(self.take(2, what)?.try_into().unwrap()))
     }
-    fn u32(&mut self, what: &str) -> Result<u32, String> {
+    fn u32(&mut self, what: &'static str) -> Result<u32, MapFileError> {
         Ok(u32::from_le_bytes(self.take(4, what)?.try_into().unwrap()))
     }
-    fn u64(&mut self, what: &str) -> Result<u64, String> {
+    fn u64(&mut self, what: &'static str) -> Result<u64, MapFileError> {
         Ok(u64::from_le_bytes(self.take(8, what)?.try_into().unwrap()))
     }
-    fn f64(&mut self, what: &str) -> Result<f64, String> {
+    fn f64(&mut self, what: &'static str) -> Result<f64, MapFileError> {
         Ok(f64::from_bits(self.u64(what)?))
     }
 }
 
 /// Parses bytes written by [`to_bytes`]; the error says what is wrong and where.
-pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
+pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, MapFileError> {
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
-        return Err("not a twin 4D map file (bad magic)".into());
+        return Err(MapFileError::Magic);
     }
     if bytes.len() < MAGIC.len() + 8 {
-        return Err(format!("truncated at byte {} in the header", bytes.len()));
+        return Err(MapFileError::Truncated { at: bytes.len(), what: "the header" });
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
     if !(1..=VERSION).contains(&version) {
-        return Err(format!("format version {version}, this program reads versions 1 to {VERSION}"));
+        return Err(MapFileError::Version(version));
     }
     let (body, crc) = bytes.split_at(bytes.len() - 4);
     let mut r = Reader { b: body, pos: 12 };
@@ -183,47 +199,52 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         match r.u32("the component selection")? {
             0 => super::Components::Plain,
             1 => super::Components::Significant { alpha: r.f64("the significance level")? },
-            c => return Err(format!("component selection {c} at byte {}: expected 0 or 1", r.pos - 4)),
+            c => {
+                return Err(MapFileError::Invalid(format!(
+                    "component selection {c} at byte {}: expected 0 or 1",
+                    r.pos - 4
+                )))
+            }
         }
     } else {
         super::Components::Plain
     };
     let k = r.u32("the period count")? as usize;
     if k > u16::MAX as usize {
-        return Err(format!("{k} candidate periods is more than any map has"));
+        return Err(MapFileError::Invalid(format!("{k} candidate periods is more than any map has")));
     }
     let mut periods = Vec::with_capacity(k);
     for _ in 0..k {
         let base = r.u64("a period")?;
         let div = r.u32("a period")?;
-        periods.push(Period::new(base, div).map_err(|e| e.to_string())?);
+        periods.push(Period::new(base, div).map_err(|e| MapFileError::Invalid(e.to_string()))?);
     }
     // The checksum is checked only once the header looks sane, so that a truncated file is
     // reported as truncated rather than as corrupt.
     let stored = u32::from_le_bytes(crc.try_into().unwrap());
-    let geom = GridGeometry::new(origin, resolution, dims).map_err(|e| e.to_string())?;
-    let mut map = Map4D::new(geom, periods, order).map_err(|e| e.to_string())?;
-    map.set_components(components).map_err(|e| e.to_string())?;
-    let mut map = Restorer::new(map).map_err(|e| e.to_string())?;
+    let geom = GridGeometry::new(origin, resolution, dims).map_err(|e| MapFileError::Invalid(e.to_string()))?;
+    let mut map = Map4D::new(geom, periods, order).map_err(|e| MapFileError::Invalid(e.to_string()))?;
+    map.set_components(components).map_err(|e| MapFileError::Invalid(e.to_string()))?;
+    let mut map = Restorer::new(map).map_err(|e| MapFileError::Invalid(e.to_string()))?;
     // Version 2: the histories (their numbers in the map are those of the file: it is fresh).
     let mut hist_n: Vec<u32> = Vec::new();
     if version >= 2 {
         let nh = r.u32("the history count")? as usize;
         if nh > geom.len() {
-            return Err(format!("{nh} histories for a grid of {} cells", geom.len()));
+            return Err(MapFileError::Invalid(format!("{nh} histories for a grid of {} cells", geom.len())));
         }
         let mut bal = vec![0.0f32; 2 * k];
         for i in 0..nh {
             let n = r.u32("a history's count")?;
             if n > MAX_COUNT {
-                return Err(format!("history {i}: {n} observations"));
+                return Err(MapFileError::Invalid(format!("history {i}: {n} observations")));
             }
             let raw = r.take(8 * k, "a history's sums")?;
             for (v, c) in bal.iter_mut().zip(raw.chunks_exact(4)) {
                 *v = f32::from_le_bytes(c.try_into().unwrap());
             }
             if n == 0 || bal.iter().any(|v| !v.is_finite()) {
-                return Err(format!("history {i}: {n} observations or a sum not finite"));
+                return Err(MapFileError::Invalid(format!("history {i}: {n} observations or a sum not finite")));
             }
             let h = map.history(n, &bal);
             debug_assert_eq!(h as usize, i);
@@ -232,7 +253,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     }
     let nblocks = r.u32("the block count")? as usize;
     if nblocks > map.block_count() {
-        return Err(format!("{nblocks} blocks in a grid of {}", map.block_count()));
+        return Err(MapFileError::Invalid(format!("{nblocks} blocks in a grid of {}", map.block_count())));
     }
     let mut sums = vec![0.0f32; 4 * k];
     let mut hist_refs = vec![0u32; hist_n.len()];
@@ -240,36 +261,44 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
     for _ in 0..nblocks {
         let bi = r.u32("a block index")? as usize;
         if bi >= map.block_count() {
-            return Err(format!("block index {bi} at byte {} outside the grid", r.pos - 4));
+            return Err(MapFileError::Invalid(format!("block index {bi} at byte {} outside the grid", r.pos - 4)));
         }
         // Blocks are written in increasing order, each once.
         if last_block.is_some_and(|p| bi <= p) {
-            return Err(format!("block index {bi} at byte {} repeated or out of order", r.pos - 4));
+            return Err(MapFileError::Invalid(format!(
+                "block index {bi} at byte {} repeated or out of order",
+                r.pos - 4
+            )));
         }
         last_block = Some(bi);
         let states = r.take(BLOCK_CELLS, "block states")?.to_vec();
         if let Some(s) = states.iter().find(|&&s| s > 2) {
-            return Err(format!("cell state {s} in block {bi}"));
+            return Err(MapFileError::Invalid(format!("cell state {s} in block {bi}")));
         }
         let nobs = r.u32("an observed-cell count")? as usize;
         if nobs > BLOCK_CELLS {
-            return Err(format!("{nobs} observed cells in block {bi}"));
+            return Err(MapFileError::Invalid(format!("{nobs} observed cells in block {bi}")));
         }
         let mut observed = [false; BLOCK_CELLS];
         for _ in 0..nobs {
             let l = r.u16("a cell index")? as usize;
             if l >= BLOCK_CELLS || observed[l] {
-                return Err(format!("cell index {l} in block {bi} out of range or repeated"));
+                return Err(MapFileError::Invalid(format!("cell index {l} in block {bi} out of range or repeated")));
             }
             observed[l] = true;
             let word = r.u32("a cell's counts")?;
             if version >= 2 && word & HISTORY_BIT != 0 {
                 let h = (word & !HISTORY_BIT) as usize;
                 if h >= hist_n.len() {
-                    return Err(format!("cell {l} of block {bi}: history {h} of {}", hist_n.len()));
+                    return Err(MapFileError::Invalid(format!(
+                        "cell {l} of block {bi}: history {h} of {}",
+                        hist_n.len()
+                    )));
                 }
                 if states[l] == 0 {
-                    return Err(format!("cell {l} of block {bi}: observed but its state is unknown"));
+                    return Err(MapFileError::Invalid(format!(
+                        "cell {l} of block {bi}: observed but its state is unknown"
+                    )));
                 }
                 map.uniform_cell(bi, l, states[l], h as u32);
                 hist_refs[h] += 1;
@@ -278,10 +307,10 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
             let n = word;
             let o = r.u32("a cell's counts")?;
             if n > MAX_COUNT {
-                return Err(format!("cell {l} of block {bi}: {n} observations"));
+                return Err(MapFileError::Invalid(format!("cell {l} of block {bi}: {n} observations")));
             }
             if n == 0 || o > n {
-                return Err(format!("cell {l} of block {bi}: {o} occupied of {n} observations"));
+                return Err(MapFileError::Invalid(format!("cell {l} of block {bi}: {o} occupied of {n} observations")));
             }
             // A cell seen in one state only has that state as its last.
             let uniform_state = if o == n {
@@ -292,14 +321,17 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
                 None
             };
             if states[l] == 0 || uniform_state.is_some_and(|s| s != states[l]) {
-                return Err(format!("cell {l} of block {bi}: last state {} does not fit its counts", states[l]));
+                return Err(MapFileError::Invalid(format!(
+                    "cell {l} of block {bi}: last state {} does not fit its counts",
+                    states[l]
+                )));
             }
             let raw = r.take(16 * k, "a cell's sums")?;
             for (v, c) in sums.iter_mut().zip(raw.chunks_exact(4)) {
                 *v = f32::from_le_bytes(c.try_into().unwrap());
             }
             if sums.iter().any(|v| !v.is_finite()) {
-                return Err(format!("cell {l} of block {bi}: a sum is not finite"));
+                return Err(MapFileError::Invalid(format!("cell {l} of block {bi}: a sum is not finite")));
             }
             map.cell(bi, l, states[l], [n, o], &sums);
         }
@@ -310,14 +342,17 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, String> {
         }
     }
     if let Some(h) = hist_refs.iter().position(|&c| c == 0) {
-        return Err(format!("history {h} is referred to by no cell"));
+        return Err(MapFileError::Invalid(format!("history {h} is referred to by no cell")));
     }
     if r.pos != body.len() {
-        return Err(format!("{} bytes of unexpected data after the last block", body.len() - r.pos));
+        return Err(MapFileError::Invalid(format!(
+            "{} bytes of unexpected data after the last block",
+            body.len() - r.pos
+        )));
     }
     // The fuzz build (`cfg(fuzzing)`) reads past a damaged checksum to reach what follows.
     if crc32fast::hash(body) != stored && !cfg!(fuzzing) {
-        return Err("checksum mismatch: the file is corrupt".into());
+        return Err(MapFileError::Checksum);
     }
     Ok(map.finish())
 }
@@ -473,13 +508,15 @@ mod tests {
         let k = m.periods().len();
         let bytes = to_bytes(&m);
         assert_eq!(edited(&bytes, k, |_, _| {}), bytes, "the editor rebuilds the file as written");
-        let e = from_bytes(&edited(&bytes, k, |h, _| h.push(h[0].clone()))).unwrap_err();
+        let e = from_bytes(&edited(&bytes, k, |h, _| h.push(h[0].clone()))).unwrap_err().to_string();
         assert!(e.contains("referred to by no cell"), "{e}");
-        let e = from_bytes(&edited(&bytes, k, |_, b| b.push(b[0].clone()))).unwrap_err();
+        let e = from_bytes(&edited(&bytes, k, |_, b| b.push(b[0].clone()))).unwrap_err().to_string();
         assert!(e.contains("repeated or out of order"), "{e}");
-        let e = from_bytes(&edited(&bytes, k, |_, b| b.swap(0, 1))).unwrap_err();
+        let e = from_bytes(&edited(&bytes, k, |_, b| b.swap(0, 1))).unwrap_err().to_string();
         assert!(e.contains("repeated or out of order"), "{e}");
-        let e = from_bytes(&edited(&bytes, k, |h, _| h[0][..4].copy_from_slice(&u32::MAX.to_le_bytes()))).unwrap_err();
+        let e = from_bytes(&edited(&bytes, k, |h, _| h[0][..4].copy_from_slice(&u32::MAX.to_le_bytes())))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("observations"), "{e}");
     }
 
@@ -487,10 +524,10 @@ mod tests {
     fn truncated_foreign_and_corrupt_files_are_errors() {
         let bytes = to_bytes(&learned());
         for cut in [3, 20, 100, bytes.len() / 2, bytes.len() - 1] {
-            let e = from_bytes(&bytes[..cut]).unwrap_err();
+            let e = from_bytes(&bytes[..cut]).unwrap_err().to_string();
             assert!(e.contains("truncated") || e.contains("magic") || e.contains("checksum"), "cut {cut}: {e}");
         }
-        assert!(from_bytes(b"PK\x03\x04 a zip file").unwrap_err().contains("bad magic"));
+        assert!(from_bytes(b"PK\x03\x04 a zip file").unwrap_err().to_string().contains("bad magic"));
         let mut bad = bytes.clone();
         let mid = bad.len() - 100;
         bad[mid] ^= 0x40;

@@ -111,10 +111,10 @@ impl Run<'_> {
 
     /// Puts back the state `bytes` (from [`Run::save_state`] of a robot of the same config and
     /// strategy); the run then goes on from there with [`Run::resume_with`].
-    pub fn restore_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let s: In = postcard::from_bytes(bytes).map_err(|e| format!("a robot's state does not read: {e}"))?;
+    pub fn restore_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let s: In = postcard::from_bytes(bytes).map_err(StateError::Read)?;
         if s.map.geometry() != self.map.geometry() {
-            return Err("a robot's state of another map".into());
+            return Err(StateError::OtherMap);
         }
         let threads = self.cfg.robot.threads();
         self.scheduler = s.scheduler;
@@ -129,7 +129,7 @@ impl Run<'_> {
         self.states = s.states;
         self.map = s.map;
         self.map.set_threads(threads);
-        self.events = serde_json::from_str(&s.events).map_err(|e| format!("a robot's events do not read: {e}"))?;
+        self.events = serde_json::from_str(&s.events).map_err(StateError::Events)?;
         self.queue = s.queue;
         self.battery = s.battery;
         self.pos = s.pos;
@@ -146,4 +146,15 @@ impl Run<'_> {
         self.vis = s.vis;
         Ok(())
     }
+}
+
+/// Why a robot's state cannot be put back ([`Run::restore_state`]).
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    #[error("a robot's state does not read: {0}")]
+    Read(postcard::Error),
+    #[error("a robot's state of another map")]
+    OtherMap,
+    #[error("a robot's events do not read: {0}")]
+    Events(serde_json::Error),
 }
