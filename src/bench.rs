@@ -7,8 +7,8 @@ use serde::Serialize;
 use std::time::Instant;
 use twin::demo::{demo_times, Room, DEMO_STOPS};
 use twin::kernel::{SimTime, HOUR_MS};
+use twin::map::baseline::gain_naive;
 use twin::map::fremen::Fremen;
-use twin::map::gain::gain_naive;
 use twin::map::{FieldOfView, InfoMap, Map4D, MapConfig, Ray, RayTree, Sweep};
 
 #[derive(Serialize, Debug)]
@@ -57,7 +57,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     if n % 2 == 1 {
         v[n / 2]
     } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
+        f64::midpoint(v[n / 2 - 1], v[n / 2])
     }
 }
 
@@ -119,6 +119,10 @@ fn full_map(cfg: &MapConfig, sweeps: usize) -> Map4D {
     m
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "every benchmark side by side in one run, in the order it prints; to be moved into the library (issue 18)"
+)]
 pub fn run(runs: usize) -> Figures {
     let cfg = MapConfig::default();
     let geom = cfg.geometry().expect("default geometry");
@@ -177,7 +181,7 @@ pub fn run(runs: usize) -> Figures {
         s.time = SimTime::from_hours(10 + i as i64);
         std::hint::black_box(m.integrate(&s).unwrap());
     });
-    let integrate_threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    let integrate_threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4);
     m.set_threads(1);
     let integrate_1thread_ms = time_ms(runs, |i| {
         s.time = SimTime::from_hours(100 + i as i64);
@@ -290,7 +294,7 @@ pub fn run(runs: usize) -> Figures {
     let otree = RayTree::new(&omap_geom, &sensor.fov).unwrap();
     let planner =
         twin::explore::Planner { tree: &otree, height: sensor.fov.height, config: Default::default(), weights: None };
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4);
     let mut opred = vec![0.0f32; omap_geom.len()];
     let mut oinfo = InfoMap::default();
     // A plan with every gain walked (`last` None), or with the walks kept in `last` brought up to
@@ -425,7 +429,7 @@ pub fn print_table(f: &Figures) {
     println!(
         "| one plan, {} candidates of the office ({} threads; baseline: one thread, rays cast one by one) (ms) | {:.1} | {:.0} | {:.0}× | ≤ 50 |",
         f.plan_candidates,
-        std::thread::available_parallelism().map_or(1, |n| n.get()).min(4),
+        std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4),
         f.plan_ms,
         f.plan_naive_ms,
         ratio(f.plan_ms, f.plan_naive_ms)

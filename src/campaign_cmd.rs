@@ -133,7 +133,7 @@ fn run_index(file: &Path, dir: &Path, index: usize) -> Result<()> {
                     return Ok(());
                 }
                 Ok(_) => {
-                    eprintln!("run {index} ({}): incomplete, its checkpoint of another config: made again", run.folder)
+                    eprintln!("run {index} ({}): incomplete, its checkpoint of another config: made again", run.folder);
                 }
                 Err(e) => eprintln!(
                     "run {index} ({}): incomplete ({why}; no checkpoint to resume: {e:#}): made again",
@@ -209,7 +209,7 @@ fn which(name: &str) -> Result<PathBuf> {
 /// The local engine: `jobs` child processes at a time, each `twin campaign run-one`; the runs that
 /// failed, with the last line of their logs.
 fn local(file: &Path, dir: &Path, plan: &Plan, todo: &[usize], jobs: Option<usize>) -> Result<Vec<(usize, String)>> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let jobs = jobs.unwrap_or((cores / THREADS_PER_RUN).max(1)).max(1);
     let exe = std::env::current_exe().context("the program's own path")?;
     let logs = dir.join("engine/local");

@@ -59,6 +59,7 @@ const PROBES: [(&str, [f64; 3]); 5] = [
     ("air in the middle of the room", [8.0, 6.0, 1.5]),
 ];
 
+#[expect(clippy::too_many_lines, reason = "the demo's steps in order; to be moved into the study layer (issue 18)")]
 pub fn run(a: &DemoArgs) -> Result<()> {
     anyhow::ensure!(a.days >= 1, "--days must be at least 1");
     anyhow::ensure!(a.rays >= 1, "--rays must be at least 1");

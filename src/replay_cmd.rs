@@ -144,7 +144,7 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
     let mut rrd = {
         let (lo, hi) = map.geometry().bounds();
         let frame = viewers::blueprint::Frame { min: lo.map(|v| v as f32), max: hi.map(|v| v as f32) };
-        let rr = viewers::rerun_sink::RerunRecording::create(&rrd_path, &frame).map_err(anyhow::Error::msg)?;
+        let rr = viewers::rerun_sink::RerunRecording::create(&rrd_path, &frame)?;
         viewers::rerun_sink::RerunSink::new(rr, 60_000, None)
     };
     // A build without Rerun writes the MCAP log only.

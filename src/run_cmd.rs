@@ -156,6 +156,10 @@ fn parse_seeds(text: &str) -> Result<Vec<u64>> {
         .ok_or_else(|| anyhow::anyhow!("--seeds `{text}`: expected A..B (both included, A <= B) or one number"))
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "the seeds and ablations driven from the command line; to become the study layer's (issue 18)"
+)]
 pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(dir) = &a.resume {
         let wall = resume(dir)?;
@@ -397,7 +401,7 @@ fn run_seeds(
     dir: &Path,
     opts: &RunOpts,
 ) -> Result<Variant> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let at_once = (cores / (2 * opts.strategies.len()).max(1)).clamp(1, seeds.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<SeedFigures>>> = seeds.iter().map(|_| std::sync::Mutex::new(None)).collect();
@@ -493,7 +497,7 @@ fn aggregate_plots(agg: &Aggregate, out: &Path) -> Result<Vec<(&'static str, &'s
         let names: Vec<String> = bands.iter().map(|(s, _)| format!("{}{extra}", s.name())).collect();
         let b: Vec<Band> =
             bands.iter().zip(&names).map(|((s, p), n)| Band { name: n, points: p.clone(), color: color(*s) }).collect();
-        band_plot(&out.join(file), title, "day", y, &b).map_err(anyhow::Error::msg)
+        Ok(band_plot(&out.join(file), title, "day", y, &b)?)
     };
     draw(
         "model_error.png",
@@ -590,6 +594,7 @@ pub fn resume_from(dir: &Path, (cfg, o, resumed): (Config, RunOptsOwned, Resumed
 }
 
 /// [`run_one`], or going on from a checkpoint.
+#[expect(clippy::too_many_lines, reason = "one run into its folder; to become the study layer's (issue 18)")]
 pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Resumed>) -> Result<(SeedFigures, f64)> {
     let wall = Instant::now();
     let world = World::new(cfg.world_file()?);
@@ -668,7 +673,7 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
         mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
         #[cfg(feature = "rerun")]
         if let Some(r) = rrd {
-            r.finish().map_err(anyhow::Error::msg)?;
+            r.finish()?;
         }
         results
     } else {
@@ -705,7 +710,7 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
                 points: r.record.tours.iter().map(|t| (day_of(t.start), t.changes.confirmed as f64)).collect(),
                 color: {
                     let viewers::RGBColor(x, y, z) = color(r.strategy);
-                    let light = |v: u8| ((v as u16 + 255) / 2) as u8;
+                    let light = |v: u8| u16::midpoint(v as u16, 255) as u8;
                     viewers::RGBColor(light(x), light(y), light(z))
                 },
             };
@@ -728,18 +733,15 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
         "day",
         "cells changed",
         &changes,
-    )
-    .map_err(anyhow::Error::msg)?;
+    )?;
     line_plot(
         &out.join("model_error.png"),
         "Model error (Fig. 6)",
         "day",
         "error (% of cells both maps observed)",
         &errors,
-    )
-    .map_err(anyhow::Error::msg)?;
-    hour_bars(&out.join("tours_by_hour.png"), "Tours by hour of the day", "tours", &bars)
-        .map_err(anyhow::Error::msg)?;
+    )?;
+    hour_bars(&out.join("tours_by_hour.png"), "Tours by hour of the day", "tours", &bars)?;
     let mut plots = vec![
         ("changes_per_tour.png", "changes observed per tour over time"),
         ("model_error.png", "model error over time"),
@@ -877,7 +879,7 @@ fn top_view(map: &twin::map::Map4D, t: twin::kernel::SimTime, path: &Path) -> Re
         let k = c[0] as usize + nx * c[1] as usize;
         cols[k] = cols[k].max(if periodic { 2 } else { 1 });
     }
-    viewers::top_view(path, [nx, ny], &cols, 4).map_err(anyhow::Error::msg)
+    Ok(viewers::top_view(path, [nx, ny], &cols, 4)?)
 }
 
 /// Every `stride`-th point where a logged sweep's rays hit (for viewers; the log keeps them all).
@@ -912,13 +914,12 @@ fn open_rerun(
     use viewers::rerun_sink::{RerunRecording, RerunSink};
     let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
     let fov = cfg.robot.sensor.fov;
-    let e = |m: String| anyhow::anyhow!(m);
     let o = &world.file.office;
     let frame = viewers::blueprint::Frame {
         min: [o.min[0] as f32, o.min[1] as f32, 0.0],
         max: [o.max[0] as f32, o.max[1] as f32, o.height as f32],
     };
-    let rr = RerunRecording::create(rrd_path, &frame).map_err(e)?;
+    let rr = RerunRecording::create(rrd_path, &frame)?;
     let shape = |b: &twin::world::Placed| {
         let (lo, hi) = b.aabb();
         ([0, 1, 2].map(|i| ((lo[i] + hi[i]) / 2.0) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))
@@ -927,14 +928,14 @@ fn open_rerun(
     let statics = world.statics();
     // Not the ceiling (what lies at or above the office's height): it would hide the office.
     let below = |b: &&twin::world::Placed| b.aabb().0[2] < world.file.office.height - 1e-9;
-    rr.office(&statics.iter().filter(below).map(shape).collect::<Vec<_>>()).map_err(e)?;
+    rr.office(&statics.iter().filter(below).map(shape).collect::<Vec<_>>())?;
     let slot_ms = cfg.experiment.slot_minutes as i64 * 60_000;
     let slots = cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64;
     for s in 0..slots {
         let t = twin::kernel::SimTime(s * slot_ms);
         rr.at(t.ms(), Some(s), None);
         let boxes = world.boxes_at(activity, t);
-        rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>()).map_err(e)?;
+        rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>())?;
     }
     Ok(RerunSink::new(rr, slot_ms, points(fov)))
 }

@@ -120,7 +120,7 @@ fn seeds_run_as_single_runs_and_aggregate_their_figures() {
                 - agg["figures"][k]["so"]["error"][0].as_f64().unwrap()
         })
         .collect();
-    assert!((ours - (d[0] + d[1]) / 2.0).abs() < 1e-12, "{ours} {d:?}");
+    assert!((ours - f64::midpoint(d[0], d[1])).abs() < 1e-12, "{ours} {d:?}");
     assert!(many.join("out/report.md").exists() && many.join("out/model_error.png").exists());
 }
 

@@ -158,16 +158,15 @@ impl<W: Write + Seek> McapLog<W> {
 
     /// Writes `event` on `topic` (the channel is made the first time a topic is used).
     pub fn write(&mut self, topic: &str, event: &Event) -> Result<(), LogError> {
-        let channel = match self.channels.get(topic) {
-            Some(&c) => c,
-            None => {
-                let c = self
-                    .writer
-                    .add_channel(self.schema, topic, "json", &BTreeMap::new())
-                    .map_err(|e| LogError::Mcap { file: self.file.clone(), reason: e.to_string() })?;
-                self.channels.insert(topic.to_string(), c);
-                c
-            }
+        let channel = if let Some(&c) = self.channels.get(topic) {
+            c
+        } else {
+            let c = self
+                .writer
+                .add_channel(self.schema, topic, "json", &BTreeMap::new())
+                .map_err(|e| LogError::Mcap { file: self.file.clone(), reason: e.to_string() })?;
+            self.channels.insert(topic.to_string(), c);
+            c
         };
         let data =
             serde_json::to_vec(event).map_err(|e| LogError::Mcap { file: self.file.clone(), reason: e.to_string() })?;
@@ -185,13 +184,12 @@ impl<W: Write + Seek> McapLog<W> {
     pub fn write_sweep(&mut self, topic: &str, at: crate::SimTime, sweep: &SweepData) -> Result<(), LogError> {
         let file = self.file.clone();
         let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: e.to_string() };
-        let channel = match self.sweep_channels.get(topic) {
-            Some(&c) => c,
-            None => {
-                let c = self.writer.add_channel(0, topic, SweepData::ENCODING, &BTreeMap::new()).map_err(err)?;
-                self.sweep_channels.insert(topic.to_string(), c);
-                c
-            }
+        let channel = if let Some(&c) = self.sweep_channels.get(topic) {
+            c
+        } else {
+            let c = self.writer.add_channel(0, topic, SweepData::ENCODING, &BTreeMap::new()).map_err(err)?;
+            self.sweep_channels.insert(topic.to_string(), c);
+            c
         };
         let t = (at.ms().max(0) as u64) * 1_000_000;
         let header =
@@ -212,21 +210,19 @@ impl<W: Write + Seek> McapLog<W> {
     ) -> Result<(), LogError> {
         let file = self.file.clone();
         let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: e.to_string() };
-        let sid = match self.json_schemas.get(schema_name) {
-            Some(&s) => s,
-            None => {
-                let s = self.writer.add_schema(schema_name, "jsonschema", schema.as_bytes()).map_err(err)?;
-                self.json_schemas.insert(schema_name.to_string(), s);
-                s
-            }
+        let sid = if let Some(&s) = self.json_schemas.get(schema_name) {
+            s
+        } else {
+            let s = self.writer.add_schema(schema_name, "jsonschema", schema.as_bytes()).map_err(err)?;
+            self.json_schemas.insert(schema_name.to_string(), s);
+            s
         };
-        let channel = match self.json_channels.get(topic) {
-            Some(&c) => c,
-            None => {
-                let c = self.writer.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(err)?;
-                self.json_channels.insert(topic.to_string(), c);
-                c
-            }
+        let channel = if let Some(&c) = self.json_channels.get(topic) {
+            c
+        } else {
+            let c = self.writer.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(err)?;
+            self.json_channels.insert(topic.to_string(), c);
+            c
         };
         let t = (at.ms().max(0) as u64) * 1_000_000;
         let header =

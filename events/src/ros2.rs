@@ -238,6 +238,10 @@ pub fn read_bag(path: &Path, topics: &Topics) -> Result<Bag, BagError> {
 }
 
 /// Reads a ROS 2 bag in MCAP from its bytes; `file` names it in errors.
+#[expect(
+    clippy::too_many_lines,
+    reason = "one pass over the bag in its order: topics, the transform tree, then each frame"
+)]
 pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, BagError> {
     let file = file.to_string();
     let ferr = |reason: String| BagError::File { file: file.clone(), reason };
@@ -304,15 +308,14 @@ pub fn read_bag_from(bytes: &[u8], file: &str, topics: &Topics) -> Result<Bag, B
             }
         }
     }
-    let target = match &topics.target_frame {
-        Some(f) => f.clone(),
-        None => {
-            // The root: a parent that is nobody's child.
-            let roots: Vec<&String> = tree.values().map(|(p, _)| p).filter(|p| !tree.contains_key(*p)).collect();
-            roots.first().map_or_else(String::new, |r| (*r).clone())
-        }
+    let target = if let Some(f) = &topics.target_frame {
+        f.clone()
+    } else {
+        // The root: a parent that is nobody's child.
+        let roots: Vec<&String> = tree.values().map(|(p, _)| p).filter(|p| !tree.contains_key(*p)).collect();
+        roots.first().map_or_else(String::new, |r| (*r).clone())
     };
-    bag.target_frame = target.clone();
+    bag.target_frame.clone_from(&target);
     let pose_of = |frame: &str| -> Result<Pose, MessageError> {
         let mut pose = Pose::IDENTITY;
         let mut f = frame.trim_start_matches('/').to_string();

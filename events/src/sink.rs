@@ -85,12 +85,12 @@ pub struct Fanout<'a>(pub Vec<&'a mut dyn EventSink>);
 
 impl EventSink for Fanout<'_> {
     fn enabled(&self) -> bool {
-        self.0.iter().any(|s| s.enabled())
+        self.0.iter().any(EventSink::enabled)
     }
     fn emit(&mut self, robot: &str, item: Emitted) -> Result<(), SinkError> {
         let n = self.0.iter().filter(|s| s.enabled()).count();
         let mut given = 0;
-        for s in self.0.iter_mut().filter(|s| s.enabled()) {
+        for s in self.0.iter_mut().filter(EventSink::enabled) {
             given += 1;
             if given == n {
                 return s.emit(robot, item);
@@ -166,7 +166,7 @@ impl Merge {
                     }
                 }
             }
-            let next = (0..n).filter(|&k| heads[k].is_some()).min_by_key(|&k| heads[k].as_ref().map(|h| h.time()));
+            let next = (0..n).filter(|&k| heads[k].is_some()).min_by_key(|&k| heads[k].as_ref().map(Emitted::time));
             let Some(k) = next else { return Ok(()) };
             let item = heads[k].take().expect("a head");
             out.emit(&self.robots[k].0, item)?;

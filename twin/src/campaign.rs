@@ -183,6 +183,10 @@ impl Plan {
     }
 
     /// [`Plan::load`] of `text` (`file` names it; `base_dir` is where its `base` is looked for).
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the plan file's keys checked in order, each with its own error; to be split with the study layer (issue 18)"
+    )]
     pub fn parse(text: &str, file: &str, name: &str, base_dir: &Path) -> Result<Plan, CampaignError> {
         let raw: RawCampaign = toml::from_str(text).map_err(|e| file_err(file, toml_line(&e, text)))?;
         let seeds = parse_seeds(&raw.seeds, file)?;
@@ -530,7 +534,11 @@ impl CampaignReport {
             .axes
             .iter()
             .map(|a| {
-                format!("`{}` ∈ {{{}}}", a.key, a.values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
+                format!(
+                    "`{}` ∈ {{{}}}",
+                    a.key,
+                    a.values.iter().map(std::string::ToString::to_string).collect::<Vec<_>>().join(", ")
+                )
             })
             .collect();
         m += &format!(
@@ -553,7 +561,7 @@ impl CampaignReport {
             .map(|c| (c.id.clone(), c.paper.clone(), c.quantity.clone()))
             .fold(Vec::new(), |mut v, x| {
                 if !v.iter().any(|y: &(String, String, String)| y.0 == x.0) {
-                    v.push(x)
+                    v.push(x);
                 }
                 v
             });
@@ -601,7 +609,7 @@ fn seed_text(s: &[u64]) -> String {
     let contiguous = s.windows(2).all(|w| w[1] == w[0] + 1);
     match (s.first(), s.last()) {
         (Some(a), Some(b)) if contiguous && s.len() > 2 => format!("{a} to {b}"),
-        _ => s.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "),
+        _ => s.iter().map(std::string::ToString::to_string).collect::<Vec<_>>().join(", "),
     }
 }
 

@@ -67,7 +67,7 @@ impl Room {
     pub fn builtin() -> Self {
         let mut s = Room::default();
         let mut add = |name: &str, min: [f64; 3], max: [f64; 3], presence: Presence| {
-            s.boxes.push(RoomBox { name: name.into(), min, max, presence })
+            s.boxes.push(RoomBox { name: name.into(), min, max, presence });
         };
         let a = Presence::Always;
         add("floor", [-1.0, -1.0, -0.5], [17.0, 13.0, 0.05], a);
@@ -112,7 +112,7 @@ impl Room {
         Scene::new(
             self.present(t)
                 .map(|b| Placed {
-                    center: [0, 1, 2].map(|i| (b.min[i] + b.max[i]) / 2.0),
+                    center: [0, 1, 2].map(|i| f64::midpoint(b.min[i], b.max[i])),
                     half: [0, 1, 2].map(|i| (b.max[i] - b.min[i]) / 2.0),
                     yaw: 0.0,
                 })

@@ -4,6 +4,7 @@
 //! plot and the events as a log; the time panel on `sim_time`; the blueprint and selection
 //! panels folded. Its ids are fixed, so the same run gives the same blueprint.
 
+use crate::rerun_sink::RerunError;
 use rerun::datatypes::TimeRangeBoundary;
 use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
 use rerun::external::re_sdk_types::blueprint::archetypes::{
@@ -49,12 +50,12 @@ pub fn eye(f: &Frame) -> ([f32; 3], [f32; 3]) {
 }
 
 /// The blueprint's messages, to be sent on the recording `rec` with [`send`].
-fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, String> {
-    let err = |e: rerun::RecordingStreamError| e.to_string();
+fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, RerunError> {
+    let err = RerunError::Stream;
     let (bp, storage) =
         RecordingStreamBuilder::new(app).recording_id(format!("{app}-blueprint")).blueprint().memory().map_err(err)?;
     bp.set_time_sequence("blueprint", 0);
-    let view = |n: u8, class: &str, name: &str, origin: &str| -> Result<String, String> {
+    let view = |n: u8, class: &str, name: &str, origin: &str| -> Result<String, RerunError> {
         let path = format!("view/{}", hyphenated(id(n)));
         bp.log(format!("{path}/ViewContents"), &ViewContents::new([QueryExpression("$origin/**".into())]))
             .map_err(err)?;
@@ -103,16 +104,16 @@ fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, String> {
     for panel in ["blueprint_panel", "selection_panel"] {
         bp.log(panel, &PanelBlueprint::new().with_state(PanelState::Collapsed)).map_err(err)?;
     }
-    bp.flush_blocking().map_err(|e| e.to_string())?;
+    bp.flush_blocking()?;
     Ok(storage.take())
 }
 
 /// Sends the blueprint on `rec`, active and the default.
-pub fn send(rec: &RecordingStream, app: &'static str, frame: &Frame) -> Result<(), String> {
+pub fn send(rec: &RecordingStream, app: &'static str, frame: &Frame) -> Result<(), RerunError> {
     let msgs = messages(app, frame)?;
     let blueprint_id = match msgs.first() {
         Some(LogMsg::SetStoreInfo(info)) => info.info.store_id.clone(),
-        _ => return Err("the blueprint stream did not start with its store info".into()),
+        _ => return Err(RerunError::Blueprint),
     };
     rec.send_blueprint(msgs, BlueprintActivationCommand { blueprint_id, make_active: true, make_default: true });
     Ok(())

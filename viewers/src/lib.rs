@@ -70,6 +70,21 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     (x0, x1, (y0 - pad).min(0.0f64.max(y0 - pad)), y1 + pad)
 }
 
+/// A plot that could not be drawn or written: the file, and plotters' reason.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", path.display())]
+pub struct PlotError {
+    pub path: std::path::PathBuf,
+    pub source: DrawError,
+}
+
+/// Plotters' error, whatever the drawing step that failed.
+pub type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
+fn plot_err(path: &Path) -> impl Fn(DrawError) -> PlotError + '_ {
+    move |source| PlotError { path: path.to_path_buf(), source }
+}
+
 type Chart<'a, 'b> = ChartContext<
     'a,
     BitMapBackend<'b>,
@@ -77,14 +92,9 @@ type Chart<'a, 'b> = ChartContext<
 >;
 
 /// Draws the series' legend, when there is text to draw.
-fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, text: bool) -> Result<(), String> {
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, text: bool) -> Result<(), DrawError> {
     if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     }
     Ok(())
 }
@@ -98,40 +108,40 @@ fn axes<'a, 'b: 'a>(
     y_label: &str,
     (x0, x1, y0, y1): (f64, f64, f64, f64),
     text: bool,
-) -> Result<Chart<'a, 'b>, String> {
+) -> Result<Chart<'a, 'b>, DrawError> {
     let mut b = ChartBuilder::on(root);
     b.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 70 } else { 5 });
     if text {
         b.caption(title, ("sans-serif", 22));
     }
-    let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| e.to_string())?;
+    let mut chart = b.build_cartesian_2d(x0..x1, y0..y1)?;
     let mut mesh = chart.configure_mesh();
     if text {
         mesh.x_desc(x_label).y_desc(y_label);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
-    mesh.draw().map_err(|e| e.to_string())?;
+    mesh.draw()?;
     Ok(chart)
 }
 
 /// A line plot of `series` to a PNG at `path`.
-pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<(), String> {
+pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<(), PlotError> {
     let text = fonts_found();
     let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let mut chart = axes(&root, title, x_label, y_label, bounds(series), text)?;
+    root.fill(&WHITE).map_err(|e| plot_err(path)(e.into()))?;
+    let mut chart = axes(&root, title, x_label, y_label, bounds(series), text).map_err(plot_err(path))?;
     for s in series {
         let c = s.color;
         let drawn = chart
             .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| plot_err(path)(e.into()))?;
         if text {
             drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
     }
-    legend(&mut chart, text)?;
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    legend(&mut chart, text).map_err(plot_err(path))?;
+    root.present().map_err(|e| plot_err(path)(e.into()))
 }
 
 /// A named series of (x, mean, low, high): a line with its confidence band.
@@ -143,10 +153,10 @@ pub struct Band<'a> {
 
 /// Lines with their shaded confidence bands (points with a non-finite value are left out) to a
 /// PNG at `path`.
-pub fn band_plot(path: &Path, title: &str, x_label: &str, y_label: &str, bands: &[Band]) -> Result<(), String> {
+pub fn band_plot(path: &Path, title: &str, x_label: &str, y_label: &str, bands: &[Band]) -> Result<(), PlotError> {
     let text = fonts_found();
     let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE).map_err(|e| plot_err(path)(e.into()))?;
     let finite = |b: &Band| -> Vec<(f64, f64, f64, f64)> {
         b.points
             .iter()
@@ -162,33 +172,35 @@ pub fn band_plot(path: &Path, title: &str, x_label: &str, y_label: &str, bands: 
             color: b.color,
         })
         .collect();
-    let mut chart = axes(&root, title, x_label, y_label, bounds(&outline), text)?;
+    let mut chart = axes(&root, title, x_label, y_label, bounds(&outline), text).map_err(plot_err(path))?;
     for b in bands {
         let pts = finite(b);
         let c = b.color;
         let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
         poly.extend(pts.iter().rev().map(|p| (p.0, p.2)));
         if poly.len() >= 3 {
-            chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled()))).map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
+                .map_err(|e| plot_err(path)(e.into()))?;
         }
         let drawn = chart
             .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| plot_err(path)(e.into()))?;
         if text {
             drawn.label(b.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
     }
-    legend(&mut chart, text)?;
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    legend(&mut chart, text).map_err(plot_err(path))?;
+    root.present().map_err(|e| plot_err(path)(e.into()))
 }
 
 /// A top view of a map to a PNG at `path`: per column (x, y) of a `dims[0]` × `dims[1]` grid, 0
 /// nothing, 1 static occupied (green), 2 periodic occupied (red), with x to the right and y up;
 /// `scale` pixels per cell.
-pub fn top_view(path: &Path, dims: [usize; 2], columns: &[u8], scale: u32) -> Result<(), String> {
+pub fn top_view(path: &Path, dims: [usize; 2], columns: &[u8], scale: u32) -> Result<(), PlotError> {
     let (w, h) = (dims[0] as u32 * scale, dims[1] as u32 * scale);
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE).map_err(|e| plot_err(path)(e.into()))?;
     for y in 0..dims[1] {
         for x in 0..dims[0] {
             let c = match columns.get(x + dims[0] * y) {
@@ -198,10 +210,10 @@ pub fn top_view(path: &Path, dims: [usize; 2], columns: &[u8], scale: u32) -> Re
             };
             let (px, py) = (x as i32 * scale as i32, (dims[1] - 1 - y) as i32 * scale as i32);
             root.draw(&Rectangle::new([(px, py), (px + scale as i32, py + scale as i32)], c.filled()))
-                .map_err(|e| e.to_string())?;
+                .map_err(|e| plot_err(path)(e.into()))?;
         }
     }
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    root.present().map_err(|e| plot_err(path)(e.into()))
 }
 
 /// Bars per hour of the day (0-23), one group per series, to a PNG at `path`.
@@ -210,24 +222,24 @@ pub fn hour_bars(
     title: &str,
     y_label: &str,
     series: &[(&str, [usize; 24], RGBColor)],
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let text = fonts_found();
     let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE).map_err(|e| plot_err(path)(e.into()))?;
     let top = series.iter().flat_map(|s| s.1.iter()).copied().max().unwrap_or(1).max(1) as f64 * 1.1;
     let mut b = ChartBuilder::on(&root);
     b.margin(15).x_label_area_size(if text { 40 } else { 5 }).y_label_area_size(if text { 60 } else { 5 });
     if text {
         b.caption(title, ("sans-serif", 22));
     }
-    let mut chart = b.build_cartesian_2d(0.0..24.0, 0.0..top).map_err(|e| e.to_string())?;
+    let mut chart = b.build_cartesian_2d(0.0..24.0, 0.0..top).map_err(|e| plot_err(path)(e.into()))?;
     let mut mesh = chart.configure_mesh();
     if text {
         mesh.x_desc("hour of the day").y_desc(y_label);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
-    mesh.draw().map_err(|e| e.to_string())?;
+    mesh.draw().map_err(|e| plot_err(path)(e.into()))?;
     let k = series.len().max(1) as f64;
     for (j, (name, counts, color)) in series.iter().enumerate() {
         let c = *color;
@@ -236,13 +248,13 @@ pub fn hour_bars(
                 let x = h as f64 + 0.1 + 0.8 * j as f64 / k;
                 Rectangle::new([(x, 0.0), (x + 0.8 / k, n as f64)], c.filled())
             }))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| plot_err(path)(e.into()))?;
         if text {
             drawn.label(*name).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
         }
     }
-    legend(&mut chart, text)?;
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    legend(&mut chart, text).map_err(plot_err(path))?;
+    root.present().map_err(|e| plot_err(path)(e.into()))
 }
 
 #[cfg(test)]

@@ -19,8 +19,17 @@ pub struct RerunRecording {
     rec: RecordingStream,
 }
 
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
+/// Why the Rerun recording could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RerunError {
+    #[error("{0}")]
+    Stream(#[from] rerun::RecordingStreamError),
+    #[error("{0}")]
+    Flush(#[from] rerun::sink::SinkFlushError),
+    #[error("the blueprint stream did not start with its store info")]
+    Blueprint,
+    #[error("{}: {source}", path.display())]
+    File { path: std::path::PathBuf, source: Box<RerunError> },
 }
 
 fn static_green() -> Color {
@@ -43,9 +52,9 @@ pub fn robot_color(robot: &str) -> Color {
 impl RerunRecording {
     /// A recording saved to `path`, with the layout of [`crate::blueprint`], its 3D view
     /// framed on `frame` (the office).
-    pub fn create(path: &std::path::Path, frame: &crate::blueprint::Frame) -> Result<Self, String> {
-        let at = |e: String| format!("{}: {e}", path.display());
-        let rec = RecordingStreamBuilder::new(APP).save(path).map_err(|e| at(e.to_string()))?;
+    pub fn create(path: &std::path::Path, frame: &crate::blueprint::Frame) -> Result<Self, RerunError> {
+        let at = |e: RerunError| RerunError::File { path: path.to_path_buf(), source: Box::new(e) };
+        let rec = RecordingStreamBuilder::new(APP).save(path).map_err(|e| at(e.into()))?;
         crate::blueprint::send(&rec, APP, frame).map_err(at)?;
         Ok(RerunRecording { rec })
     }
@@ -66,45 +75,49 @@ impl RerunRecording {
     }
 
     /// The static office, once.
-    pub fn office(&self, shapes: &[BoxShape]) -> Result<(), String> {
+    pub fn office(&self, shapes: &[BoxShape]) -> Result<(), RerunError> {
         self.rec
             .log_static("office/static", &Self::boxes(shapes).with_colors([Color::from_rgb(150, 150, 150)]))
-            .map_err(err)
+            .map_err(RerunError::from)
     }
 
     /// The dynamic objects as they are now.
-    pub fn objects(&self, shapes: &[BoxShape]) -> Result<(), String> {
-        self.rec.log("office/objects", &Self::boxes(shapes).with_colors([Color::from_rgb(80, 120, 220)])).map_err(err)
+    pub fn objects(&self, shapes: &[BoxShape]) -> Result<(), RerunError> {
+        self.rec
+            .log("office/objects", &Self::boxes(shapes).with_colors([Color::from_rgb(80, 120, 220)]))
+            .map_err(RerunError::from)
     }
 
-    pub fn robot(&self, robot: &str, position: [f32; 3]) -> Result<(), String> {
+    pub fn robot(&self, robot: &str, position: [f32; 3]) -> Result<(), RerunError> {
         let points = Points3D::new([position]).with_radii([0.35]).with_colors([robot_color(robot)]);
-        self.rec.log(format!("{robot}/robot"), &points).map_err(err)
+        self.rec.log(format!("{robot}/robot"), &points).map_err(RerunError::from)
     }
 
-    pub fn path(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), String> {
+    pub fn path(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), RerunError> {
         let strip = LineStrips3D::new([points.to_vec()]).with_colors([robot_color(robot)]).with_radii([0.03]);
-        self.rec.log(format!("{robot}/path"), &strip).map_err(err)
+        self.rec.log(format!("{robot}/path"), &strip).map_err(RerunError::from)
     }
 
-    pub fn sweep(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), String> {
-        self.rec.log(format!("{robot}/sweep"), &Points3D::new(points.iter().copied()).with_radii([0.01])).map_err(err)
+    pub fn sweep(&self, robot: &str, points: &[[f32; 3]]) -> Result<(), RerunError> {
+        self.rec
+            .log(format!("{robot}/sweep"), &Points3D::new(points.iter().copied()).with_radii([0.01]))
+            .map_err(RerunError::from)
     }
 
     /// The map's occupied cells (centre, periodic?) as cubes of edge `size`.
-    pub fn map(&self, robot: &str, cells: &[([f32; 3], bool)], size: f32) -> Result<(), String> {
+    pub fn map(&self, robot: &str, cells: &[([f32; 3], bool)], size: f32) -> Result<(), RerunError> {
         let h = size / 2.0;
         // One half size for all: Rerun repeats the last half size for the remaining centres (and
         // none for no cells, which would be one box at the origin).
         let half: &[[f32; 3]] = if cells.is_empty() { &[] } else { &[[h, h, h]] };
         let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().map(|c| c.0), half.iter().copied())
             .with_colors(cells.iter().map(|c| if c.1 { periodic_red() } else { static_green() }));
-        self.rec.log(format!("{robot}/map"), &boxes).map_err(err)
+        self.rec.log(format!("{robot}/map"), &boxes).map_err(RerunError::from)
     }
 
     /// A field over the floor (`layer`: reachability, gain): a point per cell, from purple (0) to
     /// yellow (1), colours the map's cells and the robots do not use.
-    pub fn field(&self, robot: &str, layer: &str, cells: &[([f32; 3], f32)]) -> Result<(), String> {
+    pub fn field(&self, robot: &str, layer: &str, cells: &[([f32; 3], f32)]) -> Result<(), RerunError> {
         let colors = cells.iter().map(|c| {
             let p = c.1.clamp(0.0, 1.0);
             let mix = |a: f32, b: f32| (a + (b - a) * p) as u8;
@@ -115,37 +128,37 @@ impl RerunRecording {
                 format!("{robot}/{layer}"),
                 &Points3D::new(cells.iter().map(|c| c.0)).with_colors(colors).with_radii([0.1]),
             )
-            .map_err(err)
+            .map_err(RerunError::from)
     }
 
     /// The periodic cells predicted occupied now, as red boxes of edge `size`.
-    pub fn predicted(&self, robot: &str, cells: &[[f32; 3]], size: f32) -> Result<(), String> {
+    pub fn predicted(&self, robot: &str, cells: &[[f32; 3]], size: f32) -> Result<(), RerunError> {
         let h = size / 2.0;
         let half: &[[f32; 3]] = if cells.is_empty() { &[] } else { &[[h, h, h]] };
         let boxes = Boxes3D::from_centers_and_half_sizes(cells.iter().copied(), half.iter().copied())
             .with_colors([periodic_red()]);
-        self.rec.log(format!("{robot}/predicted"), &boxes).map_err(err)
+        self.rec.log(format!("{robot}/predicted"), &boxes).map_err(RerunError::from)
     }
 
     /// How a robot's series is drawn: in the robot's colour, under its name (once, static).
-    pub fn series_style(&self, path: &str, robot: &str) -> Result<(), String> {
+    pub fn series_style(&self, path: &str, robot: &str) -> Result<(), RerunError> {
         let name = robot.trim_start_matches('/').to_uppercase();
         let style = rerun::SeriesLines::new().with_colors([robot_color(robot)]).with_names([name]).with_widths([2.5]);
-        self.rec.log_static(path, &style).map_err(err)
+        self.rec.log_static(path, &style).map_err(RerunError::from)
     }
 
-    pub fn scalar(&self, path: &str, value: f64) -> Result<(), String> {
-        self.rec.log(path, &Scalars::single(value)).map_err(err)
+    pub fn scalar(&self, path: &str, value: f64) -> Result<(), RerunError> {
+        self.rec.log(path, &Scalars::single(value)).map_err(RerunError::from)
     }
 
-    pub fn text(&self, text: &str, warning: bool) -> Result<(), String> {
+    pub fn text(&self, text: &str, warning: bool) -> Result<(), RerunError> {
         let level = if warning { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
-        self.rec.log("log", &TextLog::new(text).with_level(level)).map_err(err)
+        self.rec.log("log", &TextLog::new(text).with_level(level)).map_err(RerunError::from)
     }
 
     /// Flushes everything to the file.
-    pub fn finish(self) -> Result<(), String> {
-        self.rec.flush_blocking().map_err(err)
+    pub fn finish(self) -> Result<(), RerunError> {
+        self.rec.flush_blocking().map_err(RerunError::from)
     }
 }
 
@@ -239,7 +252,7 @@ impl RerunSink {
         RerunSink { rec, slot_ms: slot_ms.max(1), points, robots: Default::default() }
     }
 
-    fn event(&mut self, robot: &str, ev: &events::Event) -> Result<(), String> {
+    fn event(&mut self, robot: &str, ev: &events::Event) -> Result<(), RerunError> {
         use events::Event;
         let t = ev.time();
         let track = self.robots.entry(robot.to_string()).or_default();
@@ -276,14 +289,14 @@ impl RerunSink {
     }
 
     /// A sweep's points (for sources whose sweeps are not the twin's own).
-    pub fn points(&mut self, robot: &str, t: events::SimTime, points: &[[f32; 3]]) -> Result<(), String> {
+    pub fn points(&mut self, robot: &str, t: events::SimTime, points: &[[f32; 3]]) -> Result<(), RerunError> {
         let tour = self.robots.entry(robot.to_string()).or_default().tour;
         self.rec.at(t.ms(), Some(t.ms() / self.slot_ms), Some(tour));
         self.rec.sweep(robot, points)
     }
 
     /// Flushes everything to the file.
-    pub fn finish(self) -> Result<(), String> {
+    pub fn finish(self) -> Result<(), RerunError> {
         self.rec.finish()
     }
 }
@@ -339,6 +352,6 @@ impl events::sink::EventSink for RerunSink {
                 r
             }
         }
-        .map_err(events::sink::SinkError)
+        .map_err(|e| events::sink::SinkError(e.to_string()))
     }
 }

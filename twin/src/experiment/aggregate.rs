@@ -189,7 +189,7 @@ impl Exploration {
         };
         Exploration {
             never_observed_share: (0..days_u).map(|d| mean_finite(tours_of(d).map(|t| t.unknown_share))).collect(),
-            distinct_goals: distinct.iter().map(|s| s.len()).collect(),
+            distinct_goals: distinct.iter().map(std::collections::BTreeSet::len).collect(),
             census: CensusByDay {
                 observed: by_day(|c| c.observed),
                 no_return: by_day(|c| c.no_return),
@@ -278,7 +278,7 @@ impl StrategyFigures {
             error: by_day(&|s| s.error()),
             error_dynamic: by_day(&|s| s.dynamic_error()),
             error_static: by_day(&|s| s.static_error()),
-            slot_error: r.scores.iter().map(|s| s.error()).collect(),
+            slot_error: r.scores.iter().map(super::metrics::SlotScore::error).collect(),
             changes: changes(&|c| c.changes),
             first: changes(&|c| c.first),
             confirmed: changes(&|c| c.confirmed),
@@ -287,7 +287,7 @@ impl StrategyFigures {
                 .record
                 .table1
                 .iter()
-                .map(|v| mean(&v.iter().map(|s| s.deviation()).collect::<Vec<_>>()))
+                .map(|v| mean(&v.iter().map(super::records::Table1Sample::deviation).collect::<Vec<_>>()))
                 .collect(),
             morning,
             afternoon,
@@ -297,7 +297,7 @@ impl StrategyFigures {
                 .record
                 .table1
                 .iter()
-                .map(|v| mean(&v.iter().map(|s| s.deviation_person()).collect::<Vec<_>>()))
+                .map(|v| mean(&v.iter().map(super::records::Table1Sample::deviation_person).collect::<Vec<_>>()))
                 .collect(),
             exploration: Exploration::of(r, days, per_day),
         }
@@ -777,16 +777,16 @@ fn weeks(seeds: &[SeedFigures]) -> usize {
 /// error lower than the week before (paired over seeds), and ST against SO each week. Empty for
 /// shorter runs.
 pub fn lifelong(seeds: &[SeedFigures]) -> Vec<Claim> {
-    let w = weeks(seeds);
-    if w < 2 {
-        return Vec::new();
-    }
-    let week_mean = |f: &StrategyFigures, k: usize| mean_finite(f.error_dynamic[7 * k..7 * k + 7].iter().copied());
     const WEEK_ON_WEEK: Labels = Labels {
         diff: "this week − the week before",
         subject: "ST's error",
         test: "paired t-test over seeds, ST's week against its week before (two-sided)",
     };
+    let w = weeks(seeds);
+    if w < 2 {
+        return Vec::new();
+    }
+    let week_mean = |f: &StrategyFigures, k: usize| mean_finite(f.error_dynamic[7 * k..7 * k + 7].iter().copied());
     let mut out = Vec::new();
     for k in 0..w {
         if k > 0 {

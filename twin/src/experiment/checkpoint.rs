@@ -314,7 +314,7 @@ impl Collector {
             let mut days = self.days.lock().expect("the checkpoint states");
             let slots = days.entry(day).or_insert_with(|| vec![None; self.robots.len()]);
             slots[k] = Some((state, emitted));
-            if slots.iter().all(|s| s.is_some()) {
+            if slots.iter().all(std::option::Option::is_some) {
                 days.remove(&day)
             } else {
                 None

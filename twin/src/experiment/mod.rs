@@ -117,7 +117,7 @@ pub fn run_experiment_with(
         })
     };
     let names: Vec<String> = strategies.iter().map(|s| s.name().to_lowercase()).collect();
-    let names: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+    let names: Vec<&str> = names.iter().map(std::string::String::as_str).collect();
     let (merge, senders) = events::sink::Merge::new(&names, 64);
     let enabled = sink.enabled();
     let (results, merged) = std::thread::scope(|scope| {
@@ -195,13 +195,13 @@ pub fn run_shared(
     st.finish();
     // SO's map is the same one: its summary and pictures from it.
     std::mem::swap(&mut st.map, &mut so.map);
-    so.book.first_seen = first_seen.clone();
+    so.book.first_seen.clone_from(&first_seen);
     so.finish();
     std::mem::swap(&mut st.map, &mut so.map);
     let mut results: Vec<report::StrategyResult> = [st, so]
         .into_iter()
         .map(|mut r| {
-            r.record.slots.first_seen = first_seen.clone();
+            r.record.slots.first_seen.clone_from(&first_seen);
             report::StrategyResult {
                 strategy: r.strategy,
                 record: r.record,

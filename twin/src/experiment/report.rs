@@ -237,8 +237,11 @@ fn exploration_table(per: &[(&str, &Option<StrategyFigures>)]) -> String {
             let x = &f.exploration;
             let c = &x.census;
             let g = |v: &Vec<f64>| v.get(d).map_or("–".to_string(), |v| pct(*v));
-            let obs: Vec<String> =
-                x.table1_observations.iter().map(|v| v.get(d).map_or("–".into(), |n| n.to_string())).collect();
+            let obs: Vec<String> = x
+                .table1_observations
+                .iter()
+                .map(|v| v.get(d).map_or("–".into(), std::string::ToString::to_string))
+                .collect();
             let _ = writeln!(
                 m,
                 "| {} | {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
@@ -250,7 +253,7 @@ fn exploration_table(per: &[(&str, &Option<StrategyFigures>)]) -> String {
                 g(&c.resolvable),
                 g(&c.inside_objects),
                 g(&c.unseen_surfaces),
-                x.distinct_goals.get(d).map_or("–".into(), |n| n.to_string()),
+                x.distinct_goals.get(d).map_or("–".into(), std::string::ToString::to_string),
                 obs.join(", "),
                 x.e_g_office_r.get(d).map_or("–".to_string(), |v| num(*v, 2))
             );
@@ -416,6 +419,10 @@ impl<'a> Analysis<'a> {
     }
 
     /// `report.md`.
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the report's sections in reading order; to be split by section (issue 18)"
+    )]
     pub fn markdown(&self, title: &str, plots: &[(&str, &str)]) -> String {
         let mut m = String::new();
         let _ = writeln!(m, "# {title}\n");
@@ -649,7 +656,6 @@ impl Aggregate<'_> {
 
     /// Per day and strategy, a per-seed figure's interval over seeds.
     fn day_interval(
-        &self,
         v: &Variant,
         d: usize,
         s: Strategy,
@@ -665,6 +671,10 @@ impl Aggregate<'_> {
         (!vals.is_empty()).then(|| interval(&vals))
     }
 
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the report's sections in reading order; to be split by section (issue 18)"
+    )]
     pub fn markdown(&self, title: &str, plots: &[(&str, &str)]) -> String {
         let mut m = String::new();
         let h = self.headline;
@@ -715,7 +725,7 @@ impl Aggregate<'_> {
             i.map_or("–".to_string(), |i| interval_text(&i, scale, d))
         };
         for d in 0..days {
-            let g = |s, f| self.day_interval(h, d, s, f);
+            let g = |s, f| Self::day_interval(h, d, s, f);
             let _ = writeln!(
                 m,
                 "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
@@ -852,3 +862,6 @@ pub fn judged(claims: &[Claim]) -> usize {
 pub fn day_of(t: SimTime) -> f64 {
     t.ms() as f64 / DAY_MS as f64
 }
+
+#[cfg(test)]
+mod tests;

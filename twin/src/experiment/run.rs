@@ -1,7 +1,7 @@
 //! `Run`: one robot in one office, a discrete-event loop over the configured days. Each slot it
 //! measures its map; at midnight its Scheduler draws the day's tours; a tour is a plan, the
 //! Executioner's order of the goals, undocking, drives, blocked goals, sweeps folded into the 4D
-//! map, and docking. Its stream of events and items for viewers is in [`telemetry`].
+//! map, and docking. Its stream of events and items for viewers is in its `telemetry` module.
 //!
 //! (Just over 600 lines: the step handler is one state machine over `Run`'s private state, and
 //! splitting it would scatter the tour's steps; a test of blocked goals is here.)
@@ -292,6 +292,10 @@ impl<'a> Run<'a> {
         Ok(true)
     }
 
+    #[expect(
+        clippy::too_many_lines,
+        reason = "one arm per step of the discrete-event kernel; the Robot / Referee split (issue 18) divides it"
+    )]
     fn handle(&mut self, t: SimTime, step: Step) -> Result<(), crate::map::MapError> {
         match step {
             Step::Slot(s) => {
@@ -361,16 +365,15 @@ impl<'a> Run<'a> {
             Step::Retry(g) => {
                 let nav = self.nav(t);
                 let goal = self.exec.goals()[g];
-                match nav.path(self.pos, goal) {
-                    Some(p) => self.drive(t, g, p),
-                    None => {
-                        self.reach.record(goal, false);
-                        self.emit(Event::GoalBlocked { time: t, goal: g, retry: false });
-                        self.emit(Event::NavigationEnded { time: t, goal: g, success: false });
-                        self.summary.failed_goals += 1;
-                        self.exec.done(g);
-                        self.go_on(t);
-                    }
+                if let Some(p) = nav.path(self.pos, goal) {
+                    self.drive(t, g, &p);
+                } else {
+                    self.reach.record(goal, false);
+                    self.emit(Event::GoalBlocked { time: t, goal: g, retry: false });
+                    self.emit(Event::NavigationEnded { time: t, goal: g, success: false });
+                    self.summary.failed_goals += 1;
+                    self.exec.done(g);
+                    self.go_on(t);
                 }
             }
             Step::Arrived(g) => {
@@ -591,7 +594,7 @@ impl<'a> Run<'a> {
     }
 
     /// Drives to goal `g` along `p`.
-    fn drive(&mut self, t: SimTime, g: usize, p: crate::robot::nav::Path) {
+    fn drive(&mut self, t: SimTime, g: usize, p: &crate::robot::nav::Path) {
         let r = self.robot().clone();
         let secs = p.length / r.speed;
         self.battery.drain(r.draw_w, secs);
@@ -614,7 +617,7 @@ impl<'a> Run<'a> {
         let r = self.robot().clone();
         let nav = self.nav(t);
         match self.exec.next(t, self.pos, self.home(), &nav, &r) {
-            Next::Drive { goal, path } => self.drive(t, goal, path),
+            Next::Drive { goal, path } => self.drive(t, goal, &path),
             Next::Blocked { goal } => {
                 self.summary.blocked += 1;
                 self.emit(Event::GoalBlocked { time: t, goal, retry: true });
@@ -635,7 +638,7 @@ impl<'a> Run<'a> {
 
     /// The end-of-run summary: the map against the visible truth at the last event's time.
     pub(super) fn finish(&mut self) {
-        let t = self.events.last().map_or(SimTime::EPOCH, |e| e.time());
+        let t = self.events.last().map_or(SimTime::EPOCH, events::Event::time);
         self.log_digest(t);
         let geom = *self.map.geometry();
         self.truth.at(self.world, self.activity, &geom, t);

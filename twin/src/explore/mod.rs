@@ -240,12 +240,11 @@ impl Planner<'_> {
                     let mut walked = 0;
                     for (j, (v, k)) in out.iter_mut().zip(kept).enumerate() {
                         let s = sensors[w * per + j];
-                        *v = match changes.as_ref().and_then(|ch| self.tree.update_walk(map, ch, s, k)) {
-                            Some(g) => g,
-                            None => {
-                                walked += 1;
-                                self.tree.walk_kept(map, s, k)
-                            }
+                        *v = if let Some(g) = changes.as_ref().and_then(|ch| self.tree.update_walk(map, ch, s, k)) {
+                            g
+                        } else {
+                            walked += 1;
+                            self.tree.walk_kept(map, s, k)
                         };
                     }
                     walked

@@ -115,7 +115,7 @@ impl Scheduler {
             ScheduleKind::Authors => schedule_authors(&e_g, self.tours_per_day, &mut self.rng),
         };
         let chosen: Vec<u32> = picked.into_iter().map(|i| slots[i]).collect();
-        self.tours = chosen.clone();
+        self.tours.clone_from(&chosen);
         DaySchedule { slots, e_g, chosen }
     }
 

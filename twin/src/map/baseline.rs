@@ -76,6 +76,40 @@ pub fn predict_naive(cells: &[NaiveCell], t: SimTime, out: &mut [f32]) {
     }
 }
 
+/// The straightforward gain, for comparison: cast every ray of `dirs` with the DDA, compute
+/// I(p) of each cell the first time any ray sees it, stop each ray at the first occupied cell.
+pub fn gain_naive(
+    geom: &GridGeometry,
+    prob: &[f32],
+    fov: &FieldOfView,
+    dirs: &[[f64; 3]],
+    sensor: [f64; 3],
+    stamp: &mut Vec<u32>,
+    epoch: u32,
+) -> f64 {
+    stamp.resize(geom.len(), 0);
+    let mut sum = 0.0;
+    let thr = fov.occupied_threshold as f32;
+    for d in dirs {
+        let to = [0, 1, 2].map(|i| sensor[i] + d[i] * fov.range);
+        let mut stopped = false;
+        raycast::traverse(geom, sensor, to, |x, y, z| {
+            if stopped {
+                return;
+            }
+            let i = geom.index(x, y, z);
+            if stamp[i] != epoch {
+                stamp[i] = epoch;
+                sum += information(prob[i] as f64);
+            }
+            if prob[i] >= thr {
+                stopped = true;
+            }
+        });
+    }
+    sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -112,38 +146,4 @@ mod tests {
         fresh.integrate_with(&sweep, |_, _| seen += 1).unwrap();
         assert_eq!(integrate_naive(fresh.geometry(), &sweep, sweep.time), seen);
     }
-}
-
-/// The straightforward gain, for comparison: cast every ray of `dirs` with the DDA, compute
-/// I(p) of each cell the first time any ray sees it, stop each ray at the first occupied cell.
-pub fn gain_naive(
-    geom: &GridGeometry,
-    prob: &[f32],
-    fov: &FieldOfView,
-    dirs: &[[f64; 3]],
-    sensor: [f64; 3],
-    stamp: &mut Vec<u32>,
-    epoch: u32,
-) -> f64 {
-    stamp.resize(geom.len(), 0);
-    let mut sum = 0.0;
-    let thr = fov.occupied_threshold as f32;
-    for d in dirs {
-        let to = [0, 1, 2].map(|i| sensor[i] + d[i] * fov.range);
-        let mut stopped = false;
-        raycast::traverse(geom, sensor, to, |x, y, z| {
-            if stopped {
-                return;
-            }
-            let i = geom.index(x, y, z);
-            if stamp[i] != epoch {
-                stamp[i] = epoch;
-                sum += information(prob[i] as f64);
-            }
-            if prob[i] >= thr {
-                stopped = true;
-            }
-        });
-    }
-    sum
 }

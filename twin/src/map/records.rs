@@ -189,23 +189,22 @@ impl Records {
     /// from history `from` plus `e`), referred to by no cell yet.
     fn new_history(&mut self, n: u32, from: Option<usize>, e: &[f32]) -> u32 {
         let k2 = 2 * self.k;
-        let h = match self.free.pop() {
-            Some(h) => h as usize,
-            None => {
-                let h = self.hist_n.len();
-                assert!(h < (UNIFORM - 1) as usize, "more than 2^31 histories");
-                grow(&mut self.hist_n, 1);
-                grow(&mut self.hist_refs, 1);
-                grow(&mut self.hist_next, 1);
-                grow(&mut self.hist_hash, 1);
-                grow(&mut self.hist_bal, k2);
-                self.hist_n.push(0);
-                self.hist_refs.push(0);
-                self.hist_next.push(Next::default());
-                self.hist_hash.push(0);
-                self.hist_bal.resize((h + 1) * k2, 0.0);
-                h
-            }
+        let h = if let Some(h) = self.free.pop() {
+            h as usize
+        } else {
+            let h = self.hist_n.len();
+            assert!(h < (UNIFORM - 1) as usize, "more than 2^31 histories");
+            grow(&mut self.hist_n, 1);
+            grow(&mut self.hist_refs, 1);
+            grow(&mut self.hist_next, 1);
+            grow(&mut self.hist_hash, 1);
+            grow(&mut self.hist_bal, k2);
+            self.hist_n.push(0);
+            self.hist_refs.push(0);
+            self.hist_next.push(Next::default());
+            self.hist_hash.push(0);
+            self.hist_bal.resize((h + 1) * k2, 0.0);
+            h
         };
         self.hist_n[h] = n;
         self.hist_refs[h] = 0;
@@ -417,13 +416,12 @@ impl Records {
         let k2 = 2 * self.k;
         if o == 0 || o == n {
             let key = (n, sums[..k2].iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
-            let h = match self.restoring.get(&key) {
-                Some(&h) => h,
-                None => {
-                    let h = self.restore_history(n, &sums[..k2]);
-                    self.restoring.insert(key, h);
-                    h
-                }
+            let h = if let Some(&h) = self.restoring.get(&key) {
+                h
+            } else {
+                let h = self.restore_history(n, &sums[..k2]);
+                self.restoring.insert(key, h);
+                h
             };
             self.hist_refs[h as usize] += 1;
             self.uniform_cells += 1;

@@ -178,6 +178,7 @@ impl<'a> Reader<'a> {
 }
 
 /// Parses bytes written by [`to_bytes`]; the error says what is wrong and where.
+#[expect(clippy::too_many_lines, reason = "the file's layout read in order, each field checked where it is read")]
 pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, MapFileError> {
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
         return Err(MapFileError::Magic);

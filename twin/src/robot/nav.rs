@@ -89,7 +89,7 @@ impl NavMap {
                     let c = [
                         min[0] + (x as f64 + 0.5) * resolution,
                         min[1] + (y as f64 + 0.5) * resolution,
-                        (lo[2] + hi[2]) / 2.0,
+                        f64::midpoint(lo[2], hi[2]),
                     ];
                     if b.contains(c, [half, half, 0.0]) {
                         obstacle[x + dims[0] * y] = true;

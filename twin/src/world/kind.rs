@@ -58,7 +58,7 @@ pub fn shapes(ob: &ObjectSpec, state: u8, jitter: [f64; 4], out: &mut Vec<Placed
         [p[0] + jitter[0], p[1] + jitter[1], p[2] + jitter[2], (p[3] + jitter[3]).to_radians()]
     };
     let mut put = |pose: [f64; 4], b: &LocalBox| {
-        let c = [(b.0[0] + b.1[0]) / 2.0, (b.0[1] + b.1[1]) / 2.0, (b.0[2] + b.1[2]) / 2.0];
+        let c = [f64::midpoint(b.0[0], b.1[0]), f64::midpoint(b.0[1], b.1[1]), f64::midpoint(b.0[2], b.1[2])];
         let (s, co) = libm::sincos(pose[3]);
         out.push(Placed {
             center: [pose[0] + co * c[0] - s * c[1], pose[1] + s * c[0] + co * c[1], pose[2] + c[2]],

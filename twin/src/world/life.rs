@@ -155,6 +155,10 @@ fn paint(day: &mut [u8], from: f64, to: f64, state: u8) {
 }
 
 /// Generates `days` days of office life in `world`, from `seeds`.
+#[expect(
+    clippy::too_many_lines,
+    reason = "one day's life drawn in order from one random stream; splitting it would change nothing but the stream's plumbing"
+)]
 pub fn generate(world: &WorldFile, cfg: &LifeConfig, days: i64, seeds: &Seeds) -> Activity {
     let mut habits = seeds.stream("world.life.habits");
     let mut daily = seeds.stream("world.life.days");

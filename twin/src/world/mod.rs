@@ -165,7 +165,7 @@ pub struct Placed {
 impl Placed {
     pub fn from_box(b: &BoxSpec) -> Self {
         Placed {
-            center: [0, 1, 2].map(|i| (b.min[i] + b.max[i]) / 2.0),
+            center: [0, 1, 2].map(|i| f64::midpoint(b.min[i], b.max[i])),
             half: [0, 1, 2].map(|i| (b.max[i] - b.min[i]) / 2.0),
             yaw: 0.0,
         }
@@ -438,7 +438,7 @@ impl DepthSensor {
     /// rebuilt exactly from its logged ranges ([`rays_from_ranges`]).
     pub fn sweep(&self, scene: &Scene, position: [f64; 2], t: SimTime, dirs: &[[f64; 3]], rng: &mut Stream) -> Sweep {
         let o = self.origin(position);
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+        let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4);
         let ranges = self.ranges(scene, position, dirs, rng, threads);
         Sweep { time: t, origin: o, rays: rays_from_ranges(o, dirs, &ranges, self.fov.range, self.fov.carve_no_return) }
     }
@@ -613,9 +613,9 @@ mod tests {
                     let (a, b) = (scene.cast(o, *d, 4.0), scene.cast_every_box(o, *d, 4.0));
                     assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "from {o:?} along {d:?}");
                     if a.is_some() {
-                        hits += 1
+                        hits += 1;
                     } else {
-                        misses += 1
+                        misses += 1;
                     }
                 }
             }

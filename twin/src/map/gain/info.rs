@@ -16,7 +16,7 @@ pub(super) const STOP: u32 = 1 << 31;
 /// exact integer sum. The grid is surrounded, in x and y, by a margin as wide as the sensor's
 /// range, of cells that stop rays and hold nothing: a ray that leaves the grid stops there,
 /// exactly as if it had been cut off, so the walk needs no bounds check. Built by
-/// [`RayTree::info_map`].
+/// [`RayTree::info_map`](super::RayTree::info_map).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct InfoMap {
     /// Per cell of the padded grid (x fastest): the stop bit and the information in fixed point.

@@ -75,6 +75,10 @@ pub struct RayTree {
 }
 
 impl RayTree {
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the tree's construction in one pass (rays, parents, depth-first order, subtree ends), whose invariants hold only together"
+    )]
     pub fn new(geom: &GridGeometry, fov: &FieldOfView) -> Result<Self, MapError> {
         fov.validate("sensor")?;
         let r = fov.range / geom.resolution;
@@ -109,7 +113,7 @@ impl RayTree {
                     let c = |v: i64| (v + ri) as f64 + 0.5;
                     path.clear();
                     raycast::traverse(&local, [c(0); 3], [c(dx), c(dy), c(dz)], |x, y, z| {
-                        path.push(x as usize + side * (y as usize + side * z as usize))
+                        path.push(x as usize + side * (y as usize + side * z as usize));
                     });
                     // Link the path into the tree (adding cells a parent needs even if they lie
                     // just outside the band).
@@ -275,7 +279,7 @@ impl RayTree {
     /// The information map of `prob` (from `Map4D::predict` or `Map4D::observed`) for this tree,
     /// rays stopping at `p >= occupied_threshold`, reusing `out`'s buffer.
     pub fn info_map(&self, prob: &[f32], occupied_threshold: f64, out: &mut InfoMap) {
-        self.info_map_weighted(prob, occupied_threshold, None, out)
+        self.info_map_weighted(prob, occupied_threshold, None, out);
     }
 
     /// [`RayTree::info_map`], each cell's information multiplied by its weight in `weights`

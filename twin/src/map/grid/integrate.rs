@@ -20,11 +20,17 @@ impl Map4D {
 
     /// Like `integrate`, calling `seen(linear index, occupied)` for every cell the sweep observes,
     /// in linear order, before that cell's update.
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the hot path: marking on threads, then the cells' updates in linear order, kept in one function for its borrows"
+    )]
     pub fn integrate_with(
         &mut self,
         sweep: &Sweep,
         mut seen: impl FnMut(usize, bool),
     ) -> Result<IntegrateStats, MapError> {
+        // Rays per chunk a thread takes (below).
+        const CHUNK: usize = 1024;
         if sweep.origin.iter().any(|v| !v.is_finite()) {
             return Err(MapError::BadSweep {
                 time: sweep.time,
@@ -76,7 +82,6 @@ impl Map4D {
         // same cache lines, so shares must not interleave), chunk by chunk from its front; a
         // thread done with its share takes chunks from the back of the others' (walks differ in
         // length, and equal shares would leave one thread waiting on another).
-        const CHUNK: usize = 1024;
         let threads = if sweep.rays.len() >= 8 * CHUNK { self.threads.max(1) } else { 1 };
         let parts: Vec<(IntegrateStats, Vec<u32>)> = if threads == 1 {
             vec![mark_rays(&geom, sweep.origin, &sweep.rays, &mbox, &marks, std::mem::take(&mut hits))]
@@ -86,7 +91,7 @@ impl Map4D {
             let shares: Vec<std::sync::Mutex<(usize, usize)>> =
                 (0..threads).map(|t| std::sync::Mutex::new((t * n / threads, (t + 1) * n / threads))).collect();
             let take = |share: usize, front: bool| -> Option<usize> {
-                let mut s = shares[share].lock().unwrap_or_else(|e| e.into_inner());
+                let mut s = shares[share].lock().unwrap_or_else(std::sync::PoisonError::into_inner);
                 (s.0 < s.1).then(|| {
                     if front {
                         s.0 += 1;
