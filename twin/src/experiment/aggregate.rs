@@ -135,7 +135,10 @@ pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
         saa += (x - ma) * (x - ma);
         sbb += (y - mb) * (y - mb);
     }
-    if saa <= 0.0 || sbb <= 0.0 {
+    // A series constant but for rounding (SO's E_G, the same at every hour of a day, averaged
+    // over different numbers of slots) has no correlation: undefined, not a tiny number.
+    let flat = |ss: f64, m: f64| ss <= (m * m + f64::MIN_POSITIVE) * 1e-20 * a.len() as f64;
+    if flat(saa, ma) || flat(sbb, mb) {
         return f64::NAN;
     }
     sab / (saa * sbb).sqrt()
@@ -867,6 +870,20 @@ fn tours_claim(seeds: &[SeedFigures]) -> Claim {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pearson_is_undefined_for_a_series_constant_but_for_rounding() {
+        let hours: Vec<f64> = (0..24).map(f64::from).collect();
+        assert!((pearson(&hours, &hours.iter().map(|h| 3.0 * h + 1.0).collect::<Vec<_>>()) - 1.0).abs() < 1e-12);
+        assert!((pearson(&hours, &hours.iter().map(|h| -h).collect::<Vec<_>>()) + 1.0).abs() < 1e-12);
+        // The same E_G at every hour, averaged over different numbers of slots: equal but for
+        // their last bits.
+        let e = 1234.5f64;
+        let flat: Vec<f64> = (0..24).map(|h| e * (1.0 + f64::from(h % 3) * f64::EPSILON)).collect();
+        assert!(flat.iter().any(|&v| v != flat[0]), "the series must differ in its last bits");
+        assert!(pearson(&flat, &hours).is_nan());
+        assert!(pearson(&[1.0; 5], &[1.0, 2.0, 3.0, 4.0, 5.0]).is_nan());
+    }
 
     #[test]
     fn intervals_and_tests_match_known_values() {

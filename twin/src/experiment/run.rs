@@ -410,19 +410,26 @@ impl<'a> Run<'a> {
                     self.truth.at(self.world, self.activity, self.map.geometry(), sweep.time);
                     let (pred, truth, book, slot) = (&self.pred, &self.truth.truth, &mut self.book, self.slot);
                     let (vis, table1_of) = (&mut self.vis, &self.table1_of);
+                    // The sweeps' counts per cell feed the observable gain only: with the paper's,
+                    // nothing reads them, and they are not kept.
+                    let counting = self.cfg.planner.gain == GainKind::Observable;
                     let mut seen_locations = [false; 256];
-                    vis.begin_sweep();
+                    if counting {
+                        vis.begin_sweep();
+                    }
                     let mut bits = 0.0f64;
                     let stats = self.map.integrate_with(&sweep, |i, occupied| {
                         let p = pred[i] as f64;
                         bits += crate::map::fremen::surprisal(p, occupied);
                         book.observed(i, truth[i], slot);
-                        vis.resolved(i);
+                        if counting {
+                            vis.resolved(i);
+                        }
                         seen_locations[table1_of[i] as usize] = true;
                     })?;
                     // The cells the tour's plan expected this sweep to see: in view, resolved or
                     // not (on the plan's information map: which cells stop rays).
-                    if !self.info.is_empty() && self.tree.check(&self.info).is_ok() {
+                    if counting && !self.info.is_empty() && self.tree.check(&self.info).is_ok() {
                         let vis = &mut self.vis;
                         self.tree.visit(&self.info, sweep.origin, |i| vis.in_view(i));
                     }
