@@ -20,6 +20,9 @@
 //! Runs are numbered cell by cell (the axes in the order of their keys, the last one fastest),
 //! seeds innermost; run `i` is in `<cell>/seed-<N>/`, where the cell's folder is `key=value`
 //! for each axis, joined by `,` (`base` with no axis).
+//!
+//! (Over 600 lines: the plan file's parser with an error for each key, the folder checks of
+//! complete runs and the aggregate share the plan's types; the engines are the command line's.)
 
 use crate::experiment::aggregate::{claims, lifelong, Claim, SeedFigures};
 use crate::experiment::Config;

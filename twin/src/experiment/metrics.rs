@@ -18,6 +18,10 @@
 //! - the **census** of a plan ([`census`]): where the information it expects comes from (cells
 //!   observed; never observed along directions that return nothing, occluded, resolvable, inside
 //!   objects, unseen surfaces): the referee's, with the truth.
+//!
+//! (Over 600 lines: each metric's definition is tested here on hand-built worlds whose answers
+//! are known, about 230 lines of tests beside some 570 of metrics; issue 18's Referee will take
+//! the census and Table I into their own modules.)
 
 use crate::kernel::SimTime;
 use crate::map::{CellState, GridGeometry};

@@ -3,8 +3,9 @@
 //! Executioner's order of the goals, undocking, drives, blocked goals, sweeps folded into the 4D
 //! map, and docking. Its stream of events and items for viewers is in its `telemetry` module.
 //!
-//! (Just over 600 lines: the step handler is one state machine over `Run`'s private state, and
-//! splitting it would scatter the tour's steps; a test of blocked goals is here.)
+//! (Over 600 lines: the step handler is one state machine over `Run`'s private state, the robot's
+//! and the referee's together; issue 18's Robot / Referee split divides it. A test of blocked
+//! goals is here.)
 
 mod state;
 mod telemetry;

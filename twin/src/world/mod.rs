@@ -7,6 +7,9 @@
 //! - [`activity`]: the objects' state timelines (the real database's reader).
 //! - [`World::scene_at`]: the boxes present at a time, in a parry3d BVH, for ray casting and
 //!   ground truth.
+//!
+//! (Over 600 lines: the world file's schema and its validation, the scene and the truth share the
+//! placed objects' types; 150 lines are tests of the file's errors and of the truth.)
 
 pub mod activity;
 pub mod kind;
