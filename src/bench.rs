@@ -181,7 +181,7 @@ pub fn run(runs: usize) -> Figures {
         s.time = SimTime::from_hours(10 + i as i64);
         std::hint::black_box(m.integrate(&s).unwrap());
     });
-    let integrate_threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4);
+    let integrate_threads = twin::host::worker_threads();
     m.set_threads(1);
     let integrate_1thread_ms = time_ms(runs, |i| {
         s.time = SimTime::from_hours(100 + i as i64);
@@ -294,7 +294,7 @@ pub fn run(runs: usize) -> Figures {
     let otree = RayTree::new(&omap_geom, &sensor.fov).unwrap();
     let planner =
         twin::explore::Planner { tree: &otree, height: sensor.fov.height, config: Default::default(), weights: None };
-    let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4);
+    let threads = twin::host::worker_threads();
     let mut opred = vec![0.0f32; omap_geom.len()];
     let mut oinfo = InfoMap::default();
     // A plan with every gain walked (`last` None), or with the walks kept in `last` brought up to
@@ -429,7 +429,7 @@ pub fn print_table(f: &Figures) {
     println!(
         "| one plan, {} candidates of the office ({} threads; baseline: one thread, rays cast one by one) (ms) | {:.1} | {:.0} | {:.0}× | ≤ 50 |",
         f.plan_candidates,
-        std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4),
+        twin::host::worker_threads(),
         f.plan_ms,
         f.plan_naive_ms,
         ratio(f.plan_ms, f.plan_naive_ms)

@@ -209,7 +209,7 @@ fn which(name: &str) -> Result<PathBuf> {
 /// The local engine: `jobs` child processes at a time, each `twin campaign run-one`; the runs that
 /// failed, with the last line of their logs.
 fn local(file: &Path, dir: &Path, plan: &Plan, todo: &[usize], jobs: Option<usize>) -> Result<Vec<(usize, String)>> {
-    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let cores = twin::host::cores();
     let jobs = jobs.unwrap_or((cores / THREADS_PER_RUN).max(1)).max(1);
     let exe = std::env::current_exe().context("the program's own path")?;
     let logs = dir.join("engine/local");

@@ -401,7 +401,7 @@ fn run_seeds(
     dir: &Path,
     opts: &RunOpts,
 ) -> Result<Variant> {
-    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let cores = twin::host::cores();
     let at_once = (cores / (2 * opts.strategies.len()).max(1)).clamp(1, seeds.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<SeedFigures>>> = seeds.iter().map(|_| std::sync::Mutex::new(None)).collect();
@@ -929,8 +929,8 @@ fn open_rerun(
     // Not the ceiling (what lies at or above the office's height): it would hide the office.
     let below = |b: &&twin::world::Placed| b.aabb().0[2] < world.file.office.height - 1e-9;
     rr.office(&statics.iter().filter(below).map(shape).collect::<Vec<_>>())?;
-    let slot_ms = cfg.experiment.slot_minutes as i64 * 60_000;
-    let slots = cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64;
+    let slot_ms = cfg.experiment.slot_ms();
+    let slots = cfg.experiment.slots() as i64;
     for s in 0..slots {
         let t = twin::kernel::SimTime(s * slot_ms);
         rr.at(t.ms(), Some(s), None);

@@ -381,13 +381,7 @@ pub fn config_text(cfg: &Config) -> String {
     toml::to_string(cfg).expect("a config serializes")
 }
 
-/// Writes `bytes` to `path` through a temporary file beside it, renamed into place: a reader (or
-/// a kill) never sees half a file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
-}
+pub use crate::host::write_atomic;
 
 /// Where a run of a campaign stands.
 #[derive(Clone, Debug, PartialEq, Eq)]

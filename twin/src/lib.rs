@@ -16,6 +16,7 @@ pub mod campaign;
 pub mod demo;
 pub mod experiment;
 pub mod explore;
+pub mod host;
 pub mod inputs;
 pub mod kernel;
 pub mod map;

@@ -310,7 +310,7 @@ impl StrategyFigures {
 impl SeedFigures {
     pub fn of(results: &[StrategyResult], cfg: &super::Config) -> Self {
         let e = &cfg.experiment;
-        let per_day = 24 * 60 / e.slot_minutes;
+        let per_day = e.slots_per_day();
         let find = |s: Strategy, offset: u32| {
             results
                 .iter()

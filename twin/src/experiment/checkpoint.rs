@@ -65,10 +65,7 @@ pub fn write(path: &Path, c: &Checkpoint) -> Result<(), CheckpointError> {
     bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
     bytes.extend_from_slice(&payload);
-    let tmp = path.with_extension("partial");
-    let mut f = std::fs::File::create(&tmp).map_err(|e| err(&tmp, e.to_string()))?;
-    f.write_all(&bytes).map_err(|e| err(&tmp, e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(path, e.to_string()))
+    crate::host::write_atomic(path, &bytes).map_err(|e| err(path, e.to_string()))
 }
 
 /// Reads a checkpoint, checking its magic, version, length, checksum and program.

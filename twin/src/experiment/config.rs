@@ -59,6 +59,23 @@ pub struct ExperimentConfig {
     pub scheduler: crate::explore::ScheduleKind,
 }
 
+impl ExperimentConfig {
+    /// Slots in a day (`slot_minutes` divides a day: validated).
+    pub fn slots_per_day(&self) -> u32 {
+        24 * 60 / self.slot_minutes
+    }
+
+    /// Slots in the whole run.
+    pub fn slots(&self) -> u64 {
+        self.days.max(0) as u64 * u64::from(self.slots_per_day())
+    }
+
+    /// A slot's length in milliseconds.
+    pub fn slot_ms(&self) -> i64 {
+        i64::from(self.slot_minutes) * crate::kernel::MINUTE_MS
+    }
+}
+
 impl Default for ExperimentConfig {
     fn default() -> Self {
         ExperimentConfig {
@@ -175,7 +192,7 @@ impl Config {
         // What a run allocates up front: a bit per cell and slot (the scoring), a few bytes per
         // cell (the maps), a range per ray.
         let cells: u64 = self.map.size.iter().map(|&d| d as u64).product();
-        let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u64;
+        let slots = e.slots();
         if cells > 1 << 27 || cells * slots / 8 > 4 << 30 {
             return Err(key(
                 "map.size".into(),

@@ -74,7 +74,7 @@ pub fn run_experiment_with(
     sink: &mut dyn EventSink,
     control: &RunControl,
 ) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
-    let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
+    let per_run = cfg.experiment.slots();
     let total = per_run * strategies.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     if let Some(r) = &control.resume {
@@ -162,7 +162,7 @@ pub fn run_shared(
 ) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
     let mut st = Run::with_strategy(cfg, world, activity, Strategy::St, 0)?;
     let mut so = Run::with_strategy(cfg, world, activity, Strategy::So, 1)?;
-    let per_run = (cfg.experiment.days * 24 * 60 / cfg.experiment.slot_minutes as i64) as u64;
+    let per_run = cfg.experiment.slots();
     let mut done = 0u64;
     let mut tick = |_| {
         done += 1;

@@ -274,7 +274,7 @@ impl<'a> Run<'a> {
     /// Schedules every slot of the configured days.
     pub(super) fn start(&mut self) {
         let e = &self.cfg.experiment;
-        let slots = (e.days * 24 * 60 / e.slot_minutes as i64) as u32;
+        let slots = e.slots() as u32;
         for s in 0..slots {
             self.queue.schedule(SimTime(s as i64 * e.slot_minutes as i64 * MINUTE_MS), Step::Slot(s));
         }
@@ -302,7 +302,7 @@ impl<'a> Run<'a> {
             Step::Slot(s) => {
                 self.slot = s;
                 let e = &self.cfg.experiment;
-                let per_day = 24 * 60 / e.slot_minutes;
+                let per_day = e.slots_per_day();
                 self.tell_world(t);
                 self.measure(t)?;
                 if s % per_day == 0 && s > 0 {

@@ -122,9 +122,7 @@ fn write_full_record(w: &mut Vec<u8>, b: &SavedBlock, l: usize, sums: &mut Vec<f
 pub fn save(map: &Map4D, path: &Path) -> Result<(), MapError> {
     let io = |source| MapError::Io { path: path.to_path_buf(), source };
     let bytes = to_bytes(map);
-    let tmp = path.with_extension("tmp-save");
-    std::fs::write(&tmp, &bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    crate::host::write_atomic(path, &bytes).map_err(io)
 }
 
 /// Loads a map saved by [`save`].

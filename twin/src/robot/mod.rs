@@ -60,7 +60,7 @@ impl RobotConfig {
     /// Threads for the robot's parallel work: `threads`, or the machine's cores (at most 4).
     pub fn threads(&self) -> usize {
         match self.threads {
-            0 => std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4),
+            0 => crate::host::worker_threads(),
             n => n,
         }
     }

@@ -441,7 +441,7 @@ impl DepthSensor {
     /// rebuilt exactly from its logged ranges ([`rays_from_ranges`]).
     pub fn sweep(&self, scene: &Scene, position: [f64; 2], t: SimTime, dirs: &[[f64; 3]], rng: &mut Stream) -> Sweep {
         let o = self.origin(position);
-        let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4);
+        let threads = crate::host::worker_threads();
         let ranges = self.ranges(scene, position, dirs, rng, threads);
         Sweep { time: t, origin: o, rays: rays_from_ranges(o, dirs, &ranges, self.fov.range, self.fov.carve_no_return) }
     }

@@ -196,7 +196,7 @@ impl Map4D {
             blocks: Vec::new(),
             marks: integrate::Marks::default(),
             hits: Vec::new(),
-            threads: std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(4),
+            threads: crate::host::worker_threads(),
             components: Components::Plain,
             threshold: 0.0,
             content: 0,
