@@ -9,8 +9,8 @@
 //!
 //! (Over 600 lines because its tests with known answers live beside the statistics they check.)
 
-use super::report::StrategyResult;
 use super::Strategy;
+use super::StrategyResult;
 use crate::kernel::{SimTime, DAY_MS};
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, StudentsT};

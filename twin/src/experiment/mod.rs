@@ -26,7 +26,7 @@ pub mod report;
 pub mod run;
 
 pub use config::Config;
-pub use records::{Record, SlotError, Summary, Table1Sample, TourRecord};
+pub use records::{Record, SlotError, StrategyResult, Summary, Table1Sample, TourRecord};
 pub use run::Run;
 
 use crate::world::activity::Activity;
@@ -47,7 +47,7 @@ pub fn run_experiment(
     strategies: &[Strategy],
     progress: impl Fn(u64, u64) + Sync,
     sink: &mut dyn EventSink,
-) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
+) -> Result<Vec<StrategyResult>, crate::map::MapError> {
     run_experiment_with(cfg, world, activity, strategies, progress, sink, &RunControl::default())
 }
 
@@ -73,7 +73,7 @@ pub fn run_experiment_with(
     progress: impl Fn(u64, u64) + Sync,
     sink: &mut dyn EventSink,
     control: &RunControl,
-) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
+) -> Result<Vec<StrategyResult>, crate::map::MapError> {
     let per_run = cfg.experiment.slots();
     let total = per_run * strategies.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
@@ -86,36 +86,34 @@ pub fn run_experiment_with(
             )));
         }
     }
-    let one = |k: usize,
-               s: Strategy,
-               sink: Box<dyn EventSink + Send>|
-     -> Result<report::StrategyResult, crate::map::MapError> {
-        let offset = match s {
-            Strategy::St => 0,
-            Strategy::So => 1,
-        };
-        let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
-        run.sink = sink;
-        if let Some(hook) = control.checkpoint {
-            run.on_midnight = Some(Box::new(move |day, state, emitted| hook(day, k, state, emitted)));
-        }
-        let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
-        match &control.resume {
-            Some(states) => {
-                run.restore_state(&states[k]).map_err(|e| crate::map::MapError::Checkpoint(e.to_string()))?;
-                run.resume_with(tick)?;
+    let one =
+        |k: usize, s: Strategy, sink: Box<dyn EventSink + Send>| -> Result<StrategyResult, crate::map::MapError> {
+            let offset = match s {
+                Strategy::St => 0,
+                Strategy::So => 1,
+            };
+            let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
+            run.sink = sink;
+            if let Some(hook) = control.checkpoint {
+                run.on_midnight = Some(Box::new(move |day, state, emitted| hook(day, k, state, emitted)));
             }
-            None => run.run_with(tick)?,
-        }
-        Ok(report::StrategyResult {
-            strategy: s,
-            record: run.record,
-            summary: run.summary,
-            scores: Vec::new(),
-            events: run.events,
-            map: Some(run.map),
-        })
-    };
+            let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
+            match &control.resume {
+                Some(states) => {
+                    run.restore_state(&states[k]).map_err(|e| crate::map::MapError::Checkpoint(e.to_string()))?;
+                    run.resume_with(tick)?;
+                }
+                None => run.run_with(tick)?,
+            }
+            Ok(StrategyResult {
+                strategy: s,
+                record: run.record,
+                summary: run.summary,
+                scores: Vec::new(),
+                events: run.events,
+                map: Some(run.map),
+            })
+        };
     let names: Vec<String> = strategies.iter().map(|s| s.name().to_lowercase()).collect();
     let names: Vec<&str> = names.iter().map(std::string::String::as_str).collect();
     let (merge, senders) = events::sink::Merge::new(&names, 64);
@@ -133,19 +131,19 @@ pub fn run_experiment_with(
             .collect();
         // The senders not given to a robot are dropped with the disabled robots' sinks.
         let merged = if enabled { merge.run(sink) } else { Ok(()) };
-        let results: Vec<Result<report::StrategyResult, crate::map::MapError>> =
+        let results: Vec<Result<StrategyResult, crate::map::MapError>> =
             handles.into_iter().map(|h| h.join().expect("a strategy's thread panicked")).collect();
         (results, merged)
     });
     // A robot's own error first, then the sink's (after which the robots stop with "the log
     // writer stopped").
     let mut results = results;
-    let own = |r: &Result<report::StrategyResult, crate::map::MapError>| matches!(r, Err(e) if !matches!(e, crate::map::MapError::Sink(_)));
+    let own = |r: &Result<StrategyResult, crate::map::MapError>| matches!(r, Err(e) if !matches!(e, crate::map::MapError::Sink(_)));
     if let Some(i) = results.iter().position(own) {
         results.swap_remove(i)?;
     }
     merged?;
-    let mut results: Vec<report::StrategyResult> = results.into_iter().collect::<Result<_, _>>()?;
+    let mut results: Vec<StrategyResult> = results.into_iter().collect::<Result<_, _>>()?;
     score(cfg, world, activity, &mut results)?;
     Ok(results)
 }
@@ -159,7 +157,7 @@ pub fn run_shared(
     world: &World,
     activity: &Activity,
     progress: impl Fn(u64, u64),
-) -> Result<Vec<report::StrategyResult>, crate::map::MapError> {
+) -> Result<Vec<StrategyResult>, crate::map::MapError> {
     let mut st = Run::with_strategy(cfg, world, activity, Strategy::St, 0)?;
     let mut so = Run::with_strategy(cfg, world, activity, Strategy::So, 1)?;
     let per_run = cfg.experiment.slots();
@@ -198,11 +196,11 @@ pub fn run_shared(
     so.book.first_seen.clone_from(&first_seen);
     so.finish();
     std::mem::swap(&mut st.map, &mut so.map);
-    let mut results: Vec<report::StrategyResult> = [st, so]
+    let mut results: Vec<StrategyResult> = [st, so]
         .into_iter()
         .map(|mut r| {
             r.record.slots.first_seen.clone_from(&first_seen);
-            report::StrategyResult {
+            StrategyResult {
                 strategy: r.strategy,
                 record: r.record,
                 summary: r.summary,
@@ -223,7 +221,7 @@ pub fn score(
     cfg: &Config,
     world: &World,
     activity: &Activity,
-    results: &mut [report::StrategyResult],
+    results: &mut [StrategyResult],
 ) -> Result<(), crate::map::MapError> {
     let geom = cfg.map.geometry()?;
     let Some(first) = results.first() else { return Ok(()) };

@@ -104,3 +104,18 @@ pub struct Summary {
     /// Distinct scenes the robot voxelized for its ground truth.
     pub scenes_voxelized: u64,
 }
+
+/// The record and summary of one strategy's run.
+#[derive(Clone, Debug, Serialize)]
+pub struct StrategyResult {
+    pub strategy: super::Strategy,
+    pub record: Record,
+    pub summary: Summary,
+    /// Every slot's model error on the cells all strategies' maps observed (see
+    /// [`metrics::score_slots`]).
+    pub scores: Vec<metrics::SlotScore>,
+    #[serde(skip)]
+    pub events: Vec<super::Event>,
+    #[serde(skip)]
+    pub map: Option<crate::map::Map4D>,
+}

@@ -10,8 +10,7 @@ use super::aggregate::{
     claims, interval, interval_text, lifelong, mean, paired_t, Claim, Exploration, SeedFigures, StrategyFigures,
     Verdict,
 };
-use super::metrics::SlotScore;
-use super::{Config, Record, Strategy, Summary};
+use super::{Config, Strategy, StrategyResult, Summary};
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -19,21 +18,6 @@ use std::path::Path;
 
 /// The header of `tours.csv` (one name per column: a test checks it against the rows).
 pub const TOURS_CSV_HEADER: &str = "strategy,start_ms,day,hour,sweeps,e_g_bits,surprisal_bits,never_observed_share,share_observed,share_no_return,share_occluded,share_resolvable,share_inside_objects,share_unseen_surfaces,changes,first,confirmed,noise";
-
-/// The record and summary of one strategy's run.
-#[derive(Clone, Debug, Serialize)]
-pub struct StrategyResult {
-    pub strategy: Strategy,
-    pub record: Record,
-    pub summary: Summary,
-    /// Every slot's model error on the cells all strategies' maps observed (see
-    /// [`super::metrics::score_slots`]).
-    pub scores: Vec<SlotScore>,
-    #[serde(skip)]
-    pub events: Vec<super::Event>,
-    #[serde(skip)]
-    pub map: Option<crate::map::Map4D>,
-}
 
 #[derive(Clone, Debug, Default, Serialize, PartialEq)]
 pub struct ByStrategy<T> {
