@@ -18,6 +18,7 @@ use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, CHECKPOINT, J
 use twin::experiment::report::{day_of, Aggregate, Analysis, Conditions, Variant};
 use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
 use twin::explore::{GainKind, ScheduleKind};
+use twin::map::ComponentChoice;
 use twin::world::{SensorPreset, World};
 use viewers::{band_plot, hour_bars, line_plot, Band, Series, SO_COLOR, ST_COLOR};
 
@@ -309,9 +310,9 @@ fn describe(cfg: &Config) -> String {
 fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
     let mut order0 = cfg.clone();
     order0.map.order = 0;
-    let plain_now = cfg.map.components == "plain";
+    let plain_now = cfg.map.components == ComponentChoice::Plain;
     let mut components = cfg.clone();
-    components.map.components = if plain_now { "significant" } else { "plain" }.into();
+    components.map.components = if plain_now { ComponentChoice::Significant } else { ComponentChoice::Plain };
     let other_components =
         if plain_now { "components `significant`" } else { "components `plain` (the paper's order-k, no test)" };
     let xtion_now = cfg.robot.sensor.preset == SensorPreset::Xtion;

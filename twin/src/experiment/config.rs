@@ -323,6 +323,10 @@ mod tests {
         assert_eq!(Config::default().robot.sensor.noise_at_1m, 0.0, "ideal by default");
         let e = Config::parse("[robot.sensor]\npreset = \"kinect\"\n", "c.toml").unwrap_err().to_string();
         assert!(e.contains("c.toml") && e.contains("preset"), "{e}");
+        let e = Config::parse("[map]\ncomponents = \"some\"\n", "c.toml").unwrap_err().to_string();
+        assert!(e.contains("c.toml") && e.contains("components") && e.contains("significant"), "{e}");
+        let c = Config::parse("[map]\ncomponents = \"plain\"\n", "c.toml").unwrap();
+        assert_eq!(c.map.components, crate::map::ComponentChoice::Plain);
         let e = Config::parse("[experiment]\ndays = 6\n", "c.toml").unwrap();
         let w = World::new(e.world_file().unwrap());
         let err = e.activity(&w).unwrap_err().to_string();

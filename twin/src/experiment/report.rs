@@ -63,7 +63,7 @@ impl Conditions {
             tilt_deg: [s.fov.tilt_min_deg, s.fov.tilt_max_deg],
             order: cfg.map.order,
             periods: cfg.map.periods.clone(),
-            components: if cfg.map.order == 0 { "none (order 0)".into() } else { cfg.map.components.clone() },
+            components: if cfg.map.order == 0 { "none (order 0)".into() } else { cfg.map.components.to_string() },
             shared_map: cfg.experiment.shared_map,
             gain: cfg.planner.gain.name().into(),
             scheduler: cfg.experiment.scheduler.name().into(),

@@ -47,6 +47,32 @@ pub enum MapError {
     Checkpoint(String),
 }
 
+/// How a cell's components are chosen (`[map] components`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ComponentChoice {
+    /// Only components whose power passes the significance test (the default).
+    #[default]
+    Significant,
+    /// The paper's: the `order` strongest, no test.
+    Plain,
+}
+
+impl ComponentChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            ComponentChoice::Significant => "significant",
+            ComponentChoice::Plain => "plain",
+        }
+    }
+}
+
+impl std::fmt::Display for ComponentChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The map's configuration (`[map]` in a config file).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -65,7 +91,7 @@ pub struct MapConfig {
     /// amplitude exceeds what the cell's observations give by chance, Schuster's periodogram test
     /// with a Bonferroni correction over the candidates, at level `significance`) or `plain` (the
     /// paper's: the `order` strongest, however weak).
-    pub components: String,
+    pub components: ComponentChoice,
     /// The level of the significance test (`components = "significant"`).
     pub significance: f64,
 }
@@ -79,7 +105,7 @@ impl Default for MapConfig {
             resolution: 0.1,
             periods: "day".into(),
             order: 2,
-            components: "significant".into(),
+            components: ComponentChoice::Significant,
             significance: 0.05,
         }
     }
@@ -97,9 +123,9 @@ impl MapConfig {
 
     /// The component selection the keys name.
     pub fn selection(&self) -> Result<Components, MapError> {
-        match self.components.as_str() {
-            "plain" => Ok(Components::Plain),
-            "significant" => {
+        match self.components {
+            ComponentChoice::Plain => Ok(Components::Plain),
+            ComponentChoice::Significant => {
                 if !(self.significance > 0.0 && self.significance < 1.0) {
                     return Err(MapError::Config {
                         key: "map.significance".into(),
@@ -108,10 +134,6 @@ impl MapConfig {
                 }
                 Ok(Components::Significant { alpha: self.significance })
             }
-            other => Err(MapError::Config {
-                key: "map.components".into(),
-                reason: format!("`{other}`: expected `significant` or `plain`"),
-            }),
         }
     }
 

@@ -365,12 +365,11 @@ mod tests {
 
     /// A learned map, its components chosen the plain way (the layout the older versions knew).
     fn learned() -> Map4D {
-        learned_with("plain")
+        learned_with(crate::map::ComponentChoice::Plain)
     }
 
-    fn learned_with(components: &str) -> Map4D {
-        let cfg =
-            MapConfig { size: [80, 60, 30], resolution: 0.2, components: components.into(), ..Default::default() };
+    fn learned_with(components: crate::map::ComponentChoice) -> Map4D {
+        let cfg = MapConfig { size: [80, 60, 30], resolution: 0.2, components, ..Default::default() };
         let mut m = cfg.build().unwrap();
         let scene = Room::builtin();
         let fov = FieldOfView::band_90();
@@ -384,7 +383,7 @@ mod tests {
 
     #[test]
     fn load_gives_identical_predictions_bit_for_bit() {
-        let m = learned_with("significant");
+        let m = learned_with(crate::map::ComponentChoice::Significant);
         assert!(m.periodic_cells() < m.mixed_cells(), "the test leaves some mixed cells without components");
         let dir = std::env::temp_dir().join(format!("twin-store-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
