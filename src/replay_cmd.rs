@@ -163,7 +163,7 @@ fn replay_ros2(a: &ReplayArgs) -> Result<()> {
         let pts: Vec<[f32; 3]> = f.frame.points.iter().step_by(10).map(|p| p.map(|v| v as f32)).collect();
         mcap.point_cloud("ros2", time, &pts).map_err(|e| sink_err(e.to_string()))?;
         #[cfg(feature = "rerun")]
-        rrd.points("ros2", time, &pts).map_err(sink_err)?;
+        rrd.points("ros2", time, &pts).map_err(|e| sink_err(e.to_string()))?;
         Ok(())
     })?;
     let fail = |e: events::sink::SinkError| anyhow::anyhow!("{}: {e}", out.display());

@@ -101,7 +101,7 @@ fn claims_rows(table: &[Vec<String>]) -> Vec<(String, String)> {
         .iter()
         .map(|r| {
             let id = r[0].split('`').nth(1).unwrap_or_else(|| panic!("no claim id in {:?}", r[0])).to_string();
-            (id, r[5].trim_matches('*').to_string())
+            (id, r[4].trim_matches('*').to_string())
         })
         .collect()
 }
