@@ -923,7 +923,7 @@ fn open_rerun(
     let rr = RerunRecording::create(rrd_path, &frame)?;
     let shape = |b: &twin::world::Placed| {
         let (lo, hi) = b.aabb();
-        ([0, 1, 2].map(|i| ((lo[i] + hi[i]) / 2.0) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))
+        ([0, 1, 2].map(|i| f64::midpoint(lo[i], hi[i]) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))
     };
     rr.at(0, Some(0), None);
     let statics = world.statics();

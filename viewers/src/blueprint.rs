@@ -43,7 +43,7 @@ fn uuid(b: [u8; 16]) -> rerun::datatypes::Uuid {
 /// Where the eye is: south of the office's centre and above it, looking at the centre from
 /// about 55° above the horizon, far enough for the whole office to fit.
 pub fn eye(f: &Frame) -> ([f32; 3], [f32; 3]) {
-    let c = [0, 1, 2].map(|i| (f.min[i] + f.max[i]) / 2.0);
+    let c = [0, 1, 2].map(|i| f32::midpoint(f.min[i], f.max[i]));
     let span = (f.max[0] - f.min[0]).max(f.max[1] - f.min[1]);
     let target = [c[0], c[1], f.min[2]];
     ([c[0], c[1] - 0.75 * span, f.min[2] + 1.05 * span], target)

@@ -280,7 +280,7 @@ impl RerunSink {
                     self.rec.series_style(&path, robot)?;
                     track.styled = true;
                 }
-                self.rec.scalar(&path, 100.0 * error)?
+                self.rec.scalar(&path, 100.0 * error)?;
             }
             _ => {}
         }
