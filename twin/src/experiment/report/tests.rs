@@ -7,17 +7,11 @@ use crate::experiment::{aggregate, run_experiment, Config};
 use crate::world::World;
 use events::sink::NullSink;
 
+/// The unit tests' small office (`experiment::tests::small`), two days, seed `seed`.
 fn small(seed: u64) -> Config {
-    let mut c = Config::default();
+    let mut c = crate::experiment::tests::small();
     c.experiment.seed = seed;
     c.experiment.days = 2;
-    c.experiment.allotted_every_slots = 8;
-    c.experiment.tours_per_day = 6;
-    c.planner.goals = 3;
-    c.robot.sensor.rays = 4000;
-    c.map.resolution = 0.2;
-    c.map.size = [80, 60, 15];
-    c.map.origin = [-5.5, 1.0, -0.2];
     c
 }
 
