@@ -223,7 +223,7 @@ pub fn run(runs: usize) -> Figures {
         twin::world::activity::WITHAM_JULY_TEXT,
         "witham-july",
         &world.file,
-        &mut seeds.stream("world.activity"),
+        &mut seeds.stream(twin::kernel::streams::ACTIVITY),
     )
     .expect("the built-in week");
     let office_geom = twin::map::GridGeometry::new([-5.5, 1.0, -0.1], 0.1, [160, 120, 30]).unwrap();

@@ -297,7 +297,7 @@ fn describe(cfg: &Config) -> String {
     format!(
         "activity `{}`, sensor `{}`, order {}, components `{}`, gain `{}`, scheduler `{}`{}",
         cfg.activity_name(),
-        s.preset.name(),
+        s.preset_name(),
         cfg.map.order,
         cfg.map.components,
         cfg.planner.gain.name(),
@@ -315,7 +315,7 @@ fn ablation_configs(cfg: &Config) -> Vec<(&'static str, &'static str, Config)> {
     components.map.components = if plain_now { ComponentChoice::Significant } else { ComponentChoice::Plain };
     let other_components =
         if plain_now { "components `significant`" } else { "components `plain` (the paper's order-k, no test)" };
-    let xtion_now = cfg.robot.sensor.preset == SensorPreset::Xtion;
+    let xtion_now = cfg.robot.sensor.preset() == Some(SensorPreset::Xtion);
     let mut sensor = cfg.clone();
     sensor.robot.sensor.apply_preset(if xtion_now { SensorPreset::Ideal } else { SensorPreset::Xtion });
     let other_sensor = if xtion_now { "sensor `ideal`" } else { "sensor `xtion` (noise and dropouts)" };

@@ -25,7 +25,7 @@ pub struct ProfileArgs {
 pub fn profile(a: &ProfileArgs) -> Result<()> {
     let world = WorldFile::builtin();
     let seeds = Seeds::new(a.seed);
-    let mut rng = seeds.stream("world.activity");
+    let mut rng = seeds.stream(twin::kernel::streams::ACTIVITY);
     let real = if a.activity.as_os_str() == twin::experiment::config::WITHAM_JULY {
         Activity::parse_ww(twin::world::activity::WITHAM_JULY_TEXT, "witham-july", &world, &mut rng)?
     } else {

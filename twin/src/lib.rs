@@ -1,6 +1,7 @@
 //! `twin`: the library of the lifelong spatio-temporal exploration digital twin.
 //!
 //! - [`kernel`]: simulated time.
+//! - [`keys`]: `InvalidKey`, a config key's refused value and why.
 //! - [`map`]: the 4D map (FreMEn cells in a 3D grid), ray casting, information gain, storage.
 //! - [`world`]: the office: its geometry, its objects' states over time, ground truth, the depth sensor.
 //! - [`robot`]: navigation, docking, the battery.
@@ -19,6 +20,7 @@ pub mod explore;
 pub mod host;
 pub mod inputs;
 pub mod kernel;
+pub mod keys;
 pub mod map;
 pub mod replay;
 pub mod robot;

@@ -158,7 +158,7 @@ fn st_goals(window: bool, gain: GainKind, days: i64) -> Goals {
     let mut r = Run::new(&c, &w, &a).unwrap();
     r.run().unwrap();
     let late = r
-        .events
+        .events()
         .iter()
         .filter_map(|e| match e {
             events::Event::PlanMade { time, goals, .. } if time.day() >= 2 => Some(goals.clone()),
@@ -167,7 +167,7 @@ fn st_goals(window: bool, gain: GainKind, days: i64) -> Goals {
         .flatten()
         .collect();
     if std::env::var("EXPLORATION_DEBUG").is_ok() {
-        for e in &r.events {
+        for e in r.events() {
             if let events::Event::PlanMade { time, goals, e, .. } = e {
                 eprintln!("{gain:?} window {window} {} {:?} {:?}", time.ms() / 60_000, goals, e);
             }
@@ -232,7 +232,7 @@ fn st_schedule_changes_when_the_activity_does() {
         let mut r = Run::new(&c, &w, &a).unwrap();
         r.run().unwrap();
         let (mut chosen, mut e_g) = (Vec::new(), Vec::new());
-        for e in &r.events {
+        for e in r.events() {
             if let events::Event::ScheduleMade { time, chosen: ch, e_g: v, .. } = e {
                 if time.day() >= 2 {
                     chosen.extend(ch.iter().copied());

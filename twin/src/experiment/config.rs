@@ -183,8 +183,8 @@ impl Config {
         if !(self.planner.suppression_radius.is_finite() && self.planner.suppression_radius >= 0.0) {
             return Err(key("planner.suppression_radius".into(), "must be zero or more metres".into()));
         }
-        self.robot.validate().map_err(|(k, r)| key(k, r))?;
-        self.life.validate().map_err(|(k, r)| key(k, r))?;
+        self.robot.validate().map_err(|e| key(e.key, e.reason))?;
+        self.life.validate().map_err(|e| key(e.key, e.reason))?;
         self.map.build().map_err(|e| match e {
             MapError::Config { key: k, reason } => key(k, reason),
             other => key("map".into(), other.to_string()),
@@ -247,7 +247,7 @@ impl Config {
     /// it covers.
     pub fn activity(&self, world: &World) -> Result<Activity, ConfigError> {
         let seeds = Seeds::new(self.experiment.seed);
-        let mut rng = seeds.stream("world.activity");
+        let mut rng = seeds.stream(crate::kernel::streams::ACTIVITY);
         let a = match &self.experiment.activity {
             Some(p) if p.as_os_str() == WITHAM_JULY => {
                 Activity::parse_ww(crate::world::activity::WITHAM_JULY_TEXT, WITHAM_JULY, &world.file, &mut rng)?

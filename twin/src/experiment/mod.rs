@@ -29,6 +29,20 @@ pub use config::Config;
 pub use records::{Record, SlotError, StrategyResult, Summary, Table1Sample, TourRecord};
 pub use run::Run;
 
+/// Why a run stops: its map's error, its log's, or a checkpoint it cannot go on from.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Map(#[from] crate::map::MapError),
+    /// The run's event sink (its log) failed.
+    #[error("event log: {0}")]
+    Sink(#[from] events::sink::SinkError),
+    #[error("a checkpoint of {checkpoint} robots for a run of {run}")]
+    Robots { checkpoint: usize, run: usize },
+    #[error(transparent)]
+    State(#[from] run::StateError),
+}
+
 use crate::world::activity::Activity;
 use crate::world::World;
 use events::sink::{EventSink, NullSink};
@@ -47,7 +61,7 @@ pub fn run_experiment(
     strategies: &[Strategy],
     progress: impl Fn(u64, u64) + Sync,
     sink: &mut dyn EventSink,
-) -> Result<Vec<StrategyResult>, crate::map::MapError> {
+) -> Result<Vec<StrategyResult>, RunError> {
     run_experiment_with(cfg, world, activity, strategies, progress, sink, &RunControl::default())
 }
 
@@ -73,47 +87,35 @@ pub fn run_experiment_with(
     progress: impl Fn(u64, u64) + Sync,
     sink: &mut dyn EventSink,
     control: &RunControl,
-) -> Result<Vec<StrategyResult>, crate::map::MapError> {
+) -> Result<Vec<StrategyResult>, RunError> {
     let per_run = cfg.experiment.slots();
     let total = per_run * strategies.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     if let Some(r) = &control.resume {
         if r.len() != strategies.len() {
-            return Err(crate::map::MapError::Checkpoint(format!(
-                "a checkpoint of {} robots for a run of {}",
-                r.len(),
-                strategies.len()
-            )));
+            return Err(RunError::Robots { checkpoint: r.len(), run: strategies.len() });
         }
     }
-    let one =
-        |k: usize, s: Strategy, sink: Box<dyn EventSink + Send>| -> Result<StrategyResult, crate::map::MapError> {
-            let offset = match s {
-                Strategy::St => 0,
-                Strategy::So => 1,
-            };
-            let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
-            run.sink = sink;
-            if let Some(hook) = control.checkpoint {
-                run.on_midnight = Some(Box::new(move |day, state, emitted| hook(day, k, state, emitted)));
-            }
-            let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
-            match &control.resume {
-                Some(states) => {
-                    run.restore_state(&states[k]).map_err(|e| crate::map::MapError::Checkpoint(e.to_string()))?;
-                    run.resume_with(tick)?;
-                }
-                None => run.run_with(tick)?,
-            }
-            Ok(StrategyResult {
-                strategy: s,
-                record: run.record,
-                summary: run.summary,
-                scores: Vec::new(),
-                events: run.events,
-                map: Some(run.map),
-            })
+    let one = |k: usize, s: Strategy, sink: Box<dyn EventSink + Send>| -> Result<StrategyResult, RunError> {
+        let offset = match s {
+            Strategy::St => 0,
+            Strategy::So => 1,
         };
+        let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
+        run.set_sink(sink);
+        if let Some(hook) = control.checkpoint {
+            run.on_midnight(Box::new(move |day, state, emitted| hook(day, k, state, emitted)));
+        }
+        let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
+        match &control.resume {
+            Some(states) => {
+                run.restore_state(&states[k])?;
+                run.resume_with(tick)?;
+            }
+            None => run.run_with(tick)?,
+        }
+        Ok(run.into_result(true))
+    };
     let names: Vec<String> = strategies.iter().map(|s| s.name().to_lowercase()).collect();
     let names: Vec<&str> = names.iter().map(std::string::String::as_str).collect();
     let (merge, senders) = events::sink::Merge::new(&names, 64);
@@ -131,14 +133,14 @@ pub fn run_experiment_with(
             .collect();
         // The senders not given to a robot are dropped with the disabled robots' sinks.
         let merged = if enabled { merge.run(sink) } else { Ok(()) };
-        let results: Vec<Result<StrategyResult, crate::map::MapError>> =
+        let results: Vec<Result<StrategyResult, RunError>> =
             handles.into_iter().map(|h| h.join().expect("a strategy's thread panicked")).collect();
         (results, merged)
     });
     // A robot's own error first, then the sink's (after which the robots stop with "the log
     // writer stopped").
     let mut results = results;
-    let own = |r: &Result<StrategyResult, crate::map::MapError>| matches!(r, Err(e) if !matches!(e, crate::map::MapError::Sink(_)));
+    let own = |r: &Result<StrategyResult, RunError>| matches!(r, Err(e) if !matches!(e, RunError::Sink(_)));
     if let Some(i) = results.iter().position(own) {
         results.swap_remove(i)?;
     }
@@ -157,7 +159,7 @@ pub fn run_shared(
     world: &World,
     activity: &Activity,
     progress: impl Fn(u64, u64),
-) -> Result<Vec<StrategyResult>, crate::map::MapError> {
+) -> Result<Vec<StrategyResult>, RunError> {
     let mut st = Run::with_strategy(cfg, world, activity, Strategy::St, 0)?;
     let mut so = Run::with_strategy(cfg, world, activity, Strategy::So, 1)?;
     let per_run = cfg.experiment.slots();
@@ -178,36 +180,19 @@ pub fn run_shared(
             (x, _) => x.is_some(),
         };
         if st_next != st_holds {
-            std::mem::swap(&mut st.map, &mut so.map);
-            std::mem::swap(&mut st.book, &mut so.book);
+            Run::swap_maps(&mut st, &mut so);
             st_holds = st_next;
         }
         let r = if st_next { &mut st } else { &mut so };
         r.step(&mut tick)?;
     }
-    if !st_holds {
-        std::mem::swap(&mut st.map, &mut so.map);
-        std::mem::swap(&mut st.book, &mut so.book);
-    }
-    let first_seen = st.book.first_seen.clone();
-    st.finish();
-    // SO's map is the same one: its summary and pictures from it.
-    std::mem::swap(&mut st.map, &mut so.map);
-    so.book.first_seen.clone_from(&first_seen);
-    so.finish();
-    std::mem::swap(&mut st.map, &mut so.map);
+    let first_seen = Run::finish_shared(&mut st, &mut so, st_holds);
     let mut results: Vec<StrategyResult> = [st, so]
         .into_iter()
-        .map(|mut r| {
+        .map(|r| {
+            let mut r = r.into_result(false);
             r.record.slots.first_seen.clone_from(&first_seen);
-            StrategyResult {
-                strategy: r.strategy,
-                record: r.record,
-                summary: r.summary,
-                scores: Vec::new(),
-                events: r.events,
-                map: None,
-            }
+            r
         })
         .collect();
     score(cfg, world, activity, &mut results)?;
@@ -217,12 +202,7 @@ pub fn run_shared(
 /// Scores every strategy's map at every slot against the visible truth, on the cells all of them
 /// had observed (see [`metrics::score_slots`]), the dynamic cells those whose true state changes
 /// at some slot of the run.
-pub fn score(
-    cfg: &Config,
-    world: &World,
-    activity: &Activity,
-    results: &mut [StrategyResult],
-) -> Result<(), crate::map::MapError> {
+pub fn score(cfg: &Config, world: &World, activity: &Activity, results: &mut [StrategyResult]) -> Result<(), RunError> {
     let geom = cfg.map.geometry()?;
     let Some(first) = results.first() else { return Ok(()) };
     let times = first.record.slots.times.clone();
@@ -277,6 +257,7 @@ mod tests {
         let activity = c.activity(&world).unwrap();
         let mut r = Run::new(c, &world, &activity).unwrap();
         r.run().unwrap();
+        let r = r.into_result(false);
         (r.events, r.summary)
     }
 

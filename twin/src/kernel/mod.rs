@@ -6,6 +6,6 @@ pub mod queue;
 pub mod rng;
 
 pub use queue::{EventId, EventQueue};
-pub use rng::{Seeds, Stream};
+pub use rng::{streams, Seeds, Stream};
 
 pub use events::time::{SimTime, DAY_MS, HOUR_MS, MINUTE_MS, SECOND_MS, WEEK_MS};

@@ -4,6 +4,22 @@
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha12Rng;
 
+/// The names of a run's random streams, each written once: a component draws only from its own.
+pub mod streams {
+    /// The activity read from a database (the poses' jitter within their errors).
+    pub const ACTIVITY: &str = "world.activity";
+    /// The generated office life: habits, days, meetings, the lounge, the cupboards, poses.
+    pub const LIFE_HABITS: &str = "world.life.habits";
+    pub const LIFE_DAYS: &str = "world.life.days";
+    pub const LIFE_MEETINGS: &str = "world.life.meetings";
+    pub const LIFE_LOUNGE: &str = "world.life.lounge";
+    pub const LIFE_CUPBOARDS: &str = "world.life.cupboards";
+    pub const LIFE_POSES: &str = "world.life.poses";
+    /// A robot's Scheduler and its sensor's noise: `<name>.<robot>` ([`super::Seeds::robot_stream`]).
+    pub const SCHEDULE: &str = "explore.schedule";
+    pub const SENSOR: &str = "robot.sensor";
+}
+
 /// The master seed of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Seeds {
@@ -30,6 +46,11 @@ impl Seeds {
         let mut rng = ChaCha12Rng::seed_from_u64(self.master);
         rng.set_stream(stream_id(name));
         Stream(rng)
+    }
+
+    /// The stream `name` of robot `robot` (`st`, `so`): `<name>.<robot>`.
+    pub fn robot_stream(&self, name: &str, robot: &str) -> Stream {
+        self.stream(&format!("{name}.{robot}"))
     }
 }
 

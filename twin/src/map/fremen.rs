@@ -113,6 +113,56 @@ pub fn preset_day_week() -> Vec<Period> {
     v
 }
 
+/// The candidate periods a config names (`[map] periods`: a preset, `day`, `week`, `day+week`, or
+/// a list such as `"1d, 1d/2, 8h"`), parsed once when read and written back as the text given.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Periods {
+    text: String,
+    periods: Vec<Period>,
+}
+
+impl Periods {
+    /// `text` parsed ([`parse_periods`]).
+    pub fn parse(text: &str) -> Result<Periods, FremenError> {
+        Ok(Periods { text: text.to_string(), periods: parse_periods(text)? })
+    }
+
+    /// The daily preset (the default).
+    pub fn day() -> Periods {
+        Periods { text: "day".into(), periods: preset_day() }
+    }
+
+    /// The periods.
+    pub fn periods(&self) -> &[Period] {
+        &self.periods
+    }
+
+    /// The text they were given as.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+}
+
+impl TryFrom<String> for Periods {
+    type Error = String;
+    fn try_from(text: String) -> Result<Self, String> {
+        Periods::parse(&text).map_err(|e| format!("key `map.periods`: {e}"))
+    }
+}
+
+impl From<Periods> for String {
+    fn from(p: Periods) -> String {
+        p.text
+    }
+}
+
+impl std::fmt::Display for Periods {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.text)
+    }
+}
+
 /// Parses a period list: a preset (`day`, `week`, `day+week`) or a comma-separated list of
 /// durations, each optionally divided by an integer: `1d/3`, `86400/2`, `8h`, `90m`, `3600.5s`,
 /// `1w/7`. A bare number is in seconds.

@@ -39,12 +39,6 @@ pub enum MapError {
     File { path: PathBuf, reason: String },
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
-    /// The run's event sink (its log) failed.
-    #[error("event log: {0}")]
-    Sink(#[from] events::sink::SinkError),
-    /// A run's checkpoint that cannot be used.
-    #[error("{0}")]
-    Checkpoint(String),
 }
 
 /// How a cell's components are chosen (`[map] components`).
@@ -84,7 +78,7 @@ pub struct MapConfig {
     /// Cell edge, metres.
     pub resolution: f64,
     /// Candidate periods: `day`, `week`, `day+week`, or a list such as `"1d, 1d/2, 8h"`.
-    pub periods: String,
+    pub periods: fremen::Periods,
     /// FreMEn order n (0 = static model).
     pub order: usize,
     /// How a cell's components are chosen: `significant` (the default: only components whose
@@ -103,7 +97,7 @@ impl Default for MapConfig {
             origin: [0.0; 3],
             size: [160, 120, 30],
             resolution: 0.1,
-            periods: "day".into(),
+            periods: fremen::Periods::day(),
             order: 2,
             components: ComponentChoice::Significant,
             significance: 0.05,
@@ -116,9 +110,8 @@ impl MapConfig {
         GridGeometry::new(self.origin, self.resolution, self.size)
     }
 
-    pub fn candidate_periods(&self) -> Result<Vec<fremen::Period>, MapError> {
-        fremen::parse_periods(&self.periods)
-            .map_err(|e| MapError::Config { key: "map.periods".into(), reason: e.to_string() })
+    pub fn candidate_periods(&self) -> Vec<fremen::Period> {
+        self.periods.periods().to_vec()
     }
 
     /// The component selection the keys name.
@@ -139,7 +132,7 @@ impl MapConfig {
 
     /// An empty map of this configuration (validating every key).
     pub fn build(&self) -> Result<Map4D, MapError> {
-        let mut m = Map4D::new(self.geometry()?, self.candidate_periods()?, self.order)?;
+        let mut m = Map4D::new(self.geometry()?, self.candidate_periods(), self.order)?;
         m.set_components(self.selection()?)?;
         Ok(m)
     }

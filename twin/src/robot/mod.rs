@@ -66,19 +66,20 @@ impl RobotConfig {
     }
 
     /// Checks every value; the error is (key, reason).
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), crate::keys::InvalidKey> {
+        use crate::keys::bad;
         let positive = |k: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err((format!("robot.{k}"), "must be a positive number".to_string()))
+                Err(bad(format!("robot.{k}"), "must be a positive number".to_string()))
             }
         };
         let duration = |k: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err((format!("robot.{k}"), "must be a duration of zero seconds or more".to_string()))
+                Err(bad(format!("robot.{k}"), "must be a duration of zero seconds or more".to_string()))
             }
         };
         positive("speed", self.speed)?;
@@ -93,20 +94,20 @@ impl RobotConfig {
         duration("draw_w", self.draw_w)?;
         let s = &self.sensor;
         s.fov.validate("robot.sensor.fov").map_err(|e| match e {
-            crate::map::MapError::Config { key, reason } => (key, reason),
-            other => ("robot.sensor.fov".into(), other.to_string()),
+            crate::map::MapError::Config { key, reason } => bad(key, reason),
+            other => bad("robot.sensor.fov", other.to_string()),
         })?;
         if s.rays == 0 {
-            return Err(("robot.sensor.rays".into(), "must be at least 1".into()));
+            return Err(bad("robot.sensor.rays", "must be at least 1"));
         }
         if !(s.range_min >= 0.0 && s.range_min < s.fov.range) {
-            return Err(("robot.sensor.range_min".into(), "must be at least 0 and below the range".into()));
+            return Err(bad("robot.sensor.range_min", "must be at least 0 and below the range"));
         }
         if !(s.noise_at_1m >= 0.0 && s.noise_at_1m.is_finite()) {
-            return Err(("robot.sensor.noise_at_1m".into(), "must be zero or more".into()));
+            return Err(bad("robot.sensor.noise_at_1m", "must be zero or more"));
         }
         if !(0.0..1.0).contains(&s.dropout) {
-            return Err(("robot.sensor.dropout".into(), "must be in [0, 1)".into()));
+            return Err(bad("robot.sensor.dropout", "must be in [0, 1)"));
         }
         Ok(())
     }
@@ -147,12 +148,12 @@ mod tests {
     fn config_errors_name_the_key() {
         assert!(RobotConfig::default().validate().is_ok());
         let c = RobotConfig { speed: 0.0, ..Default::default() };
-        assert_eq!(c.validate().unwrap_err().0, "robot.speed");
+        assert_eq!(c.validate().unwrap_err().key, "robot.speed");
         let c = RobotConfig { dock_s: -5.0, ..Default::default() };
-        assert_eq!(c.validate().unwrap_err().0, "robot.dock_s");
+        assert_eq!(c.validate().unwrap_err().key, "robot.dock_s");
         let mut c = RobotConfig::default();
         c.sensor.dropout = 1.5;
-        assert_eq!(c.validate().unwrap_err().0, "robot.sensor.dropout");
+        assert_eq!(c.validate().unwrap_err().key, "robot.sensor.dropout");
     }
 
     #[test]

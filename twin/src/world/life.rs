@@ -87,12 +87,13 @@ impl Default for LifeConfig {
 
 impl LifeConfig {
     /// Checks every value; the error names the key.
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), crate::keys::InvalidKey> {
+        use crate::keys::bad;
         let share = |k: &str, v: f64| {
             if (0.0..=1.0).contains(&v) {
                 Ok(())
             } else {
-                Err((format!("life.{k}"), "must be between 0 and 1".to_string()))
+                Err(bad(format!("life.{k}"), "must be between 0 and 1".to_string()))
             }
         };
         share("desk_used", self.desk_used)?;
@@ -106,7 +107,7 @@ impl LifeConfig {
             ("lunch_start", self.lunch_start),
         ] {
             if !(0.0..=24.0).contains(&v) {
-                return Err((format!("life.{k}"), "must be an hour of the day (0-24)".into()));
+                return Err(bad(format!("life.{k}"), "must be an hour of the day (0-24)"));
             }
         }
         for (k, v) in [
@@ -121,7 +122,7 @@ impl LifeConfig {
             ("cupboard_per_day", self.cupboard_per_day),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err((format!("life.{k}"), "must be zero or more".into()));
+                return Err(bad(format!("life.{k}"), "must be zero or more"));
             }
         }
         for (k, r) in [
@@ -133,10 +134,7 @@ impl LifeConfig {
             ("cupboard_minutes", self.cupboard_minutes),
         ] {
             if !(r[0] > 0.0 && r[0] <= r[1] && r[1].is_finite()) {
-                return Err((
-                    format!("life.{k}"),
-                    "must be [shortest, longest] minutes, 0 < shortest <= longest".into(),
-                ));
+                return Err(bad(format!("life.{k}"), "must be [shortest, longest] minutes, 0 < shortest <= longest"));
             }
         }
         Ok(())
@@ -160,11 +158,11 @@ fn paint(day: &mut [u8], from: f64, to: f64, state: u8) {
     reason = "one day's life drawn in order from one random stream; splitting it would change nothing but the stream's plumbing"
 )]
 pub fn generate(world: &WorldFile, cfg: &LifeConfig, days: i64, seeds: &Seeds) -> Activity {
-    let mut habits = seeds.stream("world.life.habits");
-    let mut daily = seeds.stream("world.life.days");
-    let mut meet = seeds.stream("world.life.meetings");
-    let mut lounge = seeds.stream("world.life.lounge");
-    let mut cup = seeds.stream("world.life.cupboards");
+    let mut habits = seeds.stream(crate::kernel::streams::LIFE_HABITS);
+    let mut daily = seeds.stream(crate::kernel::streams::LIFE_DAYS);
+    let mut meet = seeds.stream(crate::kernel::streams::LIFE_MEETINGS);
+    let mut lounge = seeds.stream(crate::kernel::streams::LIFE_LOUNGE);
+    let mut cup = seeds.stream(crate::kernel::streams::LIFE_CUPBOARDS);
     let objects = world.objects_by_column();
     let columns = objects.iter().map(|o| o.column).max().map_or(0, |c| c + 1);
     // Per workplace: whether it has a regular, and their habits (arrival, departure, hours).
@@ -257,7 +255,7 @@ pub fn generate(world: &WorldFile, cfg: &LifeConfig, days: i64, seeds: &Seeds) -
         }
     }
     let mut a = Activity { timelines: vec![Vec::new(); columns], door, end: SimTime(days.max(0) * DAY_MS) };
-    let mut jitter = seeds.stream("world.life.poses");
+    let mut jitter = seeds.stream(crate::kernel::streams::LIFE_POSES);
     for (c, states) in minute_states.iter().enumerate() {
         let mut current = 0u8;
         for (m, &s) in states.iter().enumerate() {
@@ -312,8 +310,8 @@ mod tests {
     #[test]
     fn bad_values_name_the_key() {
         let cfg = LifeConfig { lunch_minutes: [40.0, 10.0], ..Default::default() };
-        assert_eq!(cfg.validate().unwrap_err().0, "life.lunch_minutes");
+        assert_eq!(cfg.validate().unwrap_err().key, "life.lunch_minutes");
         let cfg = LifeConfig { attendance: 1.5, ..Default::default() };
-        assert_eq!(cfg.validate().unwrap_err().0, "life.attendance");
+        assert_eq!(cfg.validate().unwrap_err().key, "life.attendance");
     }
 }

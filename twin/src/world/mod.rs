@@ -366,23 +366,62 @@ impl Scene {
     }
 }
 
-/// The depth sensor.
+/// The depth sensor. Its noise and dropout are its only description of itself: a preset
+/// (`[robot.sensor] preset` in a config) only gives the values a config does not set, and
+/// [`DepthSensor::preset`] names the preset the values are, if any.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(from = "SensorKeys")]
 pub struct DepthSensor {
     pub fov: crate::map::FieldOfView,
     /// Rays per sweep (spread evenly over 360° of pan and the tilt band).
     pub rays: usize,
     /// Nearest range, metres.
     pub range_min: f64,
-    /// Which sensor `noise_at_1m` and `dropout` describe, when a config does not set them:
-    /// `ideal` (the default) or `xtion`.
-    pub preset: SensorPreset,
     /// Depth noise standard deviation at 1 m, metres; it grows with the square of the range (a
     /// structured-light sensor such as the Xtion: 1.5 mm at 1 m, 2.4 cm at 4 m).
     pub noise_at_1m: f64,
     /// Share of rays that return nothing.
     pub dropout: f64,
+}
+
+/// The keys of `[robot.sensor]`: a sensor's, and the preset that gives the noise and dropout
+/// they do not set (`ideal` by default).
+#[derive(Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct SensorKeys {
+    fov: crate::map::FieldOfView,
+    rays: usize,
+    range_min: f64,
+    preset: SensorPreset,
+    noise_at_1m: Option<f64>,
+    dropout: Option<f64>,
+}
+
+impl Default for SensorKeys {
+    fn default() -> Self {
+        let d = DepthSensor::default();
+        SensorKeys {
+            fov: d.fov,
+            rays: d.rays,
+            range_min: d.range_min,
+            preset: SensorPreset::Ideal,
+            noise_at_1m: None,
+            dropout: None,
+        }
+    }
+}
+
+impl From<SensorKeys> for DepthSensor {
+    fn from(k: SensorKeys) -> Self {
+        let (noise, dropout) = k.preset.values();
+        DepthSensor {
+            fov: k.fov,
+            rays: k.rays,
+            range_min: k.range_min,
+            noise_at_1m: k.noise_at_1m.unwrap_or(noise),
+            dropout: k.dropout.unwrap_or(dropout),
+        }
+    }
 }
 
 /// The sensor presets.
@@ -417,22 +456,24 @@ impl SensorPreset {
 impl Default for DepthSensor {
     fn default() -> Self {
         let (noise_at_1m, dropout) = SensorPreset::Ideal.values();
-        DepthSensor {
-            fov: Default::default(),
-            rays: 100_000,
-            range_min: 0.05,
-            preset: SensorPreset::Ideal,
-            noise_at_1m,
-            dropout,
-        }
+        DepthSensor { fov: Default::default(), rays: 100_000, range_min: 0.05, noise_at_1m, dropout }
     }
 }
 
 impl DepthSensor {
     /// Takes the preset's noise and dropout.
     pub fn apply_preset(&mut self, p: SensorPreset) {
-        self.preset = p;
         (self.noise_at_1m, self.dropout) = p.values();
+    }
+
+    /// The preset whose noise and dropout these are (none: values of its own).
+    pub fn preset(&self) -> Option<SensorPreset> {
+        [SensorPreset::Ideal, SensorPreset::Xtion].into_iter().find(|p| p.values() == (self.noise_at_1m, self.dropout))
+    }
+
+    /// The preset's name, or `custom`.
+    pub fn preset_name(&self) -> &'static str {
+        self.preset().map_or("custom", SensorPreset::name)
     }
 
     /// A sweep from `position` (x, y on the floor) at time `t` of `scene`: rays ending at the first

@@ -1,5 +1,5 @@
-//! A robot's whole state at a moment, for a run's checkpoint: everything `Run` carries from one
-//! step to the next (its map with its layout, its reachability map, its random streams, its
+//! A robot's whole state at a moment, for a run's checkpoint: everything `Run` (its robot, its
+//! referee, its kernel) carries from one step to the next (its map with its layout, its reachability map, its random streams, its
 //! event queue, its records so far, the cache of the truth), as compact exact bytes (postcard:
 //! floats as their bits). What a run can rebuild from its config (the ray tree, the sensor's
 //! directions, the Table I locations) is rebuilt, not kept.
@@ -76,35 +76,36 @@ struct In {
 }
 
 impl Run<'_> {
-    /// The robot's state now, as bytes.
+    /// The robot's state now (its own, the referee's, the kernel's), as bytes.
     pub fn save_state(&self) -> Vec<u8> {
+        let (robot, referee, tel) = (&self.robot, &self.referee, &self.tel);
         let out = Out {
-            scheduler: &self.scheduler,
-            exec: &self.exec,
-            record: &self.record,
-            slots: &self.record.slots,
-            tour: &self.tour,
-            snapshot: &self.snapshot,
-            truth: &self.truth,
-            book: &self.book,
+            scheduler: &robot.scheduler,
+            exec: &robot.exec,
+            record: &referee.record,
+            slots: &referee.record.slots,
+            tour: &referee.tour,
+            snapshot: &referee.snapshot,
+            truth: &referee.truth,
+            book: &referee.book,
             slot: self.slot,
-            states: &self.states,
-            map: &self.map,
-            events: serde_json::to_string(&self.events).expect("events serialize"),
+            states: &referee.states,
+            map: &robot.map,
+            events: serde_json::to_string(&tel.events).expect("events serialize"),
             queue: &self.queue,
-            battery: &self.battery,
-            pos: self.pos,
-            reach: &self.reach,
-            pred: &self.pred,
-            info: &self.info,
-            sensor_rng: &self.sensor_rng,
+            battery: &robot.battery,
+            pos: robot.pos,
+            reach: &robot.reach,
+            pred: &robot.pred,
+            info: &robot.info,
+            sensor_rng: &robot.eye.noise,
             pending_sweep: &self.pending_sweep,
-            world_states: &self.world_states,
-            door_open: self.door_open,
-            summary: &self.summary,
-            emitted: self.emitted,
+            world_states: &tel.world_states,
+            door_open: tel.door_open,
+            summary: &referee.summary,
+            emitted: tel.emitted,
             next_midnight: self.next_midnight,
-            vis: &self.vis,
+            vis: &robot.vis,
         };
         postcard::to_stdvec(&out).expect("a run's state serializes")
     }
@@ -113,37 +114,38 @@ impl Run<'_> {
     /// strategy); the run then goes on from there with [`Run::resume_with`].
     pub fn restore_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         let s: In = postcard::from_bytes(bytes).map_err(StateError::Read)?;
-        if s.map.geometry() != self.map.geometry() {
+        if s.map.geometry() != self.robot.map.geometry() {
             return Err(StateError::OtherMap);
         }
         let threads = self.cfg.robot.threads();
-        self.scheduler = s.scheduler;
-        self.exec = s.exec;
-        self.record = s.record;
-        self.record.slots = s.slots;
-        self.tour = s.tour;
-        self.snapshot = s.snapshot;
-        self.truth = s.truth;
-        self.book = s.book;
+        let (robot, referee, tel) = (&mut self.robot, &mut self.referee, &mut self.tel);
+        robot.scheduler = s.scheduler;
+        robot.exec = s.exec;
+        referee.record = s.record;
+        referee.record.slots = s.slots;
+        referee.tour = s.tour;
+        referee.snapshot = s.snapshot;
+        referee.truth = s.truth;
+        referee.book = s.book;
         self.slot = s.slot;
-        self.states = s.states;
-        self.map = s.map;
-        self.map.set_threads(threads);
-        self.events = serde_json::from_str(&s.events).map_err(StateError::Events)?;
+        referee.states = s.states;
+        robot.map = s.map;
+        robot.map.set_threads(threads);
+        tel.events = serde_json::from_str(&s.events).map_err(StateError::Events)?;
         self.queue = s.queue;
-        self.battery = s.battery;
-        self.pos = s.pos;
-        self.reach = s.reach;
-        self.pred = s.pred;
-        self.info = s.info;
-        self.sensor_rng = s.sensor_rng;
+        robot.battery = s.battery;
+        robot.pos = s.pos;
+        robot.reach = s.reach;
+        robot.pred = s.pred;
+        robot.info = s.info;
+        robot.eye.noise = s.sensor_rng;
         self.pending_sweep = s.pending_sweep;
-        self.world_states = s.world_states;
-        self.door_open = s.door_open;
-        self.summary = s.summary;
-        self.emitted = s.emitted;
+        tel.world_states = s.world_states;
+        tel.door_open = s.door_open;
+        referee.summary = s.summary;
+        tel.emitted = s.emitted;
         self.next_midnight = s.next_midnight;
-        self.vis = s.vis;
+        robot.vis = s.vis;
         Ok(())
     }
 }

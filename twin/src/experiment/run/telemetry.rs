@@ -1,19 +1,51 @@
-//! What a `Run` tells its sink, beside keeping its events: every event, the map's digest and
-//! occupied cells, the world's changes, and each path's turning points.
+//! `Telemetry`: what a run tells its sink, beside keeping its events: every event, the map's
+//! digest and occupied cells, the world's changes, and each path's turning points.
 
-use super::Run;
 use crate::kernel::SimTime;
-use events::sink::Emitted;
+use crate::map::Map4D;
+use crate::world::activity::Activity;
+use crate::world::World;
+use events::sink::{Emitted, EventSink, NullSink, SinkError};
 use events::Event;
 
-impl Run<'_> {
-    /// A `MapDigest` event: the map's digest now, for replays to check against.
-    pub(super) fn log_digest(&mut self, t: SimTime) {
-        let (digest, cells_observed) = (self.map.digest(), self.map.observed_cells() as u64);
-        self.emit(Event::MapDigest { time: t, digest, cells_observed });
+/// A robot's stream: its events kept, and the items given to its sink.
+pub(super) struct Telemetry<'a> {
+    /// Where the robot's stream goes (nothing by default).
+    pub(super) sink: Box<dyn EventSink + Send + 'a>,
+    /// The first error of the sink (the run stops at the next step).
+    pub(super) sink_error: Option<SinkError>,
+    /// The name of the robot's stream.
+    name: String,
+    pub(super) events: Vec<Event>,
+    /// Items given to the sink so far.
+    pub(super) emitted: u64,
+    /// The object states last told (by `WorldChanged`), and the door's.
+    pub(super) world_states: Vec<u8>,
+    pub(super) door_open: Option<bool>,
+}
+
+impl Telemetry<'_> {
+    pub(super) fn new(name: String) -> Self {
+        Telemetry {
+            sink: Box::new(NullSink),
+            sink_error: None,
+            name,
+            events: Vec::new(),
+            emitted: 0,
+            world_states: Vec::new(),
+            door_open: None,
+        }
+    }
+
+    pub(super) fn enabled(&self) -> bool {
+        self.sink.enabled()
+    }
+
+    /// The map's occupied cells now, for the viewers.
+    pub(super) fn map_cells(&mut self, t: SimTime, map: &Map4D) {
         if self.sink.enabled() {
-            let geom = *self.map.geometry();
-            let cells = self.map.occupied_cells(t).into_iter().map(|(c, p)| (geom.center(c), p)).collect();
+            let geom = *map.geometry();
+            let cells = map.occupied_cells(t).into_iter().map(|(c, p)| (geom.center(c), p)).collect();
             self.send(Emitted::MapCells { time: t, size: geom.resolution, cells });
         }
     }
@@ -37,25 +69,25 @@ impl Run<'_> {
     }
 
     /// A `WorldChanged` event when an object's state or the door changed since the last.
-    pub(super) fn tell_world(&mut self, t: SimTime) {
-        let objects = self.world.file.objects_by_column();
+    pub(super) fn world_changes(&mut self, world: &World, activity: &Activity, t: SimTime) -> Option<Event> {
+        let objects = world.file.objects_by_column();
         let mut changed = Vec::new();
-        let first = self.world_states.is_empty();
-        if first {
+        if self.world_states.is_empty() {
             self.world_states = vec![u8::MAX; objects.len()];
         }
         for (c, o) in objects.iter().enumerate() {
-            let (state, _) = self.activity.state(c, t);
+            let (state, _) = activity.state(c, t);
             if self.world_states[c] != state {
                 self.world_states[c] = state;
                 changed.push(events::ObjectState { column: c as u32, name: o.name.clone(), state });
             }
         }
-        let door_open = self.activity.door_open(t);
+        let door_open = activity.door_open(t);
         if !changed.is_empty() || self.door_open != Some(door_open) {
             self.door_open = Some(door_open);
-            self.emit(Event::WorldChanged { time: t, changed, door_open });
+            return Some(Event::WorldChanged { time: t, changed, door_open });
         }
+        None
     }
 }
 
