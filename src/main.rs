@@ -9,7 +9,6 @@
 //! - `twin fremen eval`: score FreMEn orders on binary time series.
 //! - `twin bench`: the 4D map's speed and memory figures beside their baselines (`make bench`).
 
-mod bench;
 mod campaign_cmd;
 mod demo_cmd;
 mod fremen_cmd;
@@ -93,11 +92,11 @@ fn run(cli: Cli) -> Result<()> {
             if cfg!(debug_assertions) {
                 eprintln!("warning: a debug build; benchmark figures mean little (use make bench)");
             }
-            let f = bench::run(runs);
+            let f = study::bench::run(runs);
             if json {
                 println!("{}", serde_json::to_string(&f)?);
             } else {
-                bench::print_table(&f);
+                print!("{}", study::bench::table(&f));
             }
             Ok(())
         }

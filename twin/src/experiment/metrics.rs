@@ -20,8 +20,8 @@
 //!   objects, unseen surfaces): the referee's, with the truth.
 //!
 //! (Over 600 lines: each metric's definition is tested here on hand-built worlds whose answers
-//! are known, about 230 lines of tests beside some 570 of metrics; issue 18's Referee will take
-//! the census and Table I into their own modules.)
+//! are known, about 230 lines of tests beside some 570 of metrics. The `Referee` calls them;
+//! they stay together because the tests share the hand-built worlds.)
 
 use crate::kernel::SimTime;
 use crate::map::{CellState, GridGeometry};

@@ -405,7 +405,7 @@ impl<'a> Analysis<'a> {
     /// `report.md`.
     #[expect(
         clippy::too_many_lines,
-        reason = "the report's sections in reading order; to be split by section (issue 18)"
+        reason = "the report's sections in reading order, each a few lines of computed text"
     )]
     pub fn markdown(&self, title: &str, plots: &[(&str, &str)]) -> String {
         let mut m = String::new();
@@ -657,7 +657,7 @@ impl Aggregate<'_> {
 
     #[expect(
         clippy::too_many_lines,
-        reason = "the report's sections in reading order; to be split by section (issue 18)"
+        reason = "the report's sections in reading order, each a few lines of computed text"
     )]
     pub fn markdown(&self, title: &str, plots: &[(&str, &str)]) -> String {
         let mut m = String::new();

@@ -85,28 +85,6 @@ impl Scheduler {
         SimTime(s as i64 * self.slot_minutes as i64 * MINUTE_MS)
     }
 
-    /// Makes the day's schedule: `e_g(t)` is the Planner's E_G for a tour starting at `t`. With
-    /// `time_independent` (a map that does not change with the time planned for, SO's last
-    /// observed map) every slot's E_G is the same, so it is asked once.
-    pub fn plan_day<E>(
-        &mut self,
-        first: u32,
-        per_day: u32,
-        time_independent: bool,
-        mut e_g: impl FnMut(SimTime) -> Result<f64, E>,
-    ) -> Result<DaySchedule, E> {
-        let slots = self.allotted(first, per_day);
-        let mut values: Vec<f64> = Vec::with_capacity(slots.len());
-        for &s in &slots {
-            let v = match values.first() {
-                Some(&v) if time_independent => v,
-                _ => e_g(self.start_of(s))?,
-            };
-            values.push(v);
-        }
-        Ok(self.draw(slots, values))
-    }
-
     /// Draws the day's tours among `slots` (allotted, see [`Scheduler::allotted`]) whose E_G are
     /// `e_g`.
     pub fn draw(&mut self, slots: Vec<u32>, e_g: Vec<f64>) -> DaySchedule {

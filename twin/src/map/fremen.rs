@@ -144,10 +144,15 @@ impl Periods {
     }
 }
 
+/// `[map] periods` that do not parse.
+#[derive(Debug, thiserror::Error)]
+#[error("key `map.periods`: {0}")]
+pub struct PeriodsError(#[from] FremenError);
+
 impl TryFrom<String> for Periods {
-    type Error = String;
-    fn try_from(text: String) -> Result<Self, String> {
-        Periods::parse(&text).map_err(|e| format!("key `map.periods`: {e}"))
+    type Error = PeriodsError;
+    fn try_from(text: String) -> Result<Self, PeriodsError> {
+        Ok(Periods::parse(&text)?)
     }
 }
 

@@ -66,7 +66,11 @@ pub struct Referee<'a> {
 
 impl<'a> Referee<'a> {
     /// The referee of a robot of `cfg` in `world` over `activity`.
-    pub fn new(cfg: &crate::experiment::Config, world: &'a World, activity: &'a Activity) -> Result<Self, MapError> {
+    pub(crate) fn new(
+        cfg: &crate::experiment::Config,
+        world: &'a World,
+        activity: &'a Activity,
+    ) -> Result<Self, MapError> {
         let geom = cfg.map.geometry()?;
         let n = geom.len();
         let e = &cfg.experiment;

@@ -82,7 +82,7 @@ impl Robot {
     /// config's `allotted_every_slots`, docked at `home`, whose candidate locations are the
     /// 0.5 m cells of `building` (the static plan of the office, its prior, and the plan's
     /// corners), with its random streams (the Scheduler's, the sensor's noise).
-    pub fn new(
+    pub(crate) fn new(
         cfg: &crate::experiment::Config,
         strategy: Strategy,
         offset: u32,
@@ -153,7 +153,7 @@ impl Robot {
     }
 
     /// Its belief for `t`: the map predicted for `t` (ST) or last observed (SO).
-    pub fn believe(&mut self, t: SimTime) -> Result<(), MapError> {
+    pub(crate) fn believe(&mut self, t: SimTime) -> Result<(), MapError> {
         match self.strategy {
             Strategy::St => self.map.predict(t, &mut self.pred),
             Strategy::So => self.map.observed(&mut self.pred),
@@ -162,7 +162,7 @@ impl Robot {
 
     /// The plan for time `t` on its belief, and with `field` the E of every reachability cell
     /// (0 where p_reach = 0): the gain field.
-    pub fn plan(&mut self, t: SimTime, field: bool) -> Result<(Plan, Option<Vec<f32>>), MapError> {
+    pub(crate) fn plan(&mut self, t: SimTime, field: bool) -> Result<(Plan, Option<Vec<f32>>), MapError> {
         self.believe(t)?;
         let fov = &self.config.sensor.fov;
         let weights = match self.planner.gain {
@@ -191,7 +191,7 @@ impl Robot {
     /// At midnight, the Scheduler: E_G at the start of each slot allotted today (of `per_day`
     /// from `first`), and the day's tours drawn. SO plans on the last observed map, which does
     /// not depend on the time planned for: every slot's plan is the same, so it is made once.
-    pub fn schedule_day(&mut self, first: u32, per_day: u32) -> Result<DaySchedule, MapError> {
+    pub(crate) fn schedule_day(&mut self, first: u32, per_day: u32) -> Result<DaySchedule, MapError> {
         let slots = self.scheduler.allotted(first, per_day);
         let mut e_g: Vec<f64> = Vec::with_capacity(slots.len());
         for &s in &slots {
@@ -205,12 +205,12 @@ impl Robot {
     }
 
     /// Whether slot `s` is one of today's tours and the battery allows it.
-    pub fn wants_tour(&self, s: u32) -> bool {
+    pub(crate) fn wants_tour(&self, s: u32) -> bool {
         self.scheduler.is_tour(s) && self.battery.fraction() > 0.2
     }
 
     /// The Executioner's tour: `goals` to visit before `slot_end`.
-    pub fn begin_tour(&mut self, goals: &[[f64; 2]], slot_end: SimTime) {
+    pub(crate) fn begin_tour(&mut self, goals: &[[f64; 2]], slot_end: SimTime) {
         self.exec.begin(self.home, goals, slot_end);
     }
 
@@ -220,34 +220,34 @@ impl Robot {
     }
 
     /// Charged at the dock for `secs` seconds.
-    pub fn charge(&mut self, secs: f64) {
+    pub(crate) fn charge(&mut self, secs: f64) {
         self.battery.charge(self.config.charge_w, secs);
     }
 
     /// Battery drawn for `secs` seconds of work.
-    pub fn work(&mut self, secs: f64) {
+    pub(crate) fn work(&mut self, secs: f64) {
         self.battery.drain(self.config.draw_w, secs);
     }
 
     /// The path to goal `g` its navigation finds now (none: blocked).
-    pub fn path_to(&self, g: usize, t: SimTime, senses: &impl Senses) -> Option<Path> {
+    pub(crate) fn path_to(&self, g: usize, t: SimTime, senses: &impl Senses) -> Option<Path> {
         senses.obstacles(t, &self.config).path(self.pos, self.exec.goals()[g])
     }
 
     /// Goal `g` given up: a failed attempt in the reachability map.
-    pub fn give_up(&mut self, g: usize) {
+    pub(crate) fn give_up(&mut self, g: usize) {
         self.reach.record(self.exec.goals()[g], false);
         self.exec.done(g);
     }
 
     /// At goal `g`: a successful attempt in the reachability map.
-    pub fn arrive(&mut self, g: usize) {
+    pub(crate) fn arrive(&mut self, g: usize) {
         self.pos = self.exec.goals()[g];
         self.reach.record(self.pos, true);
     }
 
     /// A sweep at its position at `t`: the rays it folds in, and the ranges measured.
-    pub fn sweep(&mut self, t: SimTime, senses: &impl Senses) -> (Sweep, Vec<u16>) {
+    pub(crate) fn sweep(&mut self, t: SimTime, senses: &impl Senses) -> (Sweep, Vec<u16>) {
         let ranges = senses.depth(t, &self.config, self.pos, &self.eye.dirs, &mut self.eye.noise);
         let fov = &self.config.sensor.fov;
         let origin = self.config.sensor.origin(self.pos);
@@ -260,7 +260,7 @@ impl Robot {
     /// observable gain, the cells the last plan expected the sweep to see (in view on the plan's
     /// information map, resolved or not) and those it resolved are counted; with the paper's,
     /// nothing reads them, and they are not kept.
-    pub fn integrate(
+    pub(crate) fn integrate(
         &mut self,
         sweep: &Sweep,
         mut watch: impl FnMut(usize, bool, f32),
@@ -284,23 +284,23 @@ impl Robot {
     }
 
     /// Goal `g` done.
-    pub fn done(&mut self, g: usize) {
+    pub(crate) fn done(&mut self, g: usize) {
         self.exec.done(g);
     }
 
     /// What the Executioner says to do next at `t`.
-    pub fn next(&mut self, t: SimTime, senses: &impl Senses) -> Next {
+    pub(crate) fn next(&mut self, t: SimTime, senses: &impl Senses) -> Next {
         let nav = senses.obstacles(t, &self.config);
         self.exec.next(t, self.pos, self.home, &nav, &self.config)
     }
 
     /// Slot idle until `slot_end`.
-    pub fn idle(&mut self, slot_end: SimTime) {
+    pub(crate) fn idle(&mut self, slot_end: SimTime) {
         self.exec.idle(slot_end);
     }
 
     /// Back at its dock.
-    pub fn dock(&mut self) {
+    pub(crate) fn dock(&mut self) {
         self.pos = self.home;
     }
 }

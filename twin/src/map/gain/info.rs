@@ -2,7 +2,6 @@
 //! (round(I · 2^31)), with a bit for the cells that stop rays.
 
 use crate::map::fremen::{information, P_MAX, P_MIN};
-use crate::map::geometry::GridGeometry;
 use serde::{Deserialize, Serialize};
 
 /// The fixed point of the information map: a cell holds round(I · 2^31).
@@ -27,24 +26,6 @@ pub struct InfoMap {
 }
 
 impl InfoMap {
-    /// Keeps the information of the cells of `geom` (linear index) for which `keep` holds, and
-    /// sets the others' to zero; which cells stop rays does not change.
-    pub fn keep_only(&mut self, geom: &GridGeometry, keep: impl Fn(usize) -> bool) {
-        let [nx, ny, nz] = geom.dims.map(|d| d as usize);
-        for z in 0..nz {
-            for y in 0..ny {
-                for x in 0..nx {
-                    if !keep(x + nx * (y + ny * z)) {
-                        let at = self.at(x, y, z);
-                        if let Some(c) = self.cells.get_mut(at) {
-                            *c &= STOP;
-                        }
-                    }
-                }
-            }
-        }
-    }
-
     /// Index in the padded grid of real cell (x, y, z).
     #[inline]
     pub(super) fn at(&self, x: usize, y: usize, z: usize) -> usize {

@@ -26,40 +26,15 @@ impl Map4D {
             2 => self.predict_with::<2>(out, cos_t, sin_t),
             3 => self.predict_with::<3>(out, cos_t, sin_t),
             4 => self.predict_with::<4>(out, cos_t, sin_t),
-            _ => self.predict_generic(out, cos_t, sin_t),
+            _ => self.predict_with::<ANY_ORDER>(out, cos_t, sin_t),
         }
         Ok(())
     }
 
+    /// The prediction of every row at order `N` (a constant, so that the components' loop is
+    /// unrolled for orders 0 to 4), or at the map's order when `N` is [`ANY_ORDER`]: one body.
     fn predict_with<const N: usize>(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
-        self.for_each_row(|block, l0, start, w| {
-            let row = &mut out[start..start + w];
-            let Some(b) = block else {
-                row.fill(0.5);
-                return;
-            };
-            let Some(pr) = &b.pred else {
-                for (dx, o) in row.iter_mut().enumerate() {
-                    *o = P_OF_STATE[b.state[l0 + dx] as usize];
-                }
-                return;
-            };
-            for (dx, o) in row.iter_mut().enumerate() {
-                let l = l0 + dx;
-                let mut v = pr.alpha0[l];
-                for i in 0..N {
-                    let j = i * BLOCK_CELLS + l;
-                    let c = pr.comp[j] as usize;
-                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
-                }
-                // A never-observed cell of an allocated block has α0 = 0.5 and no components.
-                *o = v.clamp(P_MIN as f32, P_MAX as f32);
-            }
-        });
-    }
-
-    fn predict_generic(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
-        let n = self.order;
+        let n = if N == ANY_ORDER { self.order } else { N };
         self.for_each_row(|block, l0, start, w| {
             let row = &mut out[start..start + w];
             let Some(b) = block else {
@@ -80,8 +55,12 @@ impl Map4D {
                     let c = pr.comp[j] as usize;
                     v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
                 }
+                // A never-observed cell of an allocated block has α0 = 0.5 and no components.
                 *o = v.clamp(P_MIN as f32, P_MAX as f32);
             }
         });
     }
 }
+
+/// `predict_with`'s order taken from the map at run time (orders above 4).
+const ANY_ORDER: usize = usize::MAX;

@@ -24,6 +24,10 @@
 //! (Over 600 lines: the plan file's parser with an error for each key, the folder checks of
 //! complete runs and the aggregate share the plan's types; the engines are the command line's.)
 
+pub mod ablations;
+
+pub use ablations::{ablations, Variant};
+
 use crate::experiment::aggregate::{claims, lifelong, Claim, SeedFigures};
 use crate::experiment::Config;
 use serde::{Deserialize, Serialize};
@@ -186,10 +190,7 @@ impl Plan {
     }
 
     /// [`Plan::load`] of `text` (`file` names it; `base_dir` is where its `base` is looked for).
-    #[expect(
-        clippy::too_many_lines,
-        reason = "the plan file's keys checked in order, each with its own error; to be split with the study layer (issue 18)"
-    )]
+    #[expect(clippy::too_many_lines, reason = "the plan file's keys checked in order, each with its own error")]
     pub fn parse(text: &str, file: &str, name: &str, base_dir: &Path) -> Result<Plan, CampaignError> {
         let raw: RawCampaign = toml::from_str(text).map_err(|e| file_err(file, toml_line(&e, text)))?;
         let seeds = parse_seeds(&raw.seeds, file)?;

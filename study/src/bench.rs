@@ -1,7 +1,8 @@
 //! `twin bench`: the speed and memory figures of the 4D map, each beside a straightforward
 //! baseline run in the same process, so every figure is also a ratio. Each time is the median of
-//! repeated runs. Wall-clock time is measured here, in the command-line program, never in the
-//! library.
+//! repeated runs. Wall-clock time is measured here, in the study layer, never in the library.
+//! Three parts, run in turn: the map's kernels (memory, predict, integrate, gain), the office's
+//! ground truth and sensor, the Planner in the office.
 
 use serde::Serialize;
 use std::time::Instant;
@@ -119,15 +120,122 @@ fn full_map(cfg: &MapConfig, sweeps: usize) -> Map4D {
     m
 }
 
-#[expect(
-    clippy::too_many_lines,
-    reason = "every benchmark side by side in one run, in the order it prints; to be moved into the library (issue 18)"
-)]
+/// Every figure, the three parts side by side in one run (`runs` repetitions each, at least 3).
 pub fn run(runs: usize) -> Figures {
+    let runs = runs.max(3);
+    let m = map_part(runs);
+    let o = office_part(runs);
+    let p = planning_part(runs);
+    Figures {
+        plan_ms: p.plan_ms,
+        plan_naive_ms: p.plan_naive_ms,
+        plan_candidates: p.plan_candidates,
+        schedule_ms: p.schedule_ms,
+        schedule_walked_ms: p.schedule_walked_ms,
+        truth_ms: o.truth_ms,
+        visible_ms: o.visible_ms,
+        run_truth_ms: o.run_truth_ms,
+        run_truth_scenes: o.run_truth_scenes,
+        sweep_ms: o.sweep_ms,
+        sweep_rays: o.sweep_rays,
+        predict_ms: m.predict_ms,
+        predict_naive_ms: m.predict_naive_ms,
+        integrate_ms: m.integrate_ms,
+        integrate_naive_ms: m.integrate_naive_ms,
+        integrate_1thread_ms: m.integrate_1thread_ms,
+        integrate_all_mixed_ms: m.integrate_all_mixed_ms,
+        integrate_threads: m.integrate_threads,
+        integrate_rays: m.integrate_rays,
+        gain_ms: m.gain_ms,
+        gain_naive_ms: m.gain_naive_ms,
+        gain_naive_rays: m.gain_naive_rays,
+        gain_tree_nodes: m.gain_tree_nodes,
+        info_map_ms: m.info_map_ms,
+        bytes_per_observed_cell: m.bytes_per_observed_cell,
+        bytes_per_unobserved_cell: m.bytes_per_unobserved_cell,
+        bytes_per_observed_cell_naive: m.bytes_per_observed_cell_naive,
+        bytes_per_observed_cell_all_mixed: m.bytes_per_observed_cell_all_mixed,
+        learned_observed_cells: m.learned_observed_cells,
+        learned_mixed_cells: m.learned_mixed_cells,
+        all_mixed_fraction: m.all_mixed_fraction,
+        cells: m.cells,
+        candidates: m.candidates,
+        order: m.order,
+        runs,
+    }
+}
+
+/// The map's kernels' figures.
+struct MapPart {
+    predict_ms: f64,
+    predict_naive_ms: f64,
+    integrate_ms: f64,
+    integrate_naive_ms: f64,
+    integrate_1thread_ms: f64,
+    integrate_all_mixed_ms: f64,
+    integrate_threads: usize,
+    integrate_rays: usize,
+    gain_ms: f64,
+    gain_naive_ms: f64,
+    gain_naive_rays: usize,
+    gain_tree_nodes: usize,
+    info_map_ms: f64,
+    bytes_per_observed_cell: f64,
+    bytes_per_unobserved_cell: f64,
+    bytes_per_observed_cell_naive: f64,
+    bytes_per_observed_cell_all_mixed: f64,
+    learned_observed_cells: usize,
+    learned_mixed_cells: usize,
+    all_mixed_fraction: f64,
+    cells: usize,
+    candidates: usize,
+    order: usize,
+}
+
+/// The office's ground truth and sensor.
+struct OfficePart {
+    truth_ms: f64,
+    visible_ms: f64,
+    run_truth_ms: f64,
+    run_truth_scenes: u64,
+    sweep_ms: f64,
+    sweep_rays: usize,
+}
+
+/// The Planner in the office.
+struct PlanningPart {
+    plan_ms: f64,
+    plan_naive_ms: f64,
+    plan_candidates: usize,
+    schedule_ms: f64,
+    schedule_walked_ms: f64,
+}
+
+/// The built-in office and its real week, as a run reads them.
+fn office() -> (twin::world::World, twin::world::activity::Activity) {
+    let world = twin::world::World::builtin();
+    let seeds = twin::kernel::Seeds::new(1);
+    let activity = twin::world::activity::Activity::parse_ww(
+        twin::world::activity::WITHAM_JULY_TEXT,
+        "witham-july",
+        &world.file,
+        &mut seeds.stream(twin::kernel::streams::ACTIVITY),
+    )
+    .expect("the built-in week");
+    (world, activity)
+}
+
+/// The gain's baseline rays: 360 × 91 directions.
+fn gain_naive_dirs() -> Vec<[f64; 3]> {
+    FieldOfView::band_90().directions(360, 91)
+}
+
+/// Memory, predict, integrate and gain of the deployment-sized map.
+#[expect(clippy::too_many_lines, reason = "the map's kernels each beside its baseline, in the order printed")]
+fn map_part(runs: usize) -> MapPart {
     let cfg = MapConfig::default();
     let geom = cfg.geometry().expect("default geometry");
     let n = geom.len();
-    let runs = runs.max(3);
 
     // Two maps of the deployment's size: `learned`, the demo room observed from its six stops
     // every two hours for three days (what a robot's map looks like: most cells seen in one
@@ -209,23 +317,45 @@ pub fn run(runs: usize) -> Figures {
         let x = 5.0 + (i % 5) as f64 * 0.5;
         std::hint::black_box(tree.gain(&info, [x, 6.0, fov.height]).expect("the tree's own map"));
     });
-    let gdirs = fov.directions(360, 91);
+    let gdirs = gain_naive_dirs();
     let mut stamp = Vec::new();
     let gain_naive_ms = time_ms(runs, |i| {
         let x = 5.0 + (i % 5) as f64 * 0.5;
         std::hint::black_box(gain_naive(&geom, &out, &fov, &gdirs, [x, 6.0, fov.height], &mut stamp, i as u32 + 1));
     });
 
+    MapPart {
+        predict_ms,
+        predict_naive_ms,
+        integrate_ms,
+        integrate_naive_ms,
+        integrate_1thread_ms,
+        integrate_all_mixed_ms,
+        integrate_threads,
+        integrate_rays: sweep.rays.len(),
+        gain_ms,
+        gain_naive_ms,
+        gain_naive_rays: gdirs.len(),
+        gain_tree_nodes: tree.len(),
+        info_map_ms,
+        bytes_per_observed_cell,
+        bytes_per_unobserved_cell,
+        bytes_per_observed_cell_naive,
+        bytes_per_observed_cell_all_mixed,
+        learned_observed_cells: learned.observed_cells(),
+        learned_mixed_cells: learned.mixed_cells(),
+        all_mixed_fraction: full.mixed_cells() as f64 / n as f64,
+        cells: n,
+        candidates: k,
+        order: full.order(),
+    }
+}
+
+/// The office's ground truth (of the grid, the visible truth, a whole run's) and one sweep.
+fn office_part(runs: usize) -> OfficePart {
     // The office world: ground truth of the whole grid, and a synthetic 100,000-ray sweep.
-    let world = twin::world::World::builtin();
+    let (world, activity) = office();
     let seeds = twin::kernel::Seeds::new(1);
-    let activity = twin::world::activity::Activity::parse_ww(
-        twin::world::activity::WITHAM_JULY_TEXT,
-        "witham-july",
-        &world.file,
-        &mut seeds.stream(twin::kernel::streams::ACTIVITY),
-    )
-    .expect("the built-in week");
     let office_geom = twin::map::GridGeometry::new([-5.5, 1.0, -0.1], 0.1, [160, 120, 30]).unwrap();
     let busy = SimTime(24 * HOUR_MS + 11 * HOUR_MS);
     let mut truth = Vec::new();
@@ -273,6 +403,15 @@ pub fn run(runs: usize) -> Figures {
         std::hint::black_box(sensor.sweep(&scene, [4.5, 6.5], busy, &sdirs, &mut srng));
     });
 
+    OfficePart { truth_ms, visible_ms, run_truth_ms, run_truth_scenes: run_scenes, sweep_ms, sweep_rays: sdirs.len() }
+}
+
+/// A plan and a day's schedule in the office, beside the plan with every gain cast ray by ray.
+fn planning_part(runs: usize) -> PlanningPart {
+    let (world, activity) = office();
+    let seeds = twin::kernel::Seeds::new(1);
+    let sensor = twin::world::DepthSensor::default();
+    let gdirs = gain_naive_dirs();
     // Planning in the office: a map from 60 sweeps at random free locations and times, then one
     // plan (predict, information map, E of every candidate, greedy choice), and a day's schedule
     // (48 plans). Baseline: the same plan with every candidate's gain cast ray by ray.
@@ -329,50 +468,18 @@ pub fn run(runs: usize) -> Figures {
         std::hint::black_box(planner.plan_naive(&omap_geom, &opred, &sensor.fov, &gdirs, &reach));
     });
 
-    Figures {
-        plan_ms,
-        plan_naive_ms,
-        plan_candidates: free.len(),
-        schedule_ms,
-        schedule_walked_ms,
-        truth_ms,
-        visible_ms,
-        run_truth_ms,
-        run_truth_scenes: run_scenes,
-        sweep_ms,
-        sweep_rays: sdirs.len(),
-        predict_ms,
-        predict_naive_ms,
-        integrate_ms,
-        integrate_naive_ms,
-        integrate_1thread_ms,
-        integrate_all_mixed_ms,
-        integrate_threads,
-        integrate_rays: sweep.rays.len(),
-        gain_ms,
-        gain_naive_ms,
-        gain_naive_rays: gdirs.len(),
-        gain_tree_nodes: tree.len(),
-        info_map_ms,
-        bytes_per_observed_cell,
-        bytes_per_unobserved_cell,
-        bytes_per_observed_cell_naive,
-        bytes_per_observed_cell_all_mixed,
-        learned_observed_cells: learned.observed_cells(),
-        learned_mixed_cells: learned.mixed_cells(),
-        all_mixed_fraction: full.mixed_cells() as f64 / n as f64,
-        cells: n,
-        candidates: k,
-        order: full.order(),
-        runs,
-    }
+    PlanningPart { plan_ms, plan_naive_ms, plan_candidates: free.len(), schedule_ms, schedule_walked_ms }
 }
 
-pub fn print_table(f: &Figures) {
+/// The figures as a Markdown table, each beside its baseline and the ratio.
+pub fn table(f: &Figures) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
     let ratio = |a: f64, b: f64| if a > 0.0 { b / a } else { f64::NAN };
-    println!("| figure | ours | baseline | baseline / ours | target |");
-    println!("|---|---:|---:|---:|---:|");
-    println!(
+    writeln!(out, "| figure | ours | baseline | baseline / ours | target |").expect("a String takes any text");
+    writeln!(out, "|---|---:|---:|---:|---:|").expect("a String takes any text");
+    writeln!(
+        out,
         "| predict, {} cells, order {}, {} candidates (ms) | {:.3} | {:.3} | {:.1}× | ≤ 2 |",
         f.cells,
         f.order,
@@ -380,75 +487,99 @@ pub fn print_table(f: &Figures) {
         f.predict_ms,
         f.predict_naive_ms,
         ratio(f.predict_ms, f.predict_naive_ms)
-    );
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(
+        out,
         "| integrate, one sweep of {} rays into the learned room, {} threads (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
         f.integrate_rays,
         f.integrate_threads,
         f.integrate_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_ms, f.integrate_naive_ms)
-    );
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(
+        out,
         "| integrate, the same on one thread (ms) | {:.3} | {:.3} | {:.1}× | |",
         f.integrate_1thread_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_1thread_ms, f.integrate_naive_ms)
-    );
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(
+        out,
         "| integrate, the same into a map of cells all seen in both states (ms) | {:.3} | {:.3} | {:.1}× | |",
         f.integrate_all_mixed_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_all_mixed_ms, f.integrate_naive_ms)
-    );
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(
+        out,
         "| gain, one location ({} tree nodes; baseline {} rays) (ms) | {:.4} | {:.3} | {:.1}× | ≤ 0.3 |",
         f.gain_tree_nodes,
         f.gain_naive_rays,
         f.gain_ms,
         f.gain_naive_ms,
         ratio(f.gain_ms, f.gain_naive_ms)
-    );
-    println!("| information map of a predicted grid, once per plan (ms) | {:.3} | | | |", f.info_map_ms);
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(out, "| information map of a predicted grid, once per plan (ms) | {:.3} | | | |", f.info_map_ms)
+        .expect("a String takes any text");
+    writeln!(
+        out,
         "| bytes per observed cell, learned room ({} cells, {} seen in both states) | {:.1} | {:.1} | {:.1}× | ≤ 200 |",
         f.learned_observed_cells,
         f.learned_mixed_cells,
         f.bytes_per_observed_cell,
         f.bytes_per_observed_cell_naive,
         ratio(f.bytes_per_observed_cell, f.bytes_per_observed_cell_naive)
-    );
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(
+        out,
         "| bytes per observed cell, {:.1} % of cells seen in both states | {:.1} | {:.1} | {:.1}× | |",
         100.0 * f.all_mixed_fraction,
         f.bytes_per_observed_cell_all_mixed,
         f.bytes_per_observed_cell_naive,
         ratio(f.bytes_per_observed_cell_all_mixed, f.bytes_per_observed_cell_naive)
-    );
-    println!("| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell);
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(out, "| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell)
+        .expect("a String takes any text");
+    writeln!(out, 
         "| one plan, {} candidates of the office ({} threads; baseline: one thread, rays cast one by one) (ms) | {:.1} | {:.0} | {:.0}× | ≤ 50 |",
         f.plan_candidates,
         twin::host::worker_threads(),
         f.plan_ms,
         f.plan_naive_ms,
         ratio(f.plan_ms, f.plan_naive_ms)
-    );
-    println!(
+    ).expect("a String takes any text");
+    writeln!(out, 
         "| a day's schedule, 48 plans, the walks kept from plan to plan (baseline: every gain walked) (ms) | {:.0} | {:.0} | {:.1}× | ≤ 2000 |",
         f.schedule_ms,
         f.schedule_walked_ms,
         ratio(f.schedule_ms, f.schedule_walked_ms)
-    );
-    println!("| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms);
-    println!(
+    ).expect("a String takes any text");
+    writeln!(out, "| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms)
+        .expect("a String takes any text");
+    writeln!(
+        out,
         "| visible truth of one scene (voxelized, then free and surface cells) (ms) | {:.3} | | | |",
         f.visible_ms
-    );
-    println!(
+    )
+    .expect("a String takes any text");
+    writeln!(out, 
         "| the whole ground truth of a 5-day run after it: dynamic cells over 480 slots and both maps scored on their common cells ({} scenes voxelized) (ms) | {:.0} | | | ≤ 6000 |",
         f.run_truth_scenes, f.run_truth_ms
-    );
-    println!("| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |", f.sweep_rays, f.sweep_ms);
-    println!("(median of {} runs each; release build)", f.runs);
+    ).expect("a String takes any text");
+    writeln!(
+        out,
+        "| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |",
+        f.sweep_rays, f.sweep_ms
+    )
+    .expect("a String takes any text");
+    writeln!(out, "(median of {} runs each; release build)", f.runs).expect("a String takes any text");
+    out
 }

@@ -1,0 +1,387 @@
+//! One run into its folder: its whole config (`config.toml`), its logs (the MCAP log and the
+//! Rerun recording, fed as the robots go), the journal of their stream and the checkpoints at
+//! every midnight, `--resume` from them, the report with its figures and plots, each robot's
+//! events and map, and `timings.json` (written last: the run is whole).
+
+use crate::Logs;
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::Path;
+use std::time::Instant;
+use twin::experiment::aggregate::SeedFigures;
+use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, CHECKPOINT, JOURNAL};
+use twin::experiment::report::Analysis;
+use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
+use twin::world::World;
+
+/// A finished run: its figures, its wall time, and what it prints.
+pub struct Done {
+    pub figures: SeedFigures,
+    pub wall_s: f64,
+    pub title: String,
+    /// Its conditions, a line per day and per robot.
+    pub lines: Vec<String>,
+}
+
+/// How one run is made.
+#[derive(Clone, Copy)]
+pub struct RunOpts<'a> {
+    pub strategies: &'a [Strategy],
+    pub logs: Logs,
+    pub view_stride: usize,
+    /// No progress bar, no per-run summary lines.
+    pub quiet: bool,
+}
+
+/// One run (one seed) into `out`: its report, and with `logs` its MCAP log, Rerun recording,
+/// event files and maps. Its figures and its wall time.
+pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<Done> {
+    run_one_from(cfg, out, opts, None)
+}
+
+/// A stopped run to go on from: its last checkpoint, and the items of its stream before it.
+pub struct Resumed {
+    pub checkpoint: Checkpoint,
+    pub items: Vec<(String, events::sink::Emitted)>,
+}
+
+/// Reads the checkpoint of the run in `dir` (and its journal, for a run with logs).
+pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
+    let checkpoint = twin::experiment::checkpoint::read(&dir.join(CHECKPOINT))?;
+    let config_path = dir.join("config.toml");
+    let on_disk =
+        std::fs::read_to_string(&config_path).with_context(|| format!("{}: cannot read", config_path.display()))?;
+    if on_disk != checkpoint.config {
+        bail!("{}: not the configuration of {}", config_path.display(), dir.join(CHECKPOINT).display());
+    }
+    let cfg = Config::parse(&checkpoint.config, &config_path.display().to_string())?;
+    let logs = Logs::from_name(&checkpoint.logs).unwrap_or(Logs::All);
+    let items = if logs.any() {
+        twin::experiment::checkpoint::read_journal(&dir.join(JOURNAL), checkpoint.items)?
+    } else {
+        Vec::new()
+    };
+    let strategies: Vec<Strategy> =
+        checkpoint.robots.iter().map(|(n, _)| if n == "so" { Strategy::So } else { Strategy::St }).collect();
+    let opts = RunOptsOwned { strategies, logs, view_stride: checkpoint.view_stride as usize };
+    Ok((cfg, opts, Resumed { checkpoint, items }))
+}
+
+/// [`RunOpts`] that own their strategies (a resumed run's, from its checkpoint).
+pub struct RunOptsOwned {
+    pub strategies: Vec<Strategy>,
+    pub logs: Logs,
+    pub view_stride: usize,
+}
+
+/// `twin run --resume DIR`: the run in `dir` goes on from its last checkpoint.
+pub fn resume(dir: &Path) -> Result<f64> {
+    resume_from(dir, read_resumed(dir)?)
+}
+
+/// [`resume`] of what [`read_resumed`] read from `dir`.
+pub fn resume_from(dir: &Path, (cfg, o, resumed): (Config, RunOptsOwned, Resumed)) -> Result<f64> {
+    eprintln!(
+        "{}: resuming at the start of day {} ({} items of its stream given again to its logs)",
+        dir.display(),
+        resumed.checkpoint.day + 1,
+        resumed.items.len()
+    );
+    let opts = RunOpts { strategies: &o.strategies, logs: o.logs, view_stride: o.view_stride, quiet: false };
+    Ok(run_one_from(&cfg, dir, &opts, Some(resumed))?.wall_s)
+}
+
+/// [`run_one`], or going on from a checkpoint.
+pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Resumed>) -> Result<Done> {
+    let wall = Instant::now();
+    let world = World::new(cfg.world_file()?);
+    let activity = cfg.activity(&world)?;
+    let bar = ProgressBar::new(1);
+    if std::io::stderr().is_terminal() && !opts.quiet {
+        bar.set_style(
+            ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} slots ({eta} left)").unwrap(),
+        );
+    } else {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    // The run's whole configuration, every key (what `twin run --config` takes back).
+    let config_path = out.join("config.toml");
+    std::fs::write(&config_path, twin::campaign::config_text(cfg))
+        .with_context(|| format!("{}: cannot write", config_path.display()))?;
+    let progress = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let results = simulate(cfg, &world, &activity, out, opts, resumed, &progress)?;
+    bar.finish_and_clear();
+    let run_s = wall.elapsed().as_secs_f64();
+
+    let analysis = Analysis::new(&results, cfg, &world.file.office.name);
+    let plots = crate::plots::run_plots(&results, &analysis, cfg, &world, &activity, out)?;
+    let title = format!(
+        "{}: {} day{}, seed {}",
+        world.file.office.name,
+        cfg.experiment.days,
+        if cfg.experiment.days == 1 { "" } else { "s" },
+        cfg.experiment.seed
+    );
+    analysis.write(out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    if opts.logs.any() {
+        // Each robot's events and map, side by side.
+        std::thread::scope(|scope| -> Result<()> {
+            let jobs: Vec<_> = results
+                .iter()
+                .map(|r| {
+                    scope.spawn(move || -> Result<()> {
+                        let tag = r.strategy.name().to_lowercase();
+                        let events = out.join(format!("events_{tag}.json"));
+                        std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
+                            .with_context(|| format!("{}: cannot write", events.display()))?;
+                        if let Some(map) = &r.map {
+                            twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
+                        }
+                        Ok(())
+                    })
+                })
+                .collect();
+            for j in jobs {
+                j.join().expect("a writer thread panicked")?;
+            }
+            Ok(())
+        })?;
+    }
+    if !viewers::fonts_found() && !opts.quiet {
+        eprintln!("note: no DejaVu Sans font found; the plots have no text");
+    }
+    // The run is over: its checkpoint and journal go (timings.json, written last, says it is whole).
+    for f in [CHECKPOINT, JOURNAL] {
+        let p = out.join(f);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("{}: cannot remove", p.display()))?;
+        }
+    }
+    let total_s = wall.elapsed().as_secs_f64();
+    write_timings(out, &[("experiment_s", run_s), ("wall_s", total_s)])?;
+    let lines = summary_lines(&title, &analysis, &results);
+    Ok(Done { figures: analysis.figures.clone(), wall_s: total_s, title, lines })
+}
+
+/// Both robots run into the logs `opts` asks for (the journal of their stream first, then the
+/// MCAP log and the Rerun recording, fed as the robots go), with a checkpoint at every midnight;
+/// from `resumed`'s, the logs given again what they took before it.
+fn simulate(
+    cfg: &Config,
+    world: &World,
+    activity: &twin::world::activity::Activity,
+    out: &Path,
+    opts: &RunOpts,
+    resumed: Option<Resumed>,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Vec<twin::experiment::StrategyResult>> {
+    // The run's two sinks, fed as the robots go: the MCAP log and the Rerun recording.
+    let mcap_path = out.join("run.mcap");
+    Ok(if cfg.experiment.shared_map {
+        if opts.logs.any() {
+            bail!("experiment.shared_map: a run with one shared map writes no logs (give --logs none)");
+        }
+        if opts.strategies.len() != 2 {
+            bail!("experiment.shared_map: needs both strategies");
+        }
+        twin::experiment::run_shared(cfg, world, activity, progress)?
+    } else if opts.logs.any() {
+        // The journal of the stream (for a resume) goes first: then the logs.
+        let items = resumed.as_ref().map_or(&[][..], |r| &r.items[..]);
+        let mut journal = Journal::create(out, items)?;
+        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, Some(&journal));
+        let mut mcap = open_mcap(&mcap_path, cfg, world, opts.view_stride)?;
+        #[cfg(feature = "rerun")]
+        let mut rrd = match opts.logs.rerun() {
+            true => Some(open_rerun(&out.join("run.rrd"), cfg, world, activity, opts.view_stride)?),
+            false => None,
+        };
+        #[cfg_attr(not(feature = "rerun"), allow(unused_mut))]
+        let mut sinks: Vec<&mut dyn events::sink::EventSink> = vec![&mut mcap];
+        #[cfg(feature = "rerun")]
+        if let Some(r) = rrd.as_mut() {
+            sinks.push(r);
+        }
+        // A resumed run: its logs are given again what they took before the checkpoint.
+        let mut logs = events::sink::Fanout(sinks);
+        for (robot, item) in items {
+            events::sink::EventSink::emit(&mut logs, robot, item.clone())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+        }
+        let events::sink::Fanout(mut sinks) = logs;
+        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
+        let control = RunControl { checkpoint: Some(&hook), resume: resumed.map(|r| states_of(r.checkpoint)) };
+        sinks.insert(0, &mut journal);
+        let results = run_experiment_with(
+            cfg,
+            world,
+            activity,
+            opts.strategies,
+            progress,
+            &mut events::sink::Fanout(sinks),
+            &control,
+        )?;
+        if !journal.skipped.is_empty() {
+            eprintln!(
+                "warning: no checkpoint at the midnights starting days {:?} (the stream was past them)",
+                journal.skipped
+            );
+        }
+        journal.finish()?;
+        report_checkpoint_error(&collector);
+        mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
+        #[cfg(feature = "rerun")]
+        if let Some(r) = rrd {
+            r.finish()?;
+        }
+        results
+    } else {
+        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, None);
+        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
+        let control = RunControl { checkpoint: Some(&hook), resume: resumed.map(|r| states_of(r.checkpoint)) };
+        let results = run_experiment_with(
+            cfg,
+            world,
+            activity,
+            opts.strategies,
+            progress,
+            &mut events::sink::NullSink,
+            &control,
+        )?;
+        report_checkpoint_error(&collector);
+        results
+    })
+}
+
+/// What a run prints when it is over: its title, its conditions, a line per day and per robot.
+fn summary_lines(title: &str, analysis: &Analysis, results: &[twin::experiment::StrategyResult]) -> Vec<String> {
+    let mut lines = Vec::new();
+    lines.push(title.to_string());
+    lines.push(analysis.conditions.line());
+    for d in analysis.day_rows() {
+        let pct =
+            |v: Option<f64>| v.filter(|v| v.is_finite()).map_or("–".to_string(), |v| format!("{:.2} %", 100.0 * v));
+        lines.push(format!(
+            "day {}: error ST {} SO {} (dynamic cells ST {} SO {}), changes per tour ST {} SO {}",
+            d.day,
+            pct(d.st.map(|x| x.error)),
+            pct(d.so.map(|x| x.error)),
+            pct(d.st.map(|x| x.error_dynamic)),
+            pct(d.so.map(|x| x.error_dynamic)),
+            d.st.map_or("–".into(), |x| format!("{:.0}", x.changes_per_tour)),
+            d.so.map_or("–".into(), |x| format!("{:.0}", x.changes_per_tour))
+        ));
+    }
+    for r in results {
+        let s = &r.summary;
+        lines.push(format!(
+            "{}: {} tours, {} sweeps, {} goals blocked ({} failed), {} cells observed, {} periodic; map {:.1} MB",
+            r.strategy.name(),
+            s.tours,
+            s.sweeps,
+            s.blocked,
+            s.failed_goals,
+            s.cells_observed,
+            s.periodic_cells,
+            s.map_bytes as f64 / 1e6,
+        ));
+    }
+    lines
+}
+
+pub(crate) fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {
+    let map: serde_json::Map<String, serde_json::Value> =
+        figures.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
+    let p = dir.join("timings.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&map)?).with_context(|| format!("{}: cannot write", p.display()))
+}
+
+fn robot_names(strategies: &[Strategy]) -> Vec<String> {
+    strategies.iter().map(|s| s.name().to_lowercase()).collect()
+}
+
+/// What every checkpoint of a run shares.
+fn base_checkpoint(cfg: &Config, opts: &RunOpts) -> Checkpoint {
+    Checkpoint {
+        program: twin::experiment::checkpoint::PROGRAM.into(),
+        config: twin::campaign::config_text(cfg),
+        logs: opts.logs.name().into(),
+        view_stride: opts.view_stride as u64,
+        day: 0,
+        items: 0,
+        robots: Vec::new(),
+    }
+}
+
+fn states_of(c: Checkpoint) -> Vec<Vec<u8>> {
+    c.robots.into_iter().map(|(_, s)| s).collect()
+}
+
+fn report_checkpoint_error(c: &Collector) {
+    if let Some(e) = c.error.lock().expect("the error").as_ref() {
+        eprintln!("warning: a checkpoint could not be written ({e}); the run itself is whole");
+    }
+}
+
+/// Every `stride`-th point where a logged sweep's rays hit (for viewers; the log keeps them all).
+pub fn sweep_points(fov: twin::map::FieldOfView, stride: usize) -> viewers::mcap_sink::SweepPoints {
+    let mut decoder = twin::world::SweepDecoder::new(fov);
+    Box::new(move |sweep: &events::SweepData| {
+        decoder.rays(sweep).iter().filter(|r| r.hit).step_by(stride.max(1)).map(|r| r.end).collect()
+    })
+}
+
+type McapSink = viewers::mcap_sink::McapSink<std::io::BufWriter<std::fs::File>>;
+
+/// Opens `run.mcap`, with the configuration a replay needs.
+fn open_mcap(mcap_path: &Path, cfg: &Config, world: &World, view_stride: usize) -> Result<McapSink> {
+    let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
+    let mut log = events::mcap_log::McapLog::create(mcap_path)?;
+    let header = twin::replay::RecordingHeader::of(cfg);
+    log.write_metadata(twin::replay::HEADER, header.to_metadata())?;
+    let fov = cfg.robot.sensor.fov;
+    Ok(viewers::mcap_sink::McapSink::new(log, world.file.office.dock, points(fov)))
+}
+
+/// Opens `run.rrd`, with the office: its static part, and its objects at every slot.
+#[cfg(feature = "rerun")]
+fn open_rerun(
+    rrd_path: &Path,
+    cfg: &Config,
+    world: &World,
+    activity: &twin::world::activity::Activity,
+    view_stride: usize,
+) -> Result<viewers::rerun_sink::RerunSink> {
+    use viewers::rerun_sink::{RerunRecording, RerunSink};
+    let points = |fov| (view_stride > 0).then(|| sweep_points(fov, view_stride));
+    let fov = cfg.robot.sensor.fov;
+    let o = &world.file.office;
+    let frame = viewers::blueprint::Frame {
+        min: [o.min[0] as f32, o.min[1] as f32, 0.0],
+        max: [o.max[0] as f32, o.max[1] as f32, o.height as f32],
+    };
+    let rr = RerunRecording::create(rrd_path, &frame)?;
+    let shape = |b: &twin::world::Placed| {
+        let (lo, hi) = b.aabb();
+        ([0, 1, 2].map(|i| f64::midpoint(lo[i], hi[i]) as f32), [0, 1, 2].map(|i| ((hi[i] - lo[i]) / 2.0) as f32))
+    };
+    rr.at(0, Some(0), None);
+    let statics = world.statics();
+    // Not the ceiling (what lies at or above the office's height): it would hide the office.
+    let below = |b: &&twin::world::Placed| b.aabb().0[2] < world.file.office.height - 1e-9;
+    rr.office(&statics.iter().filter(below).map(shape).collect::<Vec<_>>())?;
+    let slot_ms = cfg.experiment.slot_ms();
+    let slots = cfg.experiment.slots() as i64;
+    for s in 0..slots {
+        let t = twin::kernel::SimTime(s * slot_ms);
+        rr.at(t.ms(), Some(s), None);
+        let boxes = world.boxes_at(activity, t);
+        rr.objects(&boxes[statics.len()..].iter().map(shape).collect::<Vec<_>>())?;
+    }
+    Ok(RerunSink::new(rr, slot_ms, points(fov)))
+}
