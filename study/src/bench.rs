@@ -473,13 +473,15 @@ fn planning_part(runs: usize) -> PlanningPart {
 
 /// The figures as a Markdown table, each beside its baseline and the ratio.
 pub fn table(f: &Figures) -> String {
-    use std::fmt::Write;
     let mut out = String::new();
+    let mut line = |l: String| {
+        out.push_str(&l);
+        out.push('\n');
+    };
     let ratio = |a: f64, b: f64| if a > 0.0 { b / a } else { f64::NAN };
-    writeln!(out, "| figure | ours | baseline | baseline / ours | target |").expect("a String takes any text");
-    writeln!(out, "|---|---:|---:|---:|---:|").expect("a String takes any text");
-    writeln!(
-        out,
+    line("| figure | ours | baseline | baseline / ours | target |".into());
+    line("|---|---:|---:|---:|---:|".into());
+    line(format!(
         "| predict, {} cells, order {}, {} candidates (ms) | {:.3} | {:.3} | {:.1}× | ≤ 2 |",
         f.cells,
         f.order,
@@ -487,99 +489,79 @@ pub fn table(f: &Figures) -> String {
         f.predict_ms,
         f.predict_naive_ms,
         ratio(f.predict_ms, f.predict_naive_ms)
-    )
-    .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!(
         "| integrate, one sweep of {} rays into the learned room, {} threads (ms) | {:.3} | {:.3} | {:.1}× | ≤ 10 |",
         f.integrate_rays,
         f.integrate_threads,
         f.integrate_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_ms, f.integrate_naive_ms)
-    )
-    .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!(
         "| integrate, the same on one thread (ms) | {:.3} | {:.3} | {:.1}× | |",
         f.integrate_1thread_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_1thread_ms, f.integrate_naive_ms)
-    )
-    .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!(
         "| integrate, the same into a map of cells all seen in both states (ms) | {:.3} | {:.3} | {:.1}× | |",
         f.integrate_all_mixed_ms,
         f.integrate_naive_ms,
         ratio(f.integrate_all_mixed_ms, f.integrate_naive_ms)
-    )
-    .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!(
         "| gain, one location ({} tree nodes; baseline {} rays) (ms) | {:.4} | {:.3} | {:.1}× | ≤ 0.3 |",
         f.gain_tree_nodes,
         f.gain_naive_rays,
         f.gain_ms,
         f.gain_naive_ms,
         ratio(f.gain_ms, f.gain_naive_ms)
-    )
-    .expect("a String takes any text");
-    writeln!(out, "| information map of a predicted grid, once per plan (ms) | {:.3} | | | |", f.info_map_ms)
-        .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!("| information map of a predicted grid, once per plan (ms) | {:.3} | | | |", f.info_map_ms));
+    line(format!(
         "| bytes per observed cell, learned room ({} cells, {} seen in both states) | {:.1} | {:.1} | {:.1}× | ≤ 200 |",
         f.learned_observed_cells,
         f.learned_mixed_cells,
         f.bytes_per_observed_cell,
         f.bytes_per_observed_cell_naive,
         ratio(f.bytes_per_observed_cell, f.bytes_per_observed_cell_naive)
-    )
-    .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!(
         "| bytes per observed cell, {:.1} % of cells seen in both states | {:.1} | {:.1} | {:.1}× | |",
         100.0 * f.all_mixed_fraction,
         f.bytes_per_observed_cell_all_mixed,
         f.bytes_per_observed_cell_naive,
         ratio(f.bytes_per_observed_cell_all_mixed, f.bytes_per_observed_cell_naive)
-    )
-    .expect("a String takes any text");
-    writeln!(out, "| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell)
-        .expect("a String takes any text");
-    writeln!(out, 
+    ));
+    line(format!("| bytes per never-observed cell | {:.3} | | | ≤ 1 |", f.bytes_per_unobserved_cell));
+    line(format!(
         "| one plan, {} candidates of the office ({} threads; baseline: one thread, rays cast one by one) (ms) | {:.1} | {:.0} | {:.0}× | ≤ 50 |",
         f.plan_candidates,
         twin::host::worker_threads(),
         f.plan_ms,
         f.plan_naive_ms,
         ratio(f.plan_ms, f.plan_naive_ms)
-    ).expect("a String takes any text");
-    writeln!(out, 
+    ));
+    line(format!(
         "| a day's schedule, 48 plans, the walks kept from plan to plan (baseline: every gain walked) (ms) | {:.0} | {:.0} | {:.1}× | ≤ 2000 |",
         f.schedule_ms,
         f.schedule_walked_ms,
         ratio(f.schedule_ms, f.schedule_walked_ms)
-    ).expect("a String takes any text");
-    writeln!(out, "| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms)
-        .expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!("| ground truth of the whole grid, office at 11:00 (ms) | {:.3} | | | ≤ 20 |", f.truth_ms));
+    line(format!(
         "| visible truth of one scene (voxelized, then free and surface cells) (ms) | {:.3} | | | |",
         f.visible_ms
-    )
-    .expect("a String takes any text");
-    writeln!(out, 
+    ));
+    line(format!(
         "| the whole ground truth of a 5-day run after it: dynamic cells over 480 slots and both maps scored on their common cells ({} scenes voxelized) (ms) | {:.0} | | | ≤ 6000 |",
         f.run_truth_scenes, f.run_truth_ms
-    ).expect("a String takes any text");
-    writeln!(
-        out,
+    ));
+    line(format!(
         "| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |",
         f.sweep_rays, f.sweep_ms
-    )
-    .expect("a String takes any text");
-    writeln!(out, "(median of {} runs each; release build)", f.runs).expect("a String takes any text");
+    ));
+    line(format!("(median of {} runs each; release build)", f.runs));
     out
 }

@@ -89,7 +89,7 @@ pub fn run(cfg: &DemoConfig, days: i64, rays: usize, out: &Path) -> Result<Strin
 
     probes(&map, &scene, days, &mut text)?;
     errors(&map, &scene, days, &mut text)?;
-    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let path = out.join("map.t4d");
     store::save(&map, &path)?;
     let back = store::load(&path)?;

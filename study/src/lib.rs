@@ -2,7 +2,7 @@
 //! ([`one`]: the config written, the MCAP log and the Rerun recording, the journal and the
 //! checkpoints, `--resume`, the report, its figures and plots) and a set of seeds with its
 //! ablations ([`seeds`]: the built-in campaign of `twin::campaign::ablations`, each run exactly
-//! as one run, then the claims over the seeds); [`plots`] draws the reports' figures; [`bench`]
+//! as one run, then the claims over the seeds); [`plots`] draws the reports' figures; [`bench`](mod@bench)
 //! measures the kernels beside their baselines (`twin bench`); [`engines`] runs a campaign's
 //! plan (one run of it, the local pool, Slurm); [`demo`] is `twin demo`'s room.
 //!

@@ -317,10 +317,10 @@ impl<'a> Run<'a> {
             self.emit(e);
         }
         self.measure(t)?;
-        if s % per_day == 0 && s > 0 {
+        if s.is_multiple_of(per_day) && s > 0 {
             self.log_digest(t);
         }
-        if s % per_day == 0 {
+        if s.is_multiple_of(per_day) {
             let day = self.robot.schedule_day(s, per_day)?;
             self.emit(Event::ScheduleMade { time: t, slots: day.slots, e_g: day.e_g, chosen: day.chosen });
         }

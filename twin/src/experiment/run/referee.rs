@@ -90,7 +90,7 @@ impl<'a> Referee<'a> {
                 *h += 1;
             }
         }
-        let fov = cfg.robot.sensor.fov.clone();
+        let fov = cfg.robot.sensor.fov;
         let (cp, ct) = fov.steps_for(20_000);
         let census_dirs = (fov.directions(cp, ct), cp, ct);
         Ok(Referee {

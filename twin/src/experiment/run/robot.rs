@@ -126,7 +126,7 @@ impl Robot {
         &self.map
     }
 
-    /// The belief last made ([`Robot::believe`]).
+    /// The belief last made (for the time last asked).
     pub fn belief(&self) -> &[f32] {
         &self.pred
     }
