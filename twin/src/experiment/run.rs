@@ -11,7 +11,7 @@ mod robot;
 mod state;
 mod telemetry;
 
-pub use referee::{Referee, Watch};
+pub use referee::{Observer, Referee, Tally, Watch};
 pub use robot::{Robot, Senses};
 pub use state::StateError;
 
@@ -381,10 +381,10 @@ impl<'a> Run<'a> {
     /// then logged, and what it did to the map (a replay checks the digest there).
     fn fold(&mut self, t: SimTime, sweep: &Sweep, ranges: Vec<u16>) -> Result<(), RunError> {
         self.robot.believe(sweep.time)?;
-        self.referee.sweep_begins(sweep.time);
-        let (referee, slot) = (&mut self.referee, self.slot);
-        let stats = self.robot.integrate(sweep, |i, occupied, belief| referee.observed(i, occupied, belief, slot))?;
-        self.referee.sweep_ends(sweep.time);
+        let mut observer = self.referee.sweep_begins(sweep.time, self.slot);
+        let stats = self.robot.integrate(sweep, |i, occupied, belief| observer.observed(i, occupied, belief))?;
+        let tally = observer.tally();
+        self.referee.sweep_ends(sweep.time, tally);
         if self.tel.enabled() {
             let fov = &self.robot.config.sensor.fov;
             let (pan, tilt) = self.robot.eye.steps;

@@ -23,12 +23,11 @@ pub trait Watch {
     fn slot(&mut self, t: SimTime, slot: u32, robot: &Robot) -> Option<SlotError>;
     /// The plan of a tour was just made at `t` (on the robot's information map).
     fn tour_planned(&mut self, t: SimTime, e_g: f64, goals: &[[f64; 2]], robot: &Robot) -> Result<(), MapError>;
-    /// A sweep of `t` is about to be folded into the robot's map.
-    fn sweep_begins(&mut self, t: SimTime);
-    /// A cell the sweep observed, `occupied` or not, with the robot's belief of it before.
-    fn observed(&mut self, cell: usize, occupied: bool, belief: f32, slot: u32);
-    /// The sweep of `t` is folded in.
-    fn sweep_ends(&mut self, t: SimTime);
+    /// A sweep of `t` in slot `slot` is about to be folded into the robot's map: what is told
+    /// of each cell it observes.
+    fn sweep_begins(&mut self, t: SimTime, slot: u32) -> Observer<'_>;
+    /// The sweep of `t` is folded in: what its observer tallied.
+    fn sweep_ends(&mut self, t: SimTime, tally: Tally);
     /// The robot drove `metres` with no event of its own (home).
     fn drove(&mut self, metres: f64);
     /// The robot is back at its dock: the tour in progress, if any, is over.
@@ -60,8 +59,38 @@ pub struct Referee<'a> {
     pub(super) states: Vec<CellState>,
     /// The noise-free direction grid of the census (pan, tilt steps).
     census_dirs: (Vec<[f64; 3]>, usize, usize),
-    /// The sweep in progress: the information it brought (bits), the Table I locations it saw.
-    sweep: (f64, [bool; 256]),
+}
+
+/// What the referee keeps of each cell a sweep observes.
+pub struct Observer<'r> {
+    book: &'r mut Bookkeeping,
+    truth: &'r [bool],
+    table1_of: &'r [u8],
+    slot: u32,
+    tally: Tally,
+}
+
+/// A sweep's tally: the information it brought (bits, against the belief it was planned on),
+/// and the Table I locations it saw (+1).
+#[derive(Clone, Copy)]
+pub struct Tally {
+    bits: f64,
+    seen: [bool; 256],
+}
+
+impl Observer<'_> {
+    /// A cell the sweep observed, `occupied` or not, with the robot's belief of it before.
+    #[inline]
+    pub fn observed(&mut self, cell: usize, occupied: bool, belief: f32) {
+        self.tally.bits += crate::map::fremen::surprisal(belief as f64, occupied);
+        self.book.observed(cell, self.truth[cell], self.slot);
+        self.tally.seen[self.table1_of[cell] as usize] = true;
+    }
+
+    /// The sweep's tally.
+    pub fn tally(&self) -> Tally {
+        self.tally
+    }
 }
 
 impl<'a> Referee<'a> {
@@ -114,7 +143,6 @@ impl<'a> Referee<'a> {
             book: Bookkeeping::new(n),
             states: vec![CellState::Unknown; n],
             census_dirs,
-            sweep: (0.0, [false; 256]),
         })
     }
 
@@ -209,23 +237,21 @@ impl Watch for Referee<'_> {
         Ok(())
     }
 
-    fn sweep_begins(&mut self, t: SimTime) {
+    fn sweep_begins(&mut self, t: SimTime, slot: u32) -> Observer<'_> {
         self.truth.at(self.world, self.activity, &self.geom, t);
-        self.sweep = (0.0, [false; 256]);
+        Observer {
+            book: &mut self.book,
+            truth: &self.truth.truth,
+            table1_of: &self.table1_of,
+            slot,
+            tally: Tally { bits: 0.0, seen: [false; 256] },
+        }
     }
 
-    #[inline]
-    fn observed(&mut self, cell: usize, occupied: bool, belief: f32, slot: u32) {
-        self.sweep.0 += crate::map::fremen::surprisal(belief as f64, occupied);
-        self.book.observed(cell, self.truth.truth[cell], slot);
-        self.sweep.1[self.table1_of[cell] as usize] = true;
-    }
-
-    fn sweep_ends(&mut self, t: SimTime) {
-        let (bits, seen) = self.sweep;
+    fn sweep_ends(&mut self, t: SimTime, tally: Tally) {
         let day = t.day().max(0) as usize;
         for (k, obs) in self.record.table1_observations.iter_mut().enumerate() {
-            if seen[k + 1] {
+            if tally.seen[k + 1] {
                 if let Some(d) = obs.get_mut(day) {
                     *d += 1;
                 }
@@ -234,7 +260,7 @@ impl Watch for Referee<'_> {
         self.summary.sweeps += 1;
         if let Some(tour) = &mut self.tour {
             tour.sweeps += 1;
-            tour.info_bits += bits;
+            tour.info_bits += tally.bits;
         }
     }
 
