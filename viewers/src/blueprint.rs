@@ -4,7 +4,6 @@
 //! plot and the events as a log; the time panel on `sim_time`; the blueprint and selection
 //! panels folded. Its ids are fixed, so the same run gives the same blueprint.
 
-use crate::rerun_sink::RerunError;
 use rerun::datatypes::TimeRangeBoundary;
 use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
 use rerun::external::re_sdk_types::blueprint::archetypes::{
@@ -16,6 +15,17 @@ use rerun::external::re_sdk_types::blueprint::components::{
     TimeRange, ViewClass,
 };
 use rerun::{RecordingStream, RecordingStreamBuilder};
+
+/// Why the blueprint could not be made or sent.
+#[derive(Debug, thiserror::Error)]
+pub enum BlueprintError {
+    #[error("{0}")]
+    Stream(#[from] rerun::RecordingStreamError),
+    #[error("{0}")]
+    Flush(#[from] rerun::sink::SinkFlushError),
+    #[error("the blueprint stream did not start with its store info")]
+    NoStoreInfo,
+}
 
 /// The office's extent, to frame the 3D view on.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,12 +60,12 @@ pub fn eye(f: &Frame) -> ([f32; 3], [f32; 3]) {
 }
 
 /// The blueprint's messages, to be sent on the recording `rec` with [`send`].
-fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, RerunError> {
-    let err = RerunError::Stream;
+fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, BlueprintError> {
+    let err = BlueprintError::Stream;
     let (bp, storage) =
         RecordingStreamBuilder::new(app).recording_id(format!("{app}-blueprint")).blueprint().memory().map_err(err)?;
     bp.set_time_sequence("blueprint", 0);
-    let view = |n: u8, class: &str, name: &str, origin: &str| -> Result<String, RerunError> {
+    let view = |n: u8, class: &str, name: &str, origin: &str| -> Result<String, BlueprintError> {
         let path = format!("view/{}", hyphenated(id(n)));
         bp.log(format!("{path}/ViewContents"), &ViewContents::new([QueryExpression("$origin/**".into())]))
             .map_err(err)?;
@@ -109,11 +119,11 @@ fn messages(app: &'static str, frame: &Frame) -> Result<Vec<LogMsg>, RerunError>
 }
 
 /// Sends the blueprint on `rec`, active and the default.
-pub fn send(rec: &RecordingStream, app: &'static str, frame: &Frame) -> Result<(), RerunError> {
+pub fn send(rec: &RecordingStream, app: &'static str, frame: &Frame) -> Result<(), BlueprintError> {
     let msgs = messages(app, frame)?;
     let blueprint_id = match msgs.first() {
         Some(LogMsg::SetStoreInfo(info)) => info.info.store_id.clone(),
-        _ => return Err(RerunError::Blueprint),
+        _ => return Err(BlueprintError::NoStoreInfo),
     };
     rec.send_blueprint(msgs, BlueprintActivationCommand { blueprint_id, make_active: true, make_default: true });
     Ok(())

@@ -26,8 +26,8 @@ pub enum RerunError {
     Stream(#[from] rerun::RecordingStreamError),
     #[error("{0}")]
     Flush(#[from] rerun::sink::SinkFlushError),
-    #[error("the blueprint stream did not start with its store info")]
-    Blueprint,
+    #[error("{0}")]
+    Blueprint(#[from] crate::blueprint::BlueprintError),
     #[error("{}: {source}", path.display())]
     File { path: std::path::PathBuf, source: Box<RerunError> },
 }
@@ -55,7 +55,7 @@ impl RerunRecording {
     pub fn create(path: &std::path::Path, frame: &crate::blueprint::Frame) -> Result<Self, RerunError> {
         let at = |e: RerunError| RerunError::File { path: path.to_path_buf(), source: Box::new(e) };
         let rec = RecordingStreamBuilder::new(APP).save(path).map_err(|e| at(e.into()))?;
-        crate::blueprint::send(&rec, APP, frame).map_err(at)?;
+        crate::blueprint::send(&rec, APP, frame).map_err(|e| at(e.into()))?;
         Ok(RerunRecording { rec })
     }
 
