@@ -12,6 +12,9 @@
 //! Phases are computed from integer milliseconds: a period is a rational number of milliseconds
 //! (`base / divisor`), and ωt is reduced modulo 2π in exact integer arithmetic before the single
 //! f64 conversion, so t = 10⁹ s loses nothing.
+//!
+//! (Over 600 lines: the periods and their parser, the learner, its prediction and the entropy
+//! it is judged by are one model; some 180 lines are the tests of its exactness.)
 
 use crate::kernel::{SimTime, DAY_MS, HOUR_MS, MINUTE_MS, SECOND_MS, WEEK_MS};
 use serde::{Deserialize, Serialize};
