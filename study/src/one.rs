@@ -110,9 +110,19 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
     let config_path = out.join("config.toml");
     std::fs::write(&config_path, twin::campaign::config_text(cfg))
         .with_context(|| format!("{}: cannot write", config_path.display()))?;
+    // Along the run, at the end of each simulated day (both robots' slots counted): the wall
+    // time and the resident memory (for timings.json, as the wall clock: no result reads them).
+    let per_day = (opts.strategies.len() as u64 * u64::from(cfg.experiment.slots_per_day())).max(1);
+    let along = std::sync::Mutex::new(Vec::new());
     let progress = |done: u64, total: u64| {
         bar.set_length(total);
         bar.set_position(done);
+        if done.is_multiple_of(per_day) {
+            let (rss_mb, _) = resident_mb().unwrap_or((f64::NAN, f64::NAN));
+            let day =
+                serde_json::json!({ "days": done / per_day, "wall_s": wall.elapsed().as_secs_f64(), "rss_mb": rss_mb });
+            along.lock().expect("the day figures").push(day);
+        }
     };
     let results = simulate(cfg, &world, &activity, out, opts, resumed, &progress)?;
     bar.finish_and_clear();
@@ -163,7 +173,15 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
         }
     }
     let total_s = wall.elapsed().as_secs_f64();
-    write_timings(out, &[("experiment_s", run_s), ("wall_s", total_s)])?;
+    let mut figures = serde_json::Map::new();
+    figures.insert("experiment_s".into(), run_s.into());
+    figures.insert("wall_s".into(), total_s.into());
+    if let Some((_, peak)) = resident_mb() {
+        figures.insert("peak_rss_mb".into(), peak.into());
+    }
+    // The days this process simulated, counted from its start (a resumed run's from its checkpoint).
+    figures.insert("along".into(), along.into_inner().expect("the day figures").into());
+    write_timings_map(out, &figures)?;
     let lines = summary_lines(&title, &analysis, &results);
     Ok(Done { figures: analysis.figures.clone(), wall_s: total_s, title, lines })
 }
@@ -295,10 +313,24 @@ fn summary_lines(title: &str, analysis: &Analysis, results: &[twin::experiment::
 }
 
 pub(crate) fn write_timings(dir: &Path, figures: &[(&str, f64)]) -> Result<()> {
-    let map: serde_json::Map<String, serde_json::Value> =
-        figures.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
+    write_timings_map(dir, &figures.iter().map(|(k, v)| ((*k).to_string(), serde_json::json!(v))).collect())
+}
+
+/// This process's resident memory now and at its peak, in MB (Linux's `/proc/self/status`;
+/// none where there is no such file).
+pub fn resident_mb() -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb = |key: &str| -> Option<f64> {
+        let line = status.lines().find(|l| l.starts_with(key))?;
+        line[key.len()..].trim().trim_end_matches("kB").trim().parse::<f64>().ok()
+    };
+    Some((kb("VmRSS:")? / 1024.0, kb("VmHWM:")? / 1024.0))
+}
+
+/// `timings.json` of `dir`: what the wall clock and the machine said of the run.
+fn write_timings_map(dir: &Path, map: &serde_json::Map<String, serde_json::Value>) -> Result<()> {
     let p = dir.join("timings.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&map)?).with_context(|| format!("{}: cannot write", p.display()))
+    std::fs::write(&p, serde_json::to_string_pretty(map)?).with_context(|| format!("{}: cannot write", p.display()))
 }
 
 fn robot_names(strategies: &[Strategy]) -> Vec<String> {
