@@ -232,18 +232,10 @@ fn simulate(
                 .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
         }
         let events::sink::Fanout(mut sinks) = logs;
-        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
-        let control = RunControl { checkpoint: Some(&hook), resume: resumed.map(|r| states_of(r.checkpoint)) };
         sinks.insert(0, &mut journal);
-        let results = run_experiment_with(
-            cfg,
-            world,
-            activity,
-            opts.strategies,
-            progress,
-            &mut events::sink::Fanout(sinks),
-            &control,
-        )?;
+        let resume = resumed.map(|r| states_of(r.checkpoint));
+        let run = Robots { cfg, world, activity, opts, progress };
+        let results = run.collected(&collector, resume, &mut events::sink::Fanout(sinks))?;
         if !journal.skipped.is_empty() {
             eprintln!(
                 "warning: no checkpoint at the midnights starting days {:?} (the stream was past them)",
@@ -260,20 +252,37 @@ fn simulate(
         results
     } else {
         let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, None);
-        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
-        let control = RunControl { checkpoint: Some(&hook), resume: resumed.map(|r| states_of(r.checkpoint)) };
-        let results = run_experiment_with(
-            cfg,
-            world,
-            activity,
-            opts.strategies,
-            progress,
-            &mut events::sink::NullSink,
-            &control,
-        )?;
+        let resume = resumed.map(|r| states_of(r.checkpoint));
+        let run = Robots { cfg, world, activity, opts, progress };
+        let results = run.collected(&collector, resume, &mut events::sink::NullSink)?;
         report_checkpoint_error(&collector);
         results
     })
+}
+
+/// What both branches of [`simulate`] run: the robots of `opts` in the office.
+struct Robots<'a> {
+    cfg: &'a Config,
+    world: &'a World,
+    activity: &'a twin::world::activity::Activity,
+    opts: &'a RunOpts<'a>,
+    progress: &'a (dyn Fn(u64, u64) + Sync),
+}
+
+impl Robots<'_> {
+    /// The robots run into `sink` (from the states `resume`, when given), each midnight's states
+    /// offered to `collector`.
+    fn collected(
+        &self,
+        collector: &Collector,
+        resume: Option<Vec<Vec<u8>>>,
+        sink: &mut dyn events::sink::EventSink,
+    ) -> Result<Vec<twin::experiment::StrategyResult>> {
+        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
+        let control = RunControl { checkpoint: Some(&hook), resume };
+        let (cfg, world, activity) = (self.cfg, self.world, self.activity);
+        Ok(run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control)?)
+    }
 }
 
 /// What a run prints when it is over: its title, its conditions, a line per day and per robot.

@@ -1,7 +1,7 @@
 //! A robot's whole state at a moment, for a run's checkpoint: everything `Run` (its robot, its
-//! referee, its kernel) carries from one step to the next (its map with its layout, its reachability map, its random streams, its
-//! event queue, its records so far, the cache of the truth), as compact exact bytes (postcard:
-//! floats as their bits). What a run can rebuild from its config (the ray tree, the sensor's
+//! referee, its kernel) carries from one step to the next (its map with its layout, its
+//! reachability map, its random streams, its event queue, its records so far, the cache of the
+//! truth), as compact exact bytes (postcard: floats as their bits). What a run can rebuild from its config (the ray tree, the sensor's
 //! directions, the Table I locations) is rebuilt, not kept.
 
 use super::{Run, Step};
