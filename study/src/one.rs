@@ -139,16 +139,13 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
     );
     analysis.write(out, &title, &plots).with_context(|| format!("{}: cannot write the report", out.display()))?;
     if opts.logs.any() {
-        // Each robot's events and map, side by side.
+        // Each robot's map, side by side (their events were written as they went).
         std::thread::scope(|scope| -> Result<()> {
             let jobs: Vec<_> = results
                 .iter()
                 .map(|r| {
                     scope.spawn(move || -> Result<()> {
                         let tag = r.strategy.name().to_lowercase();
-                        let events = out.join(format!("events_{tag}.json"));
-                        std::fs::write(&events, serde_json::to_string_pretty(&r.events)?)
-                            .with_context(|| format!("{}: cannot write", events.display()))?;
                         if let Some(map) = &r.map {
                             twin::map::store::save(map, &out.join(format!("map_{tag}.t4d")))?;
                         }
@@ -219,8 +216,9 @@ fn simulate(
             true => Some(open_rerun(&out.join("run.rrd"), cfg, world, activity, opts.view_stride)?),
             false => None,
         };
+        let mut event_files = crate::event_files::EventFiles::create(out, &robot_names(opts.strategies))?;
         #[cfg_attr(not(feature = "rerun"), allow(unused_mut))]
-        let mut sinks: Vec<&mut dyn events::sink::EventSink> = vec![&mut mcap];
+        let mut sinks: Vec<&mut dyn events::sink::EventSink> = vec![&mut mcap, &mut event_files];
         #[cfg(feature = "rerun")]
         if let Some(r) = rrd.as_mut() {
             sinks.push(r);
@@ -245,6 +243,7 @@ fn simulate(
         journal.finish()?;
         report_checkpoint_error(&collector);
         mcap.finish().map_err(|e| anyhow::anyhow!("{}: {e}", mcap_path.display()))?;
+        event_files.finish()?;
         #[cfg(feature = "rerun")]
         if let Some(r) = rrd {
             r.finish()?;
@@ -275,11 +274,11 @@ impl Robots<'_> {
     fn collected(
         &self,
         collector: &Collector,
-        resume: Option<Vec<Vec<u8>>>,
+        resume: Option<twin::experiment::Resume>,
         sink: &mut dyn events::sink::EventSink,
     ) -> Result<Vec<twin::experiment::StrategyResult>> {
-        let hook = |day, k, state, emitted| collector.offer(day, k, state, emitted);
-        let control = RunControl { checkpoint: Some(&hook), resume };
+        let hook = |m| collector.offer(m);
+        let control = RunControl { checkpoint: Some(&hook), resume, keep_events: false };
         let (cfg, world, activity) = (self.cfg, self.world, self.activity);
         Ok(run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control)?)
     }
@@ -356,11 +355,12 @@ fn base_checkpoint(cfg: &Config, opts: &RunOpts) -> Checkpoint {
         day: 0,
         items: 0,
         robots: Vec::new(),
+        scores: Vec::new(),
     }
 }
 
-fn states_of(c: Checkpoint) -> Vec<Vec<u8>> {
-    c.robots.into_iter().map(|(_, s)| s).collect()
+fn states_of(c: Checkpoint) -> twin::experiment::Resume {
+    twin::experiment::Resume { day: c.day, states: c.robots.into_iter().map(|(_, s)| s).collect(), scores: c.scores }
 }
 
 fn report_checkpoint_error(c: &Collector) {

@@ -154,22 +154,17 @@ impl Exploration {
         let by_day = |f: fn(&super::metrics::Census) -> f64| (0..days_u).map(|d| census_day(d, f)).collect();
         let mut distinct = vec![std::collections::BTreeSet::new(); days_u];
         let mut e_g_hours = vec![vec![Vec::new(); 24]; days_u];
-        for e in &r.events {
-            match e {
-                super::Event::PlanMade { time, goals, .. } => {
-                    if let Some(set) = distinct.get_mut(time.day().max(0) as usize) {
-                        set.extend(goals.iter().map(|g| (g[0].to_bits(), g[1].to_bits())));
-                    }
+        for p in &r.record.plans {
+            if let Some(set) = distinct.get_mut(p.time.day().max(0) as usize) {
+                set.extend(p.goals.iter().map(|g| (g[0].to_bits(), g[1].to_bits())));
+            }
+        }
+        for sch in &r.record.schedules {
+            if let Some(hours) = e_g_hours.get_mut(sch.time.day().max(0) as usize) {
+                for (s, v) in sch.slots.iter().zip(&sch.e_g) {
+                    let h = ((s % per_day) as usize * 24) / per_day.max(1) as usize;
+                    hours[h.min(23)].push(*v);
                 }
-                super::Event::ScheduleMade { time, slots, e_g, .. } => {
-                    if let Some(hours) = e_g_hours.get_mut(time.day().max(0) as usize) {
-                        for (s, v) in slots.iter().zip(e_g) {
-                            let h = ((s % per_day) as usize * 24) / per_day.max(1) as usize;
-                            hours[h.min(23)].push(*v);
-                        }
-                    }
-                }
-                _ => {}
             }
         }
         let hourly_e_g: Vec<Vec<f64>> = e_g_hours.iter().map(|hours| hours.iter().map(|v| mean(v)).collect()).collect();
@@ -257,22 +252,22 @@ impl StrategyFigures {
         let allotted_m = (0..per_day / 2).filter(|s| s % allotted_every == offset % allotted_every).count();
         let slot_hours = |s: u32| (s % per_day) as f64 * 24.0 / per_day as f64;
         let ratios: Vec<f64> = r
-            .events
+            .record
+            .schedules
             .iter()
-            .filter_map(|e| match e {
-                super::Event::ScheduleMade { time, slots, e_g, .. } if late(*time) => {
-                    let pick = |lo: f64, hi: f64| {
-                        let v: Vec<f64> = slots
-                            .iter()
-                            .zip(e_g)
-                            .filter(|(s, _)| (lo..hi).contains(&slot_hours(**s)))
-                            .map(|(_, e)| *e)
-                            .collect();
-                        mean(&v)
-                    };
-                    Some(pick(9.0, 18.0) / pick(0.0, 6.0))
-                }
-                _ => None,
+            .filter(|sch| late(sch.time))
+            .map(|sch| {
+                let pick = |lo: f64, hi: f64| {
+                    let v: Vec<f64> = sch
+                        .slots
+                        .iter()
+                        .zip(&sch.e_g)
+                        .filter(|(s, _)| (lo..hi).contains(&slot_hours(**s)))
+                        .map(|(_, e)| *e)
+                        .collect();
+                    mean(&v)
+                };
+                pick(9.0, 18.0) / pick(0.0, 6.0)
             })
             .collect();
         StrategyFigures {

@@ -22,8 +22,9 @@ use std::sync::{Arc, Mutex};
 pub const CHECKPOINT: &str = "checkpoint.bin";
 pub const JOURNAL: &str = "run.journal";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
-/// The checkpoint format this program writes and reads (3: with the robot's `Visibility`).
-pub const VERSION: u32 = 3;
+/// The checkpoint format this program writes and reads (4: the scorer's, no maps per slot, no
+/// events unless kept).
+pub const VERSION: u32 = 4;
 /// The program that wrote a checkpoint: a checkpoint resumes only in the same program.
 pub const PROGRAM: &str = concat!("twin ", env!("CARGO_PKG_VERSION"));
 
@@ -50,6 +51,8 @@ pub struct Checkpoint {
     pub items: u64,
     /// Each robot's name and state, in the order of the run's strategies.
     pub robots: Vec<(String, Vec<u8>)>,
+    /// Each robot's scores of the slots before the checkpoint (the scorer's).
+    pub scores: Vec<Vec<super::metrics::SlotScore>>,
 }
 
 fn err(file: &Path, reason: impl Into<String>) -> CheckpointError {
@@ -278,12 +281,15 @@ impl EventSink for Journal {
 /// A robot's state at a midnight, and the items it had emitted.
 type RobotState = (Vec<u8>, u64);
 
+/// The robots' states at a midnight so far, and the scores before it once known.
+type Day = (Vec<Option<RobotState>>, Option<Vec<Vec<super::metrics::SlotScore>>>);
+
 /// Collects the robots' states at each midnight into checkpoints: written at once (a run with no
 /// logs) or handed to the journal.
 pub struct Collector {
     robots: Vec<String>,
     base: Checkpoint,
-    days: Mutex<BTreeMap<u32, Vec<Option<RobotState>>>>,
+    days: Mutex<BTreeMap<u32, Day>>,
     target: Target,
     /// The first error writing a checkpoint (the run goes on; the caller reports it).
     pub error: Mutex<Option<String>>,
@@ -305,23 +311,29 @@ impl Collector {
         Collector { robots, base, days: Mutex::new(BTreeMap::new()), target, error: Mutex::new(None) }
     }
 
-    /// Robot `k`'s state at the midnight starting `day`, with the items it had emitted.
-    pub fn offer(&self, day: u32, k: usize, state: Vec<u8>, emitted: u64) {
+    /// A robot's state at a midnight ([`super::Midnight`]).
+    pub fn offer(&self, m: super::Midnight) {
         let done = {
             let mut days = self.days.lock().expect("the checkpoint states");
-            let slots = days.entry(day).or_insert_with(|| vec![None; self.robots.len()]);
-            slots[k] = Some((state, emitted));
-            if slots.iter().all(std::option::Option::is_some) {
-                days.remove(&day)
+            let entry = days.entry(m.day).or_insert_with(|| (vec![None; self.robots.len()], None));
+            entry.0[m.robot] = Some((m.state, m.emitted));
+            if m.scores.is_some() {
+                entry.1 = m.scores;
+            }
+            if entry.0.iter().all(std::option::Option::is_some) {
+                days.remove(&m.day)
             } else {
                 None
             }
         };
-        let Some(states) = done else { return };
+        let Some((states, scores)) = done else { return };
+        let day = m.day;
         let mut c = self.base.clone();
         c.day = day;
         c.items = states.iter().map(|s| s.as_ref().map_or(0, |x| x.1)).sum();
         c.robots = self.robots.iter().cloned().zip(states.into_iter().map(|s| s.expect("all there").0)).collect();
+        // The last robot to reach the midnight had every robot's scores before it.
+        c.scores = scores.unwrap_or_default();
         match &self.target {
             Target::File(p) => {
                 if let Err(e) = write(p, &c) {
@@ -346,6 +358,7 @@ mod tests {
             day: 2,
             items: 17,
             robots: vec![("st".into(), vec![1, 2, 3]), ("so".into(), vec![4, 5])],
+            scores: vec![Vec::new(), Vec::new()],
         }
     }
 
@@ -359,7 +372,7 @@ mod tests {
         let good = std::fs::read(&p).unwrap();
         for (k, (at, value, want)) in [
             (30, 0x55, "the checksum does not match"),
-            (8, 9, "checkpoint format version 9; this program reads version 3"),
+            (8, 9, "checkpoint format version 9; this program reads version 4"),
             (0, b'X', "no TWINCKPT magic"),
         ]
         .into_iter()
@@ -389,8 +402,9 @@ mod tests {
         let mut j = Journal::create(&d, &[("st".into(), ev(1))]).unwrap();
         let c = Collector::new(vec!["st".into(), "so".into()], sample(), &d, Some(&j));
         j.emit("so", ev(2)).unwrap();
-        c.offer(1, 0, vec![7], 1);
-        c.offer(1, 1, vec![8], 2);
+        let at = |robot, state, emitted| crate::experiment::Midnight { day: 1, robot, state, emitted, scores: None };
+        c.offer(at(0, vec![7], 1));
+        c.offer(at(1, vec![8], 2));
         assert!(!d.join(CHECKPOINT).exists(), "not before its items are written");
         j.emit("st", ev(3)).unwrap();
         j.emit("st", ev(4)).unwrap();

@@ -3,7 +3,7 @@
 //! - the **visible ground truth** of a slot ([`visible_truth`]): what noise-free sweeps from
 //!   everywhere in the office would see, i.e. every free cell and every occupied cell with a free
 //!   face neighbour (a surface); the inside of an object is no part of it;
-//! - the **model error** at a slot ([`score_slots`]): cells of the visible truth observed by every
+//! - the **model error** at a slot ([`score_slot`]): cells of the visible truth observed by every
 //!   map compared, whose state (predicted for the slot, or last observed) differs from it, over
 //!   those cells; split into *dynamic* cells (their true state changes during the run) and static
 //!   ones;
@@ -126,15 +126,79 @@ pub fn dynamic_cells(world: &World, activity: &Activity, geom: &GridGeometry, sl
     (dynamic, cache.made)
 }
 
-/// What a strategy's map said at one slot, for scoring after the run: which cells it predicted
-/// occupied (p > 0.5), one bit per cell. Which cells it had observed is given by
-/// [`SlotMaps::first_seen`].
+/// A set of cells, a bit each (`u64` words, cell i at bit i % 64 of word i / 64).
+pub type CellBits = Vec<u64>;
+
+fn bits_where(n: usize, f: impl Fn(usize) -> bool) -> CellBits {
+    let mut bits = vec![0u64; n.div_ceil(64)];
+    for (w, word) in bits.iter_mut().enumerate() {
+        let base = w * 64;
+        for b in 0..64.min(n - base) {
+            *word |= u64::from(f(base + b)) << b;
+        }
+    }
+    bits
+}
+
+/// What a strategy's map says at one slot, for scoring: the cells it predicts occupied
+/// (p > 0.5) and the cells it had observed before the slot.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SlotBits {
+    pub occupied: CellBits,
+    pub observed: CellBits,
+}
+
+impl SlotBits {
+    /// `p` the probabilities the strategy plans on; a cell counts as observed at slot `slot`'s
+    /// measurement when it was first observed in an earlier slot (`first_seen`).
+    pub fn of(p: &[f32], first_seen: &[u32], slot: u32) -> Self {
+        SlotBits {
+            occupied: bits_where(p.len(), |i| p[i] > 0.5),
+            observed: bits_where(p.len(), |i| first_seen[i] < slot),
+        }
+    }
+}
+
+/// The dynamic cells of [`dynamic_cells`] as bits.
+pub fn as_bits(cells: &[bool]) -> CellBits {
+    bits_where(cells.len(), |i| cells[i])
+}
+
+/// Scores every map of `maps` at the slot of `time` against the visible truth `visible`, on the
+/// same cells: those of the visible truth that every map had observed; `dynamic` the dynamic
+/// cells (bits).
+pub fn score_slot(time: SimTime, visible: &[u8], dynamic: &[u64], maps: &[&SlotBits]) -> Vec<SlotScore> {
+    let mut scores = vec![SlotScore { time, ..Default::default() }; maps.len()];
+    for (w, chunk) in visible.chunks(64).enumerate() {
+        let (mut shown, mut surface) = (0u64, 0u64);
+        for (b, &v) in chunk.iter().enumerate() {
+            shown |= u64::from(v != HIDDEN) << b;
+            surface |= u64::from(v == SURFACE) << b;
+        }
+        let scored = maps.iter().fold(shown, |m, x| m & x.observed[w]);
+        if scored == 0 {
+            continue;
+        }
+        let d = dynamic[w] & scored;
+        for (m, sc) in maps.iter().zip(&mut scores) {
+            let wrong = (m.occupied[w] ^ surface) & scored;
+            sc.cells += u64::from(scored.count_ones());
+            sc.wrong += u64::from(wrong.count_ones());
+            sc.dynamic_cells += u64::from(d.count_ones());
+            sc.dynamic_wrong += u64::from((wrong & d).count_ones());
+        }
+    }
+    scores
+}
+
+/// What a strategy's map said at every slot, for scoring after a run ([`score_slots`]; a run
+/// scores as it goes, with `experiment::scorer::Scorer`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SlotMaps {
     /// The slot times, in order.
     pub times: Vec<SimTime>,
-    /// Per slot, the predicted-occupied bits (`u64` words, cell i at bit i % 64 of word i / 64).
-    pub occupied: Vec<Vec<u64>>,
+    /// Per slot, the predicted-occupied bits.
+    pub occupied: Vec<CellBits>,
     /// Per cell, the index of the slot during which it was first observed (`u32::MAX`: never);
     /// a cell counts as observed at slot s's measurement when this is below s.
     pub first_seen: Vec<u32>,
@@ -147,18 +211,8 @@ impl SlotMaps {
 
     /// Records the map at a slot: `p` the probabilities the strategy plans on.
     pub fn push(&mut self, t: SimTime, p: &[f32]) {
-        let mut bits = vec![0u64; p.len().div_ceil(64)];
-        for (i, &v) in p.iter().enumerate() {
-            if v > 0.5 {
-                bits[i / 64] |= 1 << (i % 64);
-            }
-        }
         self.times.push(t);
-        self.occupied.push(bits);
-    }
-
-    fn occupied_at(&self, k: usize, i: usize) -> bool {
-        self.occupied[k][i / 64] >> (i % 64) & 1 == 1
+        self.occupied.push(bits_where(p.len(), |i| p[i] > 0.5));
     }
 }
 
@@ -206,26 +260,20 @@ pub fn score_slots(
     maps: &[&SlotMaps],
 ) -> (Vec<Vec<SlotScore>>, u64) {
     let Some(first) = maps.first() else { return (Vec::new(), 0) };
+    let dynamic = as_bits(dynamic);
     let mut out = vec![Vec::with_capacity(first.times.len()); maps.len()];
     let mut cache = TruthCache::default();
     for (k, &t) in first.times.iter().enumerate() {
         cache.at(world, activity, geom, t);
-        let mut scores = vec![SlotScore { time: t, ..Default::default() }; maps.len()];
         let s = k as u32;
-        for (i, &v) in cache.visible.iter().enumerate() {
-            if v == HIDDEN || maps.iter().any(|m| m.first_seen[i] >= s) {
-                continue;
-            }
-            let occ = v == SURFACE;
-            let dynamic = dynamic[i];
-            for (m, sc) in maps.iter().zip(&mut scores) {
-                let wrong = m.occupied_at(k, i) != occ;
-                sc.cells += 1;
-                sc.wrong += u64::from(wrong);
-                sc.dynamic_cells += u64::from(dynamic);
-                sc.dynamic_wrong += u64::from(dynamic && wrong);
-            }
-        }
+        let bits: Vec<SlotBits> = maps
+            .iter()
+            .map(|m| SlotBits {
+                occupied: m.occupied[k].clone(),
+                observed: bits_where(m.first_seen.len(), |i| m.first_seen[i] < s),
+            })
+            .collect();
+        let scores = score_slot(t, &cache.visible, &dynamic, &bits.iter().collect::<Vec<_>>());
         for (o, sc) in out.iter_mut().zip(scores) {
             o.push(sc);
         }

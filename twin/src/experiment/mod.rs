@@ -9,8 +9,8 @@
 //! 4D map, reports every success or failure to the reachability map, and docks before the slot
 //! ends. Every step is an [`Event`], and a run is a pure function of (config, seed).
 //!
-//! - this module: the drivers (both strategies on their threads, the shared-map reading, the
-//!   scoring after the run) and their tests;
+//! - this module: the drivers (both strategies on their threads, the shared-map reading) and
+//!   their tests; [`scorer`]: the scoring of both maps at every slot, as the robots go;
 //! - [`run`]: `Run`, one robot's discrete-event loop and its tour state machine (its telemetry,
 //!   what it tells its sink, in `run::telemetry`);
 //! - [`records`]: what a run measures;
@@ -24,6 +24,7 @@ pub mod metrics;
 pub mod records;
 pub mod report;
 pub mod run;
+pub mod scorer;
 
 pub use config::Config;
 pub use records::{Record, SlotError, StrategyResult, Summary, Table1Sample, TourRecord};
@@ -49,7 +50,7 @@ use events::sink::{EventSink, NullSink};
 pub use events::Event;
 use serde::{Deserialize, Serialize};
 
-/// Runs each of `strategies` in the same office timeline (each robot in its own copy of the world,
+/// Runs each of `strategies` in the same office timeline (keeping their events) (each robot in its own copy of the world,
 /// with its own map), ST on the even allotted slots and SO on the odd ones, each on its own thread
 /// (the results do not depend on it); `progress(done, total)` is called as slots start. Every
 /// robot's stream goes to `sink`, merged in time order (ST first at a tie) on the calling thread;
@@ -62,20 +63,46 @@ pub fn run_experiment(
     progress: impl Fn(u64, u64) + Sync,
     sink: &mut dyn EventSink,
 ) -> Result<Vec<StrategyResult>, RunError> {
-    run_experiment_with(cfg, world, activity, strategies, progress, sink, &RunControl::default())
+    let control = RunControl { keep_events: true, ..RunControl::default() };
+    run_experiment_with(cfg, world, activity, strategies, progress, sink, &control)
 }
 
-/// (day, robot index, state, items emitted): see [`RunControl::checkpoint`].
-pub type CheckpointHook<'h> = dyn Fn(u32, usize, Vec<u8>, u64) + Sync + 'h;
+/// A robot at a midnight inside the run: see [`RunControl::checkpoint`].
+pub struct Midnight {
+    /// The day that starts, and the robot (its index in the strategies).
+    pub day: u32,
+    pub robot: usize,
+    /// Its state ([`Run::save_state`]) and the items it had given the sink.
+    pub state: Vec<u8>,
+    pub emitted: u64,
+    /// Every robot's scores of the slots before the midnight, when every robot has reached it
+    /// (at least the last robot to reach it has them).
+    pub scores: Option<Vec<Vec<metrics::SlotScore>>>,
+}
+
+/// What is called at every midnight inside the run (`checkpoint::Collector::offer`).
+pub type CheckpointHook<'h> = dyn Fn(Midnight) + Sync + 'h;
+
+/// Where a run goes on from (a checkpoint's).
+pub struct Resume {
+    /// The day that starts at the checkpoint.
+    pub day: u32,
+    /// Each robot's state, in the strategies' order.
+    pub states: Vec<Vec<u8>>,
+    /// Every robot's scores of the slots before the checkpoint.
+    pub scores: Vec<Vec<metrics::SlotScore>>,
+}
 
 /// Checkpoints and resumption of [`run_experiment_with`].
 #[derive(Default)]
 pub struct RunControl<'c> {
-    /// Called at every midnight inside the run with the day, the robot (its index in the
-    /// strategies), its state and the items it had given the sink (`checkpoint::Collector::offer`).
+    /// Called at every midnight inside the run with each robot's [`Midnight`].
     pub checkpoint: Option<&'c CheckpointHook<'c>>,
-    /// Each robot's state to go on from (in the strategies' order), from a checkpoint.
-    pub resume: Option<Vec<Vec<u8>>>,
+    /// Where to go on from.
+    pub resume: Option<Resume>,
+    /// Each result keeps its robot's events ([`StrategyResult::events`]); otherwise they only go
+    /// to the sink, and a run's memory does not grow with its length.
+    pub keep_events: bool,
 }
 
 /// [`run_experiment`], with checkpoints at every midnight, or going on from one.
@@ -89,27 +116,39 @@ pub fn run_experiment_with(
     control: &RunControl,
 ) -> Result<Vec<StrategyResult>, RunError> {
     let per_run = cfg.experiment.slots();
+    let per_day = cfg.experiment.slots_per_day();
     let total = per_run * strategies.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     if let Some(r) = &control.resume {
-        if r.len() != strategies.len() {
-            return Err(RunError::Robots { checkpoint: r.len(), run: strategies.len() });
+        if r.states.len() != strategies.len() {
+            return Err(RunError::Robots { checkpoint: r.states.len(), run: strategies.len() });
         }
     }
+    let (from, scores) = control.resume.as_ref().map_or((0, Vec::new()), |r| (r.day * per_day, r.scores.clone()));
+    // A robot runs at most a day ahead of the other (what the scorer keeps of their maps).
+    let scorer =
+        scorer::Scorer::new(strategies.len(), &dynamic_cells(cfg, world, activity)?, Some(per_day), from, scores);
     let one = |k: usize, s: Strategy, sink: Box<dyn EventSink + Send>| -> Result<StrategyResult, RunError> {
+        let _stops = scorer::Stops(&scorer, k);
         let offset = match s {
             Strategy::St => 0,
             Strategy::So => 1,
         };
         let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
+        run.keep_events(control.keep_events);
         run.set_sink(sink);
+        run.set_scorer(&scorer, k);
         if let Some(hook) = control.checkpoint {
-            run.on_midnight(Box::new(move |day, state, emitted| hook(day, k, state, emitted)));
+            let scorer = &scorer;
+            run.on_midnight(Box::new(move |day, state, emitted| {
+                let scores = scorer.scores_before(day * per_day);
+                hook(Midnight { day, robot: k, state, emitted, scores });
+            }));
         }
         let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         match &control.resume {
-            Some(states) => {
-                run.restore_state(&states[k])?;
+            Some(r) => {
+                run.restore_state(&r.states[k])?;
                 run.resume_with(tick)?;
             }
             None => run.run_with(tick)?,
@@ -146,7 +185,9 @@ pub fn run_experiment_with(
     }
     merged?;
     let mut results: Vec<StrategyResult> = results.into_iter().collect::<Result<_, _>>()?;
-    score(cfg, world, activity, &mut results)?;
+    for (r, s) in results.iter_mut().zip(scorer.into_scores()) {
+        r.scores = s;
+    }
     Ok(results)
 }
 
@@ -160,8 +201,11 @@ pub fn run_shared(
     activity: &Activity,
     progress: impl Fn(u64, u64),
 ) -> Result<Vec<StrategyResult>, RunError> {
+    let scorer = scorer::Scorer::new(2, &dynamic_cells(cfg, world, activity)?, None, 0, Vec::new());
     let mut st = Run::with_strategy(cfg, world, activity, Strategy::St, 0)?;
     let mut so = Run::with_strategy(cfg, world, activity, Strategy::So, 1)?;
+    st.set_scorer(&scorer, 0);
+    so.set_scorer(&scorer, 1);
     let per_run = cfg.experiment.slots();
     let mut done = 0u64;
     let mut tick = |_| {
@@ -186,33 +230,21 @@ pub fn run_shared(
         let r = if st_next { &mut st } else { &mut so };
         r.step(&mut tick)?;
     }
-    let first_seen = Run::finish_shared(&mut st, &mut so, st_holds);
-    let mut results: Vec<StrategyResult> = [st, so]
-        .into_iter()
-        .map(|r| {
-            let mut r = r.into_result(false);
-            r.record.slots.first_seen.clone_from(&first_seen);
-            r
-        })
-        .collect();
-    score(cfg, world, activity, &mut results)?;
+    Run::finish_shared(&mut st, &mut so, st_holds);
+    let mut results: Vec<StrategyResult> = [st, so].into_iter().map(|r| r.into_result(false)).collect();
+    for (r, s) in results.iter_mut().zip(scorer.into_scores()) {
+        r.scores = s;
+    }
     Ok(results)
 }
 
-/// Scores every strategy's map at every slot against the visible truth, on the cells all of them
-/// had observed (see [`metrics::score_slots`]), the dynamic cells those whose true state changes
-/// at some slot of the run.
-pub fn score(cfg: &Config, world: &World, activity: &Activity, results: &mut [StrategyResult]) -> Result<(), RunError> {
+/// The cells whose true state changes at some slot of the run (the referee's, from the truth).
+fn dynamic_cells(cfg: &Config, world: &World, activity: &Activity) -> Result<Vec<bool>, RunError> {
     let geom = cfg.map.geometry()?;
-    let Some(first) = results.first() else { return Ok(()) };
-    let times = first.record.slots.times.clone();
-    let (dynamic, _) = metrics::dynamic_cells(world, activity, &geom, &times);
-    let maps: Vec<&metrics::SlotMaps> = results.iter().map(|r| &r.record.slots).collect();
-    let (scores, _) = metrics::score_slots(world, activity, &geom, &dynamic, &maps);
-    for (r, s) in results.iter_mut().zip(scores) {
-        r.scores = s;
-    }
-    Ok(())
+    let e = &cfg.experiment;
+    let times: Vec<crate::kernel::SimTime> =
+        (0..e.slots() as i64).map(|s| crate::kernel::SimTime(s * e.slot_ms())).collect();
+    Ok(metrics::dynamic_cells(world, activity, &geom, &times).0)
 }
 
 /// The two strategies compared, differing only in the map the Planner is given.
@@ -256,6 +288,7 @@ mod tests {
         let world = World::new(c.world_file().unwrap());
         let activity = c.activity(&world).unwrap();
         let mut r = Run::new(c, &world, &activity).unwrap();
+        r.keep_events(true);
         r.run().unwrap();
         let r = r.into_result(false);
         (r.events, r.summary)

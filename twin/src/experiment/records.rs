@@ -74,9 +74,25 @@ pub struct Record {
     /// Per hour of the run, the office's changes: objects (and the door) changing state (the
     /// referee's, from the activity).
     pub office_changes: Vec<u32>,
-    /// What the map said at every slot, for scoring on the cells both maps observed.
-    #[serde(skip)]
-    pub slots: metrics::SlotMaps,
+    /// Every day's schedule: the allotted slots and their E_G (from the robot's `ScheduleMade`).
+    pub schedules: Vec<ScheduleRecord>,
+    /// Every plan's goals (from the robot's `PlanMade`).
+    pub plans: Vec<PlanRecord>,
+}
+
+/// A day's schedule: the slots allotted to the robot and the E_G it expected of each.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScheduleRecord {
+    pub time: SimTime,
+    pub slots: Vec<u32>,
+    pub e_g: Vec<f64>,
+}
+
+/// A plan's goals.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanRecord {
+    pub time: SimTime,
+    pub goals: Vec<[f64; 2]>,
 }
 
 /// Counts for the summary.
@@ -112,7 +128,7 @@ pub struct StrategyResult {
     pub record: Record,
     pub summary: Summary,
     /// Every slot's model error on the cells all strategies' maps observed (see
-    /// [`metrics::score_slots`]).
+    /// [`super::scorer::Scorer`]).
     pub scores: Vec<metrics::SlotScore>,
     #[serde(skip)]
     pub events: Vec<super::Event>,

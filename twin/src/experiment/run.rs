@@ -133,6 +133,11 @@ impl<'a> Run<'a> {
         self.tel.sink = sink;
     }
 
+    /// Its belief at every slot goes to `scorer`, as robot `k` of the run.
+    pub fn set_scorer(&mut self, scorer: &'a super::scorer::Scorer, k: usize) {
+        self.referee.scorer = Some((scorer, k));
+    }
+
     /// `hook` is called at every midnight inside the run (see [`MidnightHook`]).
     pub fn on_midnight(&mut self, hook: MidnightHook<'a>) {
         self.on_midnight = Some(hook);
@@ -142,7 +147,12 @@ impl<'a> Run<'a> {
         self.robot.strategy
     }
 
-    /// The events so far.
+    /// The run keeps its events in memory (for [`Run::events`] and its result) when `keep`.
+    pub fn keep_events(&mut self, keep: bool) {
+        self.tel.keep = keep;
+    }
+
+    /// The events so far, when kept ([`Run::keep_events`]).
     pub fn events(&self) -> &[Event] {
         &self.tel.events
     }
@@ -162,7 +172,7 @@ impl<'a> Run<'a> {
         self.referee.summary()
     }
 
-    /// The run's result (its scores not yet computed), with the robot's map when `with_map`.
+    /// The run's result (its scores are the scorer's), with the robot's map when `with_map`.
     pub fn into_result(self, with_map: bool) -> StrategyResult {
         let strategy = self.robot.strategy;
         let map = with_map.then_some(self.robot.map);
@@ -177,19 +187,16 @@ impl<'a> Run<'a> {
     }
 
     /// The end of two robots fed one map ([`super::run_shared`]), `st_holds` it or not: the map
-    /// and its bookkeeping back with ST, both finished on it. Returns when each cell was first seen.
-    pub(super) fn finish_shared(st: &mut Run<'_>, so: &mut Run<'_>, st_holds: bool) -> Vec<u32> {
+    /// and its bookkeeping back with ST, both finished on it.
+    pub(super) fn finish_shared(st: &mut Run<'_>, so: &mut Run<'_>, st_holds: bool) {
         if !st_holds {
             Run::swap_maps(st, so);
         }
-        let first_seen = st.referee.book.first_seen.clone();
         st.finish();
         // SO's map is the same one: its summary and pictures from it.
         std::mem::swap(&mut st.robot.map, &mut so.robot.map);
-        so.referee.book.first_seen.clone_from(&first_seen);
         so.finish();
         std::mem::swap(&mut st.robot.map, &mut so.robot.map);
-        first_seen
     }
 
     fn secs(s: f64) -> i64 {
@@ -347,9 +354,7 @@ impl<'a> Run<'a> {
         let going = tour && !goals.is_empty();
         self.emit(Event::SlotStarted { time: t, slot: s, tour, goals });
         // Charging since the last tour.
-        if let Some(Event::Docked { time, .. }) =
-            self.tel.events.iter().rev().find(|e| matches!(e, Event::Docked { .. }))
-        {
+        if let Some(time) = self.tel.last_docked {
             let since = (t.ms() - time.ms()).max(0) as f64 / 1000.0;
             self.robot.charge(since);
         }
@@ -456,7 +461,7 @@ impl<'a> Run<'a> {
     /// The end of the run: the map's last digest, and the referee's summary at the last event's
     /// time.
     pub(super) fn finish(&mut self) {
-        let t = self.tel.events.last().map_or(SimTime::EPOCH, events::Event::time);
+        let t = self.tel.last_time;
         self.log_digest(t);
         self.referee.finish(t, &self.robot);
     }
@@ -499,6 +504,7 @@ mod tests {
         c.map.size = [50, 30, 15];
         let goal_run = |t: SimTime| {
             let mut r = Run::new(&c, &world, &activity).unwrap();
+            r.keep_events(true);
             r.robot.begin_tour(&[[5.0, 3.0]], t + 15 * MINUTE_MS);
             r.go_on(t);
             while let Some((t, s)) = r.queue.pop() {

@@ -6,7 +6,8 @@
 
 use super::robot::Robot;
 use crate::experiment::metrics::{self, Bookkeeping, Table1Location, TourSnapshot, TruthCache};
-use crate::experiment::records::{Record, SlotError, Summary, Table1Sample, TourRecord};
+use crate::experiment::records::{PlanRecord, Record, ScheduleRecord, SlotError, Summary, Table1Sample, TourRecord};
+use crate::experiment::scorer::Scorer;
 use crate::kernel::{SimTime, HOUR_MS};
 use crate::map::{CellState, FieldOfView, GridGeometry, MapError};
 use crate::world::activity::Activity;
@@ -59,6 +60,9 @@ pub struct Referee<'a> {
     pub(super) states: Vec<CellState>,
     /// The noise-free direction grid of the census (pan, tilt steps).
     census_dirs: (Vec<[f64; 3]>, usize, usize),
+    /// Where the robot's belief at each slot goes to be scored beside the other robots', and the
+    /// robot's index there.
+    pub(super) scorer: Option<(&'a Scorer, usize)>,
 }
 
 /// What the referee keeps of each cell a sweep observes.
@@ -143,6 +147,7 @@ impl<'a> Referee<'a> {
             book: Bookkeeping::new(n),
             states: vec![CellState::Unknown; n],
             census_dirs,
+            scorer: None,
         })
     }
 
@@ -171,15 +176,24 @@ impl Watch for Referee<'_> {
             Event::GoalBlocked { retry: false, .. } => s.failed_goals += 1,
             Event::GoalsDropped { goals, .. } => s.dropped_goals += goals.len() as u32,
             Event::NavigationStarted { length, .. } => s.driven_m += length,
+            Event::ScheduleMade { time, slots, e_g, .. } => {
+                self.record.schedules.push(ScheduleRecord { time: *time, slots: slots.clone(), e_g: e_g.clone() });
+            }
+            Event::PlanMade { time, goals, .. } => {
+                self.record.plans.push(PlanRecord { time: *time, goals: goals.clone() });
+            }
             _ => {}
         }
     }
 
     /// The model error at `t` (the robot's belief against the visible truth, on the cells it
-    /// has observed), its belief recorded for scoring after the run, and every hour Table I.
+    /// has observed), its belief given to the scorer, and every hour Table I.
     fn slot(&mut self, t: SimTime, slot: u32, robot: &Robot) -> Option<SlotError> {
         let pred = robot.belief();
-        self.record.slots.push(t, pred);
+        if let Some((scorer, k)) = self.scorer {
+            self.truth.at(self.world, self.activity, &self.geom, t);
+            scorer.deposit(k, slot, t, pred, &self.book.first_seen, &self.truth.visible);
+        }
         if robot.map().observed_cells() == 0 {
             return None;
         }
@@ -306,6 +320,5 @@ impl Watch for Referee<'_> {
             s.so_error = so as f64 / n.max(1) as f64;
         }
         self.summary.scenes_voxelized = self.truth.made;
-        self.record.slots.first_seen = self.book.first_seen.clone();
     }
 }

@@ -5,10 +5,10 @@
 //! directions, the Table I locations) is rebuilt, not kept.
 
 use super::{Run, Step};
-use crate::experiment::metrics::{Bookkeeping, SlotMaps, TourSnapshot, TruthCache};
+use crate::experiment::metrics::{Bookkeeping, TourSnapshot, TruthCache};
 use crate::experiment::records::{Record, Summary, TourRecord};
 use crate::explore::{Executioner, ReachabilityMap, Scheduler, Visibility};
-use crate::kernel::{EventQueue, Stream};
+use crate::kernel::{EventQueue, SimTime, Stream};
 use crate::map::{CellState, InfoMap, Map4D, Sweep};
 use crate::robot::Battery;
 use serde::{Deserialize, Serialize};
@@ -19,7 +19,6 @@ struct Out<'a> {
     scheduler: &'a Scheduler,
     exec: &'a Executioner,
     record: &'a Record,
-    slots: &'a SlotMaps,
     tour: &'a Option<TourRecord>,
     snapshot: &'a Option<TourSnapshot>,
     truth: &'a TruthCache,
@@ -43,6 +42,8 @@ struct Out<'a> {
     emitted: u64,
     next_midnight: i64,
     vis: &'a Visibility,
+    last_time: SimTime,
+    last_docked: Option<SimTime>,
 }
 
 #[derive(Deserialize)]
@@ -50,7 +51,6 @@ struct In {
     scheduler: Scheduler,
     exec: Executioner,
     record: Record,
-    slots: SlotMaps,
     tour: Option<TourRecord>,
     snapshot: Option<TourSnapshot>,
     truth: TruthCache,
@@ -73,6 +73,8 @@ struct In {
     emitted: u64,
     next_midnight: i64,
     vis: Visibility,
+    last_time: SimTime,
+    last_docked: Option<SimTime>,
 }
 
 impl Run<'_> {
@@ -83,7 +85,6 @@ impl Run<'_> {
             scheduler: &robot.scheduler,
             exec: &robot.exec,
             record: &referee.record,
-            slots: &referee.record.slots,
             tour: &referee.tour,
             snapshot: &referee.snapshot,
             truth: &referee.truth,
@@ -106,6 +107,8 @@ impl Run<'_> {
             emitted: tel.emitted,
             next_midnight: self.next_midnight,
             vis: &robot.vis,
+            last_time: tel.last_time,
+            last_docked: tel.last_docked,
         };
         postcard::to_stdvec(&out).expect("a run's state serializes")
     }
@@ -122,7 +125,6 @@ impl Run<'_> {
         robot.scheduler = s.scheduler;
         robot.exec = s.exec;
         referee.record = s.record;
-        referee.record.slots = s.slots;
         referee.tour = s.tour;
         referee.snapshot = s.snapshot;
         referee.truth = s.truth;
@@ -146,6 +148,8 @@ impl Run<'_> {
         tel.emitted = s.emitted;
         self.next_midnight = s.next_midnight;
         robot.vis = s.vis;
+        tel.last_time = s.last_time;
+        tel.last_docked = s.last_docked;
         Ok(())
     }
 }

@@ -1,5 +1,6 @@
-//! `Telemetry`: what a run tells its sink, beside keeping its events: every event, the map's
-//! digest and occupied cells, the world's changes, and each path's turning points.
+//! `Telemetry`: what a run tells its sink: every event, the map's digest and occupied cells, the
+//! world's changes, and each path's turning points. It keeps the events only when asked (a test,
+//! a caller that wants them in memory): a run's memory must not grow with its length.
 
 use crate::kernel::SimTime;
 use crate::map::Map4D;
@@ -16,7 +17,12 @@ pub(super) struct Telemetry<'a> {
     pub(super) sink_error: Option<SinkError>,
     /// The name of the robot's stream.
     name: String,
+    /// The events so far, when `keep`.
     pub(super) events: Vec<Event>,
+    pub(super) keep: bool,
+    /// The time of the last event, and of the last `Docked` (charging runs from it).
+    pub(super) last_time: SimTime,
+    pub(super) last_docked: Option<SimTime>,
     /// Items given to the sink so far.
     pub(super) emitted: u64,
     /// The object states last told (by `WorldChanged`), and the door's.
@@ -31,6 +37,9 @@ impl Telemetry<'_> {
             sink_error: None,
             name,
             events: Vec::new(),
+            keep: false,
+            last_time: SimTime::EPOCH,
+            last_docked: None,
             emitted: 0,
             world_states: Vec::new(),
             door_open: None,
@@ -50,12 +59,18 @@ impl Telemetry<'_> {
         }
     }
 
-    /// An event: kept, and given to the sink.
+    /// An event: given to the sink, and kept when asked.
     pub(super) fn emit(&mut self, e: Event) {
-        if self.sink.enabled() {
-            self.send(Emitted::Event(e.clone()));
+        self.last_time = e.time();
+        if let Event::Docked { time, .. } = &e {
+            self.last_docked = Some(*time);
         }
-        self.events.push(e);
+        if self.keep {
+            self.events.push(e.clone());
+        }
+        if self.sink.enabled() {
+            self.send(Emitted::Event(e));
+        }
     }
 
     /// Gives the sink an item (after an error of the sink, nothing more).

@@ -1,0 +1,163 @@
+//! `Scorer`: the model error of every strategy's map at every slot, on the cells all of them had
+//! observed ([`metrics::score_slot`]), scored as the robots go rather than after the run, so that
+//! no map of a past slot is kept: each robot's referee deposits its robot's belief at each slot
+//! start, and the slot is scored once every robot has deposited it. A robot that runs more than
+//! a window of slots ahead of the slowest waits for it (memory stays that window's maps), and one
+//! that stops (its run over, or failed) is waited for no more.
+//!
+//! The dynamic cells (those whose true state changes at some slot of the run) are the referee's,
+//! computed from the truth before the run ([`metrics::dynamic_cells`]).
+
+use super::metrics::{self, CellBits, SlotBits, SlotScore};
+use crate::kernel::SimTime;
+use std::collections::BTreeMap;
+use std::sync::{Condvar, Mutex};
+
+/// The scores of the robots of a run, slot by slot.
+pub struct Scorer {
+    dynamic: CellBits,
+    robots: usize,
+    /// How many slots a robot may run ahead of the slowest before it waits (none: it never
+    /// waits, for robots stepped on one thread).
+    window: Option<u32>,
+    state: Mutex<State>,
+    moved: Condvar,
+}
+
+#[derive(Default)]
+struct State {
+    /// Per robot, the next slot it will deposit; whether it stopped.
+    next: Vec<u32>,
+    stopped: Vec<bool>,
+    /// Slots some robot deposited and not every robot yet: per robot its belief.
+    pending: BTreeMap<u32, Vec<Option<SlotBits>>>,
+    /// Per robot, the score of every slot scored so far, in slot order.
+    scores: Vec<Vec<SlotScore>>,
+}
+
+impl Scorer {
+    /// For `robots` robots whose runs start at slot `from` with `scores` (a checkpoint's: every
+    /// slot before `from`; empty from the start), `dynamic` the run's dynamic cells.
+    pub fn new(robots: usize, dynamic: &[bool], window: Option<u32>, from: u32, scores: Vec<Vec<SlotScore>>) -> Self {
+        let scores = if scores.is_empty() { vec![Vec::new(); robots] } else { scores };
+        Scorer {
+            dynamic: metrics::as_bits(dynamic),
+            robots,
+            window,
+            state: Mutex::new(State {
+                next: vec![from; robots],
+                stopped: vec![false; robots],
+                pending: BTreeMap::new(),
+                scores,
+            }),
+            moved: Condvar::new(),
+        }
+    }
+
+    /// Robot `k`'s belief at the start of slot `slot` (time `t`): `pred` its probabilities,
+    /// `first_seen` when its map first observed each cell, `visible` the visible truth at `t`.
+    /// Waits while `k` is a window ahead of a robot still running.
+    pub fn deposit(&self, k: usize, slot: u32, t: SimTime, pred: &[f32], first_seen: &[u32], visible: &[u8]) {
+        let bits = SlotBits::of(pred, first_seen, slot);
+        let mut st = self.state.lock().expect("the scorer");
+        if let Some(w) = self.window {
+            loop {
+                let slowest = (0..self.robots).filter(|&j| j != k && !st.stopped[j]).map(|j| st.next[j]).min();
+                match slowest {
+                    Some(s) if slot >= s.saturating_add(w) => st = self.moved.wait(st).expect("the scorer"),
+                    _ => break,
+                }
+            }
+        }
+        let robots = self.robots;
+        st.next[k] = slot + 1;
+        let entry = st.pending.entry(slot).or_insert_with(|| vec![None; robots]);
+        entry[k] = Some(bits);
+        if entry.iter().all(Option::is_some) {
+            let maps = st.pending.remove(&slot).expect("the slot").into_iter().flatten().collect::<Vec<_>>();
+            let scores = metrics::score_slot(t, visible, &self.dynamic, &maps.iter().collect::<Vec<_>>());
+            for (o, s) in st.scores.iter_mut().zip(scores) {
+                o.push(s);
+            }
+        }
+        drop(st);
+        self.moved.notify_all();
+    }
+
+    /// Robot `k` deposits no more: nobody waits for it.
+    pub fn stop(&self, k: usize) {
+        self.state.lock().expect("the scorer").stopped[k] = true;
+        self.moved.notify_all();
+    }
+
+    /// Every robot's scores of the slots before `slot`, when every robot has deposited them.
+    pub fn scores_before(&self, slot: u32) -> Option<Vec<Vec<SlotScore>>> {
+        let st = self.state.lock().expect("the scorer");
+        if st.next.iter().any(|&n| n < slot) {
+            return None;
+        }
+        // Every slot has a score, from the run's first slot: slot s's is at s.
+        Some(st.scores.iter().map(|s| s[..(slot as usize).min(s.len())].to_vec()).collect())
+    }
+
+    /// Every robot's scores.
+    pub fn into_scores(self) -> Vec<Vec<SlotScore>> {
+        self.state.into_inner().expect("the scorer").scores
+    }
+}
+
+/// Marks a robot stopped when dropped (its thread ends, however it ends).
+pub struct Stops<'s>(pub &'s Scorer, pub usize);
+
+impl Drop for Stops<'_> {
+    fn drop(&mut self) {
+        self.0.stop(self.1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slots_are_scored_when_every_robot_is_in_and_a_robot_ahead_waits() {
+        // Four cells: 0 free, 1 surface, 2 hidden, 3 free (dynamic).
+        let visible = [metrics::FREE, metrics::SURFACE, metrics::HIDDEN, metrics::FREE];
+        let dynamic = [false, false, false, true];
+        let scorer = Scorer::new(2, &dynamic, Some(2), 0, Vec::new());
+        let seen = [0u32, 0, 0, 0];
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                let _stops = Stops(&scorer, 0);
+                for slot in 1..6 {
+                    scorer.deposit(0, slot - 1, SimTime(i64::from(slot)), &[0.1, 0.9, 0.9, 0.9], &seen, &visible);
+                }
+            });
+            s.spawn(|| {
+                let _stops = Stops(&scorer, 1);
+                for slot in 1..6 {
+                    std::thread::sleep(std::time::Duration::from_millis(3));
+                    scorer.deposit(1, slot - 1, SimTime(i64::from(slot)), &[0.1, 0.9, 0.9, 0.1], &seen, &visible);
+                }
+            });
+        });
+        let scores = scorer.into_scores();
+        // Slot 0: nothing observed before it; then cells 0, 1, 3 scored, A wrong on 3.
+        assert_eq!((scores[0][0].cells, scores[1][0].cells), (0, 0));
+        let (a, b) = (scores[0][1], scores[1][1]);
+        assert_eq!((a.cells, a.wrong, a.dynamic_cells, a.dynamic_wrong), (3, 1, 1, 1));
+        assert_eq!((b.cells, b.wrong, b.dynamic_cells, b.dynamic_wrong), (3, 0, 1, 0));
+        assert_eq!(scores[0].len(), 5);
+    }
+
+    #[test]
+    fn a_stopped_robot_is_waited_for_no_more() {
+        let scorer = Scorer::new(2, &[false], Some(1), 0, Vec::new());
+        scorer.stop(1);
+        for slot in 0..5 {
+            scorer.deposit(0, slot, SimTime(i64::from(slot)), &[0.9], &[0], &[metrics::SURFACE]);
+        }
+        assert!(scorer.scores_before(3).is_some());
+        assert!(scorer.into_scores()[0].is_empty(), "no slot has both robots");
+    }
+}
