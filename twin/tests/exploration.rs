@@ -120,7 +120,7 @@ fn activity_at(days: i64, hour: i64) -> Activity {
         door.push((SimTime(d * DAY_MS + hour * HOUR_MS), true));
         door.push((SimTime(d * DAY_MS + (hour + 1) * HOUR_MS), false));
     }
-    Activity { timelines: Vec::new(), door, end: SimTime(days * DAY_MS) }
+    Activity { timelines: Vec::new(), door, end: SimTime(days * DAY_MS), moves: Vec::new() }
 }
 
 fn config(gain: GainKind, days: i64) -> Config {

@@ -668,8 +668,12 @@ mod tests {
             errors = [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
         "#;
         let world = World::new(crate::world::WorldFile::parse(text, "row").unwrap());
-        let mut activity =
-            Activity { timelines: vec![Vec::new()], door: Vec::new(), end: SimTime(2 * crate::kernel::DAY_MS) };
+        let mut activity = Activity {
+            timelines: vec![Vec::new()],
+            door: Vec::new(),
+            end: SimTime(2 * crate::kernel::DAY_MS),
+            ..Default::default()
+        };
         let mut rng = crate::kernel::Seeds::new(1).stream("t");
         for d in 0..2 {
             let at = |h: i64| SimTime(d * crate::kernel::DAY_MS + h * crate::kernel::HOUR_MS);

@@ -495,8 +495,12 @@ mod tests {
             errors = [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
         "#;
         let world = World::new(crate::world::WorldFile::parse(text, "test").unwrap());
-        let mut activity =
-            Activity { timelines: vec![Vec::new()], door: Vec::new(), end: SimTime(crate::kernel::DAY_MS) };
+        let mut activity = Activity {
+            timelines: vec![Vec::new()],
+            door: Vec::new(),
+            end: SimTime(crate::kernel::DAY_MS),
+            ..Default::default()
+        };
         let mut rng = Seeds::new(1).stream("t");
         activity.push(&world.file, 0, SimTime(crate::kernel::HOUR_MS), 1, &mut rng);
         let mut c = crate::experiment::tests::small();

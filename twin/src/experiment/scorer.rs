@@ -157,7 +157,7 @@ mod tests {
         for slot in 0..5 {
             scorer.deposit(0, slot, SimTime(i64::from(slot)), &[0.9], &[0], &[metrics::SURFACE]);
         }
-        assert!(scorer.scores_before(3).is_some());
+        assert!(scorer.scores_before(3).is_none(), "robot 1 never gave slots 0-2");
         assert!(scorer.into_scores()[0].is_empty(), "no slot has both robots");
     }
 }

@@ -15,6 +15,8 @@ pub mod streams {
     pub const LIFE_LOUNGE: &str = "world.life.lounge";
     pub const LIFE_CUPBOARDS: &str = "world.life.cupboards";
     pub const LIFE_POSES: &str = "world.life.poses";
+    pub const LIFE_STAFF: &str = "world.life.staff";
+    pub const LIFE_MOVES: &str = "world.life.moves";
     /// A robot's Scheduler and its sensor's noise: `<name>.<robot>` ([`super::Seeds::robot_stream`]).
     pub const SCHEDULE: &str = "explore.schedule";
     pub const SENSOR: &str = "robot.sensor";

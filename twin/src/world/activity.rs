@@ -31,15 +31,28 @@ pub struct Activity {
     pub door: Vec<(SimTime, bool)>,
     /// The end of the period the timelines describe.
     pub end: SimTime,
+    /// Per column, the lasting moves of the object in time order: from each time on, this offset
+    /// (x, y, z in m, yaw in degrees) is added to every pose of the object (none: never moved).
+    pub moves: Vec<Vec<(SimTime, [f64; 4])>>,
 }
 
 impl Activity {
     /// The state of object `column` at `t`, with its pose noise.
     pub fn state(&self, column: usize, t: SimTime) -> (u8, [f64; 4]) {
         let Some(tl) = self.timelines.get(column) else { return (0, [0.0; 4]) };
-        match tl.partition_point(|c| c.time <= t) {
+        let (state, jitter) = match tl.partition_point(|c| c.time <= t) {
             0 => (0, [0.0; 4]),
             i => (tl[i - 1].state, tl[i - 1].jitter),
+        };
+        (state, self.moved(column, t).map_or(jitter, |m| [0, 1, 2, 3].map(|i| jitter[i] + m[i])))
+    }
+
+    /// The offset object `column` is moved by at `t` (none: not moved).
+    pub fn moved(&self, column: usize, t: SimTime) -> Option<[f64; 4]> {
+        let m = self.moves.get(column)?;
+        match m.partition_point(|c| c.0 <= t) {
+            0 => None,
+            i => Some(m[i - 1].1),
         }
     }
 

@@ -4,9 +4,16 @@
 //! then, weekends and the odd day off. Changes fall on any minute. It is the default activity, so
 //! the twin needs no external file.
 //!
+//! A year has more ([`super::calendar`]): the office is closed on bank holidays and over
+//! Christmas; on the first Monday of each month people leave (their desk stays empty) and others
+//! join at empty desks, with habits of their own; on the first Monday of each quarter some
+//! workplaces are re-arranged (the chair, where its person sits, moved for good): lasting changes
+//! that a periodic model cannot predict. The first of them falls on day 28 of the default
+//! calendar, so runs of up to four weeks are what they were before the year was added.
+//!
 //! Every draw comes from streams of the `world.life` family, one per purpose (habits, days,
-//! meetings, lounge, cupboards), so changing one part of the generator leaves the others' draws as
-//! they were.
+//! meetings, lounge, cupboards, staff, moves), so changing one part of the generator leaves the
+//! others' draws as they were.
 
 use super::activity::Activity;
 use super::kind::Kind;
@@ -52,6 +59,19 @@ pub struct LifeConfig {
     /// Openings of each cupboard door per working day, and how long it stays open (minutes).
     pub cupboard_per_day: f64,
     pub cupboard_minutes: [f64; 2],
+    /// The date of the run's first day (`YYYY-MM-DD`, a Monday): the calendar of holidays and of
+    /// the year's changes.
+    pub start_date: String,
+    /// The office is closed on bank holidays and over Christmas (`calendar`).
+    pub holidays: bool,
+    /// On the first Monday of each month: the chance that a desk's regular leaves, and that a
+    /// desk with none gets a new one.
+    pub leave_per_month: f64,
+    pub join_per_month: f64,
+    /// On the first Monday of each quarter: the share of workplaces re-arranged, each moved by up
+    /// to `move_m` along x and y and 30° of yaw, from then on.
+    pub rearranged: f64,
+    pub move_m: f64,
 }
 
 impl Default for LifeConfig {
@@ -81,6 +101,12 @@ impl Default for LifeConfig {
             lounge_people: 4,
             cupboard_per_day: 0.1,
             cupboard_minutes: [1.0, 4.0],
+            start_date: "2024-01-08".into(),
+            holidays: true,
+            leave_per_month: 0.04,
+            join_per_month: 0.05,
+            rearranged: 0.25,
+            move_m: 0.4,
         }
     }
 }
@@ -101,6 +127,13 @@ impl LifeConfig {
         share("weekend_attendance", self.weekend_attendance)?;
         share("lunch", self.lunch)?;
         share("meeting_share", self.meeting_share)?;
+        share("leave_per_month", self.leave_per_month)?;
+        share("join_per_month", self.join_per_month)?;
+        share("rearranged", self.rearranged)?;
+        super::calendar::Calendar::new(&self.start_date).map_err(|e| bad("life.start_date", e))?;
+        if !(self.move_m.is_finite() && (0.0..=2.0).contains(&self.move_m)) {
+            return Err(bad("life.move_m", "must be between 0 and 2 (m)"));
+        }
         for (k, v) in [
             ("arrival_mean", self.arrival_mean),
             ("departure_mean", self.departure_mean),
@@ -176,10 +209,40 @@ pub fn generate(world: &WorldFile, cfg: &LifeConfig, days: i64, seeds: &Seeds) -
             })
         })
         .collect();
+    let mut people = people;
+    let calendar = super::calendar::Calendar::new(&cfg.start_date).expect("a validated start date");
+    let mut staff = seeds.stream(crate::kernel::streams::LIFE_STAFF);
+    let mut mover = seeds.stream(crate::kernel::streams::LIFE_MOVES);
+    let mut moves = vec![Vec::new(); columns];
     let mut minute_states: Vec<Vec<u8>> = vec![vec![0; MINUTES * days.max(0) as usize]; columns];
     let mut door = Vec::new();
     for day in 0..days.max(0) {
-        let weekday = SimTime(day * DAY_MS).weekday() < 5;
+        if calendar.first_monday_of_month(day) {
+            // People leave; others join at empty desks.
+            for (i, o) in objects.iter().enumerate() {
+                if o.kind != Kind::Workplace {
+                    continue;
+                }
+                people[i] = match people[i] {
+                    Some(h) => (!staff.chance(cfg.leave_per_month)).then_some(h),
+                    None => staff.chance(cfg.join_per_month).then(|| {
+                        let a = staff.normal(cfg.arrival_mean, cfg.arrival_people_sd);
+                        (a, staff.normal(cfg.departure_mean, cfg.departure_people_sd).max(a + 2.0))
+                    }),
+                };
+            }
+        }
+        if calendar.first_monday_of_quarter(day) {
+            // Workplaces re-arranged, for good.
+            for o in objects.iter().filter(|o| o.kind == Kind::Workplace) {
+                if mover.chance(cfg.rearranged) {
+                    let (m, t) = (cfg.move_m, SimTime(day * DAY_MS));
+                    let offset = [mover.uniform(-m, m), mover.uniform(-m, m), 0.0, mover.uniform(-30.0, 30.0)];
+                    moves[o.column].push((t, offset));
+                }
+            }
+        }
+        let weekday = SimTime(day * DAY_MS).weekday() < 5 && !(cfg.holidays && calendar.holiday(day));
         let base = day as usize * MINUTES;
         let mut first_in = f64::INFINITY;
         let mut last_out = f64::NEG_INFINITY;
@@ -254,7 +317,7 @@ pub fn generate(world: &WorldFile, cfg: &LifeConfig, days: i64, seeds: &Seeds) -
             door.push((SimTime(day * DAY_MS + ((last_out + 10.0).min(MINUTES as f64 - 1.0) * 60_000.0) as i64), false));
         }
     }
-    let mut a = Activity { timelines: vec![Vec::new(); columns], door, end: SimTime(days.max(0) * DAY_MS) };
+    let mut a = Activity { timelines: vec![Vec::new(); columns], door, end: SimTime(days.max(0) * DAY_MS), moves };
     let mut jitter = seeds.stream(crate::kernel::streams::LIFE_POSES);
     for (c, states) in minute_states.iter().enumerate() {
         let mut current = 0u8;
@@ -308,10 +371,51 @@ mod tests {
     }
 
     #[test]
+    fn a_year_has_holidays_staff_changes_and_rearrangements_and_four_weeks_are_as_before() {
+        let world = WorldFile::builtin();
+        let cfg = LifeConfig::default();
+        let year = generate(&world, &cfg, 365, &Seeds::new(1));
+        let in_use = |day: i64| {
+            let objects = world.objects_by_column();
+            objects
+                .iter()
+                .filter(|o| o.kind == Kind::Workplace)
+                .filter(|o| (9..18).any(|h| year.state(o.column, SimTime(day * DAY_MS + h * HOUR_MS)).0 >= 1))
+                .map(|o| o.column)
+                .collect::<Vec<_>>()
+        };
+        // Easter Monday (day 84) and Christmas Day (day 352) are quiet; the Tuesday after Easter is not.
+        assert!(in_use(84).len() <= 1 && in_use(352).len() <= 1, "{:?} {:?}", in_use(84), in_use(352));
+        assert!(in_use(85).len() >= 5, "{:?}", in_use(85));
+        // Who works here changes over the year: desks used in the first and in the last month.
+        let used = |days: std::ops::Range<i64>| {
+            let mut v: Vec<usize> = days.flat_map(in_use).collect();
+            v.sort_unstable();
+            v.dedup();
+            v
+        };
+        assert_ne!(used(0..28), used(330..358));
+        // Re-arrangements: some workplaces moved for good on the first Monday of April (day 84).
+        let moved: Vec<usize> = (0..year.moves.len()).filter(|&c| !year.moves[c].is_empty()).collect();
+        assert!(!moved.is_empty());
+        let c = moved[0];
+        assert_eq!(year.moved(c, SimTime(84 * DAY_MS - 1)), None);
+        assert!(year.moves[c][0].0.day() % 91 < 7, "{:?}", year.moves[c]);
+        // Four weeks are what they were without the year's changes (the first falls on day 28).
+        let without =
+            LifeConfig { holidays: false, leave_per_month: 0.0, join_per_month: 0.0, rearranged: 0.0, ..cfg.clone() };
+        let a = generate(&world, &cfg, 28, &Seeds::new(1));
+        assert!(a == generate(&world, &without, 28, &Seeds::new(1)), "four weeks changed by the year");
+        assert!(generate(&world, &cfg, 35, &Seeds::new(1)) != generate(&world, &without, 35, &Seeds::new(1)));
+    }
+
+    #[test]
     fn bad_values_name_the_key() {
         let cfg = LifeConfig { lunch_minutes: [40.0, 10.0], ..Default::default() };
         assert_eq!(cfg.validate().unwrap_err().key, "life.lunch_minutes");
         let cfg = LifeConfig { attendance: 1.5, ..Default::default() };
         assert_eq!(cfg.validate().unwrap_err().key, "life.attendance");
+        let cfg = LifeConfig { start_date: "2024-01-09".into(), ..Default::default() };
+        assert_eq!(cfg.validate().unwrap_err().key, "life.start_date");
     }
 }

@@ -12,6 +12,7 @@
 //! placed objects' types; 150 lines are tests of the file's errors and of the truth.)
 
 pub mod activity;
+pub mod calendar;
 pub mod kind;
 pub mod life;
 
