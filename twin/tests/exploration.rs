@@ -156,6 +156,7 @@ fn st_goals(window: bool, gain: GainKind, days: i64) -> Goals {
     let a = activity(days);
     let c = config(gain, days);
     let mut r = Run::new(&c, &w, &a).unwrap();
+    r.keep_events(true);
     r.run().unwrap();
     let late = r
         .events()
@@ -230,6 +231,7 @@ fn st_schedule_changes_when_the_activity_does() {
     let schedule = |hour: i64, gain: GainKind| {
         let (w, a, c) = (world(false), activity_at(4, hour), config(gain, 4));
         let mut r = Run::new(&c, &w, &a).unwrap();
+        r.keep_events(true);
         r.run().unwrap();
         let (mut chosen, mut e_g) = (Vec::new(), Vec::new());
         for e in r.events() {
