@@ -46,6 +46,10 @@ pub struct Figures {
     pub run_truth_scenes: u64,
     pub sweep_ms: f64,
     pub sweep_rays: usize,
+    /// The sweep's rays cast on one thread, each testing first the box the ray before hit, and
+    /// through the BVH alone.
+    pub cast_ms: f64,
+    pub cast_unhinted_ms: f64,
     pub cells: usize,
     pub candidates: usize,
     pub order: usize,
@@ -138,6 +142,8 @@ pub fn run(runs: usize) -> Figures {
         run_truth_scenes: o.run_truth_scenes,
         sweep_ms: o.sweep_ms,
         sweep_rays: o.sweep_rays,
+        cast_ms: o.cast_ms,
+        cast_unhinted_ms: o.cast_unhinted_ms,
         predict_ms: m.predict_ms,
         predict_naive_ms: m.predict_naive_ms,
         integrate_ms: m.integrate_ms,
@@ -200,6 +206,8 @@ struct OfficePart {
     run_truth_scenes: u64,
     sweep_ms: f64,
     sweep_rays: usize,
+    cast_ms: f64,
+    cast_unhinted_ms: f64,
 }
 
 /// The Planner in the office.
@@ -403,7 +411,29 @@ fn office_part(runs: usize) -> OfficePart {
         std::hint::black_box(sensor.sweep(&scene, [4.5, 6.5], busy, &sdirs, &mut srng));
     });
 
-    OfficePart { truth_ms, visible_ms, run_truth_ms, run_truth_scenes: run_scenes, sweep_ms, sweep_rays: sdirs.len() }
+    let o = sensor.origin([4.5, 6.5]);
+    let range = sensor.fov.range;
+    let cast_ms = time_ms(runs, |_| {
+        let mut hint = None;
+        for d in &sdirs {
+            std::hint::black_box(scene.cast_hinted(o, *d, range, &mut hint));
+        }
+    });
+    let cast_unhinted_ms = time_ms(runs, |_| {
+        for d in &sdirs {
+            std::hint::black_box(scene.cast_unhinted(o, *d, range));
+        }
+    });
+    OfficePart {
+        truth_ms,
+        visible_ms,
+        run_truth_ms,
+        run_truth_scenes: run_scenes,
+        sweep_ms,
+        sweep_rays: sdirs.len(),
+        cast_ms,
+        cast_unhinted_ms,
+    }
 }
 
 /// A plan and a day's schedule in the office, beside the plan with every gain cast ray by ray.
@@ -561,6 +591,12 @@ pub fn table(f: &Figures) -> String {
     line(format!(
         "| synthetic sweep of {} rays in the office, parry3d (ms) | {:.3} | | | ≤ 20 |",
         f.sweep_rays, f.sweep_ms
+    ));
+    line(format!(
+        "| its rays cast on one thread, the box the ray before hit tested first (baseline: the BVH alone) (ms) | {:.1} | {:.1} | {:.2}× | |",
+        f.cast_ms,
+        f.cast_unhinted_ms,
+        ratio(f.cast_ms, f.cast_unhinted_ms)
     ));
     line(format!("(median of {} runs each; release build)", f.runs));
     out
