@@ -54,6 +54,16 @@ enum Command {
         /// Timed runs per figure (the median is reported).
         #[arg(long, default_value_t = 15)]
         runs: usize,
+        /// Instead of the kernels, whole runs (`twin run --logs none`, seed 1): the real week's
+        /// 5 days, then these numbers of days of generated life (e.g. `20,365`).
+        #[arg(long, value_delimiter = ',', num_args = 0..)]
+        long: Option<Vec<i64>>,
+        /// With --long: an earlier build of twin, whose 5-day run is timed beside this one's.
+        #[arg(long, requires = "long")]
+        before: Option<std::path::PathBuf>,
+        /// With --long: where the runs, their output and the plots go.
+        #[arg(long, default_value = "target-bench/long")]
+        out: std::path::PathBuf,
     },
 }
 
@@ -88,9 +98,19 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo_cmd::run(&a),
         Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),
         Command::World { command: WorldCommand::Profile(a) } => world_cmd::profile(&a),
-        Command::Bench { json, runs } => {
+        Command::Bench { json, runs, long, before, out } => {
             if cfg!(debug_assertions) {
                 eprintln!("warning: a debug build; benchmark figures mean little (use make bench)");
+            }
+            if let Some(days) = long {
+                let r = study::long_runs::run(before.as_deref(), &days, &out)?;
+                if json {
+                    println!("{}", serde_json::to_string(&r)?);
+                } else {
+                    print!("{}", study::long_runs::table(&r));
+                    println!("(plots: {}, {})", out.join("along.png").display(), out.join("along_speed.png").display());
+                }
+                return Ok(());
             }
             let f = study::bench::run(runs);
             if json {
