@@ -14,7 +14,7 @@ use clap::Args;
 use events::Event;
 use std::path::PathBuf;
 use twin::map::MapConfig;
-use twin::replay::{map_config_from_file, replay_log};
+use twin::replay::{map_config_from_file, replay_entries};
 
 #[derive(Args, Debug)]
 pub struct ReplayArgs {
@@ -50,26 +50,29 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         return replay_ros2(a);
     }
     let file = a.log.display().to_string();
-    // A log without its end (a killed run) is replayed as far as its complete chunks go.
-    let (log, cut) = events::mcap_log::read_log_or_cut(&a.log)?;
+    // Read a message at a time (a year's log is never held decoded in memory); a log without its
+    // end (a killed run) is replayed as far as its complete chunks go.
+    let (bytes, cut) = events::mcap_log::read_checked(&a.log)?;
+    let metadata = events::mcap_log::metadata_of(&bytes, &file)?;
     if let Some(cut) = &cut {
-        let last = log
-            .entries
-            .iter()
-            .map(|e| match e {
+        let (mut n, mut last) = (0usize, None);
+        for e in events::mcap_log::entries_of(&bytes, &file)? {
+            let (_, e) = e?;
+            n += 1;
+            let t = match e {
                 events::mcap_log::Entry::Event { event, .. } => event.time(),
-                events::mcap_log::Entry::Sweep { at, .. } => *at,
-            })
-            .max();
+                events::mcap_log::Entry::Sweep { at, .. } => at,
+            };
+            last = last.max(Some(t));
+        }
         println!(
-            "{file}: {cut}: {} messages, replayed up to {}",
-            log.entries.len(),
+            "{file}: {cut}: {n} messages, replayed up to {}",
             last.map_or("the start".to_string(), |t| t.to_string())
         );
     }
     let other = match &a.map_config {
         Some(p) => {
-            let recorded = twin::replay::RecordingHeader::from_log(&log, &file)?;
+            let recorded = twin::replay::RecordingHeader::from_metadata(&metadata, &file)?;
             let m = map_config_from_file(p, &recorded.map)?;
             m.build().with_context(|| p.display().to_string())?;
             Some(m)
@@ -77,7 +80,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         None => None,
     };
     let wall = std::time::Instant::now();
-    let r = replay_log(&log, &file, other)?;
+    let r = replay_entries(&metadata, events::mcap_log::entries_of(&bytes, &file)?, &file, other)?;
     for (robot, rr) in &r.robots {
         let m = &rr.recorded.map;
         println!(

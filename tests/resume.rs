@@ -95,7 +95,7 @@ fn a_checkpoint_of_another_program_or_none_is_one_clear_line() {
         day: 1,
         items: 0,
         robots: Vec::new(),
-        scores: Vec::new(),
+        records_len: 0,
     };
     twin::experiment::checkpoint::write(&d.join("checkpoint.bin"), &c).unwrap();
     let e = twin(&["run", "--resume", d.to_str().unwrap()]);

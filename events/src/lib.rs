@@ -171,6 +171,15 @@ impl Event {
 /// return; 65535: nothing within the maximum range). 2 bytes a ray: a 100,000-ray sweep is
 /// 200 kB before compression, against 1.6 MB for its end points, and the twin rebuilds the rays
 /// from it bit for bit.
+///
+/// Its bytes ([`SweepData::to_bytes`], little-endian): the magic `TWSW`, the version (u16), the
+/// time (i64 ms), the origin (3 × f64), pan and tilt steps (2 × u32), tilt band and range (3 ×
+/// f64), the ray count (u32), then the ranges. Version 1 (`twin.sweep.v1`): each range as a u16.
+/// Version 2 (`twin.sweep.v2`, written now): each range's difference from the one before (the
+/// first from 0, wrapping, zig-zag coded: neighbouring rays mostly differ by a little), as two
+/// planes: every low byte, then every high byte. The same ranges in 2 bytes a ray, but the
+/// planes compress to about 10 kB a 100,000-ray sweep with the log's zstd, against 26 kB for
+/// version 1 (`make`-free figure: the default sweep of the office). Both versions are read.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SweepData {
     /// When the sweep was taken.
@@ -186,11 +195,43 @@ pub struct SweepData {
 }
 
 const SWEEP_MAGIC: &[u8; 4] = b"TWSW";
-const SWEEP_VERSION: u16 = 1;
+const SWEEP_VERSION: u16 = 2;
+
+/// Zig-zag codes of the wrapping differences of `ranges`, as a low-byte and a high-byte plane.
+fn delta_planes(ranges: &[u16], out: &mut Vec<u8>) {
+    let mut prev = 0u16;
+    let codes: Vec<u16> = ranges
+        .iter()
+        .map(|&r| {
+            let d = r.wrapping_sub(prev) as i16;
+            prev = r;
+            ((d << 1) ^ (d >> 15)) as u16
+        })
+        .collect();
+    out.extend(codes.iter().map(|c| c.to_le_bytes()[0]));
+    out.extend(codes.iter().map(|c| c.to_le_bytes()[1]));
+}
+
+/// The ranges of [`delta_planes`]'s bytes (`2 n` of them).
+fn from_delta_planes(b: &[u8], n: usize) -> Vec<u16> {
+    let (lo, hi) = b.split_at(n);
+    let mut prev = 0u16;
+    lo.iter()
+        .zip(hi)
+        .map(|(&l, &h)| {
+            let c = u16::from_le_bytes([l, h]);
+            let d = ((c >> 1) as i16) ^ -((c & 1) as i16);
+            prev = prev.wrapping_add(d as u16);
+            prev
+        })
+        .collect()
+}
 
 impl SweepData {
-    /// The message encoding of a sweep channel.
-    pub const ENCODING: &'static str = "twin.sweep.v1";
+    /// The message encoding of a sweep channel this program writes.
+    pub const ENCODING: &'static str = "twin.sweep.v2";
+    /// The encodings of sweep channels this program reads (version 1, and the one it writes).
+    pub const ENCODINGS: [&'static str; 2] = ["twin.sweep.v1", Self::ENCODING];
 
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut w = Vec::with_capacity(70 + 2 * self.ranges.len());
@@ -206,9 +247,7 @@ impl SweepData {
             w.extend_from_slice(&v.to_le_bytes());
         }
         w.extend_from_slice(&(self.ranges.len() as u32).to_le_bytes());
-        for r in &self.ranges {
-            w.extend_from_slice(&r.to_le_bytes());
-        }
+        delta_planes(&self.ranges, &mut w);
         w
     }
 
@@ -219,7 +258,7 @@ impl SweepData {
             return Err(SweepError::Magic);
         }
         let version = u16::from_le_bytes(r.array(2, "the version")?);
-        if version != SWEEP_VERSION {
+        if version != 1 && version != SWEEP_VERSION {
             return Err(SweepError::Version(version));
         }
         let time = SimTime(i64::from_le_bytes(r.array(8, "the time")?));
@@ -232,7 +271,12 @@ impl SweepData {
         if n as u64 != pan as u64 * tilt as u64 {
             return Err(SweepError::Count { ranges: n, pan, tilt });
         }
-        let ranges = r.take(2 * n, "the ranges")?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+        let bytes = r.take(2 * n, "the ranges")?;
+        let ranges = if version == 1 {
+            bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect()
+        } else {
+            from_delta_planes(bytes, n)
+        };
         if origin.iter().chain([tilt_min_deg, tilt_max_deg, range].iter()).any(|v| !v.is_finite()) {
             return Err(SweepError::NotFinite);
         }
@@ -245,7 +289,7 @@ impl SweepData {
 pub enum SweepError {
     #[error("not a twin sweep (bad magic)")]
     Magic,
-    #[error("sweep format version {0}, this program reads {SWEEP_VERSION}")]
+    #[error("sweep format version {0}, this program reads 1 and {SWEEP_VERSION}")]
     Version(u16),
     #[error("truncated sweep ({len} bytes) while reading {what}")]
     Truncated { len: usize, what: &'static str },
@@ -297,5 +341,38 @@ mod tests {
         assert_eq!(SweepData::from_bytes(&b).unwrap(), s);
         assert!(SweepData::from_bytes(&b[..b.len() - 1]).unwrap_err().to_string().contains("truncated"));
         assert_eq!(SweepData::from_bytes(b"XXXX").unwrap_err(), SweepError::Magic);
+        // Version 2: differences from the ray before, wrapping (0 → 65535 → 7), in two planes.
+        assert_eq!(&b[4..6], &2u16.to_le_bytes());
+        let planes = &b[b.len() - 12..];
+        // The zig-zag codes 0, 2, 3998, 4001 (65535 after 2000: -2001), 16 (7 after 65535: +8,
+        // wrapping), 2: their low bytes, then their high bytes.
+        assert_eq!(planes, [0, 2, 158, 161, 16, 2, 0, 0, 15, 15, 0, 0]);
+        // Version 1 (raw ranges) is still read.
+        let mut v1 = b[..b.len() - 12].to_vec();
+        v1[4..6].copy_from_slice(&1u16.to_le_bytes());
+        v1.extend(s.ranges.iter().flat_map(|r| r.to_le_bytes()));
+        assert_eq!(SweepData::from_bytes(&v1).unwrap(), s);
+        v1[4..6].copy_from_slice(&3u16.to_le_bytes());
+        assert_eq!(SweepData::from_bytes(&v1).unwrap_err(), SweepError::Version(3));
+    }
+
+    #[test]
+    fn every_range_sequence_survives_the_delta_planes() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let ranges: Vec<u16> = (0..5000)
+            .map(|i| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                match i % 5 {
+                    0 => 0,
+                    1 => u16::MAX,
+                    _ => x as u16,
+                }
+            })
+            .collect();
+        let mut b = Vec::new();
+        delta_planes(&ranges, &mut b);
+        assert_eq!(from_delta_planes(&b, ranges.len()), ranges);
     }
 }

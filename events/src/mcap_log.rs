@@ -1,7 +1,7 @@
 //! The lossless MCAP log of a run: per robot an event channel (`/st/events`, `/so/events`), each
 //! message an [`Event`] in JSON (`message_encoding` `json`) with its JSON Schema in the file
 //! (`jsonschema`, schema `twin.Event`), and a sweep channel (`/st/sweeps`, ...) of
-//! [`SweepData`] (`message_encoding` `twin.sweep.v1`, its layout documented there), stamped with
+//! [`SweepData`] (`message_encoding` `twin.sweep.v2`, or `v1` in older logs; its layout documented there), stamped with
 //! the simulated time (nanoseconds since the epoch). The file carries a `twin` metadata record
 //! with the vocabulary's version, and no wall clock: the same run gives the same bytes. Chunks are
 //! zstd-compressed.
@@ -310,6 +310,13 @@ pub fn read_log_or_cut_from(bytes: &[u8], file: &str) -> Result<(Log, Option<Cut
     if bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC) {
         return Ok((read_log_from(bytes, file)?, None));
     }
+    let (whole, cut) = close_cut(bytes, file)?;
+    Ok((read_log_from(&whole, file)?, Some(cut)))
+}
+
+/// A log that lost its end, closed where its complete records stop (as a writer would close it
+/// with no summary), and where that is.
+fn close_cut(bytes: &[u8], file: &str) -> Result<(Vec<u8>, Cut), LogError> {
     let bad = |reason: String| LogError::Mcap { file: file.into(), reason };
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(bad("not an MCAP file (no magic at its start)".into()));
@@ -356,8 +363,7 @@ pub fn read_log_or_cut_from(bytes: &[u8], file: &str) -> Result<(Log, Option<Cut
     whole.extend_from_slice(&20u64.to_le_bytes());
     whole.extend_from_slice(&[0u8; 20]);
     whole.extend_from_slice(mcap::MAGIC);
-    let log = read_log_from(&whole, file)?;
-    Ok((log, Some(Cut { kept: pos as u64, size: bytes.len() as u64, chunks, reason })))
+    Ok((whole, Cut { kept: pos as u64, size: bytes.len() as u64, chunks, reason }))
 }
 
 /// The fuzz build (`cfg(fuzzing)`, set by cargo-fuzz) reads past damaged CRCs, so that its
@@ -435,35 +441,70 @@ fn check_chunk(body: &[u8], limit: usize) -> Result<(), ChunkError> {
 }
 
 pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
-    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
     check_crcs(bytes).map_err(|source| LogError::Integrity { file: file.into(), source })?;
-    let mut log = Log::default();
-    for (index, m) in mcap::MessageStream::new(bytes).map_err(mcap_err)?.enumerate() {
-        let m = m.map_err(|e| LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })?;
+    let entries = entries_of(bytes, file)?.map(|e| e.map(|(_, e)| e)).collect::<Result<_, _>>()?;
+    Ok(Log { entries, metadata: metadata_of(bytes, file)? })
+}
+
+/// A log's bytes, whole (a log that lost its end closed where its complete records stop, see
+/// [`read_log_or_cut`]) and with every CRC checked, to be read a message at a time
+/// ([`metadata_of`], [`entries_of`]): a year's log is never held decoded in memory.
+pub fn read_checked(path: &Path) -> Result<(Vec<u8>, Option<Cut>), LogError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
+    let (bytes, cut) = if bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC) {
+        (bytes, None)
+    } else {
+        let (whole, cut) = close_cut(&bytes, &file)?;
+        (whole, Some(cut))
+    };
+    check_crcs(&bytes).map_err(|source| LogError::Integrity { file: file.clone(), source })?;
+    Ok((bytes, cut))
+}
+
+/// The metadata records of a log's bytes.
+pub fn metadata_of(bytes: &[u8], file: &str) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+    let mut metadata = BTreeMap::new();
+    for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
+        if let Ok(mcap::records::Record::Metadata(md)) = record {
+            metadata.insert(md.name, md.metadata);
+        }
+    }
+    Ok(metadata)
+}
+
+/// The entries of a log's bytes in file order, each with its message's index, decoded one at a
+/// time (the viewers' channels left out). Check the CRCs first ([`check_crcs`]).
+pub fn entries_of<'a>(
+    bytes: &'a [u8],
+    file: &'a str,
+) -> Result<impl Iterator<Item = Result<(usize, Entry), LogError>> + 'a, LogError> {
+    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+    let stream = mcap::MessageStream::new(bytes).map_err(mcap_err)?;
+    Ok(stream.enumerate().filter_map(move |(index, m)| {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => return Some(Err(LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })),
+        };
         let topic = m.channel.topic.clone();
         let bad = |reason: String| LogError::Decode { file: file.into(), topic: topic.clone(), index, reason };
         let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
-        match (schema, m.channel.message_encoding.as_str()) {
-            (SCHEMA_NAME, "json") => {
-                let event: Event = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
-                log.entries.push(Entry::Event { topic, event });
-            }
-            ("", SweepData::ENCODING) => {
-                let sweep = SweepData::from_bytes(&m.data).map_err(|e| bad(e.to_string()))?;
-                let at = crate::SimTime((m.log_time / 1_000_000) as i64);
-                log.entries.push(Entry::Sweep { topic, at, sweep });
-            }
+        let entry = match (schema, m.channel.message_encoding.as_str()) {
+            (SCHEMA_NAME, "json") => match serde_json::from_slice(&m.data) {
+                Ok(event) => Ok(Entry::Event { topic, event }),
+                Err(e) => Err(bad(e.to_string())),
+            },
+            ("", e) if SweepData::ENCODINGS.contains(&e) => match SweepData::from_bytes(&m.data) {
+                Ok(sweep) => Ok(Entry::Sweep { topic, at: crate::SimTime((m.log_time / 1_000_000) as i64), sweep }),
+                Err(e) => Err(bad(e.to_string())),
+            },
             // Viewers' channels (Foxglove's well-known schemas) are for people, not for replays.
-            (s, "json") if s.starts_with("foxglove.") => {}
-            (s, e) => return Err(bad(format!("schema `{s}`, encoding `{e}`: not a channel of a twin log"))),
-        }
-    }
-    for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
-        if let Ok(mcap::records::Record::Metadata(md)) = record {
-            log.metadata.insert(md.name, md.metadata);
-        }
-    }
-    Ok(log)
+            (s, "json") if s.starts_with("foxglove.") => return None,
+            (s, e) => Err(bad(format!("schema `{s}`, encoding `{e}`: not a channel of a twin log"))),
+        };
+        Some(entry.map(|e| (index, e)))
+    }))
 }
 
 impl Log {

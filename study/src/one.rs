@@ -10,7 +10,7 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 use twin::experiment::aggregate::SeedFigures;
-use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, CHECKPOINT, JOURNAL};
+use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, RecordsFile, CHECKPOINT, JOURNAL, RECORDS};
 use twin::experiment::report::Analysis;
 use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
 use twin::world::World;
@@ -40,10 +40,12 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<Done> {
     run_one_from(cfg, out, opts, None)
 }
 
-/// A stopped run to go on from: its last checkpoint, and the items of its stream before it.
+/// A stopped run to go on from: its last checkpoint, the items of its stream before it, and the
+/// frames of its records file the checkpoint counts.
 pub struct Resumed {
     pub checkpoint: Checkpoint,
     pub items: Vec<(String, events::sink::Emitted)>,
+    pub records: Vec<twin::experiment::checkpoint::RecordsFrame>,
 }
 
 /// Reads the checkpoint of the run in `dir` (and its journal, for a run with logs).
@@ -64,8 +66,18 @@ pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
     };
     let strategies: Vec<Strategy> =
         checkpoint.robots.iter().map(|(n, _)| if n == "so" { Strategy::So } else { Strategy::St }).collect();
+    let records_path = dir.join(RECORDS);
+    let records = twin::experiment::checkpoint::read_records(&records_path, checkpoint.records_len)?;
+    let days: Vec<u32> = records.iter().map(|f| f.day).collect();
+    if days != (1..=checkpoint.day).collect::<Vec<_>>() || records.iter().any(|f| f.robots.len() != strategies.len()) {
+        bail!(
+            "{}: its days {days:?} are not those before the checkpoint's day {}",
+            records_path.display(),
+            checkpoint.day
+        );
+    }
     let opts = RunOptsOwned { strategies, logs, view_stride: checkpoint.view_stride as usize };
-    Ok((cfg, opts, Resumed { checkpoint, items }))
+    Ok((cfg, opts, Resumed { checkpoint, items, records }))
 }
 
 /// [`RunOpts`] that own their strategies (a resumed run's, from its checkpoint).
@@ -162,8 +174,9 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
     if !viewers::fonts_found() && !opts.quiet {
         eprintln!("note: no DejaVu Sans font found; the plots have no text");
     }
-    // The run is over: its checkpoint and journal go (timings.json, written last, says it is whole).
-    for f in [CHECKPOINT, JOURNAL] {
+    // The run is over: its checkpoint, journal and records file go (timings.json, written last,
+    // says it is whole).
+    for f in [CHECKPOINT, JOURNAL, RECORDS] {
         let p = out.join(f);
         if p.exists() {
             std::fs::remove_file(&p).with_context(|| format!("{}: cannot remove", p.display()))?;
@@ -209,7 +222,9 @@ fn simulate(
         // The journal of the stream (for a resume) goes first: then the logs.
         let items = resumed.as_ref().map_or(&[][..], |r| &r.items[..]);
         let mut journal = Journal::create(out, items)?;
-        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, Some(&journal));
+        let records = records_file(out, resumed.as_ref())?;
+        let collector =
+            Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, Some(&journal), records);
         let mut mcap = open_mcap(&mcap_path, cfg, world, opts.view_stride)?;
         #[cfg(feature = "rerun")]
         let mut rrd = match opts.logs.rerun() {
@@ -231,7 +246,7 @@ fn simulate(
         }
         let events::sink::Fanout(mut sinks) = logs;
         sinks.insert(0, &mut journal);
-        let resume = resumed.map(|r| states_of(r.checkpoint));
+        let resume = resumed.map(states_of);
         let run = Robots { cfg, world, activity, opts, progress };
         let results = run.collected(&collector, resume, &mut events::sink::Fanout(sinks))?;
         if !journal.skipped.is_empty() {
@@ -250,8 +265,9 @@ fn simulate(
         }
         results
     } else {
-        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, None);
-        let resume = resumed.map(|r| states_of(r.checkpoint));
+        let records = records_file(out, resumed.as_ref())?;
+        let collector = Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, None, records);
+        let resume = resumed.map(states_of);
         let run = Robots { cfg, world, activity, opts, progress };
         let results = run.collected(&collector, resume, &mut events::sink::NullSink)?;
         report_checkpoint_error(&collector);
@@ -355,12 +371,33 @@ fn base_checkpoint(cfg: &Config, opts: &RunOpts) -> Checkpoint {
         day: 0,
         items: 0,
         robots: Vec::new(),
-        scores: Vec::new(),
+        records_len: 0,
     }
 }
 
-fn states_of(c: Checkpoint) -> twin::experiment::Resume {
-    twin::experiment::Resume { day: c.day, states: c.robots.into_iter().map(|(_, s)| s).collect(), scores: c.scores }
+/// Where the robots go on from: the checkpoint's states, the records and scores before it.
+fn states_of(r: Resumed) -> twin::experiment::Resume {
+    let n = r.checkpoint.robots.len();
+    let mut records = vec![twin::experiment::DayRecords::default(); n];
+    let mut scores = vec![Vec::new(); n];
+    for f in r.records {
+        for (k, day) in f.robots.into_iter().enumerate() {
+            records[k].extend(day);
+        }
+        for (k, s) in f.scores.into_iter().enumerate() {
+            scores[k].extend(s);
+        }
+    }
+    let states = r.checkpoint.robots.into_iter().map(|(_, s)| s).collect();
+    twin::experiment::Resume { day: r.checkpoint.day, states, scores, records }
+}
+
+/// The run's records file: new, or a resumed run's cut to what its checkpoint counts.
+fn records_file(out: &Path, resumed: Option<&Resumed>) -> Result<RecordsFile> {
+    Ok(match resumed {
+        Some(r) => RecordsFile::reopen(out, r.checkpoint.records_len)?,
+        None => RecordsFile::create(out)?,
+    })
 }
 
 fn report_checkpoint_error(c: &Collector) {

@@ -35,7 +35,7 @@ def main(run_dir: str) -> int:
                 assert (schema.name, schema.encoding, c.message_encoding) == ("twin.Event", "jsonschema", "json"), schema
                 json.loads(schema.data)
             else:
-                assert (c.schema_id, c.message_encoding) == (0, "twin.sweep.v1"), c
+                assert (c.schema_id, c.message_encoding) == (0, "twin.sweep.v2"), c
         counts = {t: 0 for t in topics}
         last = -1
         for schema, channel, message in reader.iter_messages(log_time_order=True):

@@ -4,6 +4,11 @@
 //! log (`/log`, `foxglove.Log`), each sweep's points (`foxglove.PointCloud`), the map's occupied
 //! cells at every digest (`foxglove.VoxelGrid`, static green, periodic red) and the
 //! reachability map and the Planner's gain field at every tour (`foxglove.Grid`). Everything is stamped with simulated time.
+//!
+//! A long run's log stays small enough to keep ([`CLOUD_DAYS`]): every sweep is logged (a replay
+//! needs them all), but its point cloud, a picture for people that a replay can redraw from the
+//! sweep, is logged for every sweep of the first week only, then for each robot's first sweep of
+//! each day.
 
 use crate::foxglove as fg;
 use events::mcap_log::McapLog;
@@ -21,11 +26,17 @@ struct Pose {
     target: [f64; 2],
 }
 
+/// The days from a run's start whose every sweep gets its point cloud; after them, each robot's
+/// first sweep of each day does.
+pub const CLOUD_DAYS: i64 = 7;
+
 pub struct McapSink<W: Write + Seek> {
     pub log: McapLog<W>,
     /// The dock: x, y (metres), yaw (degrees).
     dock: [f64; 3],
     points: Option<SweepPoints>,
+    /// Per robot, the day of its last point cloud.
+    cloud_day: BTreeMap<String, i64>,
     poses: BTreeMap<String, Pose>,
     schemas: [String; 6],
 }
@@ -41,6 +52,7 @@ impl<W: Write + Seek> McapSink<W> {
             log,
             dock,
             points,
+            cloud_day: BTreeMap::new(),
             poses: BTreeMap::new(),
             schemas: [
                 fg::pose_in_frame_schema(),
@@ -109,8 +121,11 @@ impl<W: Write + Seek> EventSink for McapSink<W> {
         match &item {
             Emitted::Event(e) => self.event(robot, e)?,
             Emitted::Sweep { at, data } => {
-                if let Some(points) = &mut self.points {
+                let day = at.day();
+                let first_today = self.cloud_day.get(robot) != Some(&day);
+                if let (Some(points), true) = (&mut self.points, day < CLOUD_DAYS || first_today) {
                     let p = points(data);
+                    self.cloud_day.insert(robot.to_string(), day);
                     self.point_cloud(robot, *at, &p)?;
                 }
             }

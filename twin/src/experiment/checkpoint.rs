@@ -6,7 +6,12 @@
 //! then goes on. Both files are removed when the run ends.
 //!
 //! `checkpoint.bin`: the magic `TWINCKPT`, the format version (u32), the payload's length (u64)
-//! and CRC-32 (u32), little-endian, then the payload ([`Checkpoint`], postcard).
+//! and CRC-32 (u32), little-endian, then the payload ([`Checkpoint`], postcard). A checkpoint
+//! keeps the robots' state, not their records: those go, a day at a time, to `records.bin` (the
+//! magic `TWINRECS` and the version, then per day a frame: its length (u64), CRC-32 (u32) and
+//! payload ([`RecordsFrame`], postcard)), appended and synced before the checkpoint that counts
+//! it is written; a resumed run reads the frames the checkpoint counts and cuts off the rest. So
+//! a year's checkpoint is the size of the state, whatever the length of the records.
 //! `run.journal`: a zstd stream of items, each its length (u32), then the robot's name (a length
 //! byte and the name), a kind byte and the item: an event as JSON (its vocabulary is internally
 //! tagged, which postcard does not read), a sweep as its time (i64) and `SweepData` bytes, the rest
@@ -21,6 +26,8 @@ use std::sync::{Arc, Mutex};
 
 pub const CHECKPOINT: &str = "checkpoint.bin";
 pub const JOURNAL: &str = "run.journal";
+pub const RECORDS: &str = "records.bin";
+const RECORDS_MAGIC: &[u8; 8] = b"TWINRECS";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
 /// The checkpoint format this program writes and reads (4: the scorer's, no maps per slot, no
 /// events unless kept).
@@ -51,8 +58,94 @@ pub struct Checkpoint {
     pub items: u64,
     /// Each robot's name and state, in the order of the run's strategies.
     pub robots: Vec<(String, Vec<u8>)>,
-    /// Each robot's scores of the slots before the checkpoint (the scorer's).
+    /// The length of `records.bin` that holds every robot's records before the checkpoint.
+    pub records_len: u64,
+}
+
+/// One day of every robot's records and scores, a frame of `records.bin`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecordsFrame {
+    /// The day that ends (its midnight the checkpoint's).
+    pub day: u32,
+    /// Each robot's records of the day, in the order of the run's strategies.
+    pub robots: Vec<super::DayRecords>,
+    /// Each robot's scores of the day's slots.
     pub scores: Vec<Vec<super::metrics::SlotScore>>,
+}
+
+/// `records.bin` of a run, open for appending.
+pub struct RecordsFile {
+    path: PathBuf,
+    file: std::fs::File,
+    len: u64,
+}
+
+impl RecordsFile {
+    /// A new `dir/records.bin` (a run from its start).
+    pub fn create(dir: &Path) -> Result<Self, CheckpointError> {
+        let path = dir.join(RECORDS);
+        let mut file = std::fs::File::create(&path).map_err(|e| err(&path, e.to_string()))?;
+        let mut head = RECORDS_MAGIC.to_vec();
+        head.extend_from_slice(&VERSION.to_le_bytes());
+        file.write_all(&head).map_err(|e| err(&path, e.to_string()))?;
+        Ok(RecordsFile { path, file, len: head.len() as u64 })
+    }
+
+    /// `dir/records.bin` cut to `len` (what a checkpoint counts), for a resumed run to append to.
+    pub fn reopen(dir: &Path, len: u64) -> Result<Self, CheckpointError> {
+        let path = dir.join(RECORDS);
+        let file = std::fs::OpenOptions::new().write(true).open(&path).map_err(|e| err(&path, e.to_string()))?;
+        file.set_len(len).map_err(|e| err(&path, e.to_string()))?;
+        let mut r = RecordsFile { path, file, len };
+        std::io::Seek::seek(&mut r.file, std::io::SeekFrom::Start(len)).map_err(|e| err(&r.path, e.to_string()))?;
+        Ok(r)
+    }
+
+    /// Appends a day's frame and syncs it; the file's length after it.
+    pub fn append(&mut self, frame: &RecordsFrame) -> Result<u64, CheckpointError> {
+        let payload = postcard::to_stdvec(frame).map_err(|e| err(&self.path, e.to_string()))?;
+        let mut bytes = Vec::with_capacity(payload.len() + 12);
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        self.file.write_all(&bytes).and_then(|()| self.file.sync_data()).map_err(|e| err(&self.path, e.to_string()))?;
+        self.len += bytes.len() as u64;
+        Ok(self.len)
+    }
+}
+
+/// The frames of the first `len` bytes of a records file (what a checkpoint counts).
+pub fn read_records(path: &Path, len: u64) -> Result<Vec<RecordsFrame>, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|e| err(path, e.to_string()))?;
+    if (bytes.len() as u64) < len {
+        return Err(err(
+            path,
+            format!("{} bytes where the checkpoint counts {len}: the file is cut short", bytes.len()),
+        ));
+    }
+    let bytes = &bytes[..len as usize];
+    if bytes.len() < 12 || &bytes[..8] != RECORDS_MAGIC {
+        return Err(err(path, "not a records file of twin (no TWINRECS magic)"));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != VERSION {
+        return Err(err(path, format!("records format version {version}; this program reads version {VERSION}")));
+    }
+    let mut at = 12;
+    let mut frames = Vec::new();
+    while at < bytes.len() {
+        let head = bytes.get(at..at + 12).ok_or_else(|| err(path, format!("a frame cut short at byte {at}")))?;
+        let n = u64::from_le_bytes(head[..8].try_into().expect("8 bytes")) as usize;
+        let crc = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes"));
+        let payload =
+            bytes.get(at + 12..at + 12 + n).ok_or_else(|| err(path, format!("a frame cut short at byte {at}")))?;
+        if crc32fast::hash(payload) != crc {
+            return Err(err(path, format!("the frame at byte {at}: the checksum does not match: the file is damaged")));
+        }
+        frames.push(postcard::from_bytes(payload).map_err(|e| err(path, format!("the frame at byte {at}: {e}")))?);
+        at += 12 + n;
+    }
+    Ok(frames)
 }
 
 fn err(file: &Path, reason: impl Into<String>) -> CheckpointError {
@@ -281,8 +374,8 @@ impl EventSink for Journal {
 /// A robot's state at a midnight, and the items it had emitted.
 type RobotState = (Vec<u8>, u64);
 
-/// The robots' states at a midnight so far, and the scores before it once known.
-type Day = (Vec<Option<RobotState>>, Option<Vec<Vec<super::metrics::SlotScore>>>);
+/// The robots' states and records at a midnight so far, and the day's scores once known.
+type Day = (Vec<Option<(RobotState, super::DayRecords)>>, Option<Vec<Vec<super::metrics::SlotScore>>>);
 
 /// Collects the robots' states at each midnight into checkpoints: written at once (a run with no
 /// logs) or handed to the journal.
@@ -291,6 +384,7 @@ pub struct Collector {
     base: Checkpoint,
     days: Mutex<BTreeMap<u32, Day>>,
     target: Target,
+    records: Mutex<RecordsFile>,
     /// The first error writing a checkpoint (the run goes on; the caller reports it).
     pub error: Mutex<Option<String>>,
 }
@@ -302,13 +396,20 @@ enum Target {
 
 impl Collector {
     /// For the robots `robots` (in the order of the run's strategies); `base` holds what every
-    /// checkpoint of the run shares (program, config, logs).
-    pub fn new(robots: Vec<String>, base: Checkpoint, dir: &Path, journal: Option<&Journal>) -> Self {
+    /// checkpoint of the run shares (program, config, logs); each day's records go to `records`.
+    pub fn new(
+        robots: Vec<String>,
+        base: Checkpoint,
+        dir: &Path,
+        journal: Option<&Journal>,
+        records: RecordsFile,
+    ) -> Self {
         let target = match journal {
             Some(j) => Target::Journal(j.pending()),
             None => Target::File(dir.join(CHECKPOINT)),
         };
-        Collector { robots, base, days: Mutex::new(BTreeMap::new()), target, error: Mutex::new(None) }
+        let records = Mutex::new(records);
+        Collector { robots, base, days: Mutex::new(BTreeMap::new()), target, records, error: Mutex::new(None) }
     }
 
     /// A robot's state at a midnight ([`super::Midnight`]).
@@ -316,7 +417,7 @@ impl Collector {
         let done = {
             let mut days = self.days.lock().expect("the checkpoint states");
             let entry = days.entry(m.day).or_insert_with(|| (vec![None; self.robots.len()], None));
-            entry.0[m.robot] = Some((m.state, m.emitted));
+            entry.0[m.robot] = Some(((m.state, m.emitted), m.records));
             if m.scores.is_some() {
                 entry.1 = m.scores;
             }
@@ -330,10 +431,20 @@ impl Collector {
         let day = m.day;
         let mut c = self.base.clone();
         c.day = day;
-        c.items = states.iter().map(|s| s.as_ref().map_or(0, |x| x.1)).sum();
-        c.robots = self.robots.iter().cloned().zip(states.into_iter().map(|s| s.expect("all there").0)).collect();
-        // The last robot to reach the midnight had every robot's scores before it.
-        c.scores = scores.unwrap_or_default();
+        let (states, records): (Vec<RobotState>, Vec<super::DayRecords>) =
+            states.into_iter().map(|s| s.expect("all there")).unzip();
+        c.items = states.iter().map(|s| s.1).sum();
+        c.robots = self.robots.iter().cloned().zip(states.into_iter().map(|s| s.0)).collect();
+        // The day's records first (the last robot to reach the midnight had every robot's scores),
+        // then the checkpoint that counts them.
+        let frame = RecordsFrame { day, robots: records, scores: scores.unwrap_or_default() };
+        match self.records.lock().expect("the records file").append(&frame) {
+            Ok(len) => c.records_len = len,
+            Err(e) => {
+                self.error.lock().expect("the error").get_or_insert(e.to_string());
+                return;
+            }
+        }
         match &self.target {
             Target::File(p) => {
                 if let Err(e) = write(p, &c) {
@@ -358,7 +469,7 @@ mod tests {
             day: 2,
             items: 17,
             robots: vec![("st".into(), vec![1, 2, 3]), ("so".into(), vec![4, 5])],
-            scores: vec![Vec::new(), Vec::new()],
+            records_len: 12,
         }
     }
 
@@ -400,9 +511,17 @@ mod tests {
         std::fs::create_dir_all(&d).unwrap();
         let ev = |t| Emitted::Event(events::Event::Docked { time: events::SimTime(t), battery: 0.5 });
         let mut j = Journal::create(&d, &[("st".into(), ev(1))]).unwrap();
-        let c = Collector::new(vec!["st".into(), "so".into()], sample(), &d, Some(&j));
+        let c =
+            Collector::new(vec!["st".into(), "so".into()], sample(), &d, Some(&j), RecordsFile::create(&d).unwrap());
         j.emit("so", ev(2)).unwrap();
-        let at = |robot, state, emitted| crate::experiment::Midnight { day: 1, robot, state, emitted, scores: None };
+        let at = |robot, state, emitted| crate::experiment::Midnight {
+            day: 1,
+            robot,
+            state,
+            emitted,
+            records: Default::default(),
+            scores: None,
+        };
         c.offer(at(0, vec![7], 1));
         c.offer(at(1, vec![8], 2));
         assert!(!d.join(CHECKPOINT).exists(), "not before its items are written");
@@ -410,6 +529,9 @@ mod tests {
         j.emit("st", ev(4)).unwrap();
         let back = read(&d.join(CHECKPOINT)).unwrap();
         assert_eq!((back.day, back.items, back.robots[1].1.clone()), (1, 3, vec![8]));
+        let frames = read_records(&d.join(RECORDS), back.records_len).unwrap();
+        assert_eq!((frames.len(), frames[0].day, frames[0].robots.len()), (1, 1, 2));
+        assert!(read_records(&d.join(RECORDS), back.records_len + 1).unwrap_err().to_string().contains("cut short"));
         let items = read_journal(&d.join(JOURNAL), 3).unwrap();
         assert_eq!(items, vec![("st".to_string(), ev(1)), ("so".to_string(), ev(2)), ("st".to_string(), ev(3))]);
         assert!(read_journal(&d.join(JOURNAL), 9).is_err());

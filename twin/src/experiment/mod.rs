@@ -27,7 +27,7 @@ pub mod run;
 pub mod scorer;
 
 pub use config::Config;
-pub use records::{Record, SlotError, StrategyResult, Summary, Table1Sample, TourRecord};
+pub use records::{DayRecords, Record, SlotError, StrategyResult, Summary, Table1Sample, TourRecord};
 pub use run::Run;
 
 /// Why a run stops: its map's error, its log's, or a checkpoint it cannot go on from.
@@ -75,8 +75,10 @@ pub struct Midnight {
     /// Its state ([`Run::save_state`]) and the items it had given the sink.
     pub state: Vec<u8>,
     pub emitted: u64,
-    /// Every robot's scores of the slots before the midnight, when every robot has reached it
-    /// (at least the last robot to reach it has them).
+    /// Its records since the last midnight (or the run's start).
+    pub records: DayRecords,
+    /// Every robot's scores of the day that ends, when every robot has reached its end (at
+    /// least the last robot to reach the midnight has them).
     pub scores: Option<Vec<Vec<metrics::SlotScore>>>,
 }
 
@@ -91,6 +93,8 @@ pub struct Resume {
     pub states: Vec<Vec<u8>>,
     /// Every robot's scores of the slots before the checkpoint.
     pub scores: Vec<Vec<metrics::SlotScore>>,
+    /// Each robot's records before the checkpoint.
+    pub records: Vec<DayRecords>,
 }
 
 /// Checkpoints and resumption of [`run_experiment_with`].
@@ -125,6 +129,13 @@ pub fn run_experiment_with(
         }
     }
     let (from, scores) = control.resume.as_ref().map_or((0, Vec::new()), |r| (r.day * per_day, r.scores.clone()));
+    // With checkpoints, each robot's records before the last midnight (the run keeps the day's).
+    let earlier: Vec<std::sync::Mutex<DayRecords>> = (0..strategies.len())
+        .map(|k| {
+            let r = control.resume.as_ref().and_then(|r| r.records.get(k).cloned()).unwrap_or_default();
+            std::sync::Mutex::new(r)
+        })
+        .collect();
     // A robot runs at most a day ahead of the other (what the scorer keeps of their maps).
     let scorer =
         scorer::Scorer::new(strategies.len(), &dynamic_cells(cfg, world, activity)?, Some(per_day), from, scores);
@@ -139,10 +150,11 @@ pub fn run_experiment_with(
         run.set_sink(sink);
         run.set_scorer(&scorer, k);
         if let Some(hook) = control.checkpoint {
-            let scorer = &scorer;
-            run.on_midnight(Box::new(move |day, state, emitted| {
-                let scores = scorer.scores_before(day * per_day);
-                hook(Midnight { day, robot: k, state, emitted, scores });
+            let (scorer, earlier) = (&scorer, &earlier[k]);
+            run.on_midnight(Box::new(move |day, state, emitted, records: DayRecords| {
+                earlier.lock().expect("the records").extend(records.clone());
+                let scores = scorer.scores_between((day - 1) * per_day, day * per_day);
+                hook(Midnight { day, robot: k, state, emitted, records, scores });
             }));
         }
         let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
@@ -153,7 +165,10 @@ pub fn run_experiment_with(
             }
             None => run.run_with(tick)?,
         }
-        Ok(run.into_result(true))
+        let mut result = run.into_result(true);
+        let before = std::mem::take(&mut *earlier[k].lock().expect("the records"));
+        result.record.prepend(before);
+        Ok(result)
     };
     let names: Vec<String> = strategies.iter().map(|s| s.name().to_lowercase()).collect();
     let names: Vec<&str> = names.iter().map(std::string::String::as_str).collect();

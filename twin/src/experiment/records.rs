@@ -80,6 +80,64 @@ pub struct Record {
     pub plans: Vec<PlanRecord>,
 }
 
+/// The parts of a [`Record`] that grow with the run (every slot, tour, hour, schedule and plan),
+/// as split off at a midnight for the run's records file (`checkpoint::RecordsFile`): a
+/// checkpoint keeps the robot's state, not its records.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DayRecords {
+    pub errors: Vec<SlotError>,
+    pub tours: Vec<TourRecord>,
+    pub table1: Vec<Vec<Table1Sample>>,
+    pub schedules: Vec<ScheduleRecord>,
+    pub plans: Vec<PlanRecord>,
+}
+
+impl DayRecords {
+    /// `later` after these.
+    pub fn extend(&mut self, later: DayRecords) {
+        self.errors.extend(later.errors);
+        self.tours.extend(later.tours);
+        if self.table1.len() < later.table1.len() {
+            self.table1.resize(later.table1.len(), Vec::new());
+        }
+        for (a, b) in self.table1.iter_mut().zip(later.table1) {
+            a.extend(b);
+        }
+        self.schedules.extend(later.schedules);
+        self.plans.extend(later.plans);
+    }
+}
+
+impl Record {
+    /// Takes out what grew since the last split (the record keeps its fixed parts: the Table I
+    /// columns, the per-day and per-hour counts sized for the whole run).
+    pub fn split_off(&mut self) -> DayRecords {
+        DayRecords {
+            errors: std::mem::take(&mut self.errors),
+            tours: std::mem::take(&mut self.tours),
+            table1: self.table1.iter_mut().map(std::mem::take).collect(),
+            schedules: std::mem::take(&mut self.schedules),
+            plans: std::mem::take(&mut self.plans),
+        }
+    }
+
+    /// Puts `earlier` (split off before) back in front of what the record holds.
+    pub fn prepend(&mut self, mut earlier: DayRecords) {
+        let now = self.split_off();
+        earlier.extend(now);
+        self.errors = earlier.errors;
+        self.tours = earlier.tours;
+        if self.table1.len() < earlier.table1.len() {
+            self.table1.resize(earlier.table1.len(), Vec::new());
+        }
+        for (a, b) in self.table1.iter_mut().zip(earlier.table1) {
+            *a = b;
+        }
+        self.schedules = earlier.schedules;
+        self.plans = earlier.plans;
+    }
+}
+
 /// A day's schedule: the slots allotted to the robot and the E_G it expected of each.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScheduleRecord {

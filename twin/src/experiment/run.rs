@@ -40,8 +40,9 @@ enum Step {
     AtDock,
 }
 
-/// What a run calls at every midnight inside it: (day, state, items emitted).
-pub type MidnightHook<'a> = Box<dyn FnMut(u32, Vec<u8>, u64) + Send + 'a>;
+/// What a run calls at every midnight inside it: (day, state, items emitted, the records split
+/// off since the last midnight).
+pub type MidnightHook<'a> = Box<dyn FnMut(u32, Vec<u8>, u64, super::records::DayRecords) + Send + 'a>;
 
 /// The office as the robot's senses meet it: the world at the time asked.
 struct Office<'a> {
@@ -86,8 +87,9 @@ pub struct Run<'a> {
     /// The next midnight (a day number) at which `on_midnight` is called.
     next_midnight: i64,
     /// Called at every midnight inside the run (day d >= 1), before the first step of day d,
-    /// with d, the robot's state then ([`Run::save_state`]) and the items it had given its sink:
-    /// what a checkpoint keeps.
+    /// with d, the robot's state then ([`Run::save_state`]), the items it had given its sink and
+    /// the records split off the referee's since the last midnight: what a checkpoint keeps. A
+    /// run with a hook keeps only the current day's records.
     on_midnight: Option<MidnightHook<'a>>,
 }
 
@@ -227,10 +229,12 @@ impl<'a> Run<'a> {
             while self.on_midnight.is_some() && self.next_midnight < days && t.ms() >= self.next_midnight * DAY_MS {
                 let day = self.next_midnight as u32;
                 self.next_midnight += 1;
+                // The records go to the hook (the run's records file), not into the state.
+                let records = self.referee.record.split_off();
                 let state = self.save_state();
                 let emitted = self.tel.emitted;
                 if let Some(hook) = self.on_midnight.as_mut() {
-                    hook(day, state, emitted);
+                    hook(day, state, emitted, records);
                 }
             }
             self.step(&mut slot_done)?;

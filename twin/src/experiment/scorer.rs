@@ -90,14 +90,15 @@ impl Scorer {
         self.moved.notify_all();
     }
 
-    /// Every robot's scores of the slots before `slot`, when every robot has deposited them.
-    pub fn scores_before(&self, slot: u32) -> Option<Vec<Vec<SlotScore>>> {
+    /// Every robot's scores of the slots `from..to`, when every robot has deposited them.
+    pub fn scores_between(&self, from: u32, to: u32) -> Option<Vec<Vec<SlotScore>>> {
         let st = self.state.lock().expect("the scorer");
-        if st.next.iter().any(|&n| n < slot) {
+        if st.next.iter().any(|&n| n < to) {
             return None;
         }
         // Every slot has a score, from the run's first slot: slot s's is at s.
-        Some(st.scores.iter().map(|s| s[..(slot as usize).min(s.len())].to_vec()).collect())
+        let range = |s: &Vec<SlotScore>| s[(from as usize).min(s.len())..(to as usize).min(s.len())].to_vec();
+        Some(st.scores.iter().map(range).collect())
     }
 
     /// Every robot's scores.
@@ -141,7 +142,9 @@ mod tests {
                 }
             });
         });
+        let between = scorer.scores_between(1, 3).unwrap();
         let scores = scorer.into_scores();
+        assert_eq!(between, vec![scores[0][1..3].to_vec(), scores[1][1..3].to_vec()]);
         // Slot 0: nothing observed before it; then cells 0, 1, 3 scored, A wrong on 3.
         assert_eq!((scores[0][0].cells, scores[1][0].cells), (0, 0));
         let (a, b) = (scores[0][1], scores[1][1]);
@@ -157,7 +160,7 @@ mod tests {
         for slot in 0..5 {
             scorer.deposit(0, slot, SimTime(i64::from(slot)), &[0.9], &[0], &[metrics::SURFACE]);
         }
-        assert!(scorer.scores_before(3).is_none(), "robot 1 never gave slots 0-2");
+        assert!(scorer.scores_between(0, 3).is_none(), "robot 1 never gave slots 0-2");
         assert!(scorer.into_scores()[0].is_empty(), "no slot has both robots");
     }
 }

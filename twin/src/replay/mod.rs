@@ -92,7 +92,15 @@ impl RecordingHeader {
     /// The header of the log `file`. A field of view absent (logs made before it was recorded)
     /// is the default one.
     pub fn from_log(log: &Log, file: &str) -> Result<Self, ReplayError> {
-        let md = log.metadata.get(HEADER).ok_or_else(|| ReplayError::NoHeader { file: file.into() })?;
+        Self::from_metadata(&log.metadata, file)
+    }
+
+    /// The header among a log's metadata records.
+    pub fn from_metadata(
+        metadata: &BTreeMap<String, BTreeMap<String, String>>,
+        file: &str,
+    ) -> Result<Self, ReplayError> {
+        let md = metadata.get(HEADER).ok_or_else(|| ReplayError::NoHeader { file: file.into() })?;
         let bad = |key: &'static str, reason: String| ReplayError::Header { file: file.into(), key, reason };
         let get = |key: &'static str| md.get(key).ok_or_else(|| bad(key, "absent".into()));
         let map: MapConfig = serde_json::from_str(get("map")?).map_err(|e| bad("map", e.to_string()))?;
@@ -219,7 +227,19 @@ pub struct Replay {
 /// Replays the log `file` (read as `log`) into maps of its recorded settings, checking every
 /// recorded digest, and with `other` into maps of those settings too, both scored.
 pub fn replay_log(log: &Log, file: &str, other: Option<MapConfig>) -> Result<Replay, ReplayError> {
-    let header = RecordingHeader::from_log(log, file)?;
+    replay_entries(&log.metadata, log.entries.iter().enumerate().map(Ok), file, other)
+}
+
+/// [`replay_log`] of a log's metadata and its entries as they are read (with each message's
+/// index: `events::mcap_log::entries_of`), so that a year's log is replayed in the memory of its
+/// maps.
+pub fn replay_entries<E: std::borrow::Borrow<Entry>>(
+    metadata: &BTreeMap<String, BTreeMap<String, String>>,
+    entries: impl Iterator<Item = Result<(usize, E), events::mcap_log::LogError>>,
+    file: &str,
+    other: Option<MapConfig>,
+) -> Result<Replay, ReplayError> {
+    let header = RecordingHeader::from_metadata(metadata, file)?;
     if let Some(o) = &other {
         o.build().map_err(|e| ReplayError::File { file: file.into(), reason: format!("the other map: {e}") })?;
     }
@@ -228,7 +248,9 @@ pub fn replay_log(log: &Log, file: &str, other: Option<MapConfig>) -> Result<Rep
     let mut decoder = crate::world::SweepDecoder::new(header.sensor_fov);
     let mut checked = 0usize;
     let hex = |d: u64| format!("{d:016x}");
-    for (index, entry) in log.entries.iter().enumerate() {
+    for item in entries {
+        let (index, entry) = item?;
+        let entry: &Entry = entry.borrow();
         let map_err =
             |topic: &str, source: MapError| ReplayError::Map { file: file.into(), index, topic: topic.into(), source };
         match entry {
