@@ -49,8 +49,31 @@ mod keep_capacity {
         if cap < v.len() || cap > v.len().saturating_mul(2).max(1 << 20) {
             return Err(serde::de::Error::custom(format!("a pool of {} records with a capacity of {cap}", v.len())));
         }
-        v.reserve_exact(cap - v.len());
-        Ok(v)
+        // The deserializer grew `v` as it read it (past a megabyte, by doubling from a cautious
+        // first guess): it may hold more than `cap`. Its records go into a pool of exactly `cap`.
+        let mut pool = Vec::new();
+        pool.reserve_exact(cap);
+        pool.extend(v);
+        Ok(pool)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct Pool(#[serde(with = "super")] Vec<f32>);
+
+        #[test]
+        fn a_large_pool_reads_back_with_its_capacity() {
+            // More than the megabyte a deserializer reserves before it knows better.
+            for (len, cap) in [(10usize, 64usize), (3_000_001, 3_375_000), (700_000, 700_000)] {
+                let mut v = Vec::with_capacity(cap);
+                v.extend((0..len).map(|i| i as f32));
+                assert_eq!(v.capacity(), cap);
+                let bytes = postcard::to_stdvec(&Pool(v)).unwrap();
+                let back: Pool = postcard::from_bytes(&bytes).unwrap();
+                assert_eq!((back.0.len(), back.0.capacity()), (len, cap));
+            }
+        }
     }
 }
 
