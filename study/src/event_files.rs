@@ -43,7 +43,6 @@ impl EventSink for EventFiles {
         let sep: &[u8] = if *first { b"[\n" } else { b",\n" };
         *first = false;
         w.write_all(sep)
-            .map_err(std::io::Error::from)
             .and_then(|()| serde_json::to_writer(&mut *w, &e).map_err(std::io::Error::from))
             .map_err(|e| SinkError(format!("{}: {e}", p.display())))
     }

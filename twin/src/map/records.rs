@@ -44,7 +44,7 @@ mod keep_capacity {
     }
 
     pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(d: D) -> Result<Vec<T>, D::Error> {
-        let (cap, mut v): (u64, Vec<T>) = Deserialize::deserialize(d)?;
+        let (cap, v): (u64, Vec<T>) = Deserialize::deserialize(d)?;
         let cap = usize::try_from(cap).map_err(serde::de::Error::custom)?;
         if cap < v.len() || cap > v.len().saturating_mul(2).max(1 << 20) {
             return Err(serde::de::Error::custom(format!("a pool of {} records with a capacity of {cap}", v.len())));
