@@ -7,7 +7,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
+.PHONY: run test bench bench-long lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -105,6 +105,11 @@ same-bytes:
 
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)
+
+# Whole runs timed as a user runs them (about 45 minutes here): the real week, 20 days and a year
+# of generated life; `make bench-long ARGS="--before OLD_TWIN"` times an earlier build's week too.
+bench-long:
+	$(CARGO) run --release --locked --bin twin -- bench --long 20,365 $(ARGS)
 
 lint:
 	$(CARGO) fmt --all -- --check
