@@ -121,17 +121,10 @@ pub fn table(runs: &[LongRun]) -> String {
     let mut s = String::new();
     s.push_str("| run | days | wall (s) | s / simulated day | peak resident (MB) | resident at day 30 / 90 / 180 / 365 (MB) | s / day at day 30 / 90 / 180 / 365 | checkpoint, largest (MB) |\n");
     s.push_str("|---|---:|---:|---:|---:|---|---|---:|\n");
-    let at = |r: &LongRun, f: &dyn Fn(&LongRun, f64) -> Option<f64>| {
+    let at = |r: &LongRun, f: fn(&LongRun, f64) -> Option<f64>, digits: usize| {
         [30.0, 90.0, 180.0, 365.0]
             .iter()
-            .map(|&d| f(r, d).map_or("–".to_string(), |v| format!("{v:.0}")))
-            .collect::<Vec<_>>()
-            .join(" / ")
-    };
-    let at_s = |r: &LongRun| {
-        [30.0, 90.0, 180.0, 365.0]
-            .iter()
-            .map(|&d| r.s_per_day_at(d).map_or("–".to_string(), |v| format!("{v:.2}")))
+            .map(|&d| f(r, d).map_or("–".to_string(), |v| format!("{v:.digits$}")))
             .collect::<Vec<_>>()
             .join(" / ")
     };
@@ -143,8 +136,8 @@ pub fn table(runs: &[LongRun]) -> String {
             r.wall_s,
             r.s_per_day,
             r.peak_rss_mb,
-            at(r, &LongRun::rss_at),
-            at_s(r),
+            at(r, LongRun::rss_at, 0),
+            at(r, LongRun::s_per_day_at, 2),
             r.checkpoint_max_mb
         ));
     }

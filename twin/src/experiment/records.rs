@@ -123,18 +123,9 @@ impl Record {
 
     /// Puts `earlier` (split off before) back in front of what the record holds.
     pub fn prepend(&mut self, mut earlier: DayRecords) {
-        let now = self.split_off();
-        earlier.extend(now);
-        self.errors = earlier.errors;
-        self.tours = earlier.tours;
-        if self.table1.len() < earlier.table1.len() {
-            self.table1.resize(earlier.table1.len(), Vec::new());
-        }
-        for (a, b) in self.table1.iter_mut().zip(earlier.table1) {
-            *a = b;
-        }
-        self.schedules = earlier.schedules;
-        self.plans = earlier.plans;
+        earlier.extend(self.split_off());
+        let DayRecords { errors, tours, table1, schedules, plans } = earlier;
+        (self.errors, self.tours, self.table1, self.schedules, self.plans) = (errors, tours, table1, schedules, plans);
     }
 }
 

@@ -249,6 +249,11 @@ impl World {
     }
 }
 
+/// The ray from `o` along `d` in parry's `f32`.
+fn f32_ray(o: [f64; 3], d: [f64; 3]) -> PRay {
+    PRay::new(Point::new(o[0] as f32, o[1] as f32, o[2] as f32), Vector::new(d[0] as f32, d[1] as f32, d[2] as f32))
+}
+
 /// Boxes in a BVH.
 pub struct Scene {
     pub boxes: Vec<Placed>,
@@ -286,10 +291,7 @@ impl Scene {
     /// becomes the box hit. Every box's distance is the same scalar ray-cuboid test whichever
     /// way it is reached, so the nearest is the same bits (`the_bvh_gives_the_bits_of_every_box_tested`).
     pub fn cast_hinted(&self, o: [f64; 3], d: [f64; 3], range: f64, hint: &mut Option<u32>) -> Option<f64> {
-        let ray = PRay::new(
-            Point::new(o[0] as f32, o[1] as f32, o[2] as f32),
-            Vector::new(d[0] as f32, d[1] as f32, d[2] as f32),
-        );
+        let ray = f32_ray(o, d);
         let mut max = range as f32;
         let mut hinted = None;
         if let Some((shape, iso)) = hint.and_then(|h| self.shapes.get(h as usize)) {
@@ -319,10 +321,7 @@ impl Scene {
 
     /// [`Scene::cast`] through the BVH alone (no hint): the baseline of the hinted cast.
     pub fn cast_unhinted(&self, o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
-        let ray = PRay::new(
-            Point::new(o[0] as f32, o[1] as f32, o[2] as f32),
-            Vector::new(d[0] as f32, d[1] as f32, d[2] as f32),
-        );
+        let ray = f32_ray(o, d);
         // parry's SIMD BVH (`simd-stable`): its node test is glam's exactly rounded sub, mul, min
         // and max (SSE2, AVX or NEON alike: no reciprocal estimate, no fused multiply-add), so
         // the same on every machine; and it only chooses which boxes the scalar ray-cuboid test
@@ -342,10 +341,7 @@ impl Scene {
     /// `simd-stable`: glam's exactly rounded sub, mul, min and max, no reciprocal estimate, no
     /// fused multiply-add) only choose which boxes to test, never change a result.
     pub fn cast_every_box(&self, o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
-        let ray = PRay::new(
-            Point::new(o[0] as f32, o[1] as f32, o[2] as f32),
-            Vector::new(d[0] as f32, d[1] as f32, d[2] as f32),
-        );
+        let ray = f32_ray(o, d);
         // A hit counts below the range, not at it (as in the BVH's search for the best).
         let mut best: Option<f32> = None;
         for (shape, iso) in &self.shapes {
