@@ -49,7 +49,7 @@ pub struct Figures {
     /// The sweep's rays cast on one thread, each testing first the box the ray before hit, and
     /// through the BVH alone.
     pub cast_ms: f64,
-    pub cast_unhinted_ms: f64,
+    pub cast_bvh_ms: f64,
     pub cells: usize,
     pub candidates: usize,
     pub order: usize,
@@ -143,7 +143,7 @@ pub fn run(runs: usize) -> Figures {
         sweep_ms: o.sweep_ms,
         sweep_rays: o.sweep_rays,
         cast_ms: o.cast_ms,
-        cast_unhinted_ms: o.cast_unhinted_ms,
+        cast_bvh_ms: o.cast_bvh_ms,
         predict_ms: m.predict_ms,
         predict_naive_ms: m.predict_naive_ms,
         integrate_ms: m.integrate_ms,
@@ -207,7 +207,7 @@ struct OfficePart {
     sweep_ms: f64,
     sweep_rays: usize,
     cast_ms: f64,
-    cast_unhinted_ms: f64,
+    cast_bvh_ms: f64,
 }
 
 /// The Planner in the office.
@@ -414,14 +414,14 @@ fn office_part(runs: usize) -> OfficePart {
     let o = sensor.origin([4.5, 6.5]);
     let range = sensor.fov.range;
     let cast_ms = time_ms(runs, |_| {
-        let mut hint = None;
+        let culled = twin::world::cull::Culled::new(&scene, o, range);
         for d in &sdirs {
-            std::hint::black_box(scene.cast_hinted(o, *d, range, &mut hint));
+            std::hint::black_box(culled.cast(*d));
         }
     });
-    let cast_unhinted_ms = time_ms(runs, |_| {
+    let cast_bvh_ms = time_ms(runs, |_| {
         for d in &sdirs {
-            std::hint::black_box(scene.cast_unhinted(o, *d, range));
+            std::hint::black_box(scene.cast(o, *d, range));
         }
     });
     OfficePart {
@@ -432,7 +432,7 @@ fn office_part(runs: usize) -> OfficePart {
         sweep_ms,
         sweep_rays: sdirs.len(),
         cast_ms,
-        cast_unhinted_ms,
+        cast_bvh_ms,
     }
 }
 
@@ -593,10 +593,10 @@ pub fn table(f: &Figures) -> String {
         f.sweep_rays, f.sweep_ms
     ));
     line(format!(
-        "| its rays cast on one thread, the box the ray before hit tested first (baseline: the BVH alone) (ms) | {:.1} | {:.1} | {:.2}× | |",
+        "| its rays cast on one thread against the boxes within range, binned by direction, the bins built included (baseline: the BVH) (ms) | {:.1} | {:.1} | {:.2}× | |",
         f.cast_ms,
-        f.cast_unhinted_ms,
-        ratio(f.cast_ms, f.cast_unhinted_ms)
+        f.cast_bvh_ms,
+        ratio(f.cast_ms, f.cast_bvh_ms)
     ));
     line(format!("(median of {} runs each; release build)", f.runs));
     out

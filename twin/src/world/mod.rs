@@ -7,12 +7,14 @@
 //! - [`activity`]: the objects' state timelines (the real database's reader).
 //! - [`World::scene_at`]: the boxes present at a time, in a parry3d BVH, for ray casting and
 //!   ground truth.
+//! - [`cull`]: a sweep's casts against the boxes within range, binned by direction.
 //!
 //! (Over 600 lines: the world file's schema and its validation, the scene and the truth share the
 //! placed objects' types; 150 lines are tests of the file's errors and of the truth.)
 
 pub mod activity;
 pub mod calendar;
+pub mod cull;
 pub mod kind;
 pub mod life;
 
@@ -281,46 +283,9 @@ impl Scene {
         Scene { boxes, shapes, bvh }
     }
 
-    /// Distance from `o` along unit `d` to the first surface, if within `range`.
+    /// Distance from `o` along unit `d` to the first surface, if within `range`, through the
+    /// BVH (a sweep's rays go through [`cull::Culled`] instead: the same bits, faster).
     pub fn cast(&self, o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
-        self.cast_hinted(o, d, range, &mut None)
-    }
-
-    /// [`Scene::cast`], testing first the box `hint` names (the box the previous ray of a sweep
-    /// hit: the next ray mostly hits it too), whose distance then bounds the BVH's search; `hint`
-    /// becomes the box hit. Every box's distance is the same scalar ray-cuboid test whichever
-    /// way it is reached, so the nearest is the same bits (`the_bvh_gives_the_bits_of_every_box_tested`).
-    pub fn cast_hinted(&self, o: [f64; 3], d: [f64; 3], range: f64, hint: &mut Option<u32>) -> Option<f64> {
-        let ray = f32_ray(o, d);
-        let mut max = range as f32;
-        let mut hinted = None;
-        if let Some((shape, iso)) = hint.and_then(|h| self.shapes.get(h as usize)) {
-            // A hit counts below the range, not at it (as in the BVH's search for the best).
-            if let Some(toi) = shape.cast_ray(iso, &ray, max, true).filter(|&t| t < max) {
-                max = toi;
-                hinted = Some(toi);
-            }
-        }
-        let found = self.bvh.cast_ray(&ray, max, |i, best| {
-            let (shape, iso) = &self.shapes[i as usize];
-            shape.cast_ray(iso, &ray, best, true)
-        });
-        match found {
-            Some((i, toi)) if hinted.is_none_or(|h| toi < h) => {
-                *hint = Some(i);
-                Some(f64::from(toi))
-            }
-            _ => {
-                if hinted.is_none() {
-                    *hint = None;
-                }
-                hinted.map(f64::from)
-            }
-        }
-    }
-
-    /// [`Scene::cast`] through the BVH alone (no hint): the baseline of the hinted cast.
-    pub fn cast_unhinted(&self, o: [f64; 3], d: [f64; 3], range: f64) -> Option<f64> {
         let ray = f32_ray(o, d);
         // parry's SIMD BVH (`simd-stable`): its node test is glam's exactly rounded sub, mul, min
         // and max (SSE2, AVX or NEON alike: no reciprocal estimate, no fused multiply-add), so
@@ -547,10 +512,11 @@ impl DepthSensor {
         let seed = rng.seed();
         let chunks: Vec<&[[f64; 3]]> = dirs.chunks(CHUNK).collect();
         let threads = threads.max(1).min(chunks.len().max(1));
+        // Only the boxes within range, binned by direction (the same bits as every box tested).
+        let culled = cull::Culled::new(scene, o, self.fov.range);
         let cast_chunk = |k: usize| -> Vec<u16> {
             let mut r = Stream::sub(seed, k as u64);
-            let mut hint = None;
-            chunks[k].iter().map(|d| self.range(scene, o, *d, &mut r, &mut hint)).collect()
+            chunks[k].iter().map(|d| self.range(&culled, *d, &mut r)).collect()
         };
         let parts: Vec<Vec<u16>> = if threads <= 1 {
             (0..chunks.len()).map(cast_chunk).collect()
@@ -572,15 +538,15 @@ impl DepthSensor {
         parts.concat()
     }
 
-    /// The range of one ray along unit `d` from `o`, in millimetres.
-    fn range(&self, scene: &Scene, o: [f64; 3], d: [f64; 3], rng: &mut Stream, hint: &mut Option<u32>) -> u16 {
+    /// The range of one ray along unit `d` from the origin of `culled`, in millimetres.
+    fn range(&self, culled: &cull::Culled<'_>, d: [f64; 3], rng: &mut Stream) -> u16 {
         // A sensor with neither noise nor dropout draws nothing: what it would draw changes
         // nothing (a chance of 0, a deviate times 0), and each chunk's stream is its own.
         let random = self.dropout > 0.0 || self.noise_at_1m > 0.0;
         if random && rng.chance(self.dropout) {
             return RANGE_DROPPED;
         }
-        match scene.cast_hinted(o, d, self.fov.range, hint) {
+        match culled.cast(d) {
             Some(r) if r >= self.range_min => {
                 let noisy = if random { r + rng.normal(0.0, self.noise_at_1m * r * r) } else { r };
                 // The point lies just inside the surface, in the cell that holds it.
@@ -695,13 +661,9 @@ mod tests {
             let scene = w.scene_at(&activity, SimTime(h * crate::kernel::HOUR_MS));
             for p in [[4.5, 6.5], [1.0, 2.0], [8.0, 9.0], [-3.0, 4.0], [6.0, 1.5]] {
                 let o = [p[0], p[1], 1.69];
-                let mut hint = None;
                 for d in &dirs {
                     let (a, b) = (scene.cast(o, *d, 4.0), scene.cast_every_box(o, *d, 4.0));
                     assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "from {o:?} along {d:?}");
-                    let c = scene.cast_hinted(o, *d, 4.0, &mut hint);
-                    assert_eq!(c.map(f64::to_bits), b.map(f64::to_bits), "hinted, from {o:?} along {d:?}");
-                    assert_eq!(scene.cast_unhinted(o, *d, 4.0).map(f64::to_bits), b.map(f64::to_bits));
                     if a.is_some() {
                         hits += 1;
                     } else {
