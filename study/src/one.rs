@@ -10,7 +10,9 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 use twin::experiment::aggregate::SeedFigures;
-use twin::experiment::checkpoint::{Checkpoint, Collector, Journal, RecordsFile, CHECKPOINT, JOURNAL, RECORDS};
+use twin::experiment::checkpoint::{
+    Checkpoint, Collector, Journal, RecordsFile, CHECKPOINT, JOURNAL, JOURNAL_PART, RECORDS,
+};
 use twin::experiment::report::Analysis;
 use twin::experiment::{run_experiment_with, Config, RunControl, Strategy};
 use twin::world::World;
@@ -40,11 +42,12 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<Done> {
     run_one_from(cfg, out, opts, None)
 }
 
-/// A stopped run to go on from: its last checkpoint, the items of its stream before it, and the
-/// frames of its records file the checkpoint counts.
+/// A stopped run to go on from: its last checkpoint, the journal of its stream before it (a run
+/// with logs: checked whole, read again item by item as its logs are rewritten), and the frames
+/// of its records file the checkpoint counts.
 pub struct Resumed {
     pub checkpoint: Checkpoint,
-    pub items: Vec<(String, events::sink::Emitted)>,
+    pub journal: Option<std::path::PathBuf>,
     pub records: Vec<twin::experiment::checkpoint::RecordsFrame>,
 }
 
@@ -59,10 +62,12 @@ pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
     }
     let cfg = Config::parse(&checkpoint.config, &config_path.display().to_string())?;
     let logs = Logs::from_name(&checkpoint.logs).unwrap_or(Logs::All);
-    let items = if logs.any() {
-        twin::experiment::checkpoint::read_journal(&dir.join(JOURNAL), checkpoint.items)?
+    let journal = if logs.any() {
+        let path = dir.join(JOURNAL);
+        twin::experiment::checkpoint::check_journal(&path, checkpoint.items)?;
+        Some(path)
     } else {
-        Vec::new()
+        None
     };
     let strategies: Vec<Strategy> =
         checkpoint.robots.iter().map(|(n, _)| if n == "so" { Strategy::So } else { Strategy::St }).collect();
@@ -77,7 +82,7 @@ pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
         );
     }
     let opts = RunOptsOwned { strategies, logs, view_stride: checkpoint.view_stride as usize };
-    Ok((cfg, opts, Resumed { checkpoint, items, records }))
+    Ok((cfg, opts, Resumed { checkpoint, journal, records }))
 }
 
 /// [`RunOpts`] that own their strategies (a resumed run's, from its checkpoint).
@@ -98,7 +103,7 @@ pub fn resume_from(dir: &Path, (cfg, o, resumed): (Config, RunOptsOwned, Resumed
         "{}: resuming at the start of day {} ({} items of its stream given again to its logs)",
         dir.display(),
         resumed.checkpoint.day + 1,
-        resumed.items.len()
+        if resumed.journal.is_some() { resumed.checkpoint.items } else { 0 }
     );
     let opts = RunOpts { strategies: &o.strategies, logs: o.logs, view_stride: o.view_stride, quiet: false };
     Ok(run_one_from(&cfg, dir, &opts, Some(resumed))?.wall_s)
@@ -176,7 +181,7 @@ pub fn run_one_from(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<Re
     }
     // The run is over: its checkpoint, journal and records file go (timings.json, written last,
     // says it is whole).
-    for f in [CHECKPOINT, JOURNAL, RECORDS] {
+    for f in [CHECKPOINT, JOURNAL, JOURNAL_PART, RECORDS] {
         let p = out.join(f);
         if p.exists() {
             std::fs::remove_file(&p).with_context(|| format!("{}: cannot remove", p.display()))?;
@@ -219,12 +224,7 @@ fn simulate(
         }
         twin::experiment::run_shared(cfg, world, activity, progress)?
     } else if opts.logs.any() {
-        // The journal of the stream (for a resume) goes first: then the logs.
-        let items = resumed.as_ref().map_or(&[][..], |r| &r.items[..]);
-        let mut journal = Journal::create(out, items)?;
         let records = records_file(out, resumed.as_ref())?;
-        let collector =
-            Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, Some(&journal), records);
         let mut mcap = open_mcap(&mcap_path, cfg, world, opts.view_stride)?;
         #[cfg(feature = "rerun")]
         let mut rrd = match opts.logs.rerun() {
@@ -238,12 +238,18 @@ fn simulate(
         if let Some(r) = rrd.as_mut() {
             sinks.push(r);
         }
-        // A resumed run: its logs are given again what they took before the checkpoint.
+        // The journal of the stream (for a resume) goes before the logs; a resumed run's logs are
+        // given again, item by item, what they took before the checkpoint, as its journal is
+        // written anew.
         let mut logs = events::sink::Fanout(sinks);
-        for (robot, item) in items {
-            events::sink::EventSink::emit(&mut logs, robot, item.clone())
-                .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
-        }
+        let from = match resumed.as_ref().and_then(|r| r.journal.as_ref().map(|p| (p, r.checkpoint.items))) {
+            Some((path, n)) => Some(twin::experiment::checkpoint::JournalReader::open(path, n)?),
+            None => None,
+        };
+        let mut journal =
+            Journal::create(out, from, |robot, item| events::sink::EventSink::emit(&mut logs, robot, item))?;
+        let collector =
+            Collector::new(robot_names(opts.strategies), base_checkpoint(cfg, opts), out, Some(&journal), records);
         let events::sink::Fanout(mut sinks) = logs;
         sinks.insert(0, &mut journal);
         let resume = resumed.map(states_of);

@@ -27,6 +27,8 @@ use std::sync::{Arc, Mutex};
 pub const CHECKPOINT: &str = "checkpoint.bin";
 pub const JOURNAL: &str = "run.journal";
 pub const RECORDS: &str = "records.bin";
+/// The journal a resumed run writes from the old one, before it takes the old one's name.
+pub const JOURNAL_PART: &str = "run.journal.part";
 const RECORDS_MAGIC: &[u8; 8] = b"TWINRECS";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
 /// The checkpoint format this program writes and reads (4: the scorer's, no maps per slot, no
@@ -201,20 +203,65 @@ pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
     Ok(c)
 }
 
+/// The first `n` items of a journal (written by [`Journal`]), read one at a time: a resumed
+/// run's stream goes back into its logs without being held in memory (a year's journal is about
+/// its MCAP log's size, and its sweeps decoded would be many times that).
+pub struct JournalReader {
+    path: PathBuf,
+    z: zstd::stream::read::Decoder<'static, std::io::BufReader<std::fs::File>>,
+    n: u64,
+    k: u64,
+    buf: Vec<u8>,
+}
+
+impl JournalReader {
+    /// The journal at `path`, to be read up to its `n`-th item.
+    pub fn open(path: &Path, n: u64) -> Result<Self, CheckpointError> {
+        let f = std::fs::File::open(path).map_err(|e| err(path, e.to_string()))?;
+        // (The decoder reads through a buffer of its own.)
+        let z = zstd::stream::read::Decoder::new(f).map_err(|e| err(path, e.to_string()))?;
+        Ok(JournalReader { path: path.to_path_buf(), z, n, k: 0, buf: Vec::new() })
+    }
+
+    /// The items it gives in all.
+    pub fn items(&self) -> u64 {
+        self.n
+    }
+
+    /// The next item, `None` after the `n`-th.
+    pub fn next_item(&mut self) -> Result<Option<(String, Emitted)>, CheckpointError> {
+        if self.k == self.n {
+            return Ok(None);
+        }
+        let (k, n, path) = (self.k, self.n, &self.path);
+        let mut len = [0u8; 4];
+        self.z.read_exact(&mut len).map_err(|e| err(path, format!("item {k} of the {n} the checkpoint needs: {e}")))?;
+        self.buf.resize(u32::from_le_bytes(len) as usize, 0);
+        self.z
+            .read_exact(&mut self.buf)
+            .map_err(|e| err(path, format!("item {k} of the {n} the checkpoint needs: {e}")))?;
+        let item = decode(&self.buf).map_err(|e| err(path, format!("item {k}: {e}")))?;
+        self.k += 1;
+        Ok(Some(item))
+    }
+}
+
 /// Reads the first `n` items of a journal (written by [`Journal`]).
 pub fn read_journal(path: &Path, n: u64) -> Result<Vec<(String, Emitted)>, CheckpointError> {
-    let f = std::fs::File::open(path).map_err(|e| err(path, e.to_string()))?;
-    let mut z = zstd::stream::read::Decoder::new(std::io::BufReader::new(f)).map_err(|e| err(path, e.to_string()))?;
+    let mut r = JournalReader::open(path, n)?;
     let mut items = Vec::with_capacity(n.min(1 << 20) as usize);
-    let mut buf = Vec::new();
-    for k in 0..n {
-        let mut len = [0u8; 4];
-        z.read_exact(&mut len).map_err(|e| err(path, format!("item {k} of the {n} the checkpoint needs: {e}")))?;
-        buf.resize(u32::from_le_bytes(len) as usize, 0);
-        z.read_exact(&mut buf).map_err(|e| err(path, format!("item {k} of the {n} the checkpoint needs: {e}")))?;
-        items.push(decode(&buf).map_err(|e| err(path, format!("item {k}: {e}")))?);
+    while let Some(item) = r.next_item()? {
+        items.push(item);
     }
     Ok(items)
+}
+
+/// Checks that a journal holds `n` whole items that decode, keeping none: a resumed run knows
+/// its journal is sound before it rewrites its logs from it.
+pub fn check_journal(path: &Path, n: u64) -> Result<(), CheckpointError> {
+    let mut r = JournalReader::open(path, n)?;
+    while r.next_item()?.is_some() {}
+    Ok(())
 }
 
 /// Why a journal item cannot be written or read.
@@ -292,23 +339,38 @@ pub struct Journal {
 }
 
 impl Journal {
-    /// A journal at `dir/run.journal`, starting with `items` (those of a resumed run).
-    pub fn create(dir: &Path, items: &[(String, Emitted)]) -> Result<Journal, CheckpointError> {
+    /// A journal at `dir/run.journal`. For a resumed run, it starts with the items of `from`
+    /// (the journal it had, read as they are written into a new one beside it, which then takes
+    /// its name: a resume stopped on the way leaves the journal it started from), each also
+    /// given to `also` (the run's logs).
+    pub fn create(
+        dir: &Path,
+        from: Option<JournalReader>,
+        mut also: impl FnMut(&str, Emitted) -> Result<(), SinkError>,
+    ) -> Result<Journal, CheckpointError> {
         let path = dir.join(JOURNAL);
-        let f = std::fs::File::create(&path).map_err(|e| err(&path, e.to_string()))?;
+        let part = dir.join(JOURNAL_PART);
+        let target = if from.is_some() { &part } else { &path };
+        let f = std::fs::File::create(target).map_err(|e| err(target, e.to_string()))?;
         let z =
-            zstd::stream::write::Encoder::new(std::io::BufWriter::new(f), 1).map_err(|e| err(&path, e.to_string()))?;
+            zstd::stream::write::Encoder::new(std::io::BufWriter::new(f), 1).map_err(|e| err(target, e.to_string()))?;
         let mut j = Journal {
             z: Some(z),
             checkpoint: dir.join(CHECKPOINT),
-            path,
+            path: target.clone(),
             written: 0,
             pending: Arc::new(Mutex::new(VecDeque::new())),
             buf: Vec::new(),
             skipped: Vec::new(),
         };
-        for (robot, item) in items {
-            j.append(robot, item).map_err(|e| err(&j.path, e.0))?;
+        if let Some(mut from) = from {
+            while let Some((robot, item)) = from.next_item()? {
+                j.append(&robot, &item).map_err(|e| err(&part, e.0))?;
+                also(&robot, item).map_err(|e| err(dir, e.0))?;
+            }
+            drop(from);
+            std::fs::rename(&part, &path).map_err(|e| err(&path, format!("cannot take the place of the old: {e}")))?;
+            j.path = path;
         }
         Ok(j)
     }
@@ -510,7 +572,8 @@ mod tests {
         let d = std::env::temp_dir().join(format!("twin-journal-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let ev = |t| Emitted::Event(events::Event::Docked { time: events::SimTime(t), battery: 0.5 });
-        let mut j = Journal::create(&d, &[("st".into(), ev(1))]).unwrap();
+        let mut j = Journal::create(&d, None, |_, _| Ok(())).unwrap();
+        j.emit("st", ev(1)).unwrap();
         let c =
             Collector::new(vec!["st".into(), "so".into()], sample(), &d, Some(&j), RecordsFile::create(&d).unwrap());
         j.emit("so", ev(2)).unwrap();
@@ -536,6 +599,23 @@ mod tests {
         assert_eq!(items, vec![("st".to_string(), ev(1)), ("so".to_string(), ev(2)), ("st".to_string(), ev(3))]);
         assert!(read_journal(&d.join(JOURNAL), 9).is_err());
         j.finish().unwrap();
+        assert!(check_journal(&d.join(JOURNAL), 9).unwrap_err().to_string().contains("item 4 of the 9"));
+        // A resumed run's journal: the first 3 items read back one at a time, written into a new
+        // journal and given to the logs, which then takes the old one's name.
+        check_journal(&d.join(JOURNAL), 4).unwrap();
+        let mut logs = Vec::new();
+        let from = JournalReader::open(&d.join(JOURNAL), 3).unwrap();
+        let mut j = Journal::create(&d, Some(from), |r, item| {
+            logs.push((r.to_string(), item));
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(logs, items);
+        assert!(!d.join(JOURNAL_PART).exists());
+        j.emit("so", ev(5)).unwrap();
+        j.finish().unwrap();
+        let again = read_journal(&d.join(JOURNAL), 4).unwrap();
+        assert_eq!((&again[..3], &again[3]), (&items[..], &("so".to_string(), ev(5))));
         std::fs::remove_dir_all(&d).unwrap();
     }
 }
