@@ -12,10 +12,11 @@ use parry3d::query::RayCast;
 const SIDE: usize = 32;
 /// Bins in all: six faces of `SIDE × SIDE`.
 const BINS: usize = 6 * SIDE * SIDE;
+/// Boxes nearer than this (metres) are listed in every bin of the faces they reach.
+const NEAR: f64 = 0.05;
 /// The margin (in face coordinates, which span 2 per face) by which a box's bins are grown, for
 /// the rounding of the rays' `f32` origins and directions and of parry's test (about 1e-6 m,
-/// below 1e-4 at the 5 cm from which boxes are binned: nearer ones are in every bin).
-const NEAR: f64 = 0.05;
+/// below 1e-4 in face coordinates at `NEAR`).
 const MARGIN: f64 = 1e-3;
 
 /// The boxes a sweep from one origin can hit, binned by direction.
