@@ -2,7 +2,8 @@
 //! sensor, each listed in the direction bins its solid angle covers (a cube map around the
 //! sensor), nearest first. A ray tests its bin's boxes with the same scalar ray-cuboid code as
 //! [`Scene::cast_every_box`] and stops when the next box lies beyond its nearest hit, so its
-//! distance is the same bits (`culled_casts_give_the_bits_of_every_box_tested`); the BVH's tree
+//! distance is the same bits (`world`'s test
+//! `the_bvh_and_the_culled_casts_give_the_bits_of_every_box_tested`); the BVH's tree
 //! walk, the most of a ray's cost, is not done at all.
 
 use super::Scene;
@@ -201,35 +202,7 @@ impl<'s> Culled<'s> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::SimTime;
-    use crate::world::{Placed, World};
-
-    #[test]
-    fn culled_casts_give_the_bits_of_every_box_tested() {
-        // The real week's office at four moments, a robot's whole sweep from five places (one
-        // outside the office), the default sensor's directions with their ±0 components.
-        let w = World::builtin();
-        let activity = crate::experiment::Config::default().activity(&w).unwrap();
-        let dirs = crate::map::FieldOfView::default().directions(360, 91);
-        let (mut hits, mut misses) = (0, 0);
-        for h in [3, 10, 14, 40] {
-            let scene = w.scene_at(&activity, SimTime(h * crate::kernel::HOUR_MS));
-            for p in [[4.5, 6.5], [1.0, 2.0], [8.0, 9.0], [-3.0, 4.0], [6.0, 1.5]] {
-                let o = [p[0], p[1], 1.69];
-                let culled = Culled::new(&scene, o, 4.0);
-                for d in &dirs {
-                    let (a, b) = (culled.cast(*d), scene.cast_every_box(o, *d, 4.0));
-                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "from {o:?} along {d:?}");
-                    if a.is_some() {
-                        hits += 1;
-                    } else {
-                        misses += 1;
-                    }
-                }
-            }
-        }
-        assert!(hits > 100_000 && misses > 1000, "{hits} hits, {misses} misses");
-    }
+    use crate::world::Placed;
 
     #[test]
     fn turned_boxes_near_and_around_the_origin_are_found() {

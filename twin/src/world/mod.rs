@@ -290,9 +290,10 @@ impl Scene {
         // parry's SIMD BVH (`simd-stable`): its node test is glam's exactly rounded sub, mul, min
         // and max (SSE2, AVX or NEON alike: no reciprocal estimate, no fused multiply-add), so
         // the same on every machine; and it only chooses which boxes the scalar ray-cuboid test
-        // sees: `the_bvh_gives_the_bits_of_every_box_tested` checks the nearest hit is the bits
-        // of every box tested (it clamps a direction's near-zero components, which could cull a
-        // node for a ray lying exactly in its face: not in the robot's sweeps).
+        // sees: `the_bvh_and_the_culled_casts_give_the_bits_of_every_box_tested` checks the
+        // nearest hit is the bits of every box tested there. It can miss a ray lying exactly in
+        // a box's face (a direction component of 0 from a point on the face's plane: the small
+        // run's robot met one), which is why a sweep casts through `cull::Culled` instead.
         self.bvh
             .cast_ray(&ray, range as f32, |i, best| {
                 let (shape, iso) = &self.shapes[i as usize];
@@ -649,7 +650,7 @@ mod tests {
     }
 
     #[test]
-    fn the_bvh_gives_the_bits_of_every_box_tested() {
+    fn the_bvh_and_the_culled_casts_give_the_bits_of_every_box_tested() {
         // The real week's office at four moments, a robot's whole sweep (the default sensor's
         // 360 × 91 directions, its ±0 components included) from five places: the BVH's nearest
         // hit has the bits of the nearest of every box tested with scalar code.
@@ -661,9 +662,12 @@ mod tests {
             let scene = w.scene_at(&activity, SimTime(h * crate::kernel::HOUR_MS));
             for p in [[4.5, 6.5], [1.0, 2.0], [8.0, 9.0], [-3.0, 4.0], [6.0, 1.5]] {
                 let o = [p[0], p[1], 1.69];
+                let culled = cull::Culled::new(&scene, o, 4.0);
                 for d in &dirs {
                     let (a, b) = (scene.cast(o, *d, 4.0), scene.cast_every_box(o, *d, 4.0));
                     assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "from {o:?} along {d:?}");
+                    let c = culled.cast(*d);
+                    assert_eq!(c.map(f64::to_bits), b.map(f64::to_bits), "culled, from {o:?} along {d:?}");
                     if a.is_some() {
                         hits += 1;
                     } else {
