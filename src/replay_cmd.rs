@@ -50,13 +50,13 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         return replay_ros2(a);
     }
     let file = a.log.display().to_string();
-    // Read a message at a time (a year's log is never held decoded in memory); a log without its
+    // Read from the file a message at a time (a year's log is never held in memory); a log without its
     // end (a killed run) is replayed as far as its complete chunks go.
-    let (bytes, cut) = events::mcap_log::read_checked(&a.log)?;
-    let metadata = events::mcap_log::metadata_of(&bytes, &file)?;
-    if let Some(cut) = &cut {
+    let log = events::mcap_log::LogFile::open(&a.log)?;
+    let metadata = log.metadata()?;
+    if let Some(cut) = log.cut() {
         let (mut n, mut last) = (0usize, None);
-        for e in events::mcap_log::entries_of(&bytes, &file)? {
+        for e in log.entries()? {
             let (_, e) = e?;
             n += 1;
             let t = match e {
@@ -80,7 +80,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         None => None,
     };
     let wall = std::time::Instant::now();
-    let r = replay_entries(&metadata, events::mcap_log::entries_of(&bytes, &file)?, &file, other)?;
+    let r = replay_entries(&metadata, log.entries()?, &file, other)?;
     for (robot, rr) in &r.robots {
         let m = &rr.recorded.map;
         println!(

@@ -8,7 +8,7 @@
 
 use crate::{Event, SweepData, VERSION};
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 /// The writer's library string, pinned so that files do not change with the mcap crate.
@@ -307,63 +307,97 @@ pub fn read_log_or_cut(path: &Path) -> Result<(Log, Option<Cut>), LogError> {
 }
 
 pub fn read_log_or_cut_from(bytes: &[u8], file: &str) -> Result<(Log, Option<Cut>), LogError> {
-    if bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC) {
+    if ends_with_magic(bytes.len() as u64, &mut std::io::Cursor::new(bytes), file)? {
         return Ok((read_log_from(bytes, file)?, None));
     }
-    let (whole, cut) = close_cut(bytes, file)?;
+    let cut = scan_cut(&mut std::io::Cursor::new(bytes), bytes.len() as u64, file)?;
+    let mut whole = bytes[..cut.kept as usize].to_vec();
+    whole.extend_from_slice(&closing());
     Ok((read_log_from(&whole, file)?, Some(cut)))
 }
 
-/// A log that lost its end, closed where its complete records stop (as a writer would close it
-/// with no summary), and where that is.
-fn close_cut(bytes: &[u8], file: &str) -> Result<(Vec<u8>, Cut), LogError> {
+/// Whether the log (of `size` bytes) ends with the magic, as a finished log does.
+fn ends_with_magic<R: Read + Seek>(size: u64, r: &mut R, file: &str) -> Result<bool, LogError> {
+    let io = |source| LogError::Io { file: file.into(), source };
+    let n = mcap::MAGIC.len() as u64;
+    if size < 2 * n {
+        return Ok(false);
+    }
+    let mut end = vec![0u8; n as usize];
+    r.seek(SeekFrom::Start(size - n)).map_err(io)?;
+    r.read_exact(&mut end).map_err(io)?;
+    r.seek(SeekFrom::Start(0)).map_err(io)?;
+    Ok(end == mcap::MAGIC)
+}
+
+/// What closes complete records as a writer would close them with no summary: a data end (CRC 0:
+/// not checked), a footer pointing at no summary, the magic.
+fn closing() -> Vec<u8> {
+    let mut tail = vec![mcap::records::op::DATA_END];
+    tail.extend_from_slice(&4u64.to_le_bytes());
+    tail.extend_from_slice(&0u32.to_le_bytes());
+    tail.push(mcap::records::op::FOOTER);
+    tail.extend_from_slice(&20u64.to_le_bytes());
+    tail.extend_from_slice(&[0u8; 20]);
+    tail.extend_from_slice(mcap::MAGIC);
+    tail
+}
+
+/// Where a log that lost its end (read from `r`, of `size` bytes) stops: its complete records,
+/// each chunk checked as it is read (one chunk in memory at a time).
+fn scan_cut(r: &mut impl Read, size: u64, file: &str) -> Result<Cut, LogError> {
     let bad = |reason: String| LogError::Mcap { file: file.into(), reason };
-    if !bytes.starts_with(mcap::MAGIC) {
+    let io = |source| LogError::Io { file: file.into(), source };
+    let mut magic = vec![0u8; mcap::MAGIC.len()];
+    if size < magic.len() as u64 || r.read_exact(&mut magic).is_err() || magic != mcap::MAGIC {
         return Err(bad("not an MCAP file (no magic at its start)".into()));
     }
-    let limit = bytes.len().saturating_mul(32).clamp(64 << 20, 4 << 30);
-    let (mut pos, mut chunks, mut records) = (mcap::MAGIC.len(), 0usize, 0usize);
+    let limit = record_limit(size);
+    let (mut pos, mut chunks, mut records) = (mcap::MAGIC.len() as u64, 0usize, 0usize);
+    let mut body = Vec::new();
     let reason = loop {
-        let rest = &bytes[pos..];
-        if rest.is_empty() {
+        let rest = size - pos;
+        if rest == 0 {
             break "nothing after its last complete record".to_string();
         }
-        let Some((head, body)) = rest.split_first_chunk::<9>() else {
-            break format!("a record's header cut short after {} bytes", rest.len());
-        };
+        if rest < 9 {
+            break format!("a record's header cut short after {rest} bytes");
+        }
+        let mut head = [0u8; 9];
+        r.read_exact(&mut head).map_err(io)?;
         let (op, len) = (head[0], u64::from_le_bytes(head[1..].try_into().expect("8 bytes")));
+        let left = rest - 9;
         if len == u64::MAX && op == mcap::records::op::CHUNK {
-            break format!("a chunk still being written ({} bytes of it)", body.len());
+            break format!("a chunk still being written ({left} bytes of it)");
         }
-        if len > body.len() as u64 {
+        if len > left {
             let what = if op == mcap::records::op::CHUNK { "a chunk" } else { "a record" };
-            break format!("{what} of {len} bytes with {} left", body.len());
+            break format!("{what} of {len} bytes with {left} left");
         }
-        let body = &body[..len as usize];
         match op {
             mcap::records::op::FOOTER | mcap::records::op::DATA_END => {
                 return Err(bad(format!("record {records} ends the data, but the file does not end with the magic")));
             }
             mcap::records::op::CHUNK => {
-                check_chunk(body, limit).map_err(|e| bad(format!("record {records} (chunk {chunks}): {e}")))?;
+                body.clear();
+                r.by_ref().take(len).read_to_end(&mut body).map_err(io)?;
+                check_chunk(&body, limit).map_err(|e| bad(format!("record {records} (chunk {chunks}): {e}")))?;
                 chunks += 1;
             }
-            _ => {}
+            _ => {
+                std::io::copy(&mut r.by_ref().take(len), &mut std::io::sink()).map_err(io)?;
+            }
         }
         records += 1;
-        pos += 9 + len as usize;
+        pos += 9 + len;
     };
-    // The complete records, closed as a writer would close them with no summary: a data end
-    // (CRC 0: not checked), a footer pointing at no summary, the magic.
-    let mut whole = bytes[..pos].to_vec();
-    whole.push(mcap::records::op::DATA_END);
-    whole.extend_from_slice(&4u64.to_le_bytes());
-    whole.extend_from_slice(&0u32.to_le_bytes());
-    whole.push(mcap::records::op::FOOTER);
-    whole.extend_from_slice(&20u64.to_le_bytes());
-    whole.extend_from_slice(&[0u8; 20]);
-    whole.extend_from_slice(mcap::MAGIC);
-    Ok((whole, Cut { kept: pos as u64, size: bytes.len() as u64, chunks, reason }))
+    Ok(Cut { kept: pos, size, chunks, reason })
+}
+
+/// No record (nor a chunk's content) can be this long in a log of `size` bytes: a damaged length
+/// is an error, not an attempt to allocate it.
+fn record_limit(size: u64) -> usize {
+    (size.min(usize::MAX as u64) as usize).saturating_mul(32).clamp(64 << 20, 4 << 30)
 }
 
 /// The fuzz build (`cfg(fuzzing)`, set by cargo-fuzz) reads past damaged CRCs, so that its
@@ -377,34 +411,56 @@ const CHECK_CRCS: bool = !cfg!(fuzzing);
 /// damaged length wraps in release builds and panics in checked ones). The error is the reason,
 /// for the caller to name the file.
 pub fn check_crcs(bytes: &[u8]) -> Result<(), IntegrityError> {
+    match check_stream(&mut std::io::Cursor::new(bytes), bytes.len() as u64) {
+        Ok(checked) => checked,
+        Err(e) => unreachable!("reading from memory cannot fail: {e}"),
+    }
+}
+
+/// [`check_crcs`] of the bytes `r` gives (`size` of them), read a record at a time: the outer
+/// error is the reader's.
+fn check_stream(r: &mut impl Read, size: u64) -> std::io::Result<Result<(), IntegrityError>> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    // No record (nor a chunk's content) can be this long in a log of this size: a damaged length
-    // is an error, not an attempt to allocate it.
-    let limit = bytes.len().saturating_mul(32).clamp(64 << 20, 4 << 30);
+    let limit = record_limit(size);
     let options = LinearReaderOptions::default()
         .with_record_length_limit(limit)
         .with_emit_chunks(true)
         .with_validate_data_section_crc(CHECK_CRCS)
         .with_validate_summary_section_crc(CHECK_CRCS);
     let mut reader = LinearReader::new_with_options(options);
-    let (mut pos, mut records) = (0usize, 0usize);
+    let mut records = 0usize;
     while let Some(event) = reader.next_event() {
-        match event.map_err(|source| IntegrityError::Record { index: records, source })? {
-            LinearReadEvent::ReadRequest(n) => {
-                let n = n.min(bytes.len() - pos);
-                reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
-                reader.notify_read(n);
-                pos += n;
+        match event {
+            Err(source) => return Ok(Err(IntegrityError::Record { index: records, source })),
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let got = read_some(r, reader.insert(n))?;
+                reader.notify_read(got);
             }
-            LinearReadEvent::Record { opcode, data } => {
+            Ok(LinearReadEvent::Record { opcode, data }) => {
                 if opcode == mcap::records::op::CHUNK {
-                    check_chunk(data, limit).map_err(|source| IntegrityError::Chunk { index: records, source })?;
+                    if let Err(source) = check_chunk(data, limit) {
+                        return Ok(Err(IntegrityError::Chunk { index: records, source }));
+                    }
                 }
                 records += 1;
             }
         }
     }
-    Ok(())
+    Ok(Ok(()))
+}
+
+/// Fills as much of `buf` as the reader gives before its end (retrying interrupted reads).
+fn read_some(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
 }
 
 /// A chunk's content: its size, its CRC, and its records each within it.
@@ -446,29 +502,88 @@ pub fn read_log_from(bytes: &[u8], file: &str) -> Result<Log, LogError> {
     Ok(Log { entries, metadata: metadata_of(bytes, file)? })
 }
 
-/// A log's bytes, whole (a log that lost its end closed where its complete records stop, see
-/// [`read_log_or_cut`]) and with every CRC checked, to be read a message at a time
-/// ([`metadata_of`], [`entries_of`]): a year's log is never held decoded in memory.
-pub fn read_checked(path: &Path) -> Result<(Vec<u8>, Option<Cut>), LogError> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| LogError::Io { file: file.clone(), source })?;
-    let (bytes, cut) = if bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC) {
-        (bytes, None)
-    } else {
-        let (whole, cut) = close_cut(&bytes, &file)?;
-        (whole, Some(cut))
-    };
-    check_crcs(&bytes).map_err(|source| LogError::Integrity { file: file.clone(), source })?;
-    Ok((bytes, cut))
+/// A log file on disk, checked whole (every CRC; a log that lost its end, see
+/// [`read_log_or_cut`], up to where its complete records stop) and read from the file a record
+/// at a time each time it is asked ([`LogFile::metadata`], [`LogFile::entries`]): a year's log is
+/// never held in memory, neither its bytes nor its messages.
+#[derive(Clone, Debug)]
+pub struct LogFile {
+    path: std::path::PathBuf,
+    file: String,
+    cut: Option<Cut>,
+}
+
+impl LogFile {
+    /// Opens and checks `path`.
+    pub fn open(path: &Path) -> Result<LogFile, LogError> {
+        let file = path.display().to_string();
+        let io = |source| LogError::Io { file: file.clone(), source };
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        let size = f.metadata().map_err(io)?.len();
+        let cut = if ends_with_magic(size, &mut f, &file)? {
+            None
+        } else {
+            Some(scan_cut(&mut std::io::BufReader::with_capacity(1 << 20, &mut f), size, &file)?)
+        };
+        let log = LogFile { path: path.to_path_buf(), file: file.clone(), cut };
+        let size = log.cut.as_ref().map_or(size, |c| c.kept + closing().len() as u64);
+        check_stream(&mut log.reader()?, size)
+            .map_err(io)?
+            .map_err(|source| LogError::Integrity { file: log.file.clone(), source })?;
+        Ok(log)
+    }
+
+    /// Where the log stops, if it lost its end.
+    pub fn cut(&self) -> Option<&Cut> {
+        self.cut.as_ref()
+    }
+
+    /// The log's bytes from its start: the file's, or its complete records closed.
+    fn reader(&self) -> Result<Box<dyn Read>, LogError> {
+        let f = std::fs::File::open(&self.path).map_err(|source| LogError::Io { file: self.file.clone(), source })?;
+        let f = std::io::BufReader::with_capacity(1 << 20, f);
+        Ok(match &self.cut {
+            None => Box::new(f),
+            Some(c) => Box::new(f.take(c.kept).chain(std::io::Cursor::new(closing()))),
+        })
+    }
+
+    /// The log's metadata records.
+    pub fn metadata(&self) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+        metadata_from(self.reader()?, &self.file)
+    }
+
+    /// The log's entries in file order, read from the file as they are asked for.
+    pub fn entries(&self) -> Result<Entries<Box<dyn Read>>, LogError> {
+        Ok(Entries::new(self.reader()?, &self.file))
+    }
 }
 
 /// The metadata records of a log's bytes.
 pub fn metadata_of(bytes: &[u8], file: &str) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+    metadata_from(bytes, file)
+}
+
+fn metadata_from(mut r: impl Read, file: &str) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+    // Metadata records lie outside chunks: the chunks are passed over whole.
+    let mut reader = LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
     let mut metadata = BTreeMap::new();
-    for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
-        if let Ok(mcap::records::Record::Metadata(md)) = record {
-            metadata.insert(md.name, md.metadata);
+    while let Some(event) = reader.next_event() {
+        match event.map_err(mcap_err)? {
+            LinearReadEvent::ReadRequest(n) => {
+                let got =
+                    read_some(&mut r, reader.insert(n)).map_err(|source| LogError::Io { file: file.into(), source })?;
+                reader.notify_read(got);
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                if opcode == mcap::records::op::METADATA {
+                    if let mcap::records::Record::Metadata(md) = mcap::parse_record(opcode, data).map_err(mcap_err)? {
+                        metadata.insert(md.name, md.metadata);
+                    }
+                }
+            }
         }
     }
     Ok(metadata)
@@ -476,35 +591,116 @@ pub fn metadata_of(bytes: &[u8], file: &str) -> Result<BTreeMap<String, BTreeMap
 
 /// The entries of a log's bytes in file order, each with its message's index, decoded one at a
 /// time (the viewers' channels left out). Check the CRCs first ([`check_crcs`]).
-pub fn entries_of<'a>(
-    bytes: &'a [u8],
-    file: &'a str,
-) -> Result<impl Iterator<Item = Result<(usize, Entry), LogError>> + 'a, LogError> {
-    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
-    let stream = mcap::MessageStream::new(bytes).map_err(mcap_err)?;
-    Ok(stream.enumerate().filter_map(move |(index, m)| {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => return Some(Err(LogError::Mcap { file: file.into(), reason: format!("record {index}: {e}") })),
+pub fn entries_of<'a>(bytes: &'a [u8], file: &str) -> Result<Entries<&'a [u8]>, LogError> {
+    Ok(Entries::new(bytes, file))
+}
+
+/// A log's entries as they are read: each with its message's index (among the log's messages),
+/// the viewers' channels left out. The first error ends them.
+pub struct Entries<R: Read> {
+    src: R,
+    reader: mcap::sans_io::LinearReader,
+    file: String,
+    /// Schema id → name; channel id → (topic, schema name, message encoding).
+    schemas: std::collections::HashMap<u16, String>,
+    channels: std::collections::HashMap<u16, (String, String, String)>,
+    index: usize,
+    done: bool,
+}
+
+impl<R: Read> Entries<R> {
+    fn new(src: R, file: &str) -> Self {
+        Entries {
+            src,
+            reader: mcap::sans_io::LinearReader::new(),
+            file: file.into(),
+            schemas: Default::default(),
+            channels: Default::default(),
+            index: 0,
+            done: false,
+        }
+    }
+
+    /// The next entry, `None` at the end of the log.
+    fn advance(&mut self) -> Result<Option<(usize, Entry)>, LogError> {
+        use mcap::records::Record;
+        use mcap::sans_io::LinearReadEvent;
+        let file = self.file.as_str();
+        let mcap_err = |index: usize, e: mcap::McapError| LogError::Mcap {
+            file: file.into(),
+            reason: format!("record {index}: {e}"),
         };
-        let topic = m.channel.topic.clone();
-        let bad = |reason: String| LogError::Decode { file: file.into(), topic: topic.clone(), index, reason };
-        let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
-        let entry = match (schema, m.channel.message_encoding.as_str()) {
-            (SCHEMA_NAME, "json") => match serde_json::from_slice(&m.data) {
-                Ok(event) => Ok(Entry::Event { topic, event }),
-                Err(e) => Err(bad(e.to_string())),
-            },
-            ("", e) if SweepData::ENCODINGS.contains(&e) => match SweepData::from_bytes(&m.data) {
-                Ok(sweep) => Ok(Entry::Sweep { topic, at: crate::SimTime((m.log_time / 1_000_000) as i64), sweep }),
-                Err(e) => Err(bad(e.to_string())),
-            },
-            // Viewers' channels (Foxglove's well-known schemas) are for people, not for replays.
-            (s, "json") if s.starts_with("foxglove.") => return None,
-            (s, e) => Err(bad(format!("schema `{s}`, encoding `{e}`: not a channel of a twin log"))),
-        };
-        Some(entry.map(|e| (index, e)))
-    }))
+        while let Some(event) = self.reader.next_event() {
+            let (opcode, data) = match event.map_err(|e| mcap_err(self.index, e))? {
+                LinearReadEvent::ReadRequest(n) => {
+                    let got = read_some(&mut self.src, self.reader.insert(n))
+                        .map_err(|source| LogError::Io { file: file.into(), source })?;
+                    self.reader.notify_read(got);
+                    continue;
+                }
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
+            };
+            let index = self.index;
+            let (header, data) = match mcap::parse_record(opcode, data).map_err(|e| mcap_err(index, e))? {
+                Record::Schema { header, .. } => {
+                    self.schemas.insert(header.id, header.name);
+                    continue;
+                }
+                Record::Channel(c) => {
+                    let schema = match c.schema_id {
+                        0 => String::new(),
+                        id => match self.schemas.get(&id) {
+                            Some(s) => s.clone(),
+                            None => return Err(mcap_err(index, mcap::McapError::UnknownSchema(c.topic, id))),
+                        },
+                    };
+                    self.channels.insert(c.id, (c.topic, schema, c.message_encoding));
+                    continue;
+                }
+                Record::Message { header, data } => (header, data),
+                _ => continue,
+            };
+            self.index += 1;
+            let Some((topic, schema, encoding)) = self.channels.get(&header.channel_id) else {
+                return Err(mcap_err(index, mcap::McapError::UnknownChannel(header.sequence, header.channel_id)));
+            };
+            let bad = |reason: String| LogError::Decode { file: file.into(), topic: topic.clone(), index, reason };
+            let entry = match (schema.as_str(), encoding.as_str()) {
+                (SCHEMA_NAME, "json") => match serde_json::from_slice(&data) {
+                    Ok(event) => Entry::Event { topic: topic.clone(), event },
+                    Err(e) => return Err(bad(e.to_string())),
+                },
+                ("", e) if SweepData::ENCODINGS.contains(&e) => match SweepData::from_bytes(&data) {
+                    Ok(sweep) => Entry::Sweep {
+                        topic: topic.clone(),
+                        at: crate::SimTime((header.log_time / 1_000_000) as i64),
+                        sweep,
+                    },
+                    Err(e) => return Err(bad(e.to_string())),
+                },
+                // Viewers' channels (Foxglove's well-known schemas) are for people, not for replays.
+                (s, "json") if s.starts_with("foxglove.") => continue,
+                (s, e) => return Err(bad(format!("schema `{s}`, encoding `{e}`: not a channel of a twin log"))),
+            };
+            return Ok(Some((index, entry)));
+        }
+        Ok(None)
+    }
+}
+
+impl<R: Read> Iterator for Entries<R> {
+    type Item = Result<(usize, Entry), LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let next = self.advance().transpose();
+        if !matches!(next, Some(Ok(_))) {
+            self.done = true;
+        }
+        next
+    }
 }
 
 impl Log {
@@ -618,6 +814,38 @@ mod tests {
             Ok(_) => panic!("a damaged chunk was read"),
             Err(e) => assert!(e.to_string().starts_with("bad.mcap: record "), "{e}"),
         }
+    }
+
+    #[test]
+    fn a_log_file_is_read_from_disk_as_from_memory_whole_or_cut() {
+        let many: Vec<Event> = (0..40_000)
+            .map(|i| Event::GoalBlocked { time: SimTime(i * 1000), goal: i as usize, retry: i % 3 == 0 })
+            .collect();
+        let whole = write(&many);
+        let dir = std::env::temp_dir().join(format!("twin-logfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, bytes) in [("whole.mcap", &whole[..]), ("half.mcap", &whole[..whole.len() / 2])] {
+            let path = dir.join(name);
+            std::fs::write(&path, bytes).unwrap();
+            let (log, cut) = read_log_or_cut_from(bytes, &path.display().to_string()).unwrap();
+            let file = LogFile::open(&path).unwrap();
+            assert_eq!(file.cut(), cut.as_ref(), "{name}");
+            assert_eq!(file.metadata().unwrap(), log.metadata, "{name}");
+            let entries: Vec<Entry> = file.entries().unwrap().map(|e| e.unwrap().1).collect();
+            assert_eq!(entries, log.entries, "{name}");
+            assert_eq!(entries.len() == many.len(), cut.is_none(), "{name}");
+        }
+        // A damaged byte in the middle is an error naming the file, found when it is opened.
+        let mut bad = whole.clone();
+        let mid = bad.len() / 3;
+        bad[mid] ^= 0x55;
+        let path = dir.join("bad.mcap");
+        std::fs::write(&path, &bad).unwrap();
+        let e = LogFile::open(&path).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("{}: ", path.display())), "{e}");
+        let e = LogFile::open(&dir.join("absent.mcap")).unwrap_err().to_string();
+        assert!(e.contains("absent.mcap"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

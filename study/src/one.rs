@@ -302,7 +302,19 @@ impl Robots<'_> {
         let hook = |m| collector.offer(m);
         let control = RunControl { checkpoint: Some(&hook), resume, keep_events: false };
         let (cfg, world, activity) = (self.cfg, self.world, self.activity);
-        Ok(run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control)?)
+        let mut results =
+            run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control)?;
+        // The records before the last midnight, from the records file (the robots kept none).
+        let mut earlier = vec![twin::experiment::DayRecords::default(); results.len()];
+        for f in collector.frames()? {
+            for (k, day) in f.robots.into_iter().enumerate().take(earlier.len()) {
+                earlier[k].extend(day);
+            }
+        }
+        for (r, e) in results.iter_mut().zip(earlier) {
+            r.record.prepend(e);
+        }
+        Ok(results)
     }
 }
 
@@ -384,18 +396,14 @@ fn base_checkpoint(cfg: &Config, opts: &RunOpts) -> Checkpoint {
 /// Where the robots go on from: the checkpoint's states, the records and scores before it.
 fn states_of(r: Resumed) -> twin::experiment::Resume {
     let n = r.checkpoint.robots.len();
-    let mut records = vec![twin::experiment::DayRecords::default(); n];
     let mut scores = vec![Vec::new(); n];
     for f in r.records {
-        for (k, day) in f.robots.into_iter().enumerate() {
-            records[k].extend(day);
-        }
         for (k, s) in f.scores.into_iter().enumerate() {
             scores[k].extend(s);
         }
     }
     let states = r.checkpoint.robots.into_iter().map(|(_, s)| s).collect();
-    twin::experiment::Resume { day: r.checkpoint.day, states, scores, records }
+    twin::experiment::Resume { day: r.checkpoint.day, states, scores }
 }
 
 /// The run's records file: new, or a resumed run's cut to what its checkpoint counts.

@@ -223,11 +223,6 @@ impl JournalReader {
         Ok(JournalReader { path: path.to_path_buf(), z, n, k: 0, buf: Vec::new() })
     }
 
-    /// The items it gives in all.
-    pub fn items(&self) -> u64 {
-        self.n
-    }
-
     /// The next item, `None` after the `n`-th.
     pub fn next_item(&mut self) -> Result<Option<(String, Emitted)>, CheckpointError> {
         if self.k == self.n {
@@ -244,16 +239,6 @@ impl JournalReader {
         self.k += 1;
         Ok(Some(item))
     }
-}
-
-/// Reads the first `n` items of a journal (written by [`Journal`]).
-pub fn read_journal(path: &Path, n: u64) -> Result<Vec<(String, Emitted)>, CheckpointError> {
-    let mut r = JournalReader::open(path, n)?;
-    let mut items = Vec::with_capacity(n.min(1 << 20) as usize);
-    while let Some(item) = r.next_item()? {
-        items.push(item);
-    }
-    Ok(items)
 }
 
 /// Checks that a journal holds `n` whole items that decode, keeping none: a resumed run knows
@@ -447,6 +432,9 @@ pub struct Collector {
     days: Mutex<BTreeMap<u32, Day>>,
     target: Target,
     records: Mutex<RecordsFile>,
+    /// The days' frames not in the records file: from the first that could not be appended on
+    /// (the file stays a prefix of the run's days; these are given back by [`Collector::frames`]).
+    unwritten: Mutex<Vec<RecordsFrame>>,
     /// The first error writing a checkpoint (the run goes on; the caller reports it).
     pub error: Mutex<Option<String>>,
 }
@@ -471,7 +459,24 @@ impl Collector {
             None => Target::File(dir.join(CHECKPOINT)),
         };
         let records = Mutex::new(records);
-        Collector { robots, base, days: Mutex::new(BTreeMap::new()), target, records, error: Mutex::new(None) }
+        Collector {
+            robots,
+            base,
+            days: Mutex::new(BTreeMap::new()),
+            target,
+            records,
+            unwritten: Mutex::new(Vec::new()),
+            error: Mutex::new(None),
+        }
+    }
+
+    /// Every day's records frame offered so far, in day order: those of the records file read
+    /// back, then those that could not be written (the robots keep none of them in memory).
+    pub fn frames(&self) -> Result<Vec<RecordsFrame>, CheckpointError> {
+        let file = self.records.lock().expect("the records file");
+        let mut frames = read_records(&file.path, file.len)?;
+        frames.extend(self.unwritten.lock().expect("the unwritten frames").drain(..));
+        Ok(frames)
     }
 
     /// A robot's state at a midnight ([`super::Midnight`]).
@@ -500,13 +505,20 @@ impl Collector {
         // The day's records first (the last robot to reach the midnight had every robot's scores),
         // then the checkpoint that counts them.
         let frame = RecordsFrame { day, robots: records, scores: scores.unwrap_or_default() };
+        let mut unwritten = self.unwritten.lock().expect("the unwritten frames");
+        if !unwritten.is_empty() {
+            unwritten.push(frame);
+            return;
+        }
         match self.records.lock().expect("the records file").append(&frame) {
             Ok(len) => c.records_len = len,
             Err(e) => {
                 self.error.lock().expect("the error").get_or_insert(e.to_string());
+                unwritten.push(frame);
                 return;
             }
         }
+        drop(unwritten);
         match &self.target {
             Target::File(p) => {
                 if let Err(e) = write(p, &c) {
@@ -521,6 +533,16 @@ impl Collector {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The first `n` items of a journal, held.
+    fn read_journal(path: &Path, n: u64) -> Result<Vec<(String, Emitted)>, CheckpointError> {
+        let mut r = JournalReader::open(path, n)?;
+        let mut items = Vec::new();
+        while let Some(item) = r.next_item()? {
+            items.push(item);
+        }
+        Ok(items)
+    }
 
     fn sample() -> Checkpoint {
         Checkpoint {

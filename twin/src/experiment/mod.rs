@@ -93,14 +93,15 @@ pub struct Resume {
     pub states: Vec<Vec<u8>>,
     /// Every robot's scores of the slots before the checkpoint.
     pub scores: Vec<Vec<metrics::SlotScore>>,
-    /// Each robot's records before the checkpoint.
-    pub records: Vec<DayRecords>,
 }
 
 /// Checkpoints and resumption of [`run_experiment_with`].
 #[derive(Default)]
 pub struct RunControl<'c> {
-    /// Called at every midnight inside the run with each robot's [`Midnight`].
+    /// Called at every midnight inside the run with each robot's [`Midnight`]. The records of
+    /// each day go to it, and only to it: the results hold the records from the last midnight
+    /// on, for the hook's keeper to prepend those before it (`checkpoint::Collector::frames`),
+    /// so that a run's memory does not grow with its records.
     pub checkpoint: Option<&'c CheckpointHook<'c>>,
     /// Where to go on from.
     pub resume: Option<Resume>,
@@ -129,13 +130,6 @@ pub fn run_experiment_with(
         }
     }
     let (from, scores) = control.resume.as_ref().map_or((0, Vec::new()), |r| (r.day * per_day, r.scores.clone()));
-    // With checkpoints, each robot's records before the last midnight (the run keeps the day's).
-    let earlier: Vec<std::sync::Mutex<DayRecords>> = (0..strategies.len())
-        .map(|k| {
-            let r = control.resume.as_ref().and_then(|r| r.records.get(k).cloned()).unwrap_or_default();
-            std::sync::Mutex::new(r)
-        })
-        .collect();
     // A robot runs at most a day ahead of the other (what the scorer keeps of their maps).
     let scorer =
         scorer::Scorer::new(strategies.len(), &dynamic_cells(cfg, world, activity)?, Some(per_day), from, scores);
@@ -150,9 +144,8 @@ pub fn run_experiment_with(
         run.set_sink(sink);
         run.set_scorer(&scorer, k);
         if let Some(hook) = control.checkpoint {
-            let (scorer, earlier) = (&scorer, &earlier[k]);
+            let scorer = &scorer;
             run.on_midnight(Box::new(move |day, state, emitted, records: DayRecords| {
-                earlier.lock().expect("the records").extend(records.clone());
                 let scores = scorer.scores_between((day - 1) * per_day, day * per_day);
                 hook(Midnight { day, robot: k, state, emitted, records, scores });
             }));
@@ -165,10 +158,7 @@ pub fn run_experiment_with(
             }
             None => run.run_with(tick)?,
         }
-        let mut result = run.into_result(true);
-        let before = std::mem::take(&mut *earlier[k].lock().expect("the records"));
-        result.record.prepend(before);
-        Ok(result)
+        Ok(run.into_result(true))
     };
     let names: Vec<String> = strategies.iter().map(|s| s.name().to_lowercase()).collect();
     let names: Vec<&str> = names.iter().map(std::string::String::as_str).collect();
