@@ -7,7 +7,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: run test bench bench-long lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
+.PHONY: map-clients run test bench bench-long lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -29,7 +29,22 @@ clients:
 	.venv/bin/python tests/clients/check_mcap.py target-clients/run
 	.venv/bin/python tests/clients/check_foxglove.py target-clients/run viewers/schemas
 	.venv/bin/python tests/clients/check_rrd.py target-clients/run/run.rrd
+	$(MAKE) map-clients
 	$(MAKE) viewer-shots
+
+# The 5-day ST map at Friday 15:00 exported as OctoMap's .bt and .ot and as PCD and PLY, read by
+# OctoMap's Python binding, Debian's octomap-tools (bt2vrml, convert_octree) and Open3D, each
+# finding the same occupied cells (.ci/run installs octomap-tools and Open3D's libusb).
+map-clients:
+	$(CARGO) run --profile checked --locked --bin twin -- run --seed 1 --logs mcap --out target-clients/week
+	mkdir -p target-clients/export
+	for f in bt ot pcd ply; do \
+		$(CARGO) run --quiet --profile checked --locked --bin twin -- map export target-clients/week/map_st.t4d \
+			--at "fri 15:00" --format $$f --out target-clients/export/map.$$f || exit 1; \
+	done | tee target-clients/export/export.txt
+	test -x .venv/bin/python || python3 -m venv .venv
+	.venv/bin/pip install --quiet --disable-pip-version-check octomap-python==1.10.0.0 open3d-cpu==0.20.0
+	.venv/bin/python tests/clients/check_map_export.py target-clients/export
 
 # The Rerun web viewer (rerun-sdk's) opens the small run's recording in headless Chromium (Debian's
 # `chromium`, driven by npm's puppeteer-core) at three moments; the screenshots are checked for

@@ -5,6 +5,8 @@
 //! - `twin campaign`: a campaign file's run matrix, run here or on Slurm, and its report.
 //! - `twin replay`: a recorded run or a ROS 2 bag fed again into fresh maps.
 //! - `twin demo`: build a 4D map from synthetic sweeps of a simple room and show what it predicts.
+//! - `twin map export` / `twin map inspect`: a saved map for OctoMap and point-cloud tools, or one
+//!   of its cells explained.
 //! - `twin world profile`: the generated office life beside the real database.
 //! - `twin fremen eval`: score FreMEn orders on binary time series.
 //! - `twin bench`: the 4D map's speed and memory figures beside their baselines (`make bench`).
@@ -12,6 +14,7 @@
 mod campaign_cmd;
 mod demo_cmd;
 mod fremen_cmd;
+mod map_cmd;
 mod replay_cmd;
 mod run_cmd;
 mod world_cmd;
@@ -41,6 +44,11 @@ enum Command {
         #[command(subcommand)]
         command: FremenCommand,
     },
+    /// A saved 4D map: exported at a time for OctoMap and point-cloud tools, or one cell explained.
+    Map {
+        #[command(subcommand)]
+        command: MapCommand,
+    },
     /// The office world.
     World {
         #[command(subcommand)]
@@ -65,6 +73,14 @@ enum Command {
         #[arg(long, default_value = "target-bench/long")]
         out: std::path::PathBuf,
     },
+}
+
+#[derive(Subcommand)]
+enum MapCommand {
+    /// The map predicted at a time, as OctoMap's .bt or .ot, or a PCD or PLY point cloud.
+    Export(map_cmd::ExportArgs),
+    /// One cell's model and why: observations, each period's power and significance, p(t).
+    Inspect(map_cmd::InspectArgs),
 }
 
 #[derive(Subcommand)]
@@ -98,6 +114,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo_cmd::run(&a),
         Command::Fremen { command: FremenCommand::Eval(a) } => fremen_cmd::eval(&a),
         Command::World { command: WorldCommand::Profile(a) } => world_cmd::profile(&a),
+        Command::Map { command: MapCommand::Export(a) } => map_cmd::export_cmd(&a),
+        Command::Map { command: MapCommand::Inspect(a) } => map_cmd::inspect_cmd(&a),
         Command::Bench { json, runs, long, before, out } => {
             if cfg!(debug_assertions) {
                 eprintln!("warning: a debug build; benchmark figures mean little (use make bench)");

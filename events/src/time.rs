@@ -99,6 +99,59 @@ impl fmt::Display for SimTime {
     }
 }
 
+/// A time the clock parser ([`SimTime::from_str`](std::str::FromStr)) does not read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{text}` is not a time: {reason} (give `tue 14:30`, `fri 15:00:30`, `d9 08:00` or milliseconds)")]
+pub struct TimeParseError {
+    pub text: String,
+    pub reason: &'static str,
+}
+
+impl std::str::FromStr for SimTime {
+    type Err = TimeParseError;
+
+    /// The office's clock: a weekday of the first week (`mon` … `sun`, or `monday` …) or a day
+    /// index (`d9`: the tenth day) and `HH:MM` or `HH:MM:SS`; or plain milliseconds of sim
+    /// time (`131400000`).
+    fn from_str(text: &str) -> Result<SimTime, TimeParseError> {
+        let bad = |reason| TimeParseError { text: text.to_string(), reason };
+        let t = text.trim();
+        if let Ok(ms) = t.parse::<i64>() {
+            return Ok(SimTime(ms));
+        }
+        let mut parts = t.split_whitespace();
+        let (Some(day), Some(clock), None) = (parts.next(), parts.next(), parts.next()) else {
+            return Err(bad("not a day and a time of day"));
+        };
+        let day = day.to_ascii_lowercase();
+        const DAYS: [&str; 7] = ["mon", "tue", "wed", "thu", "fri", "sat", "sun"];
+        const NAMES: [&str; 7] = ["monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday"];
+        let d = if let Some(i) = DAYS.iter().position(|&n| n == day).or_else(|| NAMES.iter().position(|&n| n == day)) {
+            i as i64
+        } else if let Some(n) = day.strip_prefix('d') {
+            n.parse::<i64>()
+                .ok()
+                .filter(|&n| (0..=100_000).contains(&n))
+                .ok_or_else(|| bad("a day index is d0 … d100000"))?
+        } else {
+            return Err(bad("the day is a weekday (mon … sun) or a day index (d0, d1, …)"));
+        };
+        let fields: Vec<&str> = clock.split(':').collect();
+        if !(2..=3).contains(&fields.len()) {
+            return Err(bad("the time of day is HH:MM or HH:MM:SS"));
+        }
+        let num = |s: &str, max: i64| s.parse::<i64>().ok().filter(|v| (0..max).contains(v) && s.len() <= 2);
+        let (Some(h), Some(m)) = (num(fields[0], 24), num(fields[1], 60)) else {
+            return Err(bad("hours are 00-23 and minutes 00-59"));
+        };
+        let sec = match fields.get(2) {
+            Some(f) => num(f, 60).ok_or_else(|| bad("seconds are 00-59"))?,
+            None => 0,
+        };
+        Ok(SimTime(d * DAY_MS + h * HOUR_MS + m * MINUTE_MS + sec * SECOND_MS))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -112,5 +165,18 @@ mod tests {
         assert_eq!(SimTime(-1).day(), -1);
         assert_eq!(SimTime::from_secs_f64(1.2345), Some(SimTime(1235)));
         assert_eq!(SimTime::from_secs_f64(f64::NAN), None);
+    }
+
+    #[test]
+    fn the_office_clock_is_read() {
+        let p = |s: &str| s.parse::<SimTime>();
+        assert_eq!(p("tue 14:30"), Ok(SimTime(DAY_MS + 14 * HOUR_MS + 30 * MINUTE_MS)));
+        assert_eq!(p("Friday 15:00:30"), Ok(SimTime(4 * DAY_MS + 15 * HOUR_MS + 30_000)));
+        assert_eq!(p("d9 08:00"), Ok(SimTime(9 * DAY_MS + 8 * HOUR_MS)));
+        assert_eq!(p("131400000"), Ok(SimTime(131_400_000)));
+        for bad in ["tue", "tue 25:00", "tue 14:60", "xyz 10:00", "tue 10", "tue 10:00:00:00", "d-1 10:00", ""] {
+            let e = p(bad).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("`{bad}` is not a time: ")), "{e}");
+        }
     }
 }

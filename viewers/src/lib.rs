@@ -144,6 +144,41 @@ pub fn line_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series:
     root.present().map_err(|e| plot_err(path)(e.into()))
 }
 
+/// One panel of [`panels_plot`]: a title, axis labels, and its series on a fixed y range.
+pub struct Panel<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub y_range: (f64, f64),
+    pub series: Vec<Series<'a>>,
+}
+
+/// Line plots stacked one above the other in one PNG at `path`.
+pub fn panels_plot(path: &Path, panels: &[Panel]) -> Result<(), PlotError> {
+    let text = fonts_found();
+    let rows = panels.len().max(1);
+    let root = BitMapBackend::new(path, (1000, 400 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path)(e.into()))?;
+    for (area, p) in root.split_evenly((rows, 1)).iter().zip(panels) {
+        let (x0, x1, _, _) = bounds(&p.series);
+        let mut chart = axes(area, p.title, p.x_label, p.y_label, (x0, x1, p.y_range.0, p.y_range.1), text)
+            .map_err(plot_err(path))?;
+        for s in &p.series {
+            let c = s.color;
+            let drawn = chart
+                .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))
+                .map_err(|e| plot_err(path)(e.into()))?;
+            if text {
+                drawn
+                    .label(s.name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            }
+        }
+        legend(&mut chart, text).map_err(plot_err(path))?;
+    }
+    root.present().map_err(|e| plot_err(path)(e.into()))
+}
+
 /// A named series of (x, mean, low, high): a line with its confidence band.
 pub struct Band<'a> {
     pub name: &'a str,

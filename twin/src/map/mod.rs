@@ -10,6 +10,7 @@
 //! - [`baseline`]: the straightforward implementations the bench and tests measure the map against.
 
 pub mod baseline;
+pub mod export;
 pub mod fremen;
 pub mod gain;
 pub mod geometry;
@@ -20,7 +21,7 @@ pub mod store;
 
 pub use gain::{FieldOfView, InfoMap, RayTree};
 pub use geometry::{GridGeometry, IntegrateStats, Ray, Sweep};
-pub use grid::{CellState, Components, Map4D};
+pub use grid::{CellAt, CellReport, CellState, Components, Map4D};
 
 use crate::kernel::SimTime;
 use serde::{Deserialize, Serialize};

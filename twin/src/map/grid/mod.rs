@@ -28,6 +28,7 @@ use crate::kernel::SimTime;
 use model::{refresh_record, CellScratch};
 use serde::{Deserialize, Serialize};
 
+mod inspect;
 mod integrate;
 mod model;
 mod predict;
@@ -35,6 +36,7 @@ mod restore;
 #[cfg(test)]
 mod tests;
 
+pub use inspect::{Candidate, CellReport};
 pub use restore::{Restorer, SavedBlock};
 
 /// The last state a cell was observed in.
@@ -117,6 +119,14 @@ impl Block {
         };
         BLOCK_CELLS * (4 + 1) + std::mem::size_of::<Block>() + pred
     }
+}
+
+/// An observed cell at a time: its prediction, and whether its model is periodic.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellAt {
+    pub cell: [u32; 3],
+    pub p: f32,
+    pub periodic: bool,
 }
 
 /// How a cell's periodic components are chosen among the candidates.
@@ -418,13 +428,11 @@ impl Map4D {
         Some(fremen::Model { alpha0: pred.alpha0[l] as f64, components: comps })
     }
 
-    /// The cells predicted occupied at `t` (p > 0.5), each with whether it is periodic (its model
-    /// has a periodic component) or static: the map's picture as the paper's Fig. 1 draws it.
-    pub fn occupied_cells(&self, t: SimTime) -> Vec<([u32; 3], bool)> {
+    /// Every observed cell with its prediction at `t` and whether it is periodic (its model has
+    /// a periodic component), ordered by its coordinates (x, then y, then z).
+    pub fn cells_at(&self, t: SimTime) -> Result<Vec<CellAt>, MapError> {
         let mut pred = vec![0.0f32; self.geom.len()];
-        if self.predict(t, &mut pred).is_err() {
-            return Vec::new();
-        }
+        self.predict(t, &mut pred)?;
         let [bx, by, _] = self.geom.blocks();
         let mut out = Vec::new();
         for (bi, b) in self.ordered_blocks() {
@@ -438,13 +446,19 @@ impl Map4D {
                 if c.iter().zip(self.geom.dims).any(|(&v, d)| v >= d) {
                     continue;
                 }
-                if pred[self.geom.index(c[0], c[1], c[2])] > 0.5 {
-                    out.push((c, b.periodic(l, self.order)));
-                }
+                let p = pred[self.geom.index(c[0], c[1], c[2])];
+                out.push(CellAt { cell: c, p, periodic: b.periodic(l, self.order) });
             }
         }
-        out.sort_unstable();
-        out
+        out.sort_unstable_by_key(|c| c.cell);
+        Ok(out)
+    }
+
+    /// The cells predicted occupied at `t` (p > 0.5), each with whether it is periodic (its model
+    /// has a periodic component) or static: the map's picture as the paper's Fig. 1 draws it.
+    pub fn occupied_cells(&self, t: SimTime) -> Vec<([u32; 3], bool)> {
+        let cells = self.cells_at(t).unwrap_or_default();
+        cells.into_iter().filter(|c| c.p > 0.5).map(|c| (c.cell, c.periodic)).collect()
     }
 
     /// The periodic cells (whose model has a periodic component) whose value in `pred` (a map of
