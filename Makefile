@@ -7,7 +7,7 @@ SHELL := /bin/bash
 CARGO ?= cargo
 ARGS ?=
 
-.PHONY: map-clients run test bench bench-long lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
+.PHONY: python-check map-clients run test bench bench-long lint fmt clean clients golden foxglove-schemas fuzz fuzz-build viewer-shots shots slurm-check same-bytes resume-check
 
 # The paper's experiment in its conditions (the ideal sensor, the real week), over three seeds
 # (what fits in about three minutes here), and the claims judged over them.
@@ -45,6 +45,16 @@ map-clients:
 	test -x .venv/bin/python || python3 -m venv .venv
 	.venv/bin/pip install --quiet --disable-pip-version-check octomap-python==1.10.0.0 open3d-cpu==0.20.0
 	.venv/bin/python tests/clients/check_map_export.py target-clients/export
+	$(MAKE) python-check
+
+# The Python package: `pip install ./python` in a fresh venv (maturin builds the PyO3 module),
+# its pytest on the 5-day run of map-clients and the vendored database, then the README's example.
+python-check:
+	rm -rf target-clients/venv-py && python3 -m venv target-clients/venv-py
+	target-clients/venv-py/bin/pip install --quiet --disable-pip-version-check ./python pytest==9.0.3
+	target-clients/venv-py/bin/python -m pytest -q python/tests
+	python3 tests/clients/readme_python.py README.md target-clients/week > target-clients/readme_example.py
+	target-clients/venv-py/bin/python target-clients/readme_example.py
 
 # The Rerun web viewer (rerun-sdk's) opens the small run's recording in headless Chromium (Debian's
 # `chromium`, driven by npm's puppeteer-core) at three moments; the screenshots are checked for
