@@ -97,9 +97,11 @@ def test_cells_never_seen_outside_and_damaged_files(st, tmp_path):
 
 def test_fremen_learns_a_workplace_of_the_real_database():
     rows = [list(map(int, l.split())) for l in WW_JULY.read_text().splitlines() if l.strip()]
-    series = np.array(rows)  # 240 half-hours (Monday to Friday) × the database's objects
-    col = int(series.sum(axis=0).argmax())
-    states = series[:, col].astype(float)
+    # 240 half-hours (Monday to Friday) × the database's 40 objects, each cell the object's
+    # state (0: absent, k: at its k-th pose): the busiest object's presence as the series.
+    present = np.array(rows) != 0
+    col = int(present.sum(axis=0).argmax())
+    states = present[:, col].astype(float)
     times = [i * 30 * 60_000 for i in range(len(states))]
     model = twin4d.fremen(times, list(states), periods="day", order=2)
     assert math.isclose(model.alpha0, states.mean())
