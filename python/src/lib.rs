@@ -26,6 +26,12 @@ impl Time {
     }
 }
 
+/// A series: times (ms) and p(t).
+type Series<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>);
+/// Occupied cells: indices, centres, p, periodic.
+type Occupied<'py> =
+    (Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>);
+
 fn hours(p: Period) -> f64 {
     p.seconds() / 3600.0
 }
@@ -42,7 +48,10 @@ struct Component {
 #[pymethods]
 impl Component {
     fn __repr__(&self) -> String {
-        format!("Component(period_hours={:.3}, amplitude={:.4}, phase={:.3})", self.period_hours, self.amplitude, self.phase)
+        format!(
+            "Component(period_hours={:.3}, amplitude={:.4}, phase={:.3})",
+            self.period_hours, self.amplitude, self.phase
+        )
     }
 }
 
@@ -163,13 +172,7 @@ impl Cell {
 
     /// p(t) from `start` for `hours` hours every `step_minutes`: (times in ms, p).
     #[pyo3(signature = (start, hours = 24, step_minutes = 60))]
-    fn series<'py>(
-        &self,
-        py: Python<'py>,
-        start: Time,
-        hours: i64,
-        step_minutes: i64,
-    ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>)> {
+    fn series<'py>(&self, py: Python<'py>, start: Time, hours: i64, step_minutes: i64) -> PyResult<Series<'py>> {
         let from = start.sim()?;
         if hours <= 0 || step_minutes <= 0 {
             return Err(PyValueError::new_err("hours and step_minutes must be positive"));
@@ -260,17 +263,7 @@ impl Map {
 
     /// The cells predicted occupied at `t` (p > 0.5): their indices (N × 3), centres in metres
     /// (N × 3), p (N) and whether each is periodic (N), ordered by index.
-    #[allow(clippy::type_complexity)]
-    fn occupied<'py>(
-        &self,
-        py: Python<'py>,
-        t: Time,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<u32>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray1<f32>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    fn occupied<'py>(&self, py: Python<'py>, t: Time) -> PyResult<Occupied<'py>> {
         let g = *self.map.geometry();
         let cells = self.map.cells_at(t.sim()?).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let occ: Vec<&twin::map::CellAt> = cells.iter().filter(|c| c.p > 0.5).collect();
