@@ -118,6 +118,38 @@ pub fn inspect_cmd(a: &InspectArgs) -> Result<()> {
         return Ok(());
     };
     let mut o = std::io::stdout().lock();
+    print_model(&mut o, &r)?;
+    let day0 = SimTime(a.from.day() * twin::kernel::DAY_MS);
+    let hour = twin::kernel::HOUR_MS;
+    let day = r.series(day0, SimTime(day0.ms() + 23 * hour), hour);
+    write!(o, "p(t) over {}, hourly:", day0)?;
+    for (t, p) in &day {
+        if t.ms() % (6 * hour) == 0 {
+            write!(o, "\n  {:02}:00", (t.ms() - day0.ms()) / hour)?;
+        }
+        write!(o, " {p:.2}")?;
+    }
+    writeln!(o)?;
+    let week = r.series(day0, SimTime(day0.ms() + 7 * 24 * hour), hour);
+    let days: Vec<String> = week
+        .chunks(24)
+        .take(7)
+        .map(|d| {
+            let mean = d.iter().map(|x| x.1).sum::<f64>() / d.len() as f64;
+            let (lo, hi) = d.iter().fold((1.0f64, 0.0f64), |(lo, hi), x| (lo.min(x.1), hi.max(x.1)));
+            format!("{mean:.2} [{lo:.2}, {hi:.2}]")
+        })
+        .collect();
+    writeln!(o, "p(t) over the week from {}, daily mean [min, max]: {}", day0, days.join(", "))?;
+    if let Some(path) = &a.plot {
+        plot(path, &r, day0)?;
+        writeln!(o, "plot: {}", path.display())?;
+    }
+    Ok(())
+}
+
+/// The cell's observations, its candidates' powers against their chance levels, its model.
+fn print_model(o: &mut impl Write, r: &twin::map::CellReport) -> Result<()> {
     let ctr = r.center;
     writeln!(o, "cell {:?}, centre ({:.2}, {:.2}, {:.2}) m", r.cell, ctr[0], ctr[1], ctr[2])?;
     writeln!(
@@ -171,58 +203,39 @@ pub fn inspect_cmd(a: &InspectArgs) -> Result<()> {
             )?;
         }
     }
-    let day0 = SimTime(a.from.day() * twin::kernel::DAY_MS);
+    Ok(())
+}
+
+/// p(t) over the day from `day0` and over the week from it, to a PNG.
+fn plot(path: &std::path::Path, r: &twin::map::CellReport, day0: SimTime) -> Result<()> {
     let hour = twin::kernel::HOUR_MS;
-    let day = r.series(day0, SimTime(day0.ms() + 23 * hour), hour);
-    write!(o, "p(t) over {}, hourly:", day0)?;
-    for (t, p) in &day {
-        if t.ms() % (6 * hour) == 0 {
-            write!(o, "\n  {:02}:00", (t.ms() - day0.ms()) / hour)?;
-        }
-        write!(o, " {p:.2}")?;
-    }
-    writeln!(o)?;
-    let week = r.series(day0, SimTime(day0.ms() + 7 * 24 * hour), hour);
-    let days: Vec<String> = week
-        .chunks(24)
-        .take(7)
-        .map(|d| {
-            let mean = d.iter().map(|x| x.1).sum::<f64>() / d.len() as f64;
-            let (lo, hi) = d.iter().fold((1.0f64, 0.0f64), |(lo, hi), x| (lo.min(x.1), hi.max(x.1)));
-            format!("{mean:.2} [{lo:.2}, {hi:.2}]")
-        })
-        .collect();
-    writeln!(o, "p(t) over the week from {}, daily mean [min, max]: {}", day0, days.join(", "))?;
-    if let Some(path) = &a.plot {
-        let fine = |from: SimTime, hours: i64, step: i64| -> Vec<(f64, f64)> {
-            r.series(from, SimTime(from.ms() + hours * hour), step)
-                .into_iter()
-                .map(|(t, p)| ((t.ms() - from.ms()) as f64 / hour as f64, p))
-                .collect()
-        };
-        let title_day = format!("cell {:?}: p(t) over {}", r.cell, day0);
-        let title_week = format!("cell {:?}: p(t) over the week from {}", r.cell, day0);
-        let color = viewers::ST_COLOR;
-        viewers::panels_plot(
-            path,
-            &[
-                viewers::Panel {
-                    title: &title_day,
-                    x_label: "hour of the day",
-                    y_label: "p(occupied)",
-                    y_range: (0.0, 1.0),
-                    series: vec![viewers::Series { name: "p(t)", points: fine(day0, 24, 5 * 60_000), color }],
-                },
-                viewers::Panel {
-                    title: &title_week,
-                    x_label: "hours from the week's start",
-                    y_label: "p(occupied)",
-                    y_range: (0.0, 1.0),
-                    series: vec![viewers::Series { name: "p(t)", points: fine(day0, 7 * 24, 15 * 60_000), color }],
-                },
-            ],
-        )?;
-        writeln!(o, "plot: {}", path.display())?;
-    }
+    let fine = |from: SimTime, hours: i64, step: i64| -> Vec<(f64, f64)> {
+        r.series(from, SimTime(from.ms() + hours * hour), step)
+            .into_iter()
+            .map(|(t, p)| ((t.ms() - from.ms()) as f64 / hour as f64, p))
+            .collect()
+    };
+    let title_day = format!("cell {:?}: p(t) over {}", r.cell, day0);
+    let title_week = format!("cell {:?}: p(t) over the week from {}", r.cell, day0);
+    let color = viewers::ST_COLOR;
+    viewers::panels_plot(
+        path,
+        &[
+            viewers::Panel {
+                title: &title_day,
+                x_label: "hour of the day",
+                y_label: "p(occupied)",
+                y_range: (0.0, 1.0),
+                series: vec![viewers::Series { name: "p(t)", points: fine(day0, 24, 5 * 60_000), color }],
+            },
+            viewers::Panel {
+                title: &title_week,
+                x_label: "hours from the week's start",
+                y_label: "p(occupied)",
+                y_range: (0.0, 1.0),
+                series: vec![viewers::Series { name: "p(t)", points: fine(day0, 7 * 24, 15 * 60_000), color }],
+            },
+        ],
+    )?;
     Ok(())
 }

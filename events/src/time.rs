@@ -107,6 +107,10 @@ pub struct TimeParseError {
     pub reason: &'static str,
 }
 
+/// The weekdays as the clock parser reads them, short and long.
+const DAYS: [&str; 7] = ["mon", "tue", "wed", "thu", "fri", "sat", "sun"];
+const NAMES: [&str; 7] = ["monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday"];
+
 impl std::str::FromStr for SimTime {
     type Err = TimeParseError;
 
@@ -124,8 +128,6 @@ impl std::str::FromStr for SimTime {
             return Err(bad("not a day and a time of day"));
         };
         let day = day.to_ascii_lowercase();
-        const DAYS: [&str; 7] = ["mon", "tue", "wed", "thu", "fri", "sat", "sun"];
-        const NAMES: [&str; 7] = ["monday", "tuesday", "wednesday", "thursday", "friday", "saturday", "sunday"];
         let d = if let Some(i) = DAYS.iter().position(|&n| n == day).or_else(|| NAMES.iter().position(|&n| n == day)) {
             i as i64
         } else if let Some(n) = day.strip_prefix('d') {

@@ -331,7 +331,7 @@ mod tests {
     }
 
     /// The data of a `.bt` after its header.
-    fn bt(leaves: &mut Vec<(u64, f32)>) -> (u64, Vec<u8>) {
+    fn bt(leaves: &mut [(u64, f32)]) -> (u64, Vec<u8>) {
         leaves.sort_unstable_by_key(|l| l.0);
         let mut out = Vec::new();
         let n = write_bt(leaves, 0.1, &mut out).unwrap();
@@ -353,14 +353,14 @@ mod tests {
     #[test]
     fn one_cell_is_a_path_of_sixteen_nodes_to_its_leaf() {
         let k = [KEY_ZERO as u16; 3];
-        let (nodes, data) = bt(&mut vec![leaf(k, 0.9)]);
+        let (nodes, data) = bt(&mut [leaf(k, 0.9)]);
         // The root and 15 inner nodes of two bytes each, the leaf in its parent's bits.
         assert_eq!((nodes, data.len()), (17, 32));
         // Key 32768 = bit 15 only: child 7 (x, y and z bits set) under the root, child 0 below.
         assert_eq!(&data[..2], &[0, 0b11 << 6], "root: child 7 inner");
         assert_eq!(&data[2..4], &[0b11, 0], "then child 0, inner");
         assert_eq!(&data[30..32], &[0b10, 0], "the last: child 0, an occupied leaf");
-        let (_, free) = bt(&mut vec![leaf(k, 0.5)]);
+        let (_, free) = bt(&mut [leaf(k, 0.5)]);
         assert_eq!(&free[30..32], &[0b01, 0], "p = 0.5 is free");
     }
 
