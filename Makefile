@@ -41,7 +41,8 @@ map-clients:
 	for f in bt ot pcd ply; do \
 		$(CARGO) run --quiet --profile checked --locked --bin twin -- map export target-clients/week/map_st.t4d \
 			--at "fri 15:00" --format $$f --out target-clients/export/map.$$f || exit 1; \
-	done | tee target-clients/export/export.txt
+	done > target-clients/export/export.txt
+	cat target-clients/export/export.txt
 	test -x .venv/bin/python || python3 -m venv .venv
 	.venv/bin/pip install --quiet --disable-pip-version-check octomap-python==1.10.0.0 open3d-cpu==0.20.0
 	.venv/bin/python tests/clients/check_map_export.py target-clients/export
