@@ -162,7 +162,11 @@ pub fn run_experiment_with(
             Strategy::St => 0,
             Strategy::So => 1,
         };
-        let mut run = Run::with_strategy(cfg, world, activity, s, offset)?;
+        // The robots run side by side, each on a thread: with `threads = 0` (the machine's
+        // cores), a robot's kernels share the cores with the others' (never a result).
+        let mut own = cfg.clone();
+        own.robot.threads = cfg.robot.threads_beside(strategies.len());
+        let mut run = Run::with_strategy(&own, world, activity, s, offset)?;
         run.keep_events(control.keep_events);
         run.set_sink(sink);
         run.set_scorer(&scorer, k);

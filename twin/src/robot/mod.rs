@@ -65,6 +65,15 @@ impl RobotConfig {
         }
     }
 
+    /// Threads for each of `robots` robots running side by side: `threads`, or the worker
+    /// threads shared among them (at least 1 each).
+    pub fn threads_beside(&self, robots: usize) -> usize {
+        match self.threads {
+            0 => (crate::host::worker_threads() / robots.max(1)).max(1),
+            n => n,
+        }
+    }
+
     /// Checks every value; the error is (key, reason).
     pub fn validate(&self) -> Result<(), crate::keys::InvalidKey> {
         use crate::keys::bad;
