@@ -425,11 +425,11 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    /// A sweep folded into the robot's map (its belief for the sweep's time made first: the
-    /// information it brings is counted against the map it plans on), watched by the referee;
-    /// then logged, and what it did to the map (a replay checks the digest there).
+    /// A sweep folded into the robot's map (the information it brings counted against the
+    /// robot's belief for the sweep's time, the map it plans on, cell by cell as the sweep
+    /// observes them), watched by the referee; then logged, and what it did to the map (a replay
+    /// checks the digest there).
     fn fold(&mut self, t: SimTime, sweep: &Sweep, ranges: Vec<u16>) -> Result<(), RunError> {
-        self.robot.believe(sweep.time)?;
         let mut observer = self.referee.sweep_begins(sweep.time, self.slot);
         let stats = self.robot.integrate(sweep, |i, occupied, belief| observer.observed(i, occupied, belief))?;
         let tally = observer.tally();

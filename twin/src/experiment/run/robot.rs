@@ -11,6 +11,7 @@ use crate::explore::{
     Visibility,
 };
 use crate::kernel::{SimTime, Stream};
+use crate::map::grid::Belief;
 use crate::map::{InfoMap, IntegrateStats, Map4D, MapError, RayTree, Sweep};
 use crate::robot::nav::{NavMap, Path};
 use crate::robot::{Battery, RobotConfig};
@@ -269,9 +270,13 @@ impl Robot {
         if counting {
             self.vis.begin_sweep();
         }
-        let (pred, vis) = (&self.pred, &mut self.vis);
-        let stats = self.map.integrate_with(sweep, |i, occupied| {
-            watch(i, occupied, pred[i]);
+        let vis = &mut self.vis;
+        let belief = match self.strategy {
+            Strategy::St => Belief::Predicted,
+            Strategy::So => Belief::Observed,
+        };
+        let stats = self.map.integrate_believing(sweep, belief, |i, occupied, p| {
+            watch(i, occupied, p);
             if counting {
                 vis.resolved(i);
             }

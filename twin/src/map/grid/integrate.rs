@@ -20,14 +20,35 @@ impl Map4D {
 
     /// Like `integrate`, calling `seen(linear index, occupied)` for every cell the sweep observes,
     /// in linear order, before that cell's update.
-    #[expect(
-        clippy::too_many_lines,
-        reason = "the hot path: marking on threads, then the cells' updates in linear order, kept in one function for its borrows"
-    )]
     pub fn integrate_with(
         &mut self,
         sweep: &Sweep,
         mut seen: impl FnMut(usize, bool),
+    ) -> Result<IntegrateStats, MapError> {
+        self.integrate_inner(sweep, None, |i, occupied, _| seen(i, occupied))
+    }
+
+    /// Like `integrate_with`, giving `seen` also the cell's belief before the sweep: its value
+    /// in `predict(sweep.time)` ([`Belief::Predicted`]) or in `observed` ([`Belief::Observed`]),
+    /// the same bits, computed for the cells the sweep observes only.
+    pub fn integrate_believing(
+        &mut self,
+        sweep: &Sweep,
+        belief: Belief,
+        seen: impl FnMut(usize, bool, f32),
+    ) -> Result<IntegrateStats, MapError> {
+        self.integrate_inner(sweep, Some(belief), seen)
+    }
+
+    #[expect(
+        clippy::too_many_lines,
+        reason = "the hot path: marking on threads, then the cells' updates in linear order, kept in one function for its borrows"
+    )]
+    fn integrate_inner(
+        &mut self,
+        sweep: &Sweep,
+        belief: Option<Belief>,
+        mut seen: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
         // Rays per chunk a thread takes (below).
         const CHUNK: usize = 1024;
@@ -142,6 +163,8 @@ impl Map4D {
             e[i] = u[0] as f32;
             e[k + i] = u[1] as f32;
         }
+        // The belief's cos and sin at the sweep's time, as `predict` makes them.
+        let cs = (belief == Some(Belief::Predicted)).then(|| self.cos_sin(sweep.time));
         // Update every marked cell once, in linear order.
         self.records.begin_sweep();
         let mut scratch = CellScratch::new(k, self.threshold);
@@ -151,8 +174,9 @@ impl Map4D {
                 let m = *m.get_mut();
                 if m != 0 {
                     let x = lo[0] + dx as u32;
-                    seen(geom.index(x, y, z), m == 2);
                     let (b, l) = self.locate(x, y, z);
+                    let p = if belief.is_some() { self.cell_belief(b, l, cs.as_deref()) } else { 0.0 };
+                    seen(geom.index(x, y, z), m == 2, p);
                     self.observe(b, l, m == 2, &e, &mut scratch, &mut st);
                 }
             }
@@ -209,6 +233,15 @@ impl Map4D {
             pred.alpha0[l] = if occupied { 1.0 } else { 0.0 };
         }
     }
+}
+
+/// What a sweep's observations are counted against (`Map4D::integrate_believing`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Belief {
+    /// The map predicted for the sweep's time (ST).
+    Predicted,
+    /// The last observed map (SO).
+    Observed,
 }
 
 /// Per-sweep marks (scratch: a clone of the map starts without them).

@@ -37,6 +37,7 @@ mod restore;
 mod tests;
 
 pub use inspect::{Candidate, CellReport};
+pub use integrate::Belief;
 pub use restore::{Restorer, SavedBlock};
 
 /// The last state a cell was observed in.

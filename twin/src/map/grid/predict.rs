@@ -1,7 +1,7 @@
 //! Predicting the whole grid at a time: cos and sin of each candidate period once, then the
 //! prediction records of every block streamed row by row (specialised for orders 0 to 4).
 
-use super::{Map4D, P_OF_STATE};
+use super::{Map4D, NONE, P_OF_STATE};
 use crate::kernel::SimTime;
 use crate::map::fremen::{P_MAX, P_MIN};
 use crate::map::geometry::BLOCK_CELLS;
@@ -12,14 +12,8 @@ impl Map4D {
     /// length `geometry().len()`): the ST map. Never-observed cells are 0.5.
     pub fn predict(&self, t: SimTime, out: &mut [f32]) -> Result<(), MapError> {
         self.check_len(out.len())?;
-        let k = self.periods.len();
-        let mut cs = vec![0.0f32; 2 * k];
-        for (i, p) in self.periods.iter().enumerate() {
-            let (s, c) = libm::sincos(p.phase(t));
-            cs[i] = c as f32;
-            cs[k + i] = s as f32;
-        }
-        let (cos_t, sin_t) = cs.split_at(k);
+        let cs = self.cos_sin(t);
+        let (cos_t, sin_t) = cs.split_at(self.periods.len());
         match self.order {
             0 => self.predict_with::<0>(out, cos_t, sin_t),
             1 => self.predict_with::<1>(out, cos_t, sin_t),
@@ -59,6 +53,42 @@ impl Map4D {
                 *o = v.clamp(P_MIN as f32, P_MAX as f32);
             }
         });
+    }
+}
+
+impl Map4D {
+    /// cos(ωt) of every candidate period, then sin(ωt): what a prediction at `t` needs.
+    pub(super) fn cos_sin(&self, t: SimTime) -> Vec<f32> {
+        let k = self.periods.len();
+        let mut cs = vec![0.0f32; 2 * k];
+        for (i, p) in self.periods.iter().enumerate() {
+            let (s, c) = libm::sincos(p.phase(t));
+            cs[i] = c as f32;
+            cs[k + i] = s as f32;
+        }
+        cs
+    }
+
+    /// Cell `l` of block `b` as `predict` gives it with `cs` (from `cos_sin`), or as `observed`
+    /// gives it without: the same operations in the same order, so the same bits.
+    pub(super) fn cell_belief(&self, b: usize, l: usize, cs: Option<&[f32]>) -> f32 {
+        let block = match self.block_of[b] {
+            NONE => return 0.5,
+            i => &self.blocks[i as usize].1,
+        };
+        match (&block.pred, cs) {
+            (Some(pr), Some(cs)) => {
+                let (cos_t, sin_t) = cs.split_at(self.periods.len());
+                let mut v = pr.alpha0[l];
+                for i in 0..self.order {
+                    let j = i * BLOCK_CELLS + l;
+                    let c = pr.comp[j] as usize;
+                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
+                }
+                v.clamp(P_MIN as f32, P_MAX as f32)
+            }
+            _ => P_OF_STATE[block.state[l] as usize],
+        }
     }
 }
 
