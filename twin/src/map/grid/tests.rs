@@ -284,3 +284,31 @@ fn grid_prediction_matches_the_reference_model() {
     let cm = m.cell_model([20, 10, 10]).unwrap();
     assert_eq!(cm.components[0].period, reference.components[0].period);
 }
+
+/// The belief `integrate_believing` gives each observed cell is that cell's value in
+/// `predict(sweep.time)` (or `observed`) made before the sweep, bit for bit, periodic cells
+/// included.
+#[test]
+fn the_belief_of_a_sweeps_cells_is_the_whole_maps() {
+    use crate::demo::{demo_times, Room, DEMO_STOPS};
+    let fov = crate::map::FieldOfView::band_90();
+    let dirs = fov.directions(120, 40);
+    let scene = Room::builtin();
+    let mut m = crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() }.build().unwrap();
+    let (mut whole, mut checked) = (vec![0.0f32; m.geometry().len()], 0usize);
+    for (i, t) in demo_times(3).into_iter().enumerate() {
+        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+        let sweep = scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs);
+        let mut so = m.clone();
+        so.observed(&mut whole).unwrap();
+        so.integrate_believing(&sweep, Belief::Observed, |c, _, p| assert_eq!(p.to_bits(), whole[c].to_bits()))
+            .unwrap();
+        m.predict(sweep.time, &mut whole).unwrap();
+        m.integrate_believing(&sweep, Belief::Predicted, |c, _, p| {
+            assert_eq!(p.to_bits(), whole[c].to_bits(), "cell {c} at {}", sweep.time);
+            checked += usize::from(p != 0.5 && p != P_MIN as f32 && p != P_MAX as f32);
+        })
+        .unwrap();
+    }
+    assert!(m.mixed_cells() > 0 && checked > 100, "{} mixed cells, {checked} periodic beliefs", m.mixed_cells());
+}
