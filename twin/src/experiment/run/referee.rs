@@ -72,6 +72,9 @@ pub struct Observer<'r> {
     table1_of: &'r [u8],
     slot: u32,
     tally: Tally,
+    /// The last belief seen with each state (its bits) and its surprisal: most cells a sweep
+    /// observes share a belief (free at 0.05, occupied at 0.95, never observed at 0.5).
+    last: [(u32, f64); 2],
 }
 
 /// A sweep's tally: the information it brought (bits, against the belief it was planned on),
@@ -86,7 +89,11 @@ impl Observer<'_> {
     /// A cell the sweep observed, `occupied` or not, with the robot's belief of it before.
     #[inline]
     pub fn observed(&mut self, cell: usize, occupied: bool, belief: f32) {
-        self.tally.bits += crate::map::fremen::surprisal(belief as f64, occupied);
+        let last = &mut self.last[usize::from(occupied)];
+        if last.0 != belief.to_bits() {
+            *last = (belief.to_bits(), crate::map::fremen::surprisal(belief as f64, occupied));
+        }
+        self.tally.bits += last.1;
         self.book.observed(cell, self.truth[cell], self.slot);
         self.tally.seen[self.table1_of[cell] as usize] = true;
     }
@@ -259,6 +266,7 @@ impl Watch for Referee<'_> {
             table1_of: &self.table1_of,
             slot,
             tally: Tally { bits: 0.0, seen: [false; 256] },
+            last: [false, true].map(|o| (0.5f32.to_bits(), crate::map::fremen::surprisal(0.5, o))),
         }
     }
 
