@@ -7,7 +7,8 @@
 //! walk, the most of a ray's cost, is not done at all.
 
 use super::Scene;
-use parry3d::query::RayCast;
+use parry3d::math::Point;
+use parry3d::query::{Ray as PRay, RayCast};
 
 /// Bins along each side of a cube-map face.
 const SIDE: usize = 32;
@@ -29,6 +30,9 @@ pub struct Culled<'s> {
     starts: Vec<u32>,
     /// (lower bound of the distance to the box, box index), nearest first within each bin.
     entries: Vec<(f32, u32)>,
+    /// The rays' `f32` origin in each box's own frame (what parry's `cast_ray` computes for
+    /// every ray: the same for all of a sweep's rays), by box index.
+    local: Vec<Point<f32>>,
 }
 
 /// The face and the two face coordinates (in [-1, 1]) of direction `d` (not zero): the face of
@@ -165,7 +169,9 @@ impl<'s> Culled<'s> {
             entries.extend(l);
         }
         starts.push(entries.len() as u32);
-        Culled { scene, origin, range, starts, entries }
+        let o = super::f32_ray(origin, [0.0; 3]).origin;
+        let local = scene.shapes.iter().map(|(_, iso)| iso.inverse_transform_point(&o)).collect();
+        Culled { scene, origin, range, starts, entries, local }
     }
 
     /// Boxes listed over all bins (a bin's list counts each of its boxes once).
@@ -176,7 +182,7 @@ impl<'s> Culled<'s> {
     /// The distance along unit `d` from the origin to the first surface, if below the range: the
     /// bits of [`Scene::cast_every_box`].
     pub fn cast(&self, d: [f64; 3]) -> Option<f64> {
-        let ray = super::f32_ray(self.origin, d);
+        let dir = super::f32_ray(self.origin, d).dir;
         let (face, u, v) = face_of(d);
         let bin = (face * SIDE + side_bin(u)) * SIDE + side_bin(v);
         let (a, z) = (self.starts[bin] as usize, self.starts[bin + 1] as usize);
@@ -188,8 +194,11 @@ impl<'s> Culled<'s> {
                 break;
             }
             let (shape, iso) = &self.scene.shapes[i as usize];
+            // parry's `cast_ray` (the ray into the box's frame, then its local cast), with the
+            // origin's part done once for the sweep: the same operations, the same bits.
+            let ray = PRay::new(self.local[i as usize], iso.inverse_transform_vector(&dir));
             // A hit counts below the range (or the nearest so far), not at it.
-            if let Some(toi) = shape.cast_ray(iso, &ray, max, true) {
+            if let Some(toi) = shape.cast_local_ray(&ray, max, true) {
                 if toi < max {
                     best = Some(toi);
                 }
