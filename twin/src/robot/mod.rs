@@ -33,7 +33,8 @@ pub struct RobotConfig {
     pub charge_w: f64,
     pub sensor: DepthSensor,
     /// Threads for the robot's parallel work (sweeps, plans, map updates); 0: the machine's
-    /// cores, at most 4. Results never depend on it.
+    /// cores (at most 4) shared among the robots running side by side (`threads_beside`).
+    /// Results never depend on it.
     pub threads: usize,
 }
 
