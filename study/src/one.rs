@@ -72,13 +72,12 @@ pub fn run_one(cfg: &Config, out: &Path, opts: &RunOpts) -> Result<Done> {
     run_one_from(cfg, out, opts, None)
 }
 
-/// A stopped run to go on from: its last checkpoint, the journal of its stream before it (a run
-/// with logs: checked whole, read again item by item as its logs are rewritten), and the frames
-/// of its records file the checkpoint counts.
+/// A stopped run to go on from: its last checkpoint, and the journal of its stream before it (a
+/// run with logs: checked whole, read again item by item as its logs are rewritten). The frames
+/// of its records file the checkpoint counts are checked, and read again at the run's end.
 pub struct Resumed {
     pub checkpoint: Checkpoint,
     pub journal: Option<std::path::PathBuf>,
-    pub records: Vec<twin::experiment::checkpoint::RecordsFrame>,
 }
 
 /// Reads the checkpoint of the run in `dir` (and its journal, for a run with logs).
@@ -117,7 +116,7 @@ pub fn read_resumed(dir: &Path) -> Result<(Config, RunOptsOwned, Resumed)> {
         view_stride: checkpoint.view_stride as usize,
         every_slots: checkpoint.every_slots,
     };
-    Ok((cfg, opts, Resumed { checkpoint, journal, records }))
+    Ok((cfg, opts, Resumed { checkpoint, journal }))
 }
 
 /// [`RunOpts`] that own their strategies (a resumed run's, from its checkpoint).
@@ -408,15 +407,22 @@ impl Robots<'_> {
         let (cfg, world, activity) = (self.cfg, self.world, self.activity);
         let mut results =
             run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control)?;
-        // The records before the last midnight, from the records file (the robots kept none).
-        let mut earlier = vec![twin::experiment::DayRecords::default(); results.len()];
+        // The records and scores of the days before the last midnight, from the records file
+        // (the robots and the scorer kept none).
+        let n = results.len();
+        let (mut earlier, mut scores) = (vec![twin::experiment::DayRecords::default(); n], vec![Vec::new(); n]);
         for f in collector.frames()? {
-            for (k, day) in f.robots.into_iter().enumerate().take(earlier.len()) {
+            for (k, day) in f.robots.into_iter().enumerate().take(n) {
                 earlier[k].extend(day);
             }
+            for (k, s) in f.scores.into_iter().enumerate().take(n) {
+                scores[k].extend(s);
+            }
         }
-        for (r, e) in results.iter_mut().zip(earlier) {
+        for ((r, e), mut s) in results.iter_mut().zip(earlier).zip(scores) {
             r.record.prepend(e);
+            s.append(&mut r.scores);
+            r.scores = s;
         }
         Ok(results)
     }
@@ -500,19 +506,11 @@ fn base_checkpoint(cfg: &Config, opts: &RunOpts, every_slots: u32) -> Checkpoint
     }
 }
 
-/// Where the robots go on from: the checkpoint's states, the records and scores before it.
+/// Where the robots go on from: the checkpoint's states, and the scores of the slots since the
+/// last midnight (the days' before it are in the records file, read again at the end).
 fn states_of(r: Resumed) -> twin::experiment::Resume {
     let n = r.checkpoint.robots.len();
-    let mut scores = vec![Vec::new(); n];
-    // The days' scores, then those of the slots since the last midnight.
-    for f in r.records {
-        for (k, s) in f.scores.into_iter().enumerate() {
-            scores[k].extend(s);
-        }
-    }
-    for (k, s) in r.checkpoint.scores.into_iter().enumerate().take(n) {
-        scores[k].extend(s);
-    }
+    let scores: Vec<_> = r.checkpoint.scores.into_iter().take(n).collect();
     let states = r.checkpoint.robots.into_iter().map(|(_, s)| s).collect();
     twin::experiment::Resume { slot: r.checkpoint.slot, states, scores }
 }

@@ -179,7 +179,13 @@ pub fn run_experiment_with(
                     let midnight = day * per_day;
                     let day_scores = records.as_ref().and_then(|_| scorer.scores_between(midnight - per_day, midnight));
                     let since_midnight = state.as_ref().and_then(|_| scorer.scores_between(midnight, slot));
+                    let handed = day_scores.is_some();
                     hook(Moment { slot, day, robot: k, state, records, day_scores, since_midnight });
+                    // The day's scores are the records' now (the collector's frame of the day):
+                    // the scorer keeps the slots since midnight only.
+                    if handed {
+                        scorer.forget_before(midnight);
+                    }
                 }),
             );
         }

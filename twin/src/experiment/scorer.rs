@@ -31,15 +31,19 @@ struct State {
     stopped: Vec<bool>,
     /// Slots some robot deposited and not every robot yet: per robot its belief.
     pending: BTreeMap<u32, Vec<Option<SlotBits>>>,
-    /// Per robot, the score of every slot scored so far, in slot order.
+    /// Per robot, the score of every slot scored so far from slot `base`, in slot order (those
+    /// before `base` were handed to the records: [`Scorer::forget_before`]).
     scores: Vec<Vec<SlotScore>>,
+    base: u32,
 }
 
 impl Scorer {
-    /// For `robots` robots whose runs start at slot `from` with `scores` (a checkpoint's: every
-    /// slot before `from`; empty from the start), `dynamic` the run's dynamic cells.
+    /// For `robots` robots whose runs start at slot `from` with `scores` (a checkpoint's: the
+    /// slots just before `from`, every one of them or those since a midnight; empty from the
+    /// start), `dynamic` the run's dynamic cells.
     pub fn new(robots: usize, dynamic: &[bool], window: Option<u32>, from: u32, scores: Vec<Vec<SlotScore>>) -> Self {
         let scores = if scores.is_empty() { vec![Vec::new(); robots] } else { scores };
+        let base = from.saturating_sub(scores.first().map_or(0, Vec::len) as u32);
         Scorer {
             dynamic: metrics::as_bits(dynamic),
             robots,
@@ -49,6 +53,7 @@ impl Scorer {
                 stopped: vec![false; robots],
                 pending: BTreeMap::new(),
                 scores,
+                base,
             }),
             moved: Condvar::new(),
         }
@@ -90,18 +95,32 @@ impl Scorer {
         self.moved.notify_all();
     }
 
-    /// Every robot's scores of the slots `from..to`, when every robot has deposited them.
+    /// Every robot's scores of the slots `from..to`, when every robot has deposited them and
+    /// none was forgotten.
     pub fn scores_between(&self, from: u32, to: u32) -> Option<Vec<Vec<SlotScore>>> {
         let st = self.state.lock().expect("the scorer");
-        if st.next.iter().any(|&n| n < to) {
+        if from < st.base || st.next.iter().any(|&n| n < to) {
             return None;
         }
-        // Every slot has a score, from the run's first slot: slot s's is at s.
-        let range = |s: &Vec<SlotScore>| s[(from as usize).min(s.len())..(to as usize).min(s.len())].to_vec();
-        Some(st.scores.iter().map(range).collect())
+        // Every slot has a score, from `base`: slot s's is at s − base.
+        let at = |slot: u32, s: &Vec<SlotScore>| ((slot - st.base) as usize).min(s.len());
+        Some(st.scores.iter().map(|s| s[at(from, s)..at(to, s)].to_vec()).collect())
     }
 
-    /// Every robot's scores.
+    /// Forgets the scores before `slot` (handed to the records by [`Scorer::scores_between`]):
+    /// what the scorer holds does not grow with the run.
+    pub fn forget_before(&self, slot: u32) {
+        let mut st = self.state.lock().expect("the scorer");
+        if slot > st.base {
+            let n = (slot - st.base) as usize;
+            for s in &mut st.scores {
+                s.drain(..n.min(s.len()));
+            }
+            st.base = slot;
+        }
+    }
+
+    /// Every robot's scores not forgotten (all of them when nothing was: [`Scorer::forget_before`]).
     pub fn into_scores(self) -> Vec<Vec<SlotScore>> {
         self.state.into_inner().expect("the scorer").scores
     }
@@ -162,5 +181,35 @@ mod tests {
         }
         assert!(scorer.scores_between(0, 3).is_none(), "robot 1 never gave slots 0-2");
         assert!(scorer.into_scores()[0].is_empty(), "no slot has both robots");
+    }
+
+    #[test]
+    fn scores_handed_to_the_records_are_forgotten_and_a_resumed_scorer_goes_on_from_them() {
+        let deposit = |scorer: &Scorer, slots: std::ops::Range<u32>| {
+            for slot in slots {
+                for k in 0..2 {
+                    let p = if slot % 2 == 0 { 0.9 } else { 0.1 };
+                    scorer.deposit(k, slot, SimTime(i64::from(slot)), &[p], &[0], &[metrics::SURFACE]);
+                }
+            }
+        };
+        let whole = Scorer::new(2, &[false], None, 0, Vec::new());
+        deposit(&whole, 0..8);
+        let whole = whole.into_scores();
+        // Days of 3 slots: each midnight's day handed out, then forgotten.
+        let scorer = Scorer::new(2, &[false], None, 0, Vec::new());
+        deposit(&scorer, 0..4);
+        let day1 = scorer.scores_between(0, 3).unwrap();
+        scorer.forget_before(3);
+        assert!(scorer.scores_between(0, 3).is_none(), "forgotten: the records have it");
+        assert_eq!(day1, vec![whole[0][0..3].to_vec(), whole[1][0..3].to_vec()]);
+        // A checkpoint at slot 5 holds the slots since midnight; the scorer resumed from it.
+        deposit(&scorer, 4..5);
+        let since = scorer.scores_between(3, 5).unwrap();
+        let resumed = Scorer::new(2, &[false], None, 5, since);
+        deposit(&resumed, 5..8);
+        assert_eq!(resumed.scores_between(3, 6).unwrap()[1], whole[1][3..6].to_vec());
+        let tail = resumed.into_scores();
+        assert_eq!(tail, vec![whole[0][3..8].to_vec(), whole[1][3..8].to_vec()]);
     }
 }
