@@ -19,7 +19,8 @@ if [ -z "${WHOLE:-}" ]; then
 fi
 "$twin" "${args[@]}" --out "$dir/killed" > "$dir/killed.log" 2>&1 &
 pid=$!
-# The day a checkpoint starts (postcard after the 24-byte header: three strings, then two varints).
+# The day a checkpoint starts (postcard after the 24-byte header: three strings, then the varints
+# view_stride, every_slots, slot and day).
 checkpoint_day() {
     python3 - "$1" <<'PY'
 import sys
@@ -34,7 +35,8 @@ def varint():
             return r
 for _ in range(3):
     n = varint(); p += n
-varint()
+for _ in range(3):
+    varint()
 print(varint())
 PY
 }
