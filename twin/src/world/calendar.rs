@@ -34,6 +34,18 @@ const BANK_HOLIDAYS: [(i32, u32, u32); 24] = [
     (2026, 12, 28),
 ];
 
+/// A start date refused, and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BadDate(pub String);
+
+impl std::fmt::Display for BadDate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for BadDate {}
+
 /// The calendar of a generated run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Calendar {
@@ -42,11 +54,11 @@ pub struct Calendar {
 
 impl Calendar {
     /// Day 0 on `start` (`YYYY-MM-DD`, a Monday: the simulated week starts on Monday).
-    pub fn new(start: &str) -> Result<Self, String> {
+    pub fn new(start: &str) -> Result<Self, BadDate> {
         let d = NaiveDate::parse_from_str(start, "%Y-%m-%d")
-            .map_err(|e| format!("`{start}`: not a YYYY-MM-DD date ({e})"))?;
+            .map_err(|e| BadDate(format!("`{start}`: not a YYYY-MM-DD date ({e})")))?;
         if d.weekday() != Weekday::Mon {
-            return Err(format!("`{start}` is a {:?}: the run's first day is a Monday", d.weekday()));
+            return Err(BadDate(format!("`{start}` is a {:?}: the run's first day is a Monday", d.weekday())));
         }
         Ok(Calendar { start: d })
     }
@@ -100,7 +112,7 @@ mod tests {
         assert_eq!(months, vec![28, 56, 84, 119]);
         let quarters: Vec<i64> = (0..365).filter(|&d| c.first_monday_of_quarter(d)).collect();
         assert_eq!(quarters, vec![84, 175, 273, 364]);
-        assert!(Calendar::new("2024-01-09").unwrap_err().contains("Tue"));
+        assert!(Calendar::new("2024-01-09").unwrap_err().0.contains("Tue"));
         assert!(Calendar::new("8 Jan").is_err());
     }
 }

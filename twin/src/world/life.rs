@@ -137,7 +137,7 @@ impl LifeConfig {
         share("leave_per_month", self.leave_per_month)?;
         share("join_per_month", self.join_per_month)?;
         share("rearranged", self.rearranged)?;
-        super::calendar::Calendar::new(&self.start_date).map_err(|e| bad("life.start_date", e))?;
+        super::calendar::Calendar::new(&self.start_date).map_err(|e| bad("life.start_date", e.0))?;
         if !(self.move_m.is_finite() && (0.0..=2.0).contains(&self.move_m)) {
             return Err(bad("life.move_m", "must be between 0 and 2 (m)"));
         }
