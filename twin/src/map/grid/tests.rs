@@ -34,6 +34,23 @@ fn one_cell(components: Components, days: i64, state: impl Fn(SimTime, u64) -> b
     m.cell_model([2, 0, 0]).unwrap().components.len()
 }
 
+/// The demo room swept from its stops in turn at the demo's times of `days` days, with
+/// `pan × tilt` rays of the authors' band.
+fn demo_sweeps(days: i64, pan: usize, tilt: usize) -> Vec<Sweep> {
+    use crate::demo::{demo_times, Room, DEMO_STOPS};
+    let fov = crate::map::FieldOfView::band_90();
+    let dirs = fov.directions(pan, tilt);
+    let scene = Room::builtin();
+    demo_times(days)
+        .into_iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+            scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)
+        })
+        .collect()
+}
+
 #[test]
 fn only_significant_components_enter_a_model() {
     let significant = Components::Significant { alpha: 0.05 };
@@ -174,16 +191,11 @@ fn storage_is_lazy() {
 
 #[test]
 fn the_digest_kept_up_to_date_is_the_digest_computed_afresh() {
-    use crate::demo::{demo_times, Room, DEMO_STOPS};
-    let fov = crate::map::FieldOfView::band_90();
-    let dirs = fov.directions(120, 40);
-    let scene = Room::builtin();
     let mut m = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
     let mut seen = std::collections::HashSet::new();
     assert!(seen.insert(m.digest()));
-    for (i, t) in demo_times(2).into_iter().enumerate() {
-        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-        m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+    for (i, sweep) in demo_sweeps(2, 120, 40).iter().enumerate() {
+        m.integrate(sweep).unwrap();
         assert_eq!(m.digest(), m.digest_recomputed(), "after sweep {i}");
         assert!(seen.insert(m.digest()), "every sweep changes the map and its digest");
     }
@@ -225,10 +237,6 @@ fn every_history_counts_the_cells_that_refer_to_it() {
 
 #[test]
 fn thread_count_does_not_change_the_map() {
-    use crate::demo::{demo_times, Room, DEMO_STOPS};
-    let fov = crate::map::FieldOfView::band_90();
-    let dirs = fov.directions(200, 60);
-    let scene = Room::builtin();
     let mut maps: Vec<Map4D> = (1..=3)
         .map(|n| {
             let mut m =
@@ -237,9 +245,7 @@ fn thread_count_does_not_change_the_map() {
             m
         })
         .collect();
-    for (i, t) in demo_times(1).into_iter().enumerate() {
-        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-        let sweep = scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs);
+    for sweep in demo_sweeps(1, 200, 60) {
         assert!(sweep.rays.len() >= 8192, "the sweep must be large enough to be walked in parallel");
         let stats: Vec<IntegrateStats> = maps.iter_mut().map(|m| m.integrate(&sweep).unwrap()).collect();
         assert!(stats.windows(2).all(|w| w[0] == w[1]));
@@ -290,15 +296,9 @@ fn grid_prediction_matches_the_reference_model() {
 /// included.
 #[test]
 fn the_belief_of_a_sweeps_cells_is_the_whole_maps() {
-    use crate::demo::{demo_times, Room, DEMO_STOPS};
-    let fov = crate::map::FieldOfView::band_90();
-    let dirs = fov.directions(120, 40);
-    let scene = Room::builtin();
     let mut m = crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() }.build().unwrap();
     let (mut whole, mut checked) = (vec![0.0f32; m.geometry().len()], 0usize);
-    for (i, t) in demo_times(3).into_iter().enumerate() {
-        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-        let sweep = scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs);
+    for sweep in demo_sweeps(3, 120, 40) {
         let mut so = m.clone();
         so.observed(&mut whole).unwrap();
         so.integrate_believing(&sweep, Belief::Observed, |c, _, p| assert_eq!(p.to_bits(), whole[c].to_bits()))
