@@ -1,7 +1,7 @@
 //! Predicting the whole grid at a time: cos and sin of each candidate period once, then the
 //! prediction records of every block streamed row by row (specialised for orders 0 to 4).
 
-use super::{Map4D, NONE, P_OF_STATE};
+use super::{Map4D, Pred, NONE, P_OF_STATE};
 use crate::kernel::SimTime;
 use crate::map::fremen::{P_MAX, P_MIN};
 use crate::map::geometry::BLOCK_CELLS;
@@ -42,18 +42,24 @@ impl Map4D {
                 return;
             };
             for (dx, o) in row.iter_mut().enumerate() {
-                let l = l0 + dx;
-                let mut v = pr.alpha0[l];
-                for i in 0..n {
-                    let j = i * BLOCK_CELLS + l;
-                    let c = pr.comp[j] as usize;
-                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
-                }
-                // A never-observed cell of an allocated block has α0 = 0.5 and no components.
-                *o = v.clamp(P_MIN as f32, P_MAX as f32);
+                *o = cell_of(pr, l0 + dx, n, cos_t, sin_t);
             }
         });
     }
+}
+
+/// Cell `l` of a block's prediction records at order `n`: the one body of every prediction
+/// (inlined, so a constant `n` unrolls its loop). A never-observed cell of an allocated block has
+/// α0 = 0.5 and no components.
+#[inline(always)]
+fn cell_of(pr: &Pred, l: usize, n: usize, cos_t: &[f32], sin_t: &[f32]) -> f32 {
+    let mut v = pr.alpha0[l];
+    for i in 0..n {
+        let j = i * BLOCK_CELLS + l;
+        let c = pr.comp[j] as usize;
+        v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
+    }
+    v.clamp(P_MIN as f32, P_MAX as f32)
 }
 
 impl Map4D {
@@ -70,7 +76,7 @@ impl Map4D {
     }
 
     /// Cell `l` of block `b` as `predict` gives it with `cs` (from `cos_sin`), or as `observed`
-    /// gives it without: the same operations in the same order, so the same bits.
+    /// gives it without: the same body (`cell_of`), so the same bits.
     pub(super) fn cell_belief(&self, b: usize, l: usize, cs: Option<&[f32]>) -> f32 {
         let block = match self.block_of[b] {
             NONE => return 0.5,
@@ -79,13 +85,7 @@ impl Map4D {
         match (&block.pred, cs) {
             (Some(pr), Some(cs)) => {
                 let (cos_t, sin_t) = cs.split_at(self.periods.len());
-                let mut v = pr.alpha0[l];
-                for i in 0..self.order {
-                    let j = i * BLOCK_CELLS + l;
-                    let c = pr.comp[j] as usize;
-                    v += pr.re[j] * cos_t[c] - pr.im[j] * sin_t[c];
-                }
-                v.clamp(P_MIN as f32, P_MAX as f32)
+                cell_of(pr, l, self.order, cos_t, sin_t)
             }
             _ => P_OF_STATE[block.state[l] as usize],
         }
