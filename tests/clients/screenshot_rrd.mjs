@@ -84,12 +84,22 @@ const browser = await puppeteer.launch({
 try {
   const page = await browser.newPage();
   await page.setViewport({ width: 1600, height: 900 });
+  // The viewer's errors are printed as they come, with the time since the start: when a moment
+  // fails, they say whether the viewer had stopped (a panic in its wasm) or was only slow.
+  const t0 = Date.now();
+  const stamp = () => `${((Date.now() - t0) / 1000).toFixed(0)} s`;
+  // The viewer, offline here, fails to fetch what it would from the internet (its console says
+  // so at every opening): those are counted, not printed.
   const errors = [];
-  page.on('pageerror', (e) => errors.push(String(e)));
-  await page.goto(`${viewer}/?url=${encodeURIComponent(data)}&renderer=webgl`, { waitUntil: 'load', timeout: 120000 });
-  await page.waitForSelector('canvas', { timeout: 120000 });
-  // The viewer loads its wasm, then the recording, then draws: wait for its time panel.
-  await new Promise((r) => setTimeout(r, settle));
+  let offline = 0;
+  // A viewer that panicked shows its last frame for ever (`dead`): nothing it shows is kept.
+  let dead = false;
+  page.on('pageerror', (e) => { errors.push(String(e)); dead = true; console.log(`[${stamp()}] page error: ${e}`); });
+  page.on('console', (m) => {
+    if (m.type() !== 'error') return;
+    if (/Failed to load resource: net::ERR_NAME_NOT_RESOLVED|Failed to fetch/.test(m.text())) offline++;
+    else console.log(`[${stamp()}] viewer console error: ${m.text()}`);
+  });
   // The panel's row, once the viewer has settled on its layout: the same row found on three
   // screenshots in a row, 3 s apart (the recording's blueprint arrives after the first frames,
   // and the default layout before it has another panel there).
@@ -107,9 +117,18 @@ try {
     }
     throw new Error(`the viewer never showed its time panel in one place (rows found: ${rows.join(' ')})`);
   };
-  let y = await panelRow();
   const x = 1600 - 120;
-  console.log(`the time panel is the row at y = ${y}; its time field at x = ${x}`);
+  let y = -1;
+  // The viewer opened on the recording: it loads its wasm, then the recording, then draws; then
+  // its time panel is found.
+  const open = async () => {
+    dead = false;
+    await page.goto(`${viewer}/?url=${encodeURIComponent(data)}&renderer=webgl`, { waitUntil: 'load', timeout: 120000 });
+    await page.waitForSelector('canvas', { timeout: 120000 });
+    await new Promise((r) => setTimeout(r, settle));
+    y = await panelRow();
+    console.log(`[${stamp()}] the time panel is the row at y = ${y}; its time field at x = ${x}`);
+  };
   // The time field's pixels, to see that a typed time took.
   const field = async () => {
     const img = decodePng(await page.screenshot());
@@ -117,51 +136,65 @@ try {
     for (let yy = y - 8; yy <= y + 8; yy++) for (let xx = x - 60; xx < x + 100; xx++) sum = (sum * 31 + img.rgba(xx, yy)[0]) % 1000000007;
     return sum;
   };
-  for (const m of moments) {
-    const [name, when] = m.split('=');
-    // The time typed into the time field at the panel's right end, as a person types it; again
-    // if the field did not change (the viewer busy, the field not yet focused). The field is
-    // compared with what it showed before the first try: a slow viewer may take a typed time
-    // only after the wait, and a second try must not then count as "no change".
+  // The time typed into the time field at the panel's right end, as a person types it; again if
+  // the field did not change (the viewer busy, the field not yet focused), up to `tries` times.
+  // The field is compared with what it showed before the first try: a slow viewer may take a
+  // typed time only after the wait, and a second try must not then count as "no change".
+  const reach = async (name, when, tries) => {
+    if (dead) return false;
     const before = await field();
-    for (let attempt = 0; ; attempt++) {
+    for (let attempt = 0; attempt < tries; attempt++) {
       await page.mouse.click(x, y);
       await new Promise((r) => setTimeout(r, 500));
       await page.keyboard.down('Control');
       await page.keyboard.press('KeyA');
       await page.keyboard.up('Control');
-      // A colon goes in as the character itself (its key press, Shift with `;`, is not taken as
-      // text by the viewer's field).
-      for (const ch of when) {
-        if (ch === ':') await page.keyboard.sendCharacter(ch);
-        else await page.keyboard.type(ch);
-        await new Promise((r) => setTimeout(r, 50));
-      }
+      // The whole time goes in as one text input, as a paste does: typed a key at a time, the
+      // viewer (rerun 0.36.3) parses each partial text as it comes, and some partial texts made
+      // its wasm panic ("RuntimeError: unreachable"), seen in CI and here.
+      await page.keyboard.sendCharacter(when);
+      await new Promise((r) => setTimeout(r, 500));
       await page.keyboard.press('Enter');
       // Nothing selected, no tooltip: the pointer leaves for the window's top bar.
       await page.keyboard.press('Escape');
       await page.mouse.move(800, 5);
       // Software WebGL on two busy cores can take many seconds a frame: watch for up to 30 s.
-      let changed = false;
-      for (let t = 0; t < 10 && !changed; t++) {
+      for (let t = 0; t < 10; t++) {
         await new Promise((r) => setTimeout(r, 3000));
-        changed = (await field()) !== before;
-      }
-      if (changed) {
-        await new Promise((r) => setTimeout(r, 3000));
-        break;
+        if (dead) return false;
+        if ((await field()) !== before) {
+          await new Promise((r) => setTimeout(r, 3000));
+          return true;
+        }
       }
       // The field did not take the time: the layout may have moved since; find the row again.
-      if (attempt >= 4) throw new Error(`${name}: the time field at y = ${y} did not take ${when} after ${attempt + 1} tries`);
-      if (attempt >= 1) {
+      if (attempt >= 1 && attempt + 1 < tries) {
         y = await panelRow();
-        console.log(`${name}: the time field did not change; the time panel is now found at y = ${y}`);
+        console.log(`[${stamp()}] ${name}: the time field did not change; the time panel is now found at y = ${y}`);
       }
     }
-    await page.screenshot({ path: `${out}/${name}.png` });
-    console.log(`${name}: ${out}/${name}.png at sim_time ${when}`);
+    return false;
+  };
+  await open();
+  for (const m of moments) {
+    const [name, when] = m.split('=');
+    let reached = await reach(name, when, 4);
+    // A panic while the shot was taken leaves a frame that may be stale: not kept.
+    if (reached) await page.screenshot({ path: `${out}/${name}.png` });
+    if (dead) reached = false;
+    if (!reached) {
+      // What the viewer showed is kept beside the shots, to be looked at; exit status 3 says
+      // "the viewer failed, not the recording": viewer_shots.sh starts it all again.
+      const shot = `${out}/${name}-not-taken.png`;
+      await page.screenshot({ path: shot });
+      console.log(`[${stamp()}] ${name}: the time field at y = ${y} did not take ${when}${dead ? ' (the viewer panicked)' : ''}; the viewer as it was: ${shot}`);
+      process.exitCode = 3;
+      break;
+    }
+    console.log(`[${stamp()}] ${name}: ${out}/${name}.png at sim_time ${when}`);
   }
   if (errors.length) console.log(`page errors: ${errors.join(' | ')}`);
+  console.log(`${offline} fetches of the offline viewer failed (its console errors, not printed)`);
 } finally {
   await browser.close();
 }
