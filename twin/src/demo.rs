@@ -163,6 +163,23 @@ pub fn demo_times(days: i64) -> Vec<SimTime> {
         .collect()
 }
 
+/// The room swept from its stops in turn (the `i`th sweep from stop `i mod 6`) at the demo's
+/// times of `days` days, with `pan × tilt` rays of the authors' 90° band: the maps the tests of
+/// the map's kernels learn.
+pub fn demo_sweeps(days: i64, pan: usize, tilt: usize) -> Vec<Sweep> {
+    let fov = FieldOfView::band_90();
+    let dirs = fov.directions(pan, tilt);
+    let scene = Room::builtin();
+    demo_times(days)
+        .into_iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
+            scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

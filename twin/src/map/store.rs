@@ -359,7 +359,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Map4D, MapFileError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::demo::{demo_times, Room, DEMO_STOPS};
+    use crate::demo::{demo_sweeps, demo_times, Room, DEMO_STOPS};
     use crate::kernel::SimTime;
     use crate::map::{FieldOfView, MapConfig};
 
@@ -371,12 +371,8 @@ mod tests {
     fn learned_with(components: crate::map::ComponentChoice) -> Map4D {
         let cfg = MapConfig { size: [80, 60, 30], resolution: 0.2, components, ..Default::default() };
         let mut m = cfg.build().unwrap();
-        let scene = Room::builtin();
-        let fov = FieldOfView::band_90();
-        let dirs = fov.directions(180, 46);
-        for (i, t) in demo_times(2).into_iter().enumerate() {
-            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-            m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+        for sweep in demo_sweeps(2, 180, 46) {
+            m.integrate(&sweep).unwrap();
         }
         m
     }

@@ -1,6 +1,7 @@
 //! Tests of the 4D map against per-cell references.
 
 use super::*;
+use crate::demo::demo_sweeps;
 use crate::kernel::{DAY_MS, HOUR_MS};
 use crate::map::fremen::{preset_day, Fremen};
 use crate::map::geometry::{IntegrateStats, Ray, Sweep};
@@ -32,23 +33,6 @@ fn one_cell(components: Components, days: i64, state: impl Fn(SimTime, u64) -> b
     }
     assert_eq!(m.mixed_cells(), 1);
     m.cell_model([2, 0, 0]).unwrap().components.len()
-}
-
-/// The demo room swept from its stops in turn at the demo's times of `days` days, with
-/// `pan × tilt` rays of the authors' band.
-fn demo_sweeps(days: i64, pan: usize, tilt: usize) -> Vec<Sweep> {
-    use crate::demo::{demo_times, Room, DEMO_STOPS};
-    let fov = crate::map::FieldOfView::band_90();
-    let dirs = fov.directions(pan, tilt);
-    let scene = Room::builtin();
-    demo_times(days)
-        .into_iter()
-        .enumerate()
-        .map(|(i, t)| {
-            let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-            scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)
-        })
-        .collect()
 }
 
 #[test]
@@ -204,14 +188,9 @@ fn the_digest_kept_up_to_date_is_the_digest_computed_afresh() {
 
 #[test]
 fn every_history_counts_the_cells_that_refer_to_it() {
-    use crate::demo::{demo_times, Room, DEMO_STOPS};
-    let fov = crate::map::FieldOfView::band_90();
-    let dirs = fov.directions(120, 40);
-    let scene = Room::builtin();
     let mut m = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
-    for (i, t) in demo_times(2).into_iter().enumerate() {
-        let s = DEMO_STOPS[i % DEMO_STOPS.len()];
-        m.integrate(&scene.sweep([s[0], s[1], fov.height], t, &fov, &dirs)).unwrap();
+    for sweep in demo_sweeps(2, 120, 40) {
+        m.integrate(&sweep).unwrap();
     }
     assert!(m.mixed_cells() > 50, "the scene must make cells change state ({})", m.mixed_cells());
     let (refs, free) = m.records.history_refs();
