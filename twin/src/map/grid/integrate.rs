@@ -89,6 +89,23 @@ impl Map4D {
         let pmin = [0, 1, 2].map(|a| sweep.origin[a].min(emin[a] as f64));
         let pmax = [0, 1, 2].map(|a| sweep.origin[a].max(emax[a] as f64));
         let (lo, hi) = (clamp_cell(pmin, -1.0), clamp_cell(pmax, 1.0));
+        // A sweep from an origin swept from before: only its changed rays are walked (`memo`).
+        let mut memos = std::mem::take(&mut self.memos);
+        if let Some(memo) = memos.update(&geom, sweep, (lo, hi), self.threads) {
+            memo.add_counts(&mut st);
+            let (cross, ends) = (&memo.cross, &memo.ends);
+            self.fold_marked(
+                sweep,
+                belief,
+                (memo.lo, memo.w),
+                |i| u8::from(cross[i] > 0) + u8::from(ends[i] > 0),
+                &mut seen,
+                &mut st,
+            );
+            self.memos = memos;
+            return Ok(st);
+        }
+        self.memos = memos;
         let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
         let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
         let mut marks = std::mem::take(&mut self.marks.0);
@@ -155,6 +172,24 @@ impl Map4D {
             }
         }
 
+        self.fold_marked(sweep, belief, (lo, w), |i| marks[i].load(Ordering::Relaxed), &mut seen, &mut st);
+        self.marks.0 = marks;
+        self.hits = hits;
+        Ok(st)
+    }
+
+    /// Updates every marked cell of the box (`lo`, widths `w`) once, in linear order: `mark(i)`
+    /// of the box's `i`-th cell is 0 unseen, 1 seen free, 2 seen occupied.
+    fn fold_marked(
+        &mut self,
+        sweep: &Sweep,
+        belief: Option<Belief>,
+        (lo, w): ([u32; 3], [usize; 3]),
+        mark: impl Fn(usize) -> u8,
+        seen: &mut impl FnMut(usize, bool, f32),
+        st: &mut IntegrateStats,
+    ) {
+        let geom = self.geom;
         // e^(−jωt) of every candidate, once for the whole sweep.
         let k = self.periods.len();
         let mut e = vec![0.0f32; 2 * k];
@@ -165,25 +200,21 @@ impl Map4D {
         }
         // The belief's cos and sin at the sweep's time, as `predict` makes them.
         let cs = (belief == Some(Belief::Predicted)).then(|| self.cos_sin(sweep.time));
-        // Update every marked cell once, in linear order.
         self.records.begin_sweep();
         let mut scratch = CellScratch::new(k, self.threshold);
-        for (r, row) in marks.chunks_exact_mut(w[0]).enumerate() {
+        for r in 0..w[1] * w[2] {
             let (y, z) = (lo[1] + (r % w[1]) as u32, lo[2] + (r / w[1]) as u32);
-            for (dx, m) in row.iter_mut().enumerate() {
-                let m = *m.get_mut();
+            for dx in 0..w[0] {
+                let m = mark(r * w[0] + dx);
                 if m != 0 {
                     let x = lo[0] + dx as u32;
                     let (b, l) = self.locate(x, y, z);
                     let p = if belief.is_some() { self.cell_belief(b, l, cs.as_deref()) } else { 0.0 };
                     seen(geom.index(x, y, z), m == 2, p);
-                    self.observe(b, l, m == 2, &e, &mut scratch, &mut st);
+                    self.observe(b, l, m == 2, &e, &mut scratch, st);
                 }
             }
         }
-        self.marks.0 = marks;
-        self.hits = hits;
-        Ok(st)
     }
 
     /// One observation of cell `l` of block `b`, with the sweep's unit vectors `e`.

@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 
 mod inspect;
 mod integrate;
+mod memo;
 mod model;
 mod predict;
 mod restore;
@@ -173,6 +174,10 @@ pub struct Map4D {
     marks: integrate::Marks,
     #[serde(skip)]
     hits: Vec<u32>,
+    /// The last sweep from each of the origins swept from lately (`memo`; results do not
+    /// depend on it).
+    #[serde(skip)]
+    memos: memo::Memos,
     /// Threads that walk a sweep's rays (results do not depend on it).
     threads: usize,
     /// How components are chosen, and its threshold (see [`Components`]).
@@ -207,6 +212,7 @@ impl Map4D {
             blocks: Vec::new(),
             marks: integrate::Marks::default(),
             hits: Vec::new(),
+            memos: memo::Memos::default(),
             threads: crate::host::worker_threads(),
             components: Components::Plain,
             threshold: 0.0,

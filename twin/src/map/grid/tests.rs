@@ -291,3 +291,39 @@ fn the_belief_of_a_sweeps_cells_is_the_whole_maps() {
     }
     assert!(m.mixed_cells() > 0 && checked > 100, "{} mixed cells, {checked} periodic beliefs", m.mixed_cells());
 }
+
+/// Sweeps from origins swept from before walk only their changed rays (`memo`): the cells seen,
+/// their states and beliefs, the counts and the map's bytes are those of walking every ray.
+#[test]
+fn remembered_origins_change_nothing() {
+    let cfg = crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() };
+    let mut sweeps = demo_sweeps(2, 120, 40);
+    // Rays that change between visits of a stop: some dropped, some beyond the grid, some
+    // shortened to free rays.
+    for (k, s) in sweeps.iter_mut().enumerate() {
+        for (j, r) in s.rays.iter_mut().enumerate() {
+            match (j + 7 * k) % 97 {
+                0 => r.end[0] = f32::NAN,
+                1 => r.end = [r.end[0] * 40.0, r.end[1], r.end[2]],
+                2 => (r.end, r.hit) = ([0.5 * r.end[0] + 0.5 * s.origin[0] as f32, r.end[1], r.end[2]], false),
+                _ => {}
+            }
+        }
+    }
+    for threads in [1, 2] {
+        let (mut m, mut reference) = (cfg.build().unwrap(), cfg.build().unwrap());
+        m.set_threads(threads);
+        for (k, sweep) in sweeps.iter().enumerate() {
+            let belief = if k % 2 == 0 { Belief::Predicted } else { Belief::Observed };
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let sa = m.integrate_believing(sweep, belief, |i, o, p| a.push((i, o, p.to_bits()))).unwrap();
+            // A clone has no memos: every ray walked.
+            reference = reference.clone();
+            let sb = reference.integrate_believing(sweep, belief, |i, o, p| b.push((i, o, p.to_bits()))).unwrap();
+            assert_eq!(sa, sb, "sweep {k}");
+            assert!(a == b, "sweep {k}: the cells seen differ");
+        }
+        assert!(m.memos.remembered() >= 3, "the stops were remembered");
+        assert_eq!(crate::map::store::to_bytes(&m), crate::map::store::to_bytes(&reference));
+    }
+}

@@ -1,0 +1,184 @@
+//! Sweeps remembered by their sensor origin. A robot sweeps again and again from the same goals,
+//! and most rays of a sweep end where they ended the last time it swept from there. For each
+//! origin remembered, the last sweep's rays and, over a box of cells around the origin, how many
+//! of their walks cross each cell and how many end in it on a surface. A new sweep from the same
+//! origin walks only the rays whose end point changed (the old walk taken out, the new one put
+//! in): the cells it observes are those crossed at least once, occupied those a surface ray ends
+//! in, the same cells in the same states as walking every ray (`integrate`). Nothing here
+//! changes a result; a map without its memos (a clone, a map read back) gives the same bits.
+
+use crate::map::geometry::{GridGeometry, IntegrateStats, Ray, Sweep};
+use crate::map::raycast::{Clip, Walker};
+
+/// Origins remembered per map (a memo holds about 3 MB for a sweep of 100,000 rays).
+const CAPACITY: usize = 16;
+/// Cells of margin around the box of a sweep's end points when a memo is made, so that a later
+/// sweep from the same origin reaching a little farther still fits.
+const MARGIN: u32 = 4;
+
+/// One origin's last sweep, its walks counted per cell.
+#[derive(Debug)]
+pub(super) struct Memo {
+    origin: [u64; 3],
+    rays: Vec<Ray>,
+    /// The box's first cell, its widths and strides.
+    pub(super) lo: [u32; 3],
+    pub(super) w: [usize; 3],
+    /// Per cell of the box: walks crossing it, and surface rays ending in it.
+    pub(super) cross: Vec<u32>,
+    pub(super) ends: Vec<u32>,
+    /// Of the rays remembered: dropped as non-finite, ending outside the grid, missing it.
+    counts: [u64; 3],
+    used: u64,
+}
+
+/// The memos of one map, the least recently used forgotten first; origins seen once, waiting
+/// for a second sweep before a memo is made (walking a sweep once costs what counting it does,
+/// but the count cannot be shared between threads).
+#[derive(Debug, Default)]
+pub(super) struct Memos {
+    list: Vec<Memo>,
+    seen: Vec<[u64; 3]>,
+    tick: u64,
+}
+
+impl Clone for Memos {
+    fn clone(&self) -> Self {
+        Memos::default()
+    }
+}
+
+fn bits(o: [f64; 3]) -> [u64; 3] {
+    o.map(f64::to_bits)
+}
+
+impl Memos {
+    /// Origins with a memo.
+    #[cfg(test)]
+    pub(super) fn remembered(&self) -> usize {
+        self.list.len()
+    }
+
+    /// The memo of `sweep`'s origin brought up to `sweep` (its rays walked where they changed),
+    /// or `None` if this origin has no memo and none is made now (`threads > 1` and the origin
+    /// not seen before: the caller walks the sweep on its threads). `lo`/`hi` are the box of the
+    /// cells this sweep can touch.
+    pub(super) fn update(
+        &mut self,
+        geom: &GridGeometry,
+        sweep: &Sweep,
+        (lo, hi): ([u32; 3], [u32; 3]),
+        threads: usize,
+    ) -> Option<&Memo> {
+        let key = bits(sweep.origin);
+        self.tick += 1;
+        let found = self.list.iter().position(|m| m.origin == key);
+        let fits = |m: &Memo| {
+            (0..3).all(|a| lo[a] >= m.lo[a] && hi[a] < m.lo[a] + m.w[a] as u32) && m.rays.len() == sweep.rays.len()
+        };
+        let i = match found {
+            Some(i) if fits(&self.list[i]) => {
+                self.list[i].apply(geom, sweep);
+                i
+            }
+            _ => {
+                if found.is_none() && threads > 1 && !self.seen.contains(&key) {
+                    if self.seen.len() >= 4 * CAPACITY {
+                        self.seen.remove(0);
+                    }
+                    self.seen.push(key);
+                    return None;
+                }
+                self.seen.retain(|s| *s != key);
+                let memo = Memo::new(geom, sweep, (lo, hi));
+                match found {
+                    Some(i) => self.list[i] = memo,
+                    None if self.list.len() < CAPACITY => self.list.push(memo),
+                    None => {
+                        let oldest = (0..self.list.len()).min_by_key(|&j| self.list[j].used).unwrap_or(0);
+                        self.list[oldest] = memo;
+                    }
+                }
+                found.unwrap_or_else(|| self.list.iter().position(|m| m.origin == key).unwrap_or(0))
+            }
+        };
+        self.list[i].used = self.tick;
+        Some(&self.list[i])
+    }
+}
+
+impl Memo {
+    fn new(geom: &GridGeometry, sweep: &Sweep, (lo, hi): ([u32; 3], [u32; 3])) -> Memo {
+        let lo = lo.map(|v| v.saturating_sub(MARGIN));
+        let hi = [0, 1, 2].map(|a| (hi[a] + MARGIN).min(geom.dims[a] - 1));
+        let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
+        let n = w[0] * w[1] * w[2];
+        let mut m = Memo {
+            origin: bits(sweep.origin),
+            rays: Vec::new(),
+            lo,
+            w,
+            cross: vec![0; n],
+            ends: vec![0; n],
+            counts: [0; 3],
+            used: 0,
+        };
+        let walker = Walker::new(geom, sweep.origin);
+        for ray in &sweep.rays {
+            m.walk(&walker, ray, true);
+        }
+        m.rays.clone_from(&sweep.rays);
+        m
+    }
+
+    /// Brings the counts from the last sweep to `sweep` (same origin, as many rays).
+    fn apply(&mut self, geom: &GridGeometry, sweep: &Sweep) {
+        let walker = Walker::new(geom, sweep.origin);
+        for (k, ray) in sweep.rays.iter().enumerate() {
+            let old = self.rays[k];
+            if old.hit != ray.hit || old.end.map(f32::to_bits) != ray.end.map(f32::to_bits) {
+                self.walk(&walker, &old, false);
+                self.walk(&walker, ray, true);
+                self.rays[k] = *ray;
+            }
+        }
+    }
+
+    /// Adds (`add`) or takes out one ray's walk.
+    fn walk(&mut self, walker: &Walker<'_>, ray: &Ray, add: bool) {
+        let step = |c: &mut u32| *c = if add { *c + 1 } else { *c - 1 };
+        let count = |v: &mut u64| *v = if add { *v + 1 } else { *v - 1 };
+        let end = ray.end.map(f64::from);
+        if !end.iter().all(|v| v.is_finite()) {
+            count(&mut self.counts[0]);
+            return;
+        }
+        let Some(mut walk) = walker.walk(end) else {
+            count(&mut self.counts[2]);
+            return;
+        };
+        let (lo, w) = (self.lo, self.w);
+        let stride = [1isize, w[0] as isize, (w[0] * w[1]) as isize];
+        let deltas = [0, 1, 2].map(|a| walk.step[a] as isize * stride[a]);
+        let s = walk.start;
+        let mut idx = (s[0] - lo[0]) as usize + w[0] * ((s[1] - lo[1]) as usize + w[1] * (s[2] - lo[2]) as usize);
+        step(&mut self.cross[idx]);
+        for _ in 0..walk.len() {
+            idx = idx.wrapping_add_signed(walk.next_delta(deltas));
+            step(&mut self.cross[idx]);
+        }
+        match walk.clip {
+            Clip::Inside if ray.hit => step(&mut self.ends[idx]),
+            Clip::Inside => {}
+            Clip::EndOutside => count(&mut self.counts[1]),
+            Clip::Missed => count(&mut self.counts[2]),
+        }
+    }
+
+    /// The per-ray counts of the remembered sweep, into `st`.
+    pub(super) fn add_counts(&self, st: &mut IntegrateStats) {
+        st.dropped_nonfinite += self.counts[0];
+        st.end_outside += self.counts[1];
+        st.missed += self.counts[2];
+    }
+}
