@@ -431,7 +431,8 @@ impl<'a> Run<'a> {
     /// checks the digest there).
     fn fold(&mut self, t: SimTime, sweep: &Sweep, ranges: Vec<u16>) -> Result<(), RunError> {
         let mut observer = self.referee.sweep_begins(sweep.time, self.slot);
-        let stats = self.robot.integrate(sweep, |i, occupied, belief| observer.observed(i, occupied, belief))?;
+        let stats =
+            self.robot.integrate(sweep, &ranges, |i, occupied, belief| observer.observed(i, occupied, belief))?;
         let tally = observer.tally();
         self.referee.sweep_ends(sweep.time, tally);
         if self.tel.enabled() {

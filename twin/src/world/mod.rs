@@ -570,12 +570,24 @@ pub const RANGE_MAX: u16 = u16::MAX;
 pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], range: f64, carve: bool) -> Vec<Ray> {
     dirs.iter()
         .zip(ranges)
-        .filter(|(_, &r)| r != RANGE_DROPPED && (carve || r != RANGE_MAX))
+        .filter(|(_, &r)| kept(r, carve))
         .map(|(d, &r)| {
             let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
             Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
         })
         .collect()
+}
+
+/// Whether a range gives a ray (`rays_from_ranges`): not dropped, and not a no-return unless
+/// no-returns are carved.
+fn kept(r: u16, carve: bool) -> bool {
+    r != RANGE_DROPPED && (carve || r != RANGE_MAX)
+}
+
+/// The index of the direction of each ray `rays_from_ranges` gives, in order: which rays of two
+/// sweeps from one origin are the same direction's (`Map4D::integrate_keyed`).
+pub fn ray_keys(ranges: &[u16], carve: bool) -> Vec<u32> {
+    (0u32..).zip(ranges).filter(|(_, &r)| kept(r, carve)).map(|(k, _)| k).collect()
 }
 
 /// Rebuilds the rays of logged sweeps (`events::SweepData`), bit for bit those the map took in,

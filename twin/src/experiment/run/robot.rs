@@ -264,6 +264,7 @@ impl Robot {
     pub(crate) fn integrate(
         &mut self,
         sweep: &Sweep,
+        ranges: &[u16],
         mut watch: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
         let counting = self.planner.gain == GainKind::Observable;
@@ -275,7 +276,8 @@ impl Robot {
             Strategy::St => Belief::Predicted,
             Strategy::So => Belief::Observed,
         };
-        let stats = self.map.integrate_believing(sweep, belief, |i, occupied, p| {
+        let keys = crate::world::ray_keys(ranges, self.config.sensor.fov.carve_no_return);
+        let stats = self.map.integrate_keyed(sweep, &keys, belief, |i, occupied, p| {
             watch(i, occupied, p);
             if counting {
                 vis.resolved(i);

@@ -25,7 +25,7 @@ impl Map4D {
         sweep: &Sweep,
         mut seen: impl FnMut(usize, bool),
     ) -> Result<IntegrateStats, MapError> {
-        self.integrate_inner(sweep, None, |i, occupied, _| seen(i, occupied))
+        self.integrate_inner(sweep, None, None, |i, occupied, _| seen(i, occupied))
     }
 
     /// Like `integrate_with`, giving `seen` also the cell's belief before the sweep: its value
@@ -37,7 +37,27 @@ impl Map4D {
         belief: Belief,
         seen: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
-        self.integrate_inner(sweep, Some(belief), seen)
+        self.integrate_inner(sweep, None, Some(belief), seen)
+    }
+
+    /// Like `integrate_believing`, with `keys[i]` the direction ray `i` was cast along
+    /// (increasing): a sweep from an origin swept from before then walks only the rays whose end
+    /// changed, direction by direction, even when rays were left out of one of the two. The keys
+    /// change no result (any keys give the same bits), only the work.
+    pub fn integrate_keyed(
+        &mut self,
+        sweep: &Sweep,
+        keys: &[u32],
+        belief: Belief,
+        seen: impl FnMut(usize, bool, f32),
+    ) -> Result<IntegrateStats, MapError> {
+        if keys.len() != sweep.rays.len() {
+            return Err(MapError::BadSweep {
+                time: sweep.time,
+                reason: format!("{} keys for {} rays", keys.len(), sweep.rays.len()),
+            });
+        }
+        self.integrate_inner(sweep, Some(keys), Some(belief), seen)
     }
 
     #[expect(
@@ -47,6 +67,7 @@ impl Map4D {
     fn integrate_inner(
         &mut self,
         sweep: &Sweep,
+        keys: Option<&[u32]>,
         belief: Option<Belief>,
         mut seen: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
@@ -91,7 +112,7 @@ impl Map4D {
         let (lo, hi) = (clamp_cell(pmin, -1.0), clamp_cell(pmax, 1.0));
         // A sweep from an origin swept from before: only its changed rays are walked (`memo`).
         let mut memos = std::mem::take(&mut self.memos);
-        if let Some(memo) = memos.update(&geom, sweep, (lo, hi), self.threads) {
+        if let Some(memo) = memos.update(&geom, (sweep, keys), (lo, hi), self.threads) {
             memo.add_counts(&mut st);
             let (cross, ends) = (&memo.cross, &memo.ends);
             self.fold_marked(

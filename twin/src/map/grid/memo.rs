@@ -20,7 +20,9 @@ const MARGIN: u32 = 4;
 #[derive(Debug)]
 pub(super) struct Memo {
     origin: [u64; 3],
+    /// The remembered rays, and each one's key (its direction, or its place in the sweep).
     rays: Vec<Ray>,
+    keys: Vec<u32>,
     /// The box's first cell, its widths and strides.
     pub(super) lo: [u32; 3],
     pub(super) w: [usize; 3],
@@ -66,19 +68,17 @@ impl Memos {
     pub(super) fn update(
         &mut self,
         geom: &GridGeometry,
-        sweep: &Sweep,
+        (sweep, keys): (&Sweep, Option<&[u32]>),
         (lo, hi): ([u32; 3], [u32; 3]),
         threads: usize,
     ) -> Option<&Memo> {
         let key = bits(sweep.origin);
         self.tick += 1;
         let found = self.list.iter().position(|m| m.origin == key);
-        let fits = |m: &Memo| {
-            (0..3).all(|a| lo[a] >= m.lo[a] && hi[a] < m.lo[a] + m.w[a] as u32) && m.rays.len() == sweep.rays.len()
-        };
+        let fits = |m: &Memo| (0..3).all(|a| lo[a] >= m.lo[a] && hi[a] < m.lo[a] + m.w[a] as u32);
         let i = match found {
             Some(i) if fits(&self.list[i]) => {
-                self.list[i].apply(geom, sweep);
+                self.list[i].apply(geom, sweep, keys);
                 i
             }
             _ => {
@@ -90,7 +90,7 @@ impl Memos {
                     return None;
                 }
                 self.seen.retain(|s| *s != key);
-                let memo = Memo::new(geom, sweep, (lo, hi));
+                let memo = Memo::new(geom, (sweep, keys), (lo, hi));
                 match found {
                     Some(i) => self.list[i] = memo,
                     None if self.list.len() < CAPACITY => self.list.push(memo),
@@ -108,7 +108,7 @@ impl Memos {
 }
 
 impl Memo {
-    fn new(geom: &GridGeometry, sweep: &Sweep, (lo, hi): ([u32; 3], [u32; 3])) -> Memo {
+    fn new(geom: &GridGeometry, (sweep, keys): (&Sweep, Option<&[u32]>), (lo, hi): ([u32; 3], [u32; 3])) -> Memo {
         let lo = lo.map(|v| v.saturating_sub(MARGIN));
         let hi = [0, 1, 2].map(|a| (hi[a] + MARGIN).min(geom.dims[a] - 1));
         let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
@@ -116,6 +116,7 @@ impl Memo {
         let mut m = Memo {
             origin: bits(sweep.origin),
             rays: Vec::new(),
+            keys: Vec::new(),
             lo,
             w,
             cross: vec![0; n],
@@ -128,20 +129,57 @@ impl Memo {
             m.walk(&walker, ray, true);
         }
         m.rays.clone_from(&sweep.rays);
+        m.set_keys(keys, sweep.rays.len());
         m
     }
 
-    /// Brings the counts from the last sweep to `sweep` (same origin, as many rays).
-    fn apply(&mut self, geom: &GridGeometry, sweep: &Sweep) {
+    fn set_keys(&mut self, keys: Option<&[u32]>, n: usize) {
+        self.keys.clear();
+        match keys {
+            Some(k) => self.keys.extend_from_slice(k),
+            None => self.keys.extend(0..n as u32),
+        }
+    }
+
+    /// Brings the counts from the last sweep to `sweep` (same origin): the two sweeps' rays are
+    /// merged by key, a ray the same in both is left as it is, every other old ray taken out
+    /// and every other new one put in. Whatever the keys, what is counted afterwards is the walks
+    /// of `sweep`'s rays, each once (keys only decide how many walks are spared).
+    fn apply(&mut self, geom: &GridGeometry, sweep: &Sweep, keys: Option<&[u32]>) {
         let walker = Walker::new(geom, sweep.origin);
-        for (k, ray) in sweep.rays.iter().enumerate() {
-            let old = self.rays[k];
-            if old.hit != ray.hit || old.end.map(f32::to_bits) != ray.end.map(f32::to_bits) {
-                self.walk(&walker, &old, false);
-                self.walk(&walker, ray, true);
-                self.rays[k] = *ray;
+        let (old, old_keys) = (std::mem::take(&mut self.rays), std::mem::take(&mut self.keys));
+        let new = &sweep.rays;
+        let key = |j: usize| keys.map_or(j as u32, |k| k[j]);
+        let same = |a: &Ray, b: &Ray| a.hit == b.hit && a.end.map(f32::to_bits) == b.end.map(f32::to_bits);
+        let (mut i, mut j) = (0, 0);
+        while i < old.len() || j < new.len() {
+            let (ko, kn) = (old_keys.get(i).copied(), (j < new.len()).then(|| key(j)));
+            match (ko, kn) {
+                (Some(a), Some(b)) if a == b => {
+                    if !same(&old[i], &new[j]) {
+                        self.walk(&walker, &old[i], false);
+                        self.walk(&walker, &new[j], true);
+                    }
+                    (i, j) = (i + 1, j + 1);
+                }
+                (Some(a), Some(b)) if a < b => {
+                    self.walk(&walker, &old[i], false);
+                    i += 1;
+                }
+                (Some(_), None) => {
+                    self.walk(&walker, &old[i], false);
+                    i += 1;
+                }
+                _ => {
+                    self.walk(&walker, &new[j], true);
+                    j += 1;
+                }
             }
         }
+        self.rays = old;
+        self.rays.clone_from(new);
+        self.keys = old_keys;
+        self.set_keys(keys, new.len());
     }
 
     /// Adds (`add`) or takes out one ray's walk.

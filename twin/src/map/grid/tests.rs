@@ -316,7 +316,22 @@ fn remembered_origins_change_nothing() {
         for (k, sweep) in sweeps.iter().enumerate() {
             let belief = if k % 2 == 0 { Belief::Predicted } else { Belief::Observed };
             let (mut a, mut b) = (Vec::new(), Vec::new());
-            let sa = m.integrate_believing(sweep, belief, |i, o, p| a.push((i, o, p.to_bits()))).unwrap();
+            // Rays left out, different ones each time: the rest keyed by their direction.
+            let (mut kept, mut keys) = (sweep.clone(), Vec::new());
+            kept.rays.clear();
+            for (j, r) in (0u32..).zip(&sweep.rays) {
+                if (j as usize + k) % 13 != 0 {
+                    kept.rays.push(*r);
+                    keys.push(j);
+                }
+            }
+            let sweep = &kept;
+            let sa = if k % 3 == 0 {
+                m.integrate_believing(sweep, belief, |i, o, p| a.push((i, o, p.to_bits())))
+            } else {
+                m.integrate_keyed(sweep, &keys, belief, |i, o, p| a.push((i, o, p.to_bits())))
+            }
+            .unwrap();
             // A clone has no memos: every ray walked.
             reference = reference.clone();
             let sb = reference.integrate_believing(sweep, belief, |i, o, p| b.push((i, o, p.to_bits()))).unwrap();
