@@ -320,7 +320,7 @@ fn remembered_origins_change_nothing() {
             let (mut kept, mut keys) = (sweep.clone(), Vec::new());
             kept.rays.clear();
             for (j, r) in (0u32..).zip(&sweep.rays) {
-                if (j as usize + k) % 13 != 0 {
+                if !(j as usize + k).is_multiple_of(13) {
                     kept.rays.push(*r);
                     keys.push(j);
                 }
