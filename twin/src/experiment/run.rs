@@ -49,6 +49,9 @@ pub type SlotHook<'a> = Box<dyn FnMut(u32, Option<(Vec<u8>, u64)>, Option<super:
 struct Office<'a> {
     world: &'a World,
     activity: &'a Activity,
+    /// The sweeps taken from each origin lately: only the rays the office's changes can reach
+    /// are cast again (the same ranges).
+    sensed: std::cell::RefCell<crate::world::recast::SensorMemo>,
 }
 
 impl Senses for Office<'_> {
@@ -61,7 +64,7 @@ impl Senses for Office<'_> {
         noise: &mut Stream,
     ) -> Vec<u16> {
         let scene = self.world.scene_at(self.activity, t);
-        robot.sensor.ranges(&scene, position, dirs, noise, robot.threads())
+        self.sensed.borrow_mut().ranges(&robot.sensor, &scene, position, dirs, noise, robot.threads())
     }
 
     fn obstacles(&self, t: SimTime, robot: &RobotConfig) -> NavMap {
@@ -122,7 +125,7 @@ impl<'a> Run<'a> {
         let robot = Robot::new(cfg, strategy, offset, dock, (&building, o.min, o.max), streams)?;
         Ok(Run {
             cfg,
-            office: Office { world, activity },
+            office: Office { world, activity, sensed: Default::default() },
             queue: EventQueue::new(SimTime::EPOCH),
             robot,
             referee: Referee::new(cfg, world, activity)?,

@@ -6,7 +6,7 @@
 //! `the_bvh_and_the_culled_casts_give_the_bits_of_every_box_tested`); the BVH's tree
 //! walk, the most of a ray's cost, is not done at all.
 
-use super::Scene;
+use super::{Placed, Scene};
 use parry3d::math::Point;
 use parry3d::query::{Ray as PRay, RayCast};
 
@@ -84,81 +84,97 @@ fn least_square(a: f64, b: f64) -> f64 {
     }
 }
 
+/// The bin of direction `d` (not zero).
+#[inline(always)]
+pub(super) fn bin_of(d: [f64; 3]) -> usize {
+    let (face, u, v) = face_of(d);
+    (face * SIDE + side_bin(u)) * SIDE + side_bin(v)
+}
+
+/// Bins in all.
+pub(super) const fn bins() -> usize {
+    BINS
+}
+
+/// The bins of the directions from `origin` in which box `b` can stop a ray below `range`, each
+/// with a lower bound of its distance there: `push(bin, bound)`.
+pub(super) fn bin_box(b: &Placed, origin: [f64; 3], range: f64, mut push: impl FnMut(usize, f32)) {
+    let (lo, hi) = b.aabb();
+    // The distance from the origin to the box's AABB: no point of the box is nearer.
+    let gap: [f64; 3] = [0, 1, 2].map(|a| (lo[a] - origin[a]).max(origin[a] - hi[a]).max(0.0));
+    let near = (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]).sqrt();
+    // Rays hit below the range only; a margin for the f32 ray's origin.
+    if near > range + 1e-3 {
+        return;
+    }
+    let rel_lo = [0, 1, 2].map(|a| lo[a] - origin[a]);
+    let rel_hi = [0, 1, 2].map(|a| hi[a] - origin[a]);
+    for face in 0..6 {
+        let axis = face / 2;
+        let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
+        let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
+        // The box's extent along the face's axis, seen from the origin.
+        let (f_lo, f_hi) = if sign > 0.0 { (rel_lo[axis], rel_hi[axis]) } else { (-rel_hi[axis], -rel_lo[axis]) };
+        if f_hi <= 0.0 {
+            // Wholly behind the face's plane: no direction of this face reaches it.
+            continue;
+        }
+        // A box reaching the origin's plane projects without bound: the whole face. Else
+        // the central projection of the box (convex, in front) lies in the rectangle of
+        // its corners' projections.
+        let (u0, u1, v0, v1) = if f_lo <= 1e-9 || near < NEAR {
+            (-1.0, 1.0, -1.0, 1.0)
+        } else {
+            let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+            for f in [f_lo, f_hi] {
+                for cj in [rel_lo[j], rel_hi[j]] {
+                    for ck in [rel_lo[k], rel_hi[k]] {
+                        let (u, v) = (cj / f, ck / f);
+                        u0 = u0.min(u);
+                        u1 = u1.max(u);
+                        v0 = v0.min(v);
+                        v1 = v1.max(v);
+                    }
+                }
+            }
+            (u0, u1, v0, v1)
+        };
+        if u0 > 1.0 + MARGIN || u1 < -1.0 - MARGIN || v0 > 1.0 + MARGIN || v1 < -1.0 - MARGIN {
+            continue;
+        }
+        let (bu0, bu1) = (side_bin(u0 - MARGIN), side_bin(u1 + MARGIN));
+        let (bv0, bv1) = (side_bin(v0 - MARGIN), side_bin(v1 + MARGIN));
+        let edge = |b: usize| -1.0 + 2.0 * b as f64 / SIDE as f64;
+        for bu in bu0..=bu1 {
+            let (ua, ub) = (edge(bu) - MARGIN, edge(bu + 1) + MARGIN);
+            let Some(fu) = reach(rel_lo[j], rel_hi[j], ua, ub) else { continue };
+            for bv in bv0..=bv1 {
+                let (va, vb) = (edge(bv) - MARGIN, edge(bv + 1) + MARGIN);
+                let Some(fv) = reach(rel_lo[k], rel_hi[k], va, vb) else { continue };
+                // The nearest point of the box within the bin's directions lies at least
+                // this far along the face's axis, and its direction's other two face
+                // coordinates are at least this large.
+                let f = f_lo.max(fu).max(fv).max(0.0);
+                if f > f_hi {
+                    continue;
+                }
+                let (mu, mv) = (least_square(ua, ub), least_square(va, vb));
+                let bound = (f * (1.0 + mu + mv).sqrt()).max(near) - 1e-3;
+                if bound > range {
+                    continue;
+                }
+                push((face * SIDE + bu) * SIDE + bv, bound.max(0.0) as f32);
+            }
+        }
+    }
+}
+
 impl<'s> Culled<'s> {
     /// The boxes of `scene` within `range` of `origin`, binned.
     pub fn new(scene: &'s Scene, origin: [f64; 3], range: f64) -> Self {
         let mut lists: Vec<Vec<(f32, u32)>> = vec![Vec::new(); BINS];
         for (i, b) in scene.boxes.iter().enumerate() {
-            let (lo, hi) = b.aabb();
-            // The distance from the origin to the box's AABB: no point of the box is nearer.
-            let gap: [f64; 3] = [0, 1, 2].map(|a| (lo[a] - origin[a]).max(origin[a] - hi[a]).max(0.0));
-            let near = (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]).sqrt();
-            // Rays hit below the range only; a margin for the f32 ray's origin.
-            if near > range + 1e-3 {
-                continue;
-            }
-            let rel_lo = [0, 1, 2].map(|a| lo[a] - origin[a]);
-            let rel_hi = [0, 1, 2].map(|a| hi[a] - origin[a]);
-            for face in 0..6 {
-                let axis = face / 2;
-                let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
-                let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
-                // The box's extent along the face's axis, seen from the origin.
-                let (f_lo, f_hi) =
-                    if sign > 0.0 { (rel_lo[axis], rel_hi[axis]) } else { (-rel_hi[axis], -rel_lo[axis]) };
-                if f_hi <= 0.0 {
-                    // Wholly behind the face's plane: no direction of this face reaches it.
-                    continue;
-                }
-                // A box reaching the origin's plane projects without bound: the whole face. Else
-                // the central projection of the box (convex, in front) lies in the rectangle of
-                // its corners' projections.
-                let (u0, u1, v0, v1) = if f_lo <= 1e-9 || near < NEAR {
-                    (-1.0, 1.0, -1.0, 1.0)
-                } else {
-                    let (mut u0, mut u1, mut v0, mut v1) =
-                        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-                    for f in [f_lo, f_hi] {
-                        for cj in [rel_lo[j], rel_hi[j]] {
-                            for ck in [rel_lo[k], rel_hi[k]] {
-                                let (u, v) = (cj / f, ck / f);
-                                u0 = u0.min(u);
-                                u1 = u1.max(u);
-                                v0 = v0.min(v);
-                                v1 = v1.max(v);
-                            }
-                        }
-                    }
-                    (u0, u1, v0, v1)
-                };
-                if u0 > 1.0 + MARGIN || u1 < -1.0 - MARGIN || v0 > 1.0 + MARGIN || v1 < -1.0 - MARGIN {
-                    continue;
-                }
-                let (bu0, bu1) = (side_bin(u0 - MARGIN), side_bin(u1 + MARGIN));
-                let (bv0, bv1) = (side_bin(v0 - MARGIN), side_bin(v1 + MARGIN));
-                let edge = |b: usize| -1.0 + 2.0 * b as f64 / SIDE as f64;
-                for bu in bu0..=bu1 {
-                    let (ua, ub) = (edge(bu) - MARGIN, edge(bu + 1) + MARGIN);
-                    let Some(fu) = reach(rel_lo[j], rel_hi[j], ua, ub) else { continue };
-                    for bv in bv0..=bv1 {
-                        let (va, vb) = (edge(bv) - MARGIN, edge(bv + 1) + MARGIN);
-                        let Some(fv) = reach(rel_lo[k], rel_hi[k], va, vb) else { continue };
-                        // The nearest point of the box within the bin's directions lies at least
-                        // this far along the face's axis, and its direction's other two face
-                        // coordinates are at least this large.
-                        let f = f_lo.max(fu).max(fv).max(0.0);
-                        if f > f_hi {
-                            continue;
-                        }
-                        let (mu, mv) = (least_square(ua, ub), least_square(va, vb));
-                        let bound = (f * (1.0 + mu + mv).sqrt()).max(near) - 1e-3;
-                        if bound > range {
-                            continue;
-                        }
-                        lists[(face * SIDE + bu) * SIDE + bv].push((bound.max(0.0) as f32, i as u32));
-                    }
-                }
-            }
+            bin_box(b, origin, range, |bin, bound| lists[bin].push((bound, i as u32)));
         }
         let mut starts = Vec::with_capacity(BINS + 1);
         let mut entries = Vec::with_capacity(lists.iter().map(Vec::len).sum());
@@ -183,8 +199,7 @@ impl<'s> Culled<'s> {
     /// bits of [`Scene::cast_every_box`].
     pub fn cast(&self, d: [f64; 3]) -> Option<f64> {
         let dir = super::f32_ray(self.origin, d).dir;
-        let (face, u, v) = face_of(d);
-        let bin = (face * SIDE + side_bin(u)) * SIDE + side_bin(v);
+        let bin = bin_of(d);
         let (a, z) = (self.starts[bin] as usize, self.starts[bin + 1] as usize);
         let mut best: Option<f32> = None;
         let range = self.range as f32;

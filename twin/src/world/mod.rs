@@ -17,6 +17,7 @@ pub mod calendar;
 pub mod cull;
 pub mod kind;
 pub mod life;
+pub mod recast;
 
 use crate::kernel::{SimTime, Stream};
 use crate::map::{GridGeometry, Ray, Sweep};
