@@ -571,12 +571,14 @@ pub fn census(
     fov: &crate::map::FieldOfView,
     (dirs, pan, tilt): (&[[f64; 3]], usize, usize),
     goals: &[[f64; 2]],
+    aims: &mut Aims,
 ) -> Census {
     let mut c = Census::default();
-    let (t0, t1) = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
+    let band = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
     let diag = 0.87 * geom.resolution;
     for g in goals {
         let o = [g[0], g[1], fov.height];
+        let aim = aims.of(geom, o, fov.range);
         // Each direction cast once, when a cell first needs it (NaN: not cast yet; infinite: no
         // surface within range).
         let mut ranges = vec![f64::NAN; dirs.len()];
@@ -593,19 +595,7 @@ pub fn census(
                 }
                 return;
             }
-            let p = geom.center(geom.coords(i));
-            let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-            let flat = libm::hypot(d[0], d[1]);
-            let dist = libm::hypot(flat, d[2]);
-            let az = libm::atan2(d[1], d[0]).rem_euclid(std::f64::consts::TAU);
-            let a = ((az / std::f64::consts::TAU * pan as f64).round() as usize) % pan.max(1);
-            let e = libm::atan2(d[2], flat);
-            let j = if tilt <= 1 {
-                0
-            } else {
-                (((e - t0) / (t1 - t0)) * (tilt - 1) as f64).round().clamp(0.0, (tilt - 1) as f64) as usize
-            };
-            let k = a * tilt + j;
+            let (k, dist) = aim.get(geom, i, || direction_of(geom, o, i, (pan, tilt), band));
             if ranges[k].is_nan() {
                 ranges[k] = scene.cast(o, dirs[k], fov.range).unwrap_or(f64::INFINITY);
             }
@@ -619,9 +609,129 @@ pub fn census(
     c
 }
 
+/// The direction of a `pan` × `tilt` grid over the tilt band `(t0, t1)` nearest to the centre
+/// of cell `i` seen from `o`, and the centre's distance.
+fn direction_of(
+    geom: &GridGeometry,
+    o: [f64; 3],
+    i: usize,
+    (pan, tilt): (usize, usize),
+    (t0, t1): (f64, f64),
+) -> (usize, f64) {
+    let p = geom.center(geom.coords(i));
+    let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+    let flat = libm::hypot(d[0], d[1]);
+    let dist = libm::hypot(flat, d[2]);
+    let az = libm::atan2(d[1], d[0]).rem_euclid(std::f64::consts::TAU);
+    let a = ((az / std::f64::consts::TAU * pan as f64).round() as usize) % pan.max(1);
+    let e = libm::atan2(d[2], flat);
+    let j = if tilt <= 1 {
+        0
+    } else {
+        (((e - t0) / (t1 - t0)) * (tilt - 1) as f64).round().clamp(0.0, (tilt - 1) as f64) as usize
+    };
+    (a * tilt + j, dist)
+}
+
+/// Goals the census looked from lately (at most this many remembered).
+const AIMS: usize = 12;
+
+/// For the goals the census looked from lately, each cell's nearest direction and distance
+/// (`direction_of`, computed once per goal and cell): a robot plans the same goals again and
+/// again, and these do not change. Nothing here changes a census.
+#[derive(Debug, Default)]
+pub struct Aims {
+    list: Vec<Aim>,
+    tick: u64,
+}
+
+/// One goal's directions over a box of cells around it (`u32::MAX`: not computed yet).
+#[derive(Debug)]
+pub struct Aim {
+    key: [u64; 3],
+    lo: [u32; 3],
+    w: [usize; 3],
+    k: Vec<u32>,
+    dist: Vec<f64>,
+    used: u64,
+}
+
+impl Aims {
+    /// The memo of goal `o`'s directions, over the cells within `range` of it (and a margin).
+    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64) -> &mut Aim {
+        let key = o.map(f64::to_bits);
+        self.tick += 1;
+        let i = if let Some(i) = self.list.iter().position(|a| a.key == key) {
+            i
+        } else {
+            let reach = (range / geom.resolution).ceil() + 2.0;
+            let cell = |a: usize, off: f64| -> u32 {
+                let v = ((o[a] - geom.origin[a]) / geom.resolution).floor() + off;
+                v.clamp(0.0, geom.dims[a] as f64 - 1.0) as u32
+            };
+            let lo = [cell(0, -reach), cell(1, -reach), cell(2, -reach)];
+            let hi = [cell(0, reach), cell(1, reach), cell(2, reach)];
+            let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
+            let n = w[0] * w[1] * w[2];
+            let aim = Aim { key, lo, w, k: vec![u32::MAX; n], dist: vec![0.0; n], used: 0 };
+            if self.list.len() < AIMS {
+                self.list.push(aim);
+                self.list.len() - 1
+            } else {
+                let oldest = (0..self.list.len()).min_by_key(|&j| self.list[j].used).unwrap_or(0);
+                self.list[oldest] = aim;
+                oldest
+            }
+        };
+        self.list[i].used = self.tick;
+        &mut self.list[i]
+    }
+}
+
+impl Aim {
+    /// Cell `i`'s direction and distance: remembered, or `compute`d (and remembered if the cell
+    /// lies in the box).
+    #[inline]
+    fn get(&mut self, geom: &GridGeometry, i: usize, compute: impl FnOnce() -> (usize, f64)) -> (usize, f64) {
+        let c = geom.coords(i);
+        let inside = (0..3).all(|a| c[a] >= self.lo[a] && ((c[a] - self.lo[a]) as usize) < self.w[a]);
+        if !inside {
+            return compute();
+        }
+        let j = (c[0] - self.lo[0]) as usize
+            + self.w[0] * ((c[1] - self.lo[1]) as usize + self.w[1] * (c[2] - self.lo[2]) as usize);
+        if self.k[j] == u32::MAX {
+            let (k, dist) = compute();
+            self.k[j] = k as u32;
+            self.dist[j] = dist;
+        }
+        (self.k[j] as usize, self.dist[j])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_census_remembers_each_goals_directions_exactly() {
+        // More goals than are remembered, in turns, and cells near and beyond the range.
+        let geom = GridGeometry::new([-5.55, 0.95, -0.05], 0.1, [161, 121, 30]).unwrap();
+        let band = (-0.9, 0.6);
+        let mut aims = Aims::default();
+        let goals: Vec<[f64; 3]> =
+            (0..AIMS + 5).map(|g| [0.75 + 0.5 * g as f64, 5.25 + 0.25 * (g % 3) as f64, 1.69]).collect();
+        for round in 0..3 {
+            for o in &goals {
+                for i in (round * 7..geom.len()).step_by(977) {
+                    let want = direction_of(&geom, *o, i, (500, 200), band);
+                    let got = aims.of(&geom, *o, 4.0).get(&geom, i, || direction_of(&geom, *o, i, (500, 200), band));
+                    assert_eq!((got.0, got.1.to_bits()), (want.0, want.1.to_bits()), "goal {o:?}, cell {i}");
+                }
+            }
+        }
+        assert_eq!(aims.list.len(), AIMS);
+    }
 
     #[test]
     fn the_visible_truth_is_free_space_and_surfaces() {

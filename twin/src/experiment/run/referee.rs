@@ -60,6 +60,8 @@ pub struct Referee<'a> {
     pub(super) states: Vec<CellState>,
     /// The noise-free direction grid of the census (pan, tilt steps).
     census_dirs: (Vec<[f64; 3]>, usize, usize),
+    /// The census's directions of each cell from the goals planned lately.
+    aims: metrics::Aims,
     /// Where the robot's belief at each slot goes to be scored beside the other robots', and the
     /// robot's index there.
     pub(super) scorer: Option<(&'a Scorer, usize)>,
@@ -154,6 +156,7 @@ impl<'a> Referee<'a> {
             book: Bookkeeping::new(n),
             states: vec![CellState::Unknown; n],
             census_dirs,
+            aims: metrics::Aims::default(),
             scorer: None,
         })
     }
@@ -243,6 +246,7 @@ impl Watch for Referee<'_> {
             &self.fov,
             (dirs, *pan, *tilt),
             goals,
+            &mut self.aims,
         );
         let never = census.never_observed();
         self.tour = Some(TourRecord {

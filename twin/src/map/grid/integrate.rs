@@ -112,7 +112,7 @@ impl Map4D {
         let (lo, hi) = (clamp_cell(pmin, -1.0), clamp_cell(pmax, 1.0));
         // A sweep from an origin swept from before: only its changed rays are walked (`memo`).
         let mut memos = std::mem::take(&mut self.memos);
-        if let Some(memo) = memos.update(&geom, (sweep, keys), (lo, hi), self.threads) {
+        if let Some(memo) = memos.update(&geom, (sweep, keys), (lo, hi)) {
             memo.add_counts(&mut st);
             let (cross, ends) = (&memo.cross, &memo.ends);
             self.fold_marked(

@@ -12,18 +12,21 @@ use crate::map::raycast::{Clip, Walker};
 
 /// Origins remembered per map (a memo holds about 3 MB for a sweep of 100,000 rays).
 const CAPACITY: usize = 16;
-/// Cells of margin around the box of a sweep's end points when a memo is made, so that a later
-/// sweep from the same origin reaching a little farther still fits.
+/// Cells of margin around the box of a sweep's end points when a memo is counted, so that a
+/// later sweep from the same origin reaching a little farther still fits.
 const MARGIN: u32 = 4;
 
-/// One origin's last sweep, its walks counted per cell.
+/// One origin's last sweep and, once counted, its walks per cell.
 #[derive(Debug)]
 pub(super) struct Memo {
     origin: [u64; 3],
     /// The remembered rays, and each one's key (its direction, or its place in the sweep).
     rays: Vec<Ray>,
     keys: Vec<u32>,
-    /// The box's first cell, its widths and strides.
+    /// Whether the counts below are those of `rays` (an origin seen once, or whose last sweep
+    /// changed too much to be worth counting, has its rays only).
+    counted: bool,
+    /// The box's first cell, its widths.
     pub(super) lo: [u32; 3],
     pub(super) w: [usize; 3],
     /// Per cell of the box: walks crossing it, and surface rays ending in it.
@@ -34,14 +37,13 @@ pub(super) struct Memo {
     used: u64,
 }
 
-/// The memos of one map, the least recently used forgotten first; origins seen once, waiting
-/// for a second sweep before a memo is made (walking a sweep once costs what counting it does,
-/// but the count cannot be shared between threads).
+/// The memos of one map, the least recently used forgotten first.
 #[derive(Debug, Default)]
 pub(super) struct Memos {
     list: Vec<Memo>,
-    seen: Vec<[u64; 3]>,
     tick: u64,
+    /// Sweeps answered from a memo: brought up to date, or counted afresh.
+    answered: u64,
 }
 
 impl Clone for Memos {
@@ -54,83 +56,119 @@ fn bits(o: [f64; 3]) -> [u64; 3] {
     o.map(f64::to_bits)
 }
 
+fn same(a: &Ray, b: &Ray) -> bool {
+    a.hit == b.hit && a.end.map(f32::to_bits) == b.end.map(f32::to_bits)
+}
+
 impl Memos {
-    /// Origins with a memo.
+    /// Sweeps brought up to date from their origin's memo, and sweeps counted afresh.
     #[cfg(test)]
-    pub(super) fn remembered(&self) -> usize {
-        self.list.len()
+    pub(super) fn answered(&self) -> (u64, usize) {
+        (self.answered, self.list.iter().filter(|m| m.counted).count())
     }
 
-    /// The memo of `sweep`'s origin brought up to `sweep` (its rays walked where they changed),
-    /// or `None` if this origin has no memo and none is made now (`threads > 1` and the origin
-    /// not seen before: the caller walks the sweep on its threads). `lo`/`hi` are the box of the
-    /// cells this sweep can touch.
+    /// The counts of `sweep`'s walks, from the memo of its origin: brought up to `sweep` by
+    /// walking the rays that changed, or counted afresh when the sweep is most like the last one
+    /// from there. `None` when the origin is new, or when most of its rays changed (a noisy
+    /// sensor): the caller walks every ray, on its threads, and the sweep's rays are kept for the
+    /// next one. `lo`/`hi` are the box of the cells this sweep can touch.
     pub(super) fn update(
         &mut self,
         geom: &GridGeometry,
         (sweep, keys): (&Sweep, Option<&[u32]>),
         (lo, hi): ([u32; 3], [u32; 3]),
-        threads: usize,
     ) -> Option<&Memo> {
         let key = bits(sweep.origin);
         self.tick += 1;
-        let found = self.list.iter().position(|m| m.origin == key);
-        let fits = |m: &Memo| (0..3).all(|a| lo[a] >= m.lo[a] && hi[a] < m.lo[a] + m.w[a] as u32);
-        let i = match found {
-            Some(i) if fits(&self.list[i]) => {
-                self.list[i].apply(geom, sweep, keys);
-                i
-            }
-            _ => {
-                if found.is_none() && threads > 1 && !self.seen.contains(&key) {
-                    if self.seen.len() >= 4 * CAPACITY {
-                        self.seen.remove(0);
-                    }
-                    self.seen.push(key);
-                    return None;
-                }
-                self.seen.retain(|s| *s != key);
-                let memo = Memo::new(geom, (sweep, keys), (lo, hi));
-                match found {
-                    Some(i) => self.list[i] = memo,
-                    None if self.list.len() < CAPACITY => self.list.push(memo),
-                    None => {
-                        let oldest = (0..self.list.len()).min_by_key(|&j| self.list[j].used).unwrap_or(0);
-                        self.list[oldest] = memo;
-                    }
-                }
-                found.unwrap_or_else(|| self.list.iter().position(|m| m.origin == key).unwrap_or(0))
-            }
+        let Some(i) = self.list.iter().position(|m| m.origin == key) else {
+            let memo = Memo {
+                origin: key,
+                rays: sweep.rays.clone(),
+                keys: Vec::new(),
+                counted: false,
+                lo: [0; 3],
+                w: [0; 3],
+                cross: Vec::new(),
+                ends: Vec::new(),
+                counts: [0; 3],
+                used: self.tick,
+            };
+            let i = if self.list.len() < CAPACITY {
+                self.list.push(memo);
+                self.list.len() - 1
+            } else {
+                let oldest = (0..self.list.len()).min_by_key(|&j| self.list[j].used).unwrap_or(0);
+                self.list[oldest] = memo;
+                oldest
+            };
+            self.list[i].set_keys(keys, sweep.rays.len());
+            return None;
         };
-        self.list[i].used = self.tick;
-        Some(&self.list[i])
+        let m = &mut self.list[i];
+        m.used = self.tick;
+        let shared = m.shared(sweep, keys);
+        // Taking out and putting in the rays not shared walks no more rays than the new sweep has.
+        let worth = m.rays.len() + sweep.rays.len() - 2 * shared <= sweep.rays.len();
+        let fits = (0..3).all(|a| lo[a] >= m.lo[a] && hi[a] < m.lo[a] + m.w[a] as u32);
+        if worth && m.counted && fits {
+            m.apply(geom, sweep, keys);
+            self.answered += 1;
+        } else if worth {
+            m.recount(geom, (sweep, keys), (lo, hi));
+        } else {
+            m.counted = false;
+            m.rays.clone_from(&sweep.rays);
+            m.set_keys(keys, sweep.rays.len());
+            return None;
+        }
+        let m = &self.list[i];
+        Some(m)
     }
 }
 
 impl Memo {
-    fn new(geom: &GridGeometry, (sweep, keys): (&Sweep, Option<&[u32]>), (lo, hi): ([u32; 3], [u32; 3])) -> Memo {
+    /// Counts `sweep`'s walks afresh, over the box `lo`..`hi` grown by a margin.
+    fn recount(
+        &mut self,
+        geom: &GridGeometry,
+        (sweep, keys): (&Sweep, Option<&[u32]>),
+        (lo, hi): ([u32; 3], [u32; 3]),
+    ) {
         let lo = lo.map(|v| v.saturating_sub(MARGIN));
         let hi = [0, 1, 2].map(|a| (hi[a] + MARGIN).min(geom.dims[a] - 1));
-        let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
-        let n = w[0] * w[1] * w[2];
-        let mut m = Memo {
-            origin: bits(sweep.origin),
-            rays: Vec::new(),
-            keys: Vec::new(),
-            lo,
-            w,
-            cross: vec![0; n],
-            ends: vec![0; n],
-            counts: [0; 3],
-            used: 0,
-        };
+        self.lo = lo;
+        self.w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
+        let n = self.w[0] * self.w[1] * self.w[2];
+        for v in [&mut self.cross, &mut self.ends] {
+            v.clear();
+            v.resize(n, 0);
+        }
+        self.counts = [0; 3];
         let walker = Walker::new(geom, sweep.origin);
         for ray in &sweep.rays {
-            m.walk(&walker, ray, true);
+            self.walk(&walker, ray, true);
         }
-        m.rays.clone_from(&sweep.rays);
-        m.set_keys(keys, sweep.rays.len());
-        m
+        self.counted = true;
+        self.rays.clone_from(&sweep.rays);
+        self.set_keys(keys, sweep.rays.len());
+    }
+
+    /// Rays of `sweep` the same (by key and bits) as the remembered ones.
+    fn shared(&self, sweep: &Sweep, keys: Option<&[u32]>) -> usize {
+        let (old, new) = (&self.rays, &sweep.rays);
+        let key = |j: usize| keys.map_or(j as u32, |k| k[j]);
+        let (mut i, mut j, mut n) = (0, 0, 0);
+        while i < old.len() && j < new.len() {
+            match self.keys[i].cmp(&key(j)) {
+                std::cmp::Ordering::Equal => {
+                    n += usize::from(same(&old[i], &new[j]));
+                    (i, j) = (i + 1, j + 1);
+                }
+                std::cmp::Ordering::Less => i += 1,
+                std::cmp::Ordering::Greater => j += 1,
+            }
+        }
+        n
     }
 
     fn set_keys(&mut self, keys: Option<&[u32]>, n: usize) {
@@ -148,8 +186,22 @@ impl Memo {
     fn apply(&mut self, geom: &GridGeometry, sweep: &Sweep, keys: Option<&[u32]>) {
         let walker = Walker::new(geom, sweep.origin);
         let (old, old_keys) = (std::mem::take(&mut self.rays), std::mem::take(&mut self.keys));
-        let new = &sweep.rays;
-        let key = |j: usize| keys.map_or(j as u32, |k| k[j]);
+        self.merge(&walker, (&old, &old_keys), &sweep.rays, |j| keys.map_or(j as u32, |k| k[j]));
+        self.rays = old;
+        self.rays.clone_from(&sweep.rays);
+        self.keys = old_keys;
+        self.set_keys(keys, sweep.rays.len());
+    }
+
+    /// Takes out the walks of the `old` rays not in `new` (by key, and by bits) and puts in
+    /// those of the `new` rays not in `old`.
+    fn merge(
+        &mut self,
+        walker: &Walker<'_>,
+        (old, old_keys): (&[Ray], &[u32]),
+        new: &[Ray],
+        key: impl Fn(usize) -> u32,
+    ) {
         let same = |a: &Ray, b: &Ray| a.hit == b.hit && a.end.map(f32::to_bits) == b.end.map(f32::to_bits);
         let (mut i, mut j) = (0, 0);
         while i < old.len() || j < new.len() {
@@ -157,29 +209,25 @@ impl Memo {
             match (ko, kn) {
                 (Some(a), Some(b)) if a == b => {
                     if !same(&old[i], &new[j]) {
-                        self.walk(&walker, &old[i], false);
-                        self.walk(&walker, &new[j], true);
+                        self.walk(walker, &old[i], false);
+                        self.walk(walker, &new[j], true);
                     }
                     (i, j) = (i + 1, j + 1);
                 }
                 (Some(a), Some(b)) if a < b => {
-                    self.walk(&walker, &old[i], false);
+                    self.walk(walker, &old[i], false);
                     i += 1;
                 }
                 (Some(_), None) => {
-                    self.walk(&walker, &old[i], false);
+                    self.walk(walker, &old[i], false);
                     i += 1;
                 }
                 _ => {
-                    self.walk(&walker, &new[j], true);
+                    self.walk(walker, &new[j], true);
                     j += 1;
                 }
             }
         }
-        self.rays = old;
-        self.rays.clone_from(new);
-        self.keys = old_keys;
-        self.set_keys(keys, new.len());
     }
 
     /// Adds (`add`) or takes out one ray's walk.

@@ -297,10 +297,14 @@ fn the_belief_of_a_sweeps_cells_is_the_whole_maps() {
 #[test]
 fn remembered_origins_change_nothing() {
     let cfg = crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() };
-    let mut sweeps = demo_sweeps(2, 120, 40);
+    let mut sweeps = demo_sweeps(3, 120, 40);
     // Rays that change between visits of a stop: some dropped, some beyond the grid, some
     // shortened to free rays.
     for (k, s) in sweeps.iter_mut().enumerate() {
+        // Now and then every ray changes (a noisy sensor): the memo counts afresh.
+        if k % 5 == 4 {
+            s.rays.iter_mut().for_each(|r| r.end[2] += 0.013);
+        }
         for (j, r) in s.rays.iter_mut().enumerate() {
             match (j + 7 * k) % 97 {
                 0 => r.end[0] = f32::NAN,
@@ -338,7 +342,8 @@ fn remembered_origins_change_nothing() {
             assert_eq!(sa, sb, "sweep {k}");
             assert!(a == b, "sweep {k}: the cells seen differ");
         }
-        assert!(m.memos.remembered() >= 3, "the stops were remembered");
+        let (answered, counted) = m.memos.answered();
+        assert!(answered >= 4 && counted >= 1, "{answered} sweeps brought up to date, {counted} origins counted");
         assert_eq!(crate::map::store::to_bytes(&m), crate::map::store::to_bytes(&reference));
     }
 }
