@@ -129,17 +129,6 @@ pub fn dynamic_cells(world: &World, activity: &Activity, geom: &GridGeometry, sl
 /// A set of cells, a bit each (`u64` words, cell i at bit i % 64 of word i / 64).
 pub type CellBits = Vec<u64>;
 
-fn bits_where(n: usize, f: impl Fn(usize) -> bool) -> CellBits {
-    let mut bits = vec![0u64; n.div_ceil(64)];
-    for (w, word) in bits.iter_mut().enumerate() {
-        let base = w * 64;
-        for b in 0..64.min(n - base) {
-            *word |= u64::from(f(base + b)) << b;
-        }
-    }
-    bits
-}
-
 /// What a strategy's map says at one slot, for scoring: the cells it predicts occupied
 /// (p > 0.5) and the cells it had observed before the slot.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -148,20 +137,23 @@ pub struct SlotBits {
     pub observed: CellBits,
 }
 
+/// The bits of `f` over `v`, 64 values a word (written over whole chunks, so that the compiler
+/// can compare many values at once).
+fn bits_of<T: Copy>(v: &[T], f: impl Fn(T) -> bool) -> CellBits {
+    v.chunks(64).map(|c| c.iter().enumerate().fold(0u64, |w, (b, &x)| w | (u64::from(f(x)) << b))).collect()
+}
+
 impl SlotBits {
     /// `p` the probabilities the strategy plans on; a cell counts as observed at slot `slot`'s
     /// measurement when it was first observed in an earlier slot (`first_seen`).
     pub fn of(p: &[f32], first_seen: &[u32], slot: u32) -> Self {
-        SlotBits {
-            occupied: bits_where(p.len(), |i| p[i] > 0.5),
-            observed: bits_where(p.len(), |i| first_seen[i] < slot),
-        }
+        SlotBits { occupied: bits_of(p, |x| x > 0.5), observed: bits_of(&first_seen[..p.len()], |x| x < slot) }
     }
 }
 
 /// The dynamic cells of [`dynamic_cells`] as bits.
 pub fn as_bits(cells: &[bool]) -> CellBits {
-    bits_where(cells.len(), |i| cells[i])
+    bits_of(cells, |x| x)
 }
 
 /// Scores every map of `maps` at the slot of `time` against the visible truth `visible`, on the
@@ -212,7 +204,7 @@ impl SlotMaps {
     /// Records the map at a slot: `p` the probabilities the strategy plans on.
     pub fn push(&mut self, t: SimTime, p: &[f32]) {
         self.times.push(t);
-        self.occupied.push(bits_where(p.len(), |i| p[i] > 0.5));
+        self.occupied.push(bits_of(p, |x| x > 0.5));
     }
 }
 
@@ -268,10 +260,7 @@ pub fn score_slots(
         let s = k as u32;
         let bits: Vec<SlotBits> = maps
             .iter()
-            .map(|m| SlotBits {
-                occupied: m.occupied[k].clone(),
-                observed: bits_where(m.first_seen.len(), |i| m.first_seen[i] < s),
-            })
+            .map(|m| SlotBits { occupied: m.occupied[k].clone(), observed: bits_of(&m.first_seen, |x| x < s) })
             .collect();
         let scores = score_slot(t, &cache.visible, &dynamic, &bits.iter().collect::<Vec<_>>());
         for (o, sc) in out.iter_mut().zip(scores) {
@@ -712,6 +701,20 @@ impl Aim {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cell_bits_are_the_cells_in_order() {
+        // A partial last word, values on both sides of the threshold, NaN among them.
+        let p: Vec<f32> =
+            (0..1000u32).map(|i| if i % 89 == 0 { f32::NAN } else { (i * 37 % 101) as f32 / 100.0 }).collect();
+        let bits = SlotBits::of(&p, &(0..1000).collect::<Vec<u32>>(), 500).occupied;
+        assert_eq!(bits.len(), 16);
+        for (i, &x) in p.iter().enumerate() {
+            assert_eq!(bits[i / 64] >> (i % 64) & 1 == 1, x > 0.5, "cell {i}");
+        }
+        let seen = SlotBits::of(&p, &(0..1000).collect::<Vec<u32>>(), 500).observed;
+        assert!((0..1000).all(|i| (seen[i / 64] >> (i % 64) & 1 == 1) == (i < 500)));
+    }
 
     #[test]
     fn the_census_remembers_each_goals_directions_exactly() {
