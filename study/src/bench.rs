@@ -26,6 +26,7 @@ pub struct Figures {
     pub integrate_naive_ms: f64,
     pub integrate_1thread_ms: f64,
     pub integrate_all_mixed_ms: f64,
+    pub integrate_again_ms: f64,
     pub integrate_threads: usize,
     pub integrate_rays: usize,
     pub gain_ms: f64,
@@ -150,6 +151,7 @@ pub fn run(runs: usize) -> Figures {
         integrate_naive_ms: m.integrate_naive_ms,
         integrate_1thread_ms: m.integrate_1thread_ms,
         integrate_all_mixed_ms: m.integrate_all_mixed_ms,
+        integrate_again_ms: m.integrate_again_ms,
         integrate_threads: m.integrate_threads,
         integrate_rays: m.integrate_rays,
         gain_ms: m.gain_ms,
@@ -179,6 +181,7 @@ struct MapPart {
     integrate_naive_ms: f64,
     integrate_1thread_ms: f64,
     integrate_all_mixed_ms: f64,
+    integrate_again_ms: f64,
     integrate_threads: usize,
     integrate_rays: usize,
     gain_ms: f64,
@@ -284,23 +287,32 @@ fn map_part(runs: usize) -> MapPart {
     let origin = [7.0, 6.0, fov.height];
     let sweep = scene.sweep(origin, SimTime::from_hours(10), &fov, &dirs);
     // The sweep is taken again at another hour each run (the clock is all that changes, so
-    // nothing but `integrate` is timed).
+    // nothing but `integrate` is timed), the map's memory of earlier sweeps forgotten before
+    // each, so that every ray is walked.
     let mut worst = full.clone();
     let mut s = sweep.clone();
     let integrate_all_mixed_ms = time_ms(runs, |i| {
         s.time = SimTime::from_hours(10 + i as i64);
+        worst.forget_sweeps();
         std::hint::black_box(worst.integrate(&s).unwrap());
     });
     drop(worst);
     let mut m = learned.clone();
     let integrate_ms = time_ms(runs, |i| {
         s.time = SimTime::from_hours(10 + i as i64);
+        m.forget_sweeps();
+        std::hint::black_box(m.integrate(&s).unwrap());
+    });
+    // The same rays again from their origin, remembered: only the cells' updates.
+    let integrate_again_ms = time_ms(runs, |i| {
+        s.time = SimTime::from_hours(50 + i as i64);
         std::hint::black_box(m.integrate(&s).unwrap());
     });
     let integrate_threads = twin::host::worker_threads();
     m.set_threads(1);
     let integrate_1thread_ms = time_ms(runs, |i| {
         s.time = SimTime::from_hours(100 + i as i64);
+        m.forget_sweeps();
         std::hint::black_box(m.integrate(&s).unwrap());
     });
     let integrate_naive_ms = time_ms(runs.min(5), |i| {
@@ -339,6 +351,7 @@ fn map_part(runs: usize) -> MapPart {
         integrate_naive_ms,
         integrate_1thread_ms,
         integrate_all_mixed_ms,
+        integrate_again_ms,
         integrate_threads,
         integrate_rays: sweep.rays.len(),
         gain_ms,
@@ -528,18 +541,14 @@ pub fn table(f: &Figures) -> String {
         f.integrate_naive_ms,
         ratio(f.integrate_ms, f.integrate_naive_ms)
     ));
-    line(format!(
-        "| integrate, the same on one thread (ms) | {:.3} | {:.3} | {:.1}× | |",
-        f.integrate_1thread_ms,
-        f.integrate_naive_ms,
-        ratio(f.integrate_1thread_ms, f.integrate_naive_ms)
-    ));
-    line(format!(
-        "| integrate, the same into a map of cells all seen in both states (ms) | {:.3} | {:.3} | {:.1}× | |",
-        f.integrate_all_mixed_ms,
-        f.integrate_naive_ms,
-        ratio(f.integrate_all_mixed_ms, f.integrate_naive_ms)
-    ));
+    for (what, ms) in [
+        ("the same on one thread", f.integrate_1thread_ms),
+        ("the same into a map of cells all seen in both states", f.integrate_all_mixed_ms),
+        ("the same rays again from their origin, remembered (only the cells' updates)", f.integrate_again_ms),
+    ] {
+        let (naive, r) = (f.integrate_naive_ms, ratio(ms, f.integrate_naive_ms));
+        line(format!("| integrate, {what} (ms) | {ms:.3} | {naive:.3} | {r:.1}× | |"));
+    }
     line(format!(
         "| gain, one location ({} tree nodes; baseline {} rays) (ms) | {:.4} | {:.3} | {:.1}× | ≤ 0.3 |",
         f.gain_tree_nodes,

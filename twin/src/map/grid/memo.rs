@@ -121,8 +121,7 @@ impl Memos {
             m.set_keys(keys, sweep.rays.len());
             return None;
         }
-        let m = &self.list[i];
-        Some(m)
+        Some(&self.list[i])
     }
 }
 

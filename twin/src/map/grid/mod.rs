@@ -294,6 +294,12 @@ impl Map4D {
         self.records.histories()
     }
 
+    /// Forgets the sweeps remembered per origin (`memo`): the next sweep from any origin walks
+    /// every ray (the same result; for timing the walks).
+    pub fn forget_sweeps(&mut self) {
+        self.memos = memo::Memos::default();
+    }
+
     /// Sets the number of threads that walk a sweep's rays (at least 1). The map's state after an
     /// integration does not depend on it.
     pub fn set_threads(&mut self, n: usize) {
