@@ -177,15 +177,22 @@ impl ScoredMap {
 
     /// With `score`, scores the map on `sweep` (see [`Score`]); then folds the sweep in.
     pub fn integrate(&mut self, sweep: &Sweep, score: bool) -> Result<(), MapError> {
+        let keys: Vec<u32> = (0..sweep.rays.len() as u32).collect();
+        self.integrate_keyed(sweep, &keys, score)
+    }
+
+    /// Like `integrate`, with each ray's direction (`SweepDecoder::keys`): the same map, and a
+    /// sweep from an origin swept from before walks only its changed rays.
+    pub fn integrate_keyed(&mut self, sweep: &Sweep, keys: &[u32], score: bool) -> Result<(), MapError> {
         if !score {
-            self.map.integrate(sweep)?;
+            self.map.integrate_with_keys(sweep, keys, |_, _| {})?;
             return Ok(());
         }
         self.map.predict(sweep.time, &mut self.pred)?;
         self.map.states(&mut self.states)?;
         let (pred, states) = (&self.pred, &self.states);
         let mut s = Score::default();
-        self.map.integrate_with(sweep, |i, occupied| {
+        self.map.integrate_with_keys(sweep, keys, |i, occupied| {
             if states[i] != CellState::Unknown {
                 s.observe(pred[i] as f64, occupied);
             }
@@ -262,10 +269,11 @@ pub fn replay_entries<E: std::borrow::Borrow<Entry>>(
                     robots.insert(robot.clone(), RobotReplay { sweeps: 0, recorded, other: alt });
                 }
                 let r = robots.get_mut(&robot).expect("just inserted");
-                let sweep = Sweep { time: sweep.time, origin: sweep.origin, rays: decoder.rays(sweep) };
-                r.recorded.integrate(&sweep, score).map_err(|e| map_err(topic, e))?;
+                let (rays, keys) = decoder.rays_keyed(sweep);
+                let sweep = Sweep { time: sweep.time, origin: sweep.origin, rays };
+                r.recorded.integrate_keyed(&sweep, &keys, score).map_err(|e| map_err(topic, e))?;
                 if let Some(alt) = &mut r.other {
-                    alt.integrate(&sweep, score).map_err(|e| map_err(topic, e))?;
+                    alt.integrate_keyed(&sweep, &keys, score).map_err(|e| map_err(topic, e))?;
                 }
                 r.sweeps += 1;
             }

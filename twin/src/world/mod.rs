@@ -614,6 +614,14 @@ impl SweepDecoder {
         });
         rays_from_ranges(sweep.origin, dirs, &sweep.ranges, sweep.range, self.fov.carve_no_return)
     }
+
+    /// The rays of `sweep` ([`Self::rays`]) and the direction of each ([`ray_keys`]).
+    pub fn rays_keyed(&mut self, sweep: &events::SweepData) -> (Vec<Ray>, Vec<u32>) {
+        let rays = self.rays(sweep);
+        let key = (sweep.pan, sweep.tilt, sweep.tilt_min_deg.to_bits(), sweep.tilt_max_deg.to_bits());
+        let n = self.dirs.get(&key).map_or(0, Vec::len).min(sweep.ranges.len());
+        (rays, ray_keys(&sweep.ranges[..n], self.fov.carve_no_return))
+    }
 }
 
 #[cfg(test)]

@@ -28,6 +28,29 @@ impl Map4D {
         self.integrate_inner(sweep, None, None, |i, occupied, _| seen(i, occupied))
     }
 
+    /// Like `integrate_with`, with `keys[i]` the direction ray `i` was cast along (see
+    /// `integrate_keyed`: the keys change no result, only the work).
+    pub fn integrate_with_keys(
+        &mut self,
+        sweep: &Sweep,
+        keys: &[u32],
+        mut seen: impl FnMut(usize, bool),
+    ) -> Result<IntegrateStats, MapError> {
+        Self::check_keys(sweep, keys)?;
+        self.integrate_inner(sweep, Some(keys), None, |i, occupied, _| seen(i, occupied))
+    }
+
+    /// `keys` must give one key per ray.
+    fn check_keys(sweep: &Sweep, keys: &[u32]) -> Result<(), MapError> {
+        if keys.len() == sweep.rays.len() {
+            return Ok(());
+        }
+        Err(MapError::BadSweep {
+            time: sweep.time,
+            reason: format!("{} keys for {} rays", keys.len(), sweep.rays.len()),
+        })
+    }
+
     /// Like `integrate_with`, giving `seen` also the cell's belief before the sweep: its value
     /// in `predict(sweep.time)` ([`Belief::Predicted`]) or in `observed` ([`Belief::Observed`]),
     /// the same bits, computed for the cells the sweep observes only.
@@ -51,12 +74,7 @@ impl Map4D {
         belief: Belief,
         seen: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
-        if keys.len() != sweep.rays.len() {
-            return Err(MapError::BadSweep {
-                time: sweep.time,
-                reason: format!("{} keys for {} rays", keys.len(), sweep.rays.len()),
-            });
-        }
+        Self::check_keys(sweep, keys)?;
         self.integrate_inner(sweep, Some(keys), Some(belief), seen)
     }
 
