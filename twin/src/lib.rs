@@ -21,6 +21,7 @@ pub mod host;
 pub mod inputs;
 pub mod kernel;
 pub mod keys;
+pub mod lru;
 pub mod map;
 pub mod replay;
 pub mod robot;

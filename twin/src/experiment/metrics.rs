@@ -663,14 +663,7 @@ impl Aims {
             let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
             let n = w[0] * w[1] * w[2];
             let aim = Aim { key, lo, w, k: vec![u32::MAX; n], dist: vec![0.0; n], used: 0 };
-            if self.list.len() < AIMS {
-                self.list.push(aim);
-                self.list.len() - 1
-            } else {
-                let oldest = (0..self.list.len()).min_by_key(|&j| self.list[j].used).unwrap_or(0);
-                self.list[oldest] = aim;
-                oldest
-            }
+            crate::lru::put(&mut self.list, AIMS, aim, |a| a.used)
         };
         self.list[i].used = self.tick;
         &mut self.list[i]

@@ -84,11 +84,7 @@ impl SensorMemo {
         let Some(i) = self.list.iter().position(|e| e.key == key) else {
             let ranges = sensor.ranges(scene, position, dirs, rng, threads);
             let entry = Entry { key, boxes: sorted(&scene.boxes), ranges: ranges.clone(), used: self.tick };
-            if self.list.len() < CAPACITY {
-                self.list.push(entry);
-            } else if let Some(old) = self.list.iter_mut().min_by_key(|e| e.used) {
-                *old = entry;
-            }
+            crate::lru::put(&mut self.list, CAPACITY, entry, |e| e.used);
             return ranges;
         };
         // What `ranges` draws from the robot's stream: one seed per sweep.

@@ -93,14 +93,7 @@ impl Memos {
                 counts: [0; 3],
                 used: self.tick,
             };
-            let i = if self.list.len() < CAPACITY {
-                self.list.push(memo);
-                self.list.len() - 1
-            } else {
-                let oldest = (0..self.list.len()).min_by_key(|&j| self.list[j].used).unwrap_or(0);
-                self.list[oldest] = memo;
-                oldest
-            };
+            let i = crate::lru::put(&mut self.list, CAPACITY, memo, |m| m.used);
             self.list[i].set_keys(keys, sweep.rays.len());
             return None;
         };
