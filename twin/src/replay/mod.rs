@@ -12,6 +12,7 @@
 pub mod ros2;
 
 use crate::experiment::Config;
+use crate::map::grid::Forecast;
 use crate::map::{fremen, CellState, FieldOfView, Map4D, MapConfig, MapError, Sweep};
 use events::mcap_log::{Entry, Log};
 use events::Event;
@@ -162,7 +163,8 @@ impl Score {
 /// A map being replayed, with its scores per day (when scored).
 pub struct ScoredMap {
     pub map: Map4D,
-    pred: Vec<f32>,
+    /// The prediction before the last sweep scored, kept (only blocks that can differ remade).
+    pred: Forecast,
     states: Vec<CellState>,
     /// Per day (0 the first).
     pub days: BTreeMap<i64, Score>,
@@ -172,7 +174,12 @@ impl ScoredMap {
     pub fn new(cfg: &MapConfig) -> Result<Self, MapError> {
         let map = cfg.build()?;
         let n = map.geometry().len();
-        Ok(ScoredMap { map, pred: vec![0.5; n], states: vec![CellState::Unknown; n], days: BTreeMap::new() })
+        Ok(ScoredMap {
+            map,
+            pred: Forecast::from_values(vec![0.5; n]),
+            states: vec![CellState::Unknown; n],
+            days: BTreeMap::new(),
+        })
     }
 
     /// With `score`, scores the map on `sweep` (see [`Score`]); then folds the sweep in.
@@ -188,9 +195,9 @@ impl ScoredMap {
             self.map.integrate_with_keys(sweep, keys, |_, _| {})?;
             return Ok(());
         }
-        self.map.predict(sweep.time, &mut self.pred)?;
+        self.map.predict_again(sweep.time, &mut self.pred)?;
         self.map.states(&mut self.states)?;
-        let (pred, states) = (&self.pred, &self.states);
+        let (pred, states) = (self.pred.values(), &self.states);
         let mut s = Score::default();
         self.map.integrate_with_keys(sweep, keys, |i, occupied| {
             if states[i] != CellState::Unknown {

@@ -11,7 +11,7 @@ use crate::explore::{
     Visibility,
 };
 use crate::kernel::{SimTime, Stream};
-use crate::map::grid::Belief;
+use crate::map::grid::{Belief, Forecast};
 use crate::map::{InfoMap, IntegrateStats, Map4D, MapError, RayTree, Sweep};
 use crate::robot::nav::{NavMap, Path};
 use crate::robot::{Battery, RobotConfig};
@@ -59,8 +59,9 @@ pub struct Robot {
     /// Its dock.
     home: [f64; 2],
     tree: RayTree,
-    /// The belief it plans on, for the time last asked (ST: predicted; SO: last observed).
-    pub(super) pred: Vec<f32>,
+    /// The belief it plans on, for the time last asked (ST: predicted; SO: last observed), kept
+    /// so that a new one remakes only the blocks that can differ.
+    pub(super) pred: Forecast,
     /// The last plan's information map.
     pub(super) info: InfoMap,
     /// The last plan's gains: a cache (the gains of candidates with no change within the
@@ -115,7 +116,7 @@ impl Robot {
             pos: home,
             home,
             tree,
-            pred: vec![0.0; n],
+            pred: Forecast::from_values(vec![0.0; n]),
             info: InfoMap::default(),
             last_gains: LastGains::default(),
             vis: Visibility::new(n),
@@ -129,7 +130,7 @@ impl Robot {
 
     /// The belief last made (for the time last asked).
     pub fn belief(&self) -> &[f32] {
-        &self.pred
+        self.pred.values()
     }
 
     pub fn tree(&self) -> &RayTree {
@@ -156,8 +157,8 @@ impl Robot {
     /// Its belief for `t`: the map predicted for `t` (ST) or last observed (SO).
     pub(crate) fn believe(&mut self, t: SimTime) -> Result<(), MapError> {
         match self.strategy {
-            Strategy::St => self.map.predict(t, &mut self.pred),
-            Strategy::So => self.map.observed(&mut self.pred),
+            Strategy::St => self.map.predict_again(t, &mut self.pred),
+            Strategy::So => self.map.observed_again(&mut self.pred),
         }
     }
 
@@ -172,7 +173,7 @@ impl Robot {
         };
         let planner = Planner { tree: &self.tree, height: fov.height, config: self.planner.clone(), weights };
         let (plan, cells, e) = planner.plan_on_reusing(
-            &self.pred,
+            self.pred.values(),
             fov.occupied_threshold,
             &mut self.info,
             &self.reach,

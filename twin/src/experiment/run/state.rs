@@ -9,6 +9,7 @@ use crate::experiment::metrics::{Bookkeeping, TourSnapshot, TruthCache};
 use crate::experiment::records::{Record, Summary, TourRecord};
 use crate::explore::{Executioner, ReachabilityMap, Scheduler, Visibility};
 use crate::kernel::{EventQueue, SimTime, Stream};
+use crate::map::grid::Forecast;
 use crate::map::{CellState, InfoMap, Map4D, Sweep};
 use crate::robot::Battery;
 use serde::{Deserialize, Serialize};
@@ -97,7 +98,7 @@ impl Run<'_> {
             battery: &robot.battery,
             pos: robot.pos,
             reach: &robot.reach,
-            pred: &robot.pred,
+            pred: robot.pred.values(),
             info: &robot.info,
             sensor_rng: &robot.eye.noise,
             pending_sweep: &self.pending_sweep,
@@ -138,7 +139,7 @@ impl Run<'_> {
         robot.battery = s.battery;
         robot.pos = s.pos;
         robot.reach = s.reach;
-        robot.pred = s.pred;
+        robot.pred = Forecast::from_values(s.pred);
         robot.info = s.info;
         robot.eye.noise = s.sensor_rng;
         self.pending_sweep = s.pending_sweep;

@@ -240,6 +240,7 @@ impl Map4D {
         // The belief's cos and sin at the sweep's time, as `predict` makes them.
         let cs = (belief == Some(Belief::Predicted)).then(|| self.cos_sin(sweep.time));
         self.records.begin_sweep();
+        self.stamp += 1;
         let mut scratch = CellScratch::new(k, self.threshold);
         for r in 0..w[1] * w[2] {
             let (y, z) = (lo[1] + (r % w[1]) as u32, lo[2] + (r / w[1]) as u32);
@@ -272,6 +273,7 @@ impl Map4D {
         }
         let bi = self.block_of[b] as usize;
         let block = &mut self.blocks[bi].1;
+        block.changed = self.stamp;
         let slot = block.slot[l];
         let old_state = block.state[l];
         if slot == NONE {

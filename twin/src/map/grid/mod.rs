@@ -39,6 +39,7 @@ mod tests;
 
 pub use inspect::{Candidate, CellReport};
 pub use integrate::Belief;
+pub use predict::Forecast;
 pub use restore::{Restorer, SavedBlock};
 
 /// The last state a cell was observed in.
@@ -71,6 +72,10 @@ struct Block {
     /// `None` while every cell of the block is uniform (or unknown): then a cell predicts its
     /// last state, which is what its record would say (α0 = 0 or 1, no components).
     pred: Option<Box<Pred>>,
+    /// The map's `stamp` when a cell of the block last changed (a kept [`Forecast`] remakes the
+    /// blocks changed since it was made).
+    #[serde(skip)]
+    changed: u64,
 }
 
 /// The prediction records of a block's cells: α0 and the `order` chosen components.
@@ -90,7 +95,7 @@ const P_OF_STATE: [f32; 3] = [0.5, P_MIN as f32, P_MAX as f32];
 
 impl Block {
     fn new() -> Self {
-        Block { slot: vec![NONE; BLOCK_CELLS].into(), state: vec![0; BLOCK_CELLS].into(), pred: None }
+        Block { slot: vec![NONE; BLOCK_CELLS].into(), state: vec![0; BLOCK_CELLS].into(), pred: None, changed: 0 }
     }
 
     /// The prediction records, made (from the cells' states) the first time they are needed.
@@ -186,6 +191,12 @@ pub struct Map4D {
     /// Σ over observed cells of a hash of (position, state, record), kept up to date by every
     /// update: the map's digest in O(1), whatever the layout in memory.
     content: u64,
+    /// Which map this is for a kept [`Forecast`] (no other map, clone or restored map has it),
+    /// and the number of sweeps folded in since (each block keeps the one that last changed it).
+    #[serde(skip)]
+    lineage: predict::Lineage,
+    #[serde(skip)]
+    stamp: u64,
 }
 impl Map4D {
     /// An empty map (every cell unknown) over `geom`, with these candidate periods and order.
@@ -217,6 +228,8 @@ impl Map4D {
             components: Components::Plain,
             threshold: 0.0,
             content: 0,
+            lineage: predict::Lineage::default(),
+            stamp: 0,
         })
     }
 
@@ -235,6 +248,7 @@ impl Map4D {
         }
         self.components = c;
         self.threshold = c.threshold(self.periods.len());
+        self.lineage = predict::Lineage::default();
         let k = self.periods.len();
         let mut sc = CellScratch::new(k, self.threshold);
         for (_, block) in &mut self.blocks {
@@ -355,7 +369,16 @@ impl Map4D {
 
     /// Calls `f(block, x0, y0, z0, l0, width, out_row_start)` for every row of 8 cells (fewer at
     /// the grid's edge) of every block, allocated or not.
-    fn for_each_row(&self, mut f: impl FnMut(Option<&Block>, usize, usize, usize)) {
+    fn for_each_row(&self, f: impl FnMut(Option<&Block>, usize, usize, usize)) {
+        self.for_each_row_of(|_, _| true, f);
+    }
+
+    /// [`Self::for_each_row`] for the blocks `b` (table index) for which `keep(b, block)`.
+    fn for_each_row_of(
+        &self,
+        mut keep: impl FnMut(usize, Option<&Block>) -> bool,
+        mut f: impl FnMut(Option<&Block>, usize, usize, usize),
+    ) {
         let [nx, ny, nz] = self.geom.dims.map(|d| d as usize);
         let [bx, by, bz] = self.geom.blocks();
         for kb in 0..bz {
@@ -366,6 +389,9 @@ impl Map4D {
                         NONE => None,
                         i => Some(&self.blocks[i as usize].1),
                     };
+                    if !keep(b, block) {
+                        continue;
+                    }
                     let x0 = ib * BLOCK;
                     let w = BLOCK.min(nx - x0);
                     for dz in 0..BLOCK.min(nz - kb * BLOCK) {
@@ -384,17 +410,7 @@ impl Map4D {
     /// observed 0.5.
     pub fn observed(&self, out: &mut [f32]) -> Result<(), MapError> {
         self.check_len(out.len())?;
-        self.for_each_row(|block, l0, start, w| {
-            let row = &mut out[start..start + w];
-            match block {
-                None => row.fill(0.5),
-                Some(b) => {
-                    for (dx, o) in row.iter_mut().enumerate() {
-                        *o = P_OF_STATE[b.state[l0 + dx] as usize];
-                    }
-                }
-            }
-        });
+        self.observed_rows(out, |_, _| true);
         Ok(())
     }
 

@@ -1,35 +1,84 @@
 //! Predicting the whole grid at a time: cos and sin of each candidate period once, then the
-//! prediction records of every block streamed row by row (specialised for orders 0 to 4).
+//! prediction records of every block streamed row by row (specialised for orders 0 to 4). A
+//! [`Forecast`] kept between calls remakes only the blocks that can differ: those changed since
+//! (a sweep folded in) and those with a periodic cell; every other block's values are the same
+//! bits whatever the time.
 
-use super::{Map4D, Pred, NONE, P_OF_STATE};
+use super::{Block, Map4D, Pred, NONE, P_OF_STATE};
 use crate::kernel::SimTime;
 use crate::map::fremen::{P_MAX, P_MIN};
 use crate::map::geometry::BLOCK_CELLS;
 use crate::map::MapError;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 impl Map4D {
     /// Predicts the occupancy probability of every cell at time `t` into `out` (linear order,
     /// length `geometry().len()`): the ST map. Never-observed cells are 0.5.
     pub fn predict(&self, t: SimTime, out: &mut [f32]) -> Result<(), MapError> {
         self.check_len(out.len())?;
-        let cs = self.cos_sin(t);
-        let (cos_t, sin_t) = cs.split_at(self.periods.len());
-        match self.order {
-            0 => self.predict_with::<0>(out, cos_t, sin_t),
-            1 => self.predict_with::<1>(out, cos_t, sin_t),
-            2 => self.predict_with::<2>(out, cos_t, sin_t),
-            3 => self.predict_with::<3>(out, cos_t, sin_t),
-            4 => self.predict_with::<4>(out, cos_t, sin_t),
-            _ => self.predict_with::<ANY_ORDER>(out, cos_t, sin_t),
-        }
+        self.predict_rows(t, out, |_, _| true);
         Ok(())
     }
 
-    /// The prediction of every row at order `N` (a constant, so that the components' loop is
-    /// unrolled for orders 0 to 4), or at the map's order when `N` is [`ANY_ORDER`]: one body.
-    fn predict_with<const N: usize>(&self, out: &mut [f32], cos_t: &[f32], sin_t: &[f32]) {
+    /// [`Self::predict`] into a kept forecast: the same values, remaking only the blocks that
+    /// can differ from the forecast's last values (all of them the first time, or after it was
+    /// made by another map or as [`Self::observed_again`]).
+    pub fn predict_again(&self, t: SimTime, f: &mut Forecast) -> Result<(), MapError> {
+        self.check_len(f.values.len())?;
+        let (made, order) = (f.made(self, true), self.order);
+        let Forecast { values, moving, remade, .. } = f;
+        *remade = 0;
+        self.predict_rows(t, values, |b, block| {
+            let redo = made.is_none_or(|stamp| moving[b] || block.is_some_and(|bl| bl.changed > stamp));
+            if redo {
+                moving[b] = block.is_some_and(|bl| bl.moves(order));
+                *remade += 1;
+            }
+            redo
+        });
+        Ok(())
+    }
+
+    /// [`Self::observed`] into a kept forecast: the same values, remaking only the blocks
+    /// changed since it was last made so.
+    pub fn observed_again(&self, f: &mut Forecast) -> Result<(), MapError> {
+        self.check_len(f.values.len())?;
+        let made = f.made(self, false);
+        let Forecast { values, remade, .. } = f;
+        *remade = 0;
+        self.observed_rows(values, |_, block| {
+            let redo = made.is_none_or(|stamp| block.is_some_and(|bl| bl.changed > stamp));
+            *remade += usize::from(redo);
+            redo
+        });
+        Ok(())
+    }
+
+    /// The prediction at `t` of the rows of the blocks `keep` keeps.
+    fn predict_rows(&self, t: SimTime, out: &mut [f32], keep: impl FnMut(usize, Option<&Block>) -> bool) {
+        let cs = self.cos_sin(t);
+        let (cos_t, sin_t) = cs.split_at(self.periods.len());
+        match self.order {
+            0 => self.predict_with::<0>(out, cos_t, sin_t, keep),
+            1 => self.predict_with::<1>(out, cos_t, sin_t, keep),
+            2 => self.predict_with::<2>(out, cos_t, sin_t, keep),
+            3 => self.predict_with::<3>(out, cos_t, sin_t, keep),
+            4 => self.predict_with::<4>(out, cos_t, sin_t, keep),
+            _ => self.predict_with::<ANY_ORDER>(out, cos_t, sin_t, keep),
+        }
+    }
+
+    /// The prediction of every row kept at order `N` (a constant, so that the components' loop
+    /// is unrolled for orders 0 to 4), or at the map's order when `N` is [`ANY_ORDER`]: one body.
+    fn predict_with<const N: usize>(
+        &self,
+        out: &mut [f32],
+        cos_t: &[f32],
+        sin_t: &[f32],
+        keep: impl FnMut(usize, Option<&Block>) -> bool,
+    ) {
         let n = if N == ANY_ORDER { self.order } else { N };
-        self.for_each_row(|block, l0, start, w| {
+        self.for_each_row_of(keep, |block, l0, start, w| {
             let row = &mut out[start..start + w];
             let Some(b) = block else {
                 row.fill(0.5);
@@ -45,6 +94,99 @@ impl Map4D {
                 *o = cell_of(pr, l0 + dx, n, cos_t, sin_t);
             }
         });
+    }
+
+    /// The last observed map's rows of the blocks `keep` keeps.
+    pub(super) fn observed_rows(&self, out: &mut [f32], keep: impl FnMut(usize, Option<&Block>) -> bool) {
+        self.for_each_row_of(keep, |block, l0, start, w| {
+            let row = &mut out[start..start + w];
+            match block {
+                None => row.fill(0.5),
+                Some(b) => {
+                    for (dx, o) in row.iter_mut().enumerate() {
+                        *o = P_OF_STATE[b.state[l0 + dx] as usize];
+                    }
+                }
+            }
+        });
+    }
+}
+
+impl Block {
+    /// Whether a cell of the block has a periodic component (its prediction moves with time).
+    fn moves(&self, order: usize) -> bool {
+        self.pred.as_ref().is_some_and(|p| {
+            let n = order * BLOCK_CELLS;
+            p.re[..n].iter().chain(&p.im[..n]).any(|&v| v != 0.0)
+        })
+    }
+}
+
+/// A map's belief kept between calls of [`Map4D::predict_again`] or [`Map4D::observed_again`],
+/// so that a call remakes only what may have changed: the values, and what they were made of.
+/// A clone starts afresh.
+#[derive(Debug, Default)]
+pub struct Forecast {
+    values: Vec<f32>,
+    /// The map's lineage and stamp when the values were last made, and whether they were a
+    /// prediction (true) or the last observed map.
+    made: Option<(u64, u64, bool)>,
+    /// Per block of the table, whether a cell of it had a periodic component then.
+    moving: Vec<bool>,
+    /// The blocks the last call remade.
+    remade: usize,
+}
+
+impl Clone for Forecast {
+    fn clone(&self) -> Self {
+        Forecast::from_values(self.values.clone())
+    }
+}
+
+impl Forecast {
+    /// A forecast of these values, made by no map yet (the first call remakes every block).
+    pub fn from_values(values: Vec<f32>) -> Self {
+        Forecast { values, made: None, moving: Vec::new(), remade: 0 }
+    }
+
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// The blocks of the table the last call remade (the others kept their values).
+    pub fn remade(&self) -> usize {
+        self.remade
+    }
+
+    /// The stamp the values were made at, if they were last made by `map` (its lineage) the
+    /// same way (`predicted`); marks them made now.
+    fn made(&mut self, map: &Map4D, predicted: bool) -> Option<u64> {
+        let nb = map.block_of.len();
+        let now = (map.lineage.0, map.stamp, predicted);
+        let was = self.made.replace(now).filter(|&(l, _, p)| l == now.0 && p == predicted && self.moving.len() == nb);
+        if was.is_none() {
+            self.moving = vec![false; nb];
+        }
+        was.map(|(_, stamp, _)| stamp)
+    }
+}
+
+/// Which map a [`Forecast`] was made by: a number no other map has, a clone or a restored map
+/// included (results never depend on it).
+#[derive(Debug)]
+pub(super) struct Lineage(pub(super) u64);
+
+static LINEAGES: AtomicU64 = AtomicU64::new(1);
+
+impl Default for Lineage {
+    fn default() -> Self {
+        Lineage(LINEAGES.fetch_add(1, Ordering::Relaxed))
+    }
+}
+
+impl Clone for Lineage {
+    fn clone(&self) -> Self {
+        Lineage::default()
     }
 }
 

@@ -143,6 +143,7 @@ impl Restorer {
     /// The map restored.
     pub fn finish(mut self) -> Map4D {
         self.map.records.end_restore();
+        self.map.lineage = super::predict::Lineage::default();
         self.map
     }
 }

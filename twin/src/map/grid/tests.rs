@@ -347,3 +347,55 @@ fn remembered_origins_change_nothing() {
         assert_eq!(crate::map::store::to_bytes(&m), crate::map::store::to_bytes(&reference));
     }
 }
+
+/// A kept forecast (`predict_again`, `observed_again`) holds the bits of the whole prediction
+/// or last observed map after any sweeps, at any time, switched between the two, handed to a
+/// clone or a restored map; and it remakes only some blocks when it can.
+#[test]
+fn a_kept_forecast_is_the_whole_maps_belief() {
+    let cfg = crate::map::MapConfig { size: [80, 60, 30], resolution: 0.2, ..Default::default() };
+    let mut m = cfg.build().unwrap();
+    let n = m.geometry().len();
+    let nb: usize = m.geometry().blocks().iter().product();
+    let (mut st, mut so, mut whole) =
+        (Forecast::from_values(vec![0.0; n]), Forecast::from_values(vec![7.0; n]), vec![0.0f32; n]);
+    let bits = |v: &[f32]| v.iter().map(|p| p.to_bits()).collect::<Vec<_>>();
+    let (mut kept_st, mut kept_so) = (0, 0);
+    for (k, sweep) in demo_sweeps(3, 120, 40).iter().enumerate() {
+        m.integrate(sweep).unwrap();
+        for dt in [0, 17 * 60_000, 5 * HOUR_MS + 1] {
+            let t = SimTime(sweep.time.ms() + dt);
+            m.predict_again(t, &mut st).unwrap();
+            m.predict(t, &mut whole).unwrap();
+            assert!(bits(st.values()) == bits(&whole), "sweep {k}, +{dt} ms: predicted");
+            kept_st += usize::from(st.remade() < nb);
+        }
+        m.observed_again(&mut so).unwrap();
+        m.observed(&mut whole).unwrap();
+        assert!(bits(so.values()) == bits(&whole), "sweep {k}: observed");
+        kept_so += usize::from(so.remade() < nb);
+        m.observed_again(&mut so).unwrap();
+        assert!(so.remade() == 0 && bits(so.values()) == bits(&whole), "sweep {k}: nothing changed");
+        if k % 7 == 3 {
+            // The same forecast made the other way, then back.
+            m.observed_again(&mut st).unwrap();
+            assert!(st.remade() == nb && bits(st.values()) == bits(&whole));
+        }
+    }
+    assert!(m.periodic_cells() > 0 && kept_st > 10 && kept_so > 10, "{kept_st} {kept_so}");
+    // Another map with the same stamps, a clone, a restored map, a change of components: every
+    // block remade.
+    let t = SimTime(4 * DAY_MS);
+    let c = m.clone();
+    c.predict_again(t, &mut st).unwrap();
+    assert_eq!(st.remade(), nb);
+    let restored = crate::map::store::from_bytes(&crate::map::store::to_bytes(&m)).unwrap();
+    restored.predict_again(t, &mut st).unwrap();
+    assert_eq!(st.remade(), nb);
+    m.predict_again(t, &mut st).unwrap();
+    m.set_components(Components::Significant { alpha: 0.05 }).unwrap();
+    m.predict_again(t, &mut st).unwrap();
+    m.predict(t, &mut whole).unwrap();
+    assert!(st.remade() == nb && bits(st.values()) == bits(&whole));
+    assert!(m.predict_again(t, &mut Forecast::from_values(vec![0.0; 3])).is_err());
+}
