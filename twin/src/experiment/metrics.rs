@@ -81,6 +81,9 @@ pub struct TruthCache {
     pub visible: Vec<u8>,
     /// How many times the scene was voxelized.
     pub made: u64,
+    /// [`Shown`] of `visible`, and the `made` it was made at (remade when needed).
+    #[serde(skip)]
+    shown: Option<(u64, Shown)>,
 }
 
 impl TruthCache {
@@ -101,6 +104,29 @@ impl TruthCache {
         self.key = Some(key);
         self.made += 1;
         true
+    }
+
+    /// The visible truth as bits ([`Shown`]), made once a scene.
+    pub fn shown(&mut self) -> &Shown {
+        let made = self.made;
+        if self.shown.as_ref().is_none_or(|(m, _)| *m != made) {
+            self.shown = Some((made, Shown::of(&self.visible)));
+        }
+        &self.shown.as_ref().expect("made above").1
+    }
+}
+
+/// The visible truth ([`visible_truth`]) as bits, 64 cells a word: the cells it shows (not
+/// [`HIDDEN`]) and those that are [`SURFACE`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Shown {
+    pub shown: CellBits,
+    pub surface: CellBits,
+}
+
+impl Shown {
+    pub fn of(visible: &[u8]) -> Self {
+        Shown { shown: bits_of(visible, |v| v != HIDDEN), surface: bits_of(visible, |v| v == SURFACE) }
     }
 }
 
@@ -137,10 +163,29 @@ pub struct SlotBits {
     pub observed: CellBits,
 }
 
-/// The bits of `f` over `v`, 64 values a word (written over whole chunks, so that the compiler
-/// can compare many values at once).
+/// The bits of `f` over `v`, 64 values a word: each whole chunk's 64 answers as bytes (0 or 1),
+/// then each 8 bytes gathered into one byte of the word by a multiplication (byte j's bit to
+/// bit 56 + j), so that the compiler compares many values at once.
 fn bits_of<T: Copy>(v: &[T], f: impl Fn(T) -> bool) -> CellBits {
-    v.chunks(64).map(|c| c.iter().enumerate().fold(0u64, |w, (b, &x)| w | (u64::from(f(x)) << b))).collect()
+    let one = |c: &[T]| c.iter().enumerate().fold(0u64, |w, (b, &x)| w | (u64::from(f(x)) << b));
+    let mut out = Vec::with_capacity(v.len().div_ceil(64));
+    let mut chunks = v.chunks_exact(64);
+    for c in &mut chunks {
+        let mut bytes = [0u8; 64];
+        for (b, &x) in bytes.iter_mut().zip(c) {
+            *b = u8::from(f(x));
+        }
+        let mut w = 0u64;
+        for (k, g) in bytes.chunks_exact(8).enumerate() {
+            let g = u64::from_le_bytes(g.try_into().expect("8 bytes"));
+            w |= (g.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * k);
+        }
+        out.push(w);
+    }
+    if !chunks.remainder().is_empty() {
+        out.push(one(chunks.remainder()));
+    }
+    out
 }
 
 impl SlotBits {
@@ -149,6 +194,19 @@ impl SlotBits {
     pub fn of(p: &[f32], first_seen: &[u32], slot: u32) -> Self {
         SlotBits { occupied: bits_of(p, |x| x > 0.5), observed: bits_of(&first_seen[..p.len()], |x| x < slot) }
     }
+
+    /// The cells of the visible truth `shown` observed, and how many of them the map has wrong
+    /// (p > 0.5 against a surface): the referee's model error at the slot.
+    pub fn error(&self, shown: &Shown) -> (u64, u64) {
+        let (mut observed, mut wrong) = (0u64, 0u64);
+        for (((&s, &f), &o), &o_true) in shown.shown.iter().zip(&self.observed).zip(&self.occupied).zip(&shown.surface)
+        {
+            let scored = s & f;
+            observed += u64::from(scored.count_ones());
+            wrong += u64::from(((o ^ o_true) & scored).count_ones());
+        }
+        (observed, wrong)
+    }
 }
 
 /// The dynamic cells of [`dynamic_cells`] as bits.
@@ -156,17 +214,12 @@ pub fn as_bits(cells: &[bool]) -> CellBits {
     bits_of(cells, |x| x)
 }
 
-/// Scores every map of `maps` at the slot of `time` against the visible truth `visible`, on the
-/// same cells: those of the visible truth that every map had observed; `dynamic` the dynamic
-/// cells (bits).
-pub fn score_slot(time: SimTime, visible: &[u8], dynamic: &[u64], maps: &[&SlotBits]) -> Vec<SlotScore> {
+/// Scores every map of `maps` at the slot of `time` against the visible truth `shown` (as bits),
+/// on the same cells: those of the visible truth that every map had observed; `dynamic` the
+/// dynamic cells (bits).
+pub fn score_slot(time: SimTime, shown: &Shown, dynamic: &[u64], maps: &[&SlotBits]) -> Vec<SlotScore> {
     let mut scores = vec![SlotScore { time, ..Default::default() }; maps.len()];
-    for (w, chunk) in visible.chunks(64).enumerate() {
-        let (mut shown, mut surface) = (0u64, 0u64);
-        for (b, &v) in chunk.iter().enumerate() {
-            shown |= u64::from(v != HIDDEN) << b;
-            surface |= u64::from(v == SURFACE) << b;
-        }
+    for (w, (&shown, &surface)) in shown.shown.iter().zip(&shown.surface).enumerate() {
         let scored = maps.iter().fold(shown, |m, x| m & x.observed[w]);
         if scored == 0 {
             continue;
@@ -262,7 +315,7 @@ pub fn score_slots(
             .iter()
             .map(|m| SlotBits { occupied: m.occupied[k].clone(), observed: bits_of(&m.first_seen, |x| x < s) })
             .collect();
-        let scores = score_slot(t, &cache.visible, &dynamic, &bits.iter().collect::<Vec<_>>());
+        let scores = score_slot(t, cache.shown(), &dynamic, &bits.iter().collect::<Vec<_>>());
         for (o, sc) in out.iter_mut().zip(scores) {
             o.push(sc);
         }
@@ -707,6 +760,28 @@ mod tests {
         }
         let seen = SlotBits::of(&p, &(0..1000).collect::<Vec<u32>>(), 500).observed;
         assert!((0..1000).all(|i| (seen[i / 64] >> (i % 64) & 1 == 1) == (i < 500)));
+    }
+
+    #[test]
+    fn the_slot_error_in_bits_is_the_cells_counted_one_by_one() {
+        let n = 64 * 40 + 13;
+        let mut x = 12345u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x >> 33
+        };
+        let p: Vec<f32> = (0..n).map(|_| (next() % 1000) as f32 / 999.0).collect();
+        let first: Vec<u32> = (0..n).map(|_| (next() % 20) as u32).collect();
+        let visible: Vec<u8> = (0..n).map(|_| [HIDDEN, SURFACE, FREE][(next() % 3) as usize]).collect();
+        let (mut observed, mut wrong) = (0u64, 0u64);
+        for i in 0..n {
+            if visible[i] != HIDDEN && first[i] < 10 {
+                observed += 1;
+                wrong += u64::from((p[i] > 0.5) != (visible[i] == SURFACE));
+            }
+        }
+        assert!(observed > 500 && wrong > 100);
+        assert_eq!(SlotBits::of(&p, &first, 10).error(&Shown::of(&visible)), (observed, wrong));
     }
 
     #[test]

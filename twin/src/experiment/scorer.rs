@@ -8,7 +8,7 @@
 //! The dynamic cells (those whose true state changes at some slot of the run) are the referee's,
 //! computed from the truth before the run ([`metrics::dynamic_cells`]).
 
-use super::metrics::{self, CellBits, SlotBits, SlotScore};
+use super::metrics::{self, CellBits, Shown, SlotBits, SlotScore};
 use crate::kernel::SimTime;
 use std::collections::BTreeMap;
 use std::sync::{Condvar, Mutex};
@@ -59,11 +59,10 @@ impl Scorer {
         }
     }
 
-    /// Robot `k`'s belief at the start of slot `slot` (time `t`): `pred` its probabilities,
-    /// `first_seen` when its map first observed each cell, `visible` the visible truth at `t`.
-    /// Waits while `k` is a window ahead of a robot still running.
-    pub fn deposit(&self, k: usize, slot: u32, t: SimTime, pred: &[f32], first_seen: &[u32], visible: &[u8]) {
-        let bits = SlotBits::of(pred, first_seen, slot);
+    /// Robot `k`'s belief at the start of slot `slot` (time `t`): `bits` what its map says
+    /// ([`SlotBits::of`]), `shown` the visible truth at `t`. Waits while `k` is a window ahead
+    /// of a robot still running.
+    pub fn deposit(&self, k: usize, slot: u32, t: SimTime, bits: SlotBits, shown: &Shown) {
         let mut st = self.state.lock().expect("the scorer");
         if let Some(w) = self.window {
             loop {
@@ -80,7 +79,7 @@ impl Scorer {
         entry[k] = Some(bits);
         if entry.iter().all(Option::is_some) {
             let maps = st.pending.remove(&slot).expect("the slot").into_iter().flatten().collect::<Vec<_>>();
-            let scores = metrics::score_slot(t, visible, &self.dynamic, &maps.iter().collect::<Vec<_>>());
+            let scores = metrics::score_slot(t, shown, &self.dynamic, &maps.iter().collect::<Vec<_>>());
             for (o, s) in st.scores.iter_mut().zip(scores) {
                 o.push(s);
             }
@@ -139,6 +138,11 @@ impl Drop for Stops<'_> {
 mod tests {
     use super::*;
 
+    /// A deposit of probabilities `pred`, first-seen slots `seen` and the visible truth `visible`.
+    fn deposit_raw(scorer: &Scorer, k: usize, slot: u32, t: SimTime, pred: &[f32], seen: &[u32], visible: &[u8]) {
+        scorer.deposit(k, slot, t, SlotBits::of(pred, seen, slot), &Shown::of(visible));
+    }
+
     #[test]
     fn slots_are_scored_when_every_robot_is_in_and_a_robot_ahead_waits() {
         // Four cells: 0 free, 1 surface, 2 hidden, 3 free (dynamic).
@@ -150,14 +154,14 @@ mod tests {
             s.spawn(|| {
                 let _stops = Stops(&scorer, 0);
                 for slot in 1..6 {
-                    scorer.deposit(0, slot - 1, SimTime(i64::from(slot)), &[0.1, 0.9, 0.9, 0.9], &seen, &visible);
+                    deposit_raw(&scorer, 0, slot - 1, SimTime(i64::from(slot)), &[0.1, 0.9, 0.9, 0.9], &seen, &visible);
                 }
             });
             s.spawn(|| {
                 let _stops = Stops(&scorer, 1);
                 for slot in 1..6 {
                     std::thread::sleep(std::time::Duration::from_millis(3));
-                    scorer.deposit(1, slot - 1, SimTime(i64::from(slot)), &[0.1, 0.9, 0.9, 0.1], &seen, &visible);
+                    deposit_raw(&scorer, 1, slot - 1, SimTime(i64::from(slot)), &[0.1, 0.9, 0.9, 0.1], &seen, &visible);
                 }
             });
         });
@@ -177,7 +181,7 @@ mod tests {
         let scorer = Scorer::new(2, &[false], Some(1), 0, Vec::new());
         scorer.stop(1);
         for slot in 0..5 {
-            scorer.deposit(0, slot, SimTime(i64::from(slot)), &[0.9], &[0], &[metrics::SURFACE]);
+            deposit_raw(&scorer, 0, slot, SimTime(i64::from(slot)), &[0.9], &[0], &[metrics::SURFACE]);
         }
         assert!(scorer.scores_between(0, 3).is_none(), "robot 1 never gave slots 0-2");
         assert!(scorer.into_scores()[0].is_empty(), "no slot has both robots");
@@ -189,7 +193,7 @@ mod tests {
             for slot in slots {
                 for k in 0..2 {
                     let p = if slot % 2 == 0 { 0.9 } else { 0.1 };
-                    scorer.deposit(k, slot, SimTime(i64::from(slot)), &[p], &[0], &[metrics::SURFACE]);
+                    deposit_raw(&scorer, k, slot, SimTime(i64::from(slot)), &[p], &[0], &[metrics::SURFACE]);
                 }
             }
         };

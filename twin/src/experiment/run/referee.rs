@@ -200,21 +200,19 @@ impl Watch for Referee<'_> {
     /// has observed), its belief given to the scorer, and every hour Table I.
     fn slot(&mut self, t: SimTime, slot: u32, robot: &Robot) -> Option<SlotError> {
         let pred = robot.belief();
-        if let Some((scorer, k)) = self.scorer {
-            self.truth.at(self.world, self.activity, &self.geom, t);
-            scorer.deposit(k, slot, t, pred, &self.book.first_seen, &self.truth.visible);
-        }
-        if robot.map().observed_cells() == 0 {
+        let none_observed = robot.map().observed_cells() == 0;
+        if none_observed && self.scorer.is_none() {
             return None;
         }
         self.truth.at(self.world, self.activity, &self.geom, t);
-        let (mut wrong, mut observed) = (0u64, 0u64);
-        let first = &self.book.first_seen;
-        for (i, &v) in self.truth.visible.iter().enumerate() {
-            if v != metrics::HIDDEN && first[i] < slot {
-                observed += 1;
-                wrong += u64::from((pred[i] > 0.5) != (v == metrics::SURFACE));
-            }
+        let bits = metrics::SlotBits::of(pred, &self.book.first_seen, slot);
+        let shown = self.truth.shown();
+        let (observed, wrong) = bits.error(shown);
+        if let Some((scorer, k)) = self.scorer {
+            scorer.deposit(k, slot, t, bits, shown);
+        }
+        if none_observed {
+            return None;
         }
         let error = SlotError { time: t, wrong, observed };
         self.record.errors.push(error);
