@@ -193,7 +193,7 @@ mod tests {
             for slot in slots {
                 for k in 0..2 {
                     let p = if slot % 2 == 0 { 0.9 } else { 0.1 };
-                    deposit_raw(&scorer, k, slot, SimTime(i64::from(slot)), &[p], &[0], &[metrics::SURFACE]);
+                    deposit_raw(scorer, k, slot, SimTime(i64::from(slot)), &[p], &[0], &[metrics::SURFACE]);
                 }
             }
         };
