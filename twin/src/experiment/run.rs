@@ -52,6 +52,9 @@ struct Office<'a> {
     /// The sweeps taken from each origin lately: only the rays the office's changes can reach
     /// are cast again (the same ranges).
     sensed: std::cell::RefCell<crate::world::recast::SensorMemo>,
+    /// The last obstacle map made, with the boxes and the robot's grid and radius it was made
+    /// for: most tours set off in a scene met before (the same map).
+    nav: std::cell::RefCell<Option<(Vec<crate::world::Placed>, [u64; 2], NavMap)>>,
 }
 
 impl Senses for Office<'_> {
@@ -70,7 +73,16 @@ impl Senses for Office<'_> {
     fn obstacles(&self, t: SimTime, robot: &RobotConfig) -> NavMap {
         let o = &self.world.file.office;
         let scene = self.world.scene_at(self.activity, t);
-        NavMap::new(&scene.boxes, o.min, o.max, robot.nav_resolution, robot.radius)
+        let key = [robot.nav_resolution.to_bits(), robot.radius.to_bits()];
+        let mut nav = self.nav.borrow_mut();
+        match &*nav {
+            Some((boxes, k, map)) if *boxes == scene.boxes && *k == key => map.clone(),
+            _ => {
+                let map = NavMap::new(&scene.boxes, o.min, o.max, robot.nav_resolution, robot.radius);
+                *nav = Some((scene.boxes.clone(), key, map.clone()));
+                map
+            }
+        }
     }
 }
 
@@ -125,7 +137,7 @@ impl<'a> Run<'a> {
         let robot = Robot::new(cfg, strategy, offset, dock, (&building, o.min, o.max), streams)?;
         Ok(Run {
             cfg,
-            office: Office { world, activity, sensed: Default::default() },
+            office: Office { world, activity, sensed: Default::default(), nav: Default::default() },
             queue: EventQueue::new(SimTime::EPOCH),
             robot,
             referee: Referee::new(cfg, world, activity)?,
