@@ -45,6 +45,9 @@ enum Step {
 /// last).
 pub type SlotHook<'a> = Box<dyn FnMut(u32, Option<(Vec<u8>, u64)>, Option<super::records::DayRecords>) + Send + 'a>;
 
+/// An obstacle map, with the boxes and the bits of the robot's grid step and radius it was made for.
+type KeptNav = (Vec<crate::world::Placed>, [u64; 2], NavMap);
+
 /// The office as the robot's senses meet it: the world at the time asked.
 struct Office<'a> {
     world: &'a World,
@@ -54,7 +57,7 @@ struct Office<'a> {
     sensed: std::cell::RefCell<crate::world::recast::SensorMemo>,
     /// The last obstacle map made, with the boxes and the robot's grid and radius it was made
     /// for: most tours set off in a scene met before (the same map).
-    nav: std::cell::RefCell<Option<(Vec<crate::world::Placed>, [u64; 2], NavMap)>>,
+    nav: std::cell::RefCell<Option<KeptNav>>,
 }
 
 impl Senses for Office<'_> {
