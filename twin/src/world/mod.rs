@@ -569,14 +569,13 @@ pub const RANGE_MAX: u16 = u16::MAX;
 /// The rays of a sweep from `origin` along `dirs` with `ranges` (millimetres, see
 /// [`DepthSensor::ranges`]), `range` the maximum range in metres.
 pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], range: f64, carve: bool) -> Vec<Ray> {
-    dirs.iter()
-        .zip(ranges)
-        .filter(|(_, &r)| kept(r, carve))
-        .map(|(d, &r)| {
-            let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
-            Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
-        })
-        .collect()
+    // Room for every ray at once (a filtered iterator would grow the vector step by step).
+    let mut rays = Vec::with_capacity(ranges.len().min(dirs.len()));
+    rays.extend(dirs.iter().zip(ranges).filter(|(_, &r)| kept(r, carve)).map(|(d, &r)| {
+        let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
+        Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
+    }));
+    rays
 }
 
 /// Whether a range gives a ray (`rays_from_ranges`): not dropped, and not a no-return unless
@@ -588,7 +587,9 @@ fn kept(r: u16, carve: bool) -> bool {
 /// The index of the direction of each ray `rays_from_ranges` gives, in order: which rays of two
 /// sweeps from one origin are the same direction's (`Map4D::integrate_keyed`).
 pub fn ray_keys(ranges: &[u16], carve: bool) -> Vec<u32> {
-    (0u32..).zip(ranges).filter(|(_, &r)| kept(r, carve)).map(|(k, _)| k).collect()
+    let mut keys = Vec::with_capacity(ranges.len());
+    keys.extend((0u32..).zip(ranges).filter(|(_, &r)| kept(r, carve)).map(|(k, _)| k));
+    keys
 }
 
 /// Rebuilds the rays of logged sweeps (`events::SweepData`), bit for bit those the map took in,

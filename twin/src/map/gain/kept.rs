@@ -90,10 +90,16 @@ impl RayTree {
         let tiles = [px.div_ceil(TILE), py.div_ceil(TILE)];
         let tile_of = |x: usize, y: usize| x / TILE + tiles[0] * (y / TILE);
         let mut cells = Vec::new();
-        for (k, (&u, &v)) in a.cells.iter().zip(&b.cells).enumerate() {
-            if u != v {
-                let (x, y, z) = (k % px, (k / px) % py, k / (px * py));
-                cells.push(Change { x: x as u32, y: y as u32, z: z as u32, old: u, new: v });
+        // Row by row (a row alike in both is one comparison of memory), in linear order.
+        for (r, (ra, rb)) in a.cells.chunks(px).zip(b.cells.chunks(px)).enumerate() {
+            if ra == rb {
+                continue;
+            }
+            let (y, z) = ((r % py) as u32, (r / py) as u32);
+            for (x, (&u, &v)) in (0u32..).zip(ra.iter().zip(rb)) {
+                if u != v {
+                    cells.push(Change { x, y, z, old: u, new: v });
+                }
             }
         }
         // Gathered by tile (a counting sort, stable).
