@@ -89,13 +89,7 @@ pub struct TruthCache {
 impl TruthCache {
     /// Brings the cache to time `t`; true when it was remade.
     pub fn at(&mut self, world: &World, activity: &Activity, geom: &GridGeometry, t: SimTime) -> bool {
-        let mut key = Vec::with_capacity(world.file.objects.len() * 5 + 1);
-        key.push(u64::from(activity.door_open(t)));
-        for ob in &world.file.objects {
-            let (s, j) = activity.state(ob.column, t);
-            key.push(s as u64);
-            key.extend(j.iter().map(|v| v.to_bits()));
-        }
+        let key = scene_key(world, activity, t);
         if self.key.as_ref() == Some(&key) {
             return false;
         }
@@ -130,26 +124,79 @@ impl Shown {
     }
 }
 
+/// What makes the office's scene at `t`: the door, and each object's state and pose noise (two
+/// times of one key have the same scene).
+fn scene_key(world: &World, activity: &Activity, t: SimTime) -> Vec<u64> {
+    let mut key = Vec::with_capacity(world.file.objects.len() * 5 + 1);
+    key.push(u64::from(activity.door_open(t)));
+    for ob in &world.file.objects {
+        let (s, j) = activity.state(ob.column, t);
+        key.push(s as u64);
+        key.extend(j.iter().map(|v| v.to_bits()));
+    }
+    key
+}
+
 /// The cells whose true state changes during `slots` (times): the dynamic cells, as a bit per
-/// cell; and how many distinct scenes it took.
+/// cell; and how many distinct scenes it took (one more at each slot whose scene is not the
+/// slot before's). The two halves of the slots on two threads: a cell is dynamic when it
+/// differs from its half's first scene somewhere in a half, or between the halves' first scenes.
 pub fn dynamic_cells(world: &World, activity: &Activity, geom: &GridGeometry, slots: &[SimTime]) -> (Vec<bool>, u64) {
-    let mut cache = TruthCache::default();
-    let mut first: Option<Vec<bool>> = None;
-    let mut dynamic = vec![false; geom.len()];
-    for &t in slots {
-        if !cache.at(world, activity, geom, t) {
-            continue;
+    let (a, b) = slots.split_at(slots.len() / 2);
+    let (a, b) = std::thread::scope(|s| {
+        let first = s.spawn(|| Scenes::over(world, activity, geom, a));
+        let second = Scenes::over(world, activity, geom, b);
+        (first.join().expect("the first half's scenes"), second)
+    });
+    match (a.first, b.first) {
+        (Some((_, fa)), Some((kb, fb))) => {
+            let mut dynamic = a.dynamic;
+            for ((d, &y), (&u, &v)) in dynamic.iter_mut().zip(&b.dynamic).zip(fa.iter().zip(&fb)) {
+                *d |= y | (u != v);
+            }
+            // The second half's first scene is no new one when it is the first half's last.
+            let same = a.last.as_ref() == Some(&kb);
+            (dynamic, a.made + b.made - u64::from(same))
         }
-        match &first {
-            None => first = Some(cache.truth.clone()),
-            Some(f) => {
-                for ((d, &a), &b) in dynamic.iter_mut().zip(f).zip(&cache.truth) {
-                    *d |= a != b;
+        (Some(_), None) => (a.dynamic, a.made),
+        (None, _) => (b.dynamic, b.made),
+    }
+}
+
+/// The scenes of some slots in order, voxelized once each (the truth only).
+struct Scenes {
+    /// The first scene's key and truth.
+    first: Option<(Vec<u64>, Vec<bool>)>,
+    /// The last scene's key.
+    last: Option<Vec<u64>>,
+    /// The cells that differ from the first scene in some scene.
+    dynamic: Vec<bool>,
+    made: u64,
+}
+
+impl Scenes {
+    fn over(world: &World, activity: &Activity, geom: &GridGeometry, slots: &[SimTime]) -> Self {
+        let mut sc = Scenes { first: None, last: None, dynamic: vec![false; geom.len()], made: 0 };
+        let mut truth = Vec::new();
+        for &t in slots {
+            let key = scene_key(world, activity, t);
+            if sc.last.as_ref() == Some(&key) {
+                continue;
+            }
+            world.scene_at(activity, t).voxelize(geom, &mut truth);
+            sc.made += 1;
+            match &sc.first {
+                None => sc.first = Some((key.clone(), truth.clone())),
+                Some((_, f)) => {
+                    for ((d, &a), &b) in sc.dynamic.iter_mut().zip(f).zip(&truth) {
+                        *d |= a != b;
+                    }
                 }
             }
+            sc.last = Some(key);
         }
+        sc
     }
-    (dynamic, cache.made)
 }
 
 /// A set of cells, a bit each (`u64` words, cell i at bit i % 64 of word i / 64).
@@ -902,6 +949,17 @@ mod tests {
         let (dynamic, scenes) = dynamic_cells(&world, &activity, &geom, &times);
         assert_eq!(scenes, 5, "empty, seated, empty, seated, empty");
         assert_eq!((0..geom.len()).filter(|&i| dynamic[i]).collect::<Vec<_>>(), vec![cell(3, 1)]);
+        // The halves on two threads give what one pass over the slots gives, wherever they split.
+        for n in [0, 1, 2, 41, 42, 97, 150, 192] {
+            let (mut cache, mut first, mut serial) = (TruthCache::default(), None, vec![false; geom.len()]);
+            for &t in &times[..n] {
+                if cache.at(&world, &activity, &geom, t) {
+                    let f = first.get_or_insert_with(|| cache.truth.clone());
+                    serial.iter_mut().zip(f.iter().zip(&cache.truth)).for_each(|(d, (a, b))| *d |= a != b);
+                }
+            }
+            assert_eq!(dynamic_cells(&world, &activity, &geom, &times[..n]), (serial, cache.made), "{n} slots");
+        }
 
         // Tours: 09:00 (empty), 10:30 (seated), 12:00 (empty), 13:00 (a false hit in (2, 0)).
         let mut map =
