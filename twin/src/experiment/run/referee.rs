@@ -56,8 +56,10 @@ pub struct Referee<'a> {
     pub(super) truth: TruthCache,
     /// Per cell, its true state at its last observation, and the slot it was first seen in.
     pub(super) book: Bookkeeping,
-    /// The robot's map's states, read at plans and dockings.
+    /// The robot's map's states, read at plans and dockings, and the map and stamp they were
+    /// read at (`Map4D::states_again`: only the blocks changed since read again).
     pub(super) states: Vec<CellState>,
+    pub(super) states_made: Option<(u64, u64)>,
     /// The noise-free direction grid of the census (pan, tilt steps).
     census_dirs: (Vec<[f64; 3]>, usize, usize),
     /// The census's directions of each cell from the goals planned lately.
@@ -155,6 +157,7 @@ impl<'a> Referee<'a> {
             truth: TruthCache::default(),
             book: Bookkeeping::new(n),
             states: vec![CellState::Unknown; n],
+            states_made: None,
             census_dirs,
             aims: metrics::Aims::default(),
             scorer: None,
@@ -230,7 +233,7 @@ impl Watch for Referee<'_> {
     /// The census of the plan (where the information it expects comes from, with the truth
     /// and a noise-free cast of the true scene), and the tour's record begun.
     fn tour_planned(&mut self, t: SimTime, e_g: f64, goals: &[[f64; 2]], robot: &Robot) -> Result<(), MapError> {
-        robot.map().states(&mut self.states)?;
+        robot.map().states_again(&mut self.states, &mut self.states_made)?;
         self.truth.at(self.world, self.activity, &self.geom, t);
         let scene = self.world.scene_at(self.activity, t);
         let (dirs, pan, tilt) = &self.census_dirs;
@@ -295,7 +298,7 @@ impl Watch for Referee<'_> {
     fn docked(&mut self, robot: &Robot) -> Result<(), MapError> {
         if let Some(mut tour) = self.tour.take() {
             if let Some(snap) = self.snapshot.take() {
-                robot.map().states(&mut self.states)?;
+                robot.map().states_again(&mut self.states, &mut self.states_made)?;
                 tour.changes = snap.changes(&self.states, &self.book.truth_at_obs);
             }
             self.record.tours.push(tour);

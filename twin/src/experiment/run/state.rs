@@ -132,6 +132,7 @@ impl Run<'_> {
         referee.book = s.book;
         self.slot = s.slot;
         referee.states = s.states;
+        referee.states_made = None;
         robot.map = s.map;
         robot.map.set_threads(threads);
         tel.events = serde_json::from_str(&s.events).map_err(StateError::Events)?;

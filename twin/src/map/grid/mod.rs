@@ -431,6 +431,30 @@ impl Map4D {
         Ok(())
     }
 
+    /// [`Self::states`] into `out` as it was last made by this map at `made` (lineage, stamp;
+    /// `None`: not made, or the values changed since): only the blocks changed since are read
+    /// again; `made` becomes now.
+    pub fn states_again(&self, out: &mut [CellState], made: &mut Option<(u64, u64)>) -> Result<(), MapError> {
+        self.check_len(out.len())?;
+        let since = made.filter(|&(l, _)| l == self.lineage.0).map(|(_, stamp)| stamp);
+        self.for_each_row_of(
+            |_, block| since.is_none_or(|stamp| block.is_some_and(|b| b.changed > stamp)),
+            |block, l0, start, w| {
+                let row = &mut out[start..start + w];
+                match block {
+                    None => row.fill(CellState::Unknown),
+                    Some(b) => {
+                        for (dx, o) in row.iter_mut().enumerate() {
+                            *o = CellState::from_u8(b.state[l0 + dx]).unwrap_or(CellState::Unknown);
+                        }
+                    }
+                }
+            },
+        );
+        *made = Some((self.lineage.0, self.stamp));
+        Ok(())
+    }
+
     /// The FreMEn model of one cell, in full f64 form (for inspection and reports), or `None`
     /// for a cell never observed.
     pub fn cell_model(&self, c: [u32; 3]) -> Option<fremen::Model> {

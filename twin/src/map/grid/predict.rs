@@ -7,7 +7,7 @@
 use super::{Block, Map4D, Pred, NONE, P_OF_STATE};
 use crate::kernel::SimTime;
 use crate::map::fremen::{P_MAX, P_MIN};
-use crate::map::geometry::BLOCK_CELLS;
+use crate::map::geometry::{BLOCK, BLOCK_CELLS};
 use crate::map::MapError;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -28,15 +28,47 @@ impl Map4D {
         let (made, order) = (f.made(self, true), self.order);
         let Forecast { values, moving, remade, .. } = f;
         *remade = 0;
+        // The blocks changed since, whole; then the periodic cells of the others.
+        let mut periodic = Vec::new();
         self.predict_rows(t, values, |b, block| {
-            let redo = made.is_none_or(|stamp| moving[b] || block.is_some_and(|bl| bl.changed > stamp));
+            let redo = made.is_none_or(|stamp| block.is_some_and(|bl| bl.changed > stamp));
             if redo {
-                moving[b] = block.is_some_and(|bl| bl.moves(order));
+                moving[b] = block.map_or([0; 8], |bl| bl.periodic_cells(order));
                 *remade += 1;
+            } else if moving[b] != [0; 8] {
+                periodic.push(b);
             }
             redo
         });
+        let cs = self.cos_sin(t);
+        let (cos_t, sin_t) = cs.split_at(self.periods.len());
+        for b in periodic {
+            let Some(pr) = self.blocks[self.block_of[b] as usize].1.pred.as_deref() else { continue };
+            let first = self.block_corner(b);
+            for (w, &word) in moving[b].iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let l = (w << 6) + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let i = first + self.offset_in_block(l);
+                    values[i] = cell_of(pr, l, order, cos_t, sin_t);
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// The linear index of the first cell of block `b` (table index).
+    fn block_corner(&self, b: usize) -> usize {
+        let [bx, by, _] = self.geom.blocks();
+        let (ib, jb, kb) = (b % bx, (b / bx) % by, b / (bx * by));
+        self.geom.index((ib * BLOCK) as u32, (jb * BLOCK) as u32, (kb * BLOCK) as u32)
+    }
+
+    /// The linear offset of cell `l` of a block from its first cell.
+    fn offset_in_block(&self, l: usize) -> usize {
+        let [nx, ny, _] = self.geom.dims.map(|d| d as usize);
+        (l & 7) + nx * (((l >> 3) & 7) + ny * (l >> 6))
     }
 
     /// [`Self::observed`] into a kept forecast: the same values, remaking only the blocks
@@ -113,12 +145,18 @@ impl Map4D {
 }
 
 impl Block {
-    /// Whether a cell of the block has a periodic component (its prediction moves with time).
-    fn moves(&self, order: usize) -> bool {
-        self.pred.as_ref().is_some_and(|p| {
-            let n = order * BLOCK_CELLS;
-            p.re[..n].iter().chain(&p.im[..n]).any(|&v| v != 0.0)
-        })
+    /// The cells of the block with a periodic component (their prediction moves with time), a
+    /// bit each (cell `l` at bit `l % 64` of word `l / 64`).
+    fn periodic_cells(&self, order: usize) -> [u64; 8] {
+        let mut m = [0u64; 8];
+        if self.pred.is_some() {
+            for l in 0..BLOCK_CELLS {
+                if self.periodic(l, order) {
+                    m[l >> 6] |= 1 << (l & 63);
+                }
+            }
+        }
+        m
     }
 }
 
@@ -131,8 +169,8 @@ pub struct Forecast {
     /// The map's lineage and stamp when the values were last made, and whether they were a
     /// prediction (true) or the last observed map.
     made: Option<(u64, u64, bool)>,
-    /// Per block of the table, whether a cell of it had a periodic component then.
-    moving: Vec<bool>,
+    /// Per block of the table, its cells with a periodic component then (bits).
+    moving: Vec<[u64; 8]>,
     /// The blocks the last call remade.
     remade: usize,
 }
@@ -165,7 +203,7 @@ impl Forecast {
         let now = (map.lineage.0, map.stamp, predicted);
         let was = self.made.replace(now).filter(|&(l, _, p)| l == now.0 && p == predicted && self.moving.len() == nb);
         if was.is_none() {
-            self.moving = vec![false; nb];
+            self.moving = vec![[0; 8]; nb];
         }
         was.map(|(_, stamp, _)| stamp)
     }

@@ -361,6 +361,7 @@ fn a_kept_forecast_is_the_whole_maps_belief() {
         (Forecast::from_values(vec![0.0; n]), Forecast::from_values(vec![7.0; n]), vec![0.0f32; n]);
     let bits = |v: &[f32]| v.iter().map(|p| p.to_bits()).collect::<Vec<_>>();
     let (mut kept_st, mut kept_so) = (0, 0);
+    let (mut kept_states, mut states, mut states_made) = (vec![CellState::Free; n], vec![CellState::Free; n], None);
     for (k, sweep) in demo_sweeps(3, 120, 40).iter().enumerate() {
         m.integrate(sweep).unwrap();
         for dt in [0, 17 * 60_000, 5 * HOUR_MS + 1] {
@@ -369,6 +370,11 @@ fn a_kept_forecast_is_the_whole_maps_belief() {
             m.predict(t, &mut whole).unwrap();
             assert!(bits(st.values()) == bits(&whole), "sweep {k}, +{dt} ms: predicted");
             kept_st += usize::from(st.remade() < nb);
+        }
+        if k % 3 == 0 {
+            m.states_again(&mut kept_states, &mut states_made).unwrap();
+            m.states(&mut states).unwrap();
+            assert!(kept_states == states, "sweep {k}: states");
         }
         m.observed_again(&mut so).unwrap();
         m.observed(&mut whole).unwrap();
@@ -389,6 +395,11 @@ fn a_kept_forecast_is_the_whole_maps_belief() {
     let c = m.clone();
     c.predict_again(t, &mut st).unwrap();
     assert_eq!(st.remade(), nb);
+    let mut other = cfg.build().unwrap();
+    other.integrate(&demo_sweeps(1, 120, 40)[0]).unwrap();
+    other.states_again(&mut kept_states, &mut states_made).unwrap();
+    other.states(&mut states).unwrap();
+    assert!(kept_states == states, "another map's states, read whole");
     let restored = crate::map::store::from_bytes(&crate::map::store::to_bytes(&m)).unwrap();
     restored.predict_again(t, &mut st).unwrap();
     assert_eq!(st.remade(), nb);
