@@ -49,10 +49,21 @@ fn sorted(boxes: &[Placed]) -> Vec<Placed> {
     v
 }
 
+/// A hash of every bit of `dirs`, in four independent lanes (a direction's three components
+/// and the next's first, and so on), so that the multiplications of one lane do not wait for
+/// the others'.
 fn fingerprint(dirs: &[[f64; 3]]) -> u64 {
-    dirs.iter().flatten().fold(0xcbf2_9ce4_8422_2325u64 ^ dirs.len() as u64, |h, v| {
-        (h ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3).rotate_left(29)
-    })
+    let step = |h: u64, v: f64| (h ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3).rotate_left(29);
+    let values = dirs.as_flattened();
+    let mut lanes = [0xcbf2_9ce4_8422_2325u64 ^ dirs.len() as u64, 1, 2, 3];
+    let mut quads = values.chunks_exact(4);
+    for q in &mut quads {
+        for (h, &v) in lanes.iter_mut().zip(q) {
+            *h = step(*h, v);
+        }
+    }
+    let tail = quads.remainder().iter().fold(lanes[0], |h, &v| step(h, v));
+    lanes[1..].iter().fold(tail, |h, &l| step(h, f64::from_bits(l)))
 }
 
 impl SensorMemo {
