@@ -1,8 +1,8 @@
 //! Predicting the whole grid at a time: cos and sin of each candidate period once, then the
 //! prediction records of every block streamed row by row (specialised for orders 0 to 4). A
-//! [`Forecast`] kept between calls remakes only the blocks that can differ: those changed since
-//! (a sweep folded in) and those with a periodic cell; every other block's values are the same
-//! bits whatever the time.
+//! [`Forecast`] kept between calls remakes only what can differ: the blocks changed since (a
+//! sweep folded in), whole, and in the others the cells with a periodic component; every other
+//! cell's value is the same bits whatever the time.
 
 use super::{Block, Map4D, Pred, NONE, P_OF_STATE};
 use crate::kernel::SimTime;
