@@ -405,8 +405,10 @@ impl Robots<'_> {
         let stop = collector.stop.as_deref();
         let control = RunControl { checkpoint: Some(&hook), every_slots: self.every, resume, keep_events: false, stop };
         let (cfg, world, activity) = (self.cfg, self.world, self.activity);
-        let mut results =
-            run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control)?;
+        let results = run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control);
+        // The last checkpoints in their file before the run's outcome is judged.
+        collector.flush();
+        let mut results = results?;
         // The records and scores of the days before the last midnight, from the records file
         // (the robots and the scorer kept none).
         let n = results.len();

@@ -21,11 +21,18 @@ pub fn worker_threads() -> usize {
 /// Writes `bytes` to `path` through a temporary file beside it (`path` with the extension
 /// `partial`), renamed into place.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_parts(path, &[bytes])
+}
+
+/// [`write_atomic`] of the concatenation of `parts` (without making it).
+pub fn write_atomic_parts(path: &Path, parts: &[&[u8]]) -> std::io::Result<()> {
     let tmp = path.with_extension("partial");
     let written = (|| {
         use std::io::Write;
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        for bytes in parts {
+            f.write_all(bytes)?;
+        }
         // On the disk before it replaces the old file (a crash of the machine leaves one whole).
         f.sync_all()
     })();

@@ -136,12 +136,46 @@ pub struct Checkpoint {
     pub day: u32,
     pub items: u64,
     /// Each robot's name and state, in the order of the run's strategies (a state between two
-    /// midnights keeps its records since the last).
+    /// midnights keeps its records since the last). Each state as postcard's bytes (its length,
+    /// then the bytes: what a sequence of `u8` is too, written and read at once).
+    #[serde(with = "states")]
     pub robots: Vec<(String, Vec<u8>)>,
     /// The length of `records.bin` that holds every robot's records before the last midnight.
     pub records_len: u64,
     /// Every robot's scores of the slots from the last midnight to the checkpoint.
     pub scores: Vec<Vec<super::metrics::SlotScore>>,
+}
+
+/// The robots' states as byte strings (the same bytes as a sequence of `u8`, without a call per
+/// byte).
+mod states {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(robots: &[(String, Vec<u8>)], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(robots.iter().map(|(name, state)| (name, serde_bytes::Bytes::new(state))))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(String, Vec<u8>)>, D::Error> {
+        let robots: Vec<(String, serde_bytes::ByteBuf)> = Deserialize::deserialize(d)?;
+        Ok(robots.into_iter().map(|(name, state)| (name, state.into_vec())).collect())
+    }
+
+    #[cfg(test)]
+    mod tests {
+        /// The checkpoint's robots before the byte strings, for the same bytes.
+        #[derive(serde::Serialize)]
+        struct AsSeq(Vec<(String, Vec<u8>)>);
+        #[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
+        struct AsBytes(#[serde(with = "super")] Vec<(String, Vec<u8>)>);
+
+        #[test]
+        fn the_states_are_the_bytes_a_sequence_of_u8_was() {
+            let robots = vec![("st".to_string(), (0..=255u8).cycle().take(70_000).collect()), ("so".into(), vec![])];
+            let bytes = postcard::to_stdvec(&AsBytes(robots.clone())).unwrap();
+            assert_eq!(bytes, postcard::to_stdvec(&AsSeq(robots.clone())).unwrap());
+            assert_eq!(postcard::from_bytes::<AsBytes>(&bytes).unwrap(), AsBytes(robots));
+        }
+    }
 }
 
 /// One day of every robot's records and scores, a frame of `records.bin`.
@@ -237,13 +271,12 @@ fn err(file: &Path, reason: impl Into<String>) -> CheckpointError {
 /// Writes `c` to `path` through a temporary file renamed into place.
 pub fn write(path: &Path, c: &Checkpoint) -> Result<(), CheckpointError> {
     let payload = postcard::to_stdvec(c).map_err(|e| err(path, e.to_string()))?;
-    let mut bytes = Vec::with_capacity(payload.len() + 24);
-    bytes.extend_from_slice(MAGIC);
-    bytes.extend_from_slice(&VERSION.to_le_bytes());
-    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-    bytes.extend_from_slice(&payload);
-    crate::host::write_atomic(path, &bytes).map_err(|e| err(path, e.to_string()))
+    let mut head = Vec::with_capacity(24);
+    head.extend_from_slice(MAGIC);
+    head.extend_from_slice(&VERSION.to_le_bytes());
+    head.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    head.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    crate::host::write_atomic_parts(path, &[&head, &payload]).map_err(|e| err(path, e.to_string()))
 }
 
 /// Reads a checkpoint, checking its magic, version, length, checksum and program.
@@ -540,16 +573,76 @@ pub struct Collector {
     /// The days' frames not in the records file: from the first that could not be appended on
     /// (the file stays a prefix of the run's days; these are given back by [`Collector::frames`]).
     unwritten: Mutex<Vec<RecordsFrame>>,
-    /// The first error writing a checkpoint (the run goes on; the caller reports it).
-    pub error: Mutex<Option<String>>,
+    /// The first error writing a checkpoint (the run goes on; the caller reports it, after
+    /// [`Collector::flush`]).
+    pub error: Arc<Mutex<Option<String>>>,
     /// Told of every checkpoint written (to a file: those through a journal are told by it);
     /// the robots stop when it says so.
     pub stop: Option<Arc<Stop>>,
 }
 
 enum Target {
-    File(PathBuf),
+    File(Writer),
     Journal(Pending),
+}
+
+/// Checkpoints written to their file in order on a thread of their own (started at the first),
+/// so that the robot that completes one goes on while it is serialized, written and synced; the
+/// robot waits only while the one before is still being written (one checkpoint at most in
+/// hand besides the robots' own states).
+struct Writer {
+    path: PathBuf,
+    thread: Mutex<Option<(std::sync::mpsc::SyncSender<Checkpoint>, std::thread::JoinHandle<()>)>>,
+}
+
+impl Writer {
+    /// `c` handed to the writing thread (started if none runs), which reports its outcome to
+    /// `error` (the first error) or to `stop` (the checkpoint written).
+    fn send(&self, c: Checkpoint, error: &Arc<Mutex<Option<String>>>, stop: Option<&Arc<Stop>>) {
+        let mut thread = self.thread.lock().expect("the checkpoint writer");
+        let (tx, _) = thread.get_or_insert_with(|| {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<Checkpoint>(0);
+            let (path, error, stop) = (self.path.clone(), error.clone(), stop.cloned());
+            let handle = std::thread::Builder::new()
+                .name("checkpoints".into())
+                .spawn(move || {
+                    for c in rx {
+                        match write(&path, &c) {
+                            Ok(()) => {
+                                if let Some(stop) = &stop {
+                                    stop.written(c.slot);
+                                }
+                            }
+                            Err(e) => {
+                                error.lock().expect("the error").get_or_insert(e.to_string());
+                            }
+                        }
+                    }
+                })
+                .expect("a thread for the checkpoints");
+            (tx, handle)
+        });
+        if tx.send(c).is_err() {
+            error
+                .lock()
+                .expect("the error")
+                .get_or_insert(format!("{}: the checkpoint writer stopped", self.path.display()));
+        }
+    }
+
+    /// Every checkpoint handed over is written (or its error recorded).
+    fn flush(&self, error: &Mutex<Option<String>>) {
+        let taken = self.thread.lock().expect("the checkpoint writer").take();
+        if let Some((tx, handle)) = taken {
+            drop(tx);
+            if handle.join().is_err() {
+                error
+                    .lock()
+                    .expect("the error")
+                    .get_or_insert(format!("{}: the checkpoint writer panicked", self.path.display()));
+            }
+        }
+    }
 }
 
 impl Collector {
@@ -565,7 +658,7 @@ impl Collector {
     ) -> Self {
         let target = match journal {
             Some(j) => Target::Journal(j.pending()),
-            None => Target::File(dir.join(CHECKPOINT)),
+            None => Target::File(Writer { path: dir.join(CHECKPOINT), thread: Mutex::new(None) }),
         };
         let records = Mutex::new(records);
         Collector {
@@ -575,8 +668,16 @@ impl Collector {
             target,
             records,
             unwritten: Mutex::new(Vec::new()),
-            error: Mutex::new(None),
+            error: Arc::new(Mutex::new(None)),
             stop: None,
+        }
+    }
+
+    /// Waits until every checkpoint offered so far is in its file (or its error in `error`):
+    /// before the run's outcome is judged, and before its folder is finished.
+    pub fn flush(&self) {
+        if let Target::File(w) = &self.target {
+            w.flush(&self.error);
         }
     }
 
@@ -646,18 +747,16 @@ impl Collector {
         c.records_len = self.records.lock().expect("the records file").len;
         c.scores = at.since_midnight.unwrap_or_default();
         match &self.target {
-            Target::File(p) => match write(p, &c) {
-                Ok(()) => {
-                    if let Some(stop) = &self.stop {
-                        stop.written(c.slot);
-                    }
-                }
-                Err(e) => {
-                    self.error.lock().expect("the error").get_or_insert(e.to_string());
-                }
-            },
+            Target::File(w) => w.send(c, &self.error, self.stop.as_ref()),
             Target::Journal(p) => p.lock().expect("the checkpoint queue").push_back(c),
         }
+    }
+}
+
+impl Drop for Collector {
+    /// No checkpoint is left half handed over.
+    fn drop(&mut self) {
+        self.flush();
     }
 }
 
@@ -801,11 +900,14 @@ mod tests {
         };
         c.offer(moment(0, 4, None, true, None));
         c.offer(moment(1, 4, None, true, None));
+        c.flush();
         assert!(!d.join(CHECKPOINT).exists(), "a midnight that is not a checkpoint");
         let since = vec![vec![score(4), score(5)], vec![score(4), score(5)]];
         c.offer(moment(1, 6, Some(vec![9]), false, None));
+        c.flush();
         assert!(!d.join(CHECKPOINT).exists(), "not before every robot is at the slot");
         c.offer(moment(0, 6, Some(vec![8]), false, Some(since.clone())));
+        c.flush();
         let back = read(&d.join(CHECKPOINT)).unwrap();
         assert_eq!((back.slot, back.day, back.scores.clone()), (6, 1, since));
         assert_eq!(read_records(&d.join(RECORDS), back.records_len).unwrap().len(), 1);
