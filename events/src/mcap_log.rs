@@ -62,6 +62,16 @@ pub enum LogError {
     Decode { file: String, topic: String, index: usize, reason: String },
 }
 
+/// What went wrong in the `mcap` crate, said as a reader of our errors needs it: an I/O error as
+/// itself (mcap's own text, "I/O error from writing, or reading a compression stream", hides
+/// whether the disk was full).
+fn mcap_reason(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
+}
+
 /// What [`check_crcs`] found wrong with a file's bytes.
 #[derive(Debug, thiserror::Error)]
 pub enum IntegrityError {
@@ -131,7 +141,7 @@ impl McapLog<BufWriter<std::fs::File>> {
 impl<W: Write + Seek> McapLog<W> {
     /// A log written to `w`; `file` names it in errors.
     pub fn new(w: W, file: &str) -> Result<Self, LogError> {
-        let err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+        let err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: mcap_reason(&e) };
         let mut writer = mcap::WriteOptions::new()
             .library(LIBRARY)
             .profile("")
@@ -164,7 +174,7 @@ impl<W: Write + Seek> McapLog<W> {
             let c = self
                 .writer
                 .add_channel(self.schema, topic, "json", &BTreeMap::new())
-                .map_err(|e| LogError::Mcap { file: self.file.clone(), reason: e.to_string() })?;
+                .map_err(|e| LogError::Mcap { file: self.file.clone(), reason: mcap_reason(&e) })?;
             self.channels.insert(topic.to_string(), c);
             c
         };
@@ -177,13 +187,13 @@ impl<W: Write + Seek> McapLog<W> {
         let file = &self.file;
         self.writer
             .write_to_known_channel(&header, &data)
-            .map_err(|e| LogError::Mcap { file: file.clone(), reason: e.to_string() })
+            .map_err(|e| LogError::Mcap { file: file.clone(), reason: mcap_reason(&e) })
     }
 
     /// Writes a sweep on `topic`, stamped `at` (when it was folded into the map).
     pub fn write_sweep(&mut self, topic: &str, at: crate::SimTime, sweep: &SweepData) -> Result<(), LogError> {
         let file = self.file.clone();
-        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: e.to_string() };
+        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: mcap_reason(&e) };
         let channel = if let Some(&c) = self.sweep_channels.get(topic) {
             c
         } else {
@@ -209,7 +219,7 @@ impl<W: Write + Seek> McapLog<W> {
         value: &serde_json::Value,
     ) -> Result<(), LogError> {
         let file = self.file.clone();
-        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: e.to_string() };
+        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: mcap_reason(&e) };
         let sid = if let Some(&s) = self.json_schemas.get(schema_name) {
             s
         } else {
@@ -238,13 +248,13 @@ impl<W: Write + Seek> McapLog<W> {
         let file = self.file.clone();
         self.writer
             .write_metadata(&mcap::records::Metadata { name: name.into(), metadata: values })
-            .map_err(|e| LogError::Mcap { file, reason: e.to_string() })
+            .map_err(|e| LogError::Mcap { file, reason: mcap_reason(&e) })
     }
 
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<(), LogError> {
         let file = self.file.clone();
-        self.writer.finish().map_err(|e| LogError::Mcap { file, reason: e.to_string() })?;
+        self.writer.finish().map_err(|e| LogError::Mcap { file, reason: mcap_reason(&e) })?;
         Ok(())
     }
 }
@@ -566,7 +576,7 @@ pub fn metadata_of(bytes: &[u8], file: &str) -> Result<BTreeMap<String, BTreeMap
 
 fn metadata_from(mut r: impl Read, file: &str) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: e.to_string() };
+    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: mcap_reason(&e) };
     // Metadata records lie outside chunks: the chunks are passed over whole.
     let mut reader = LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
     let mut metadata = BTreeMap::new();
@@ -746,6 +756,44 @@ mod tests {
         }
         log.finish().unwrap();
         buf.into_inner()
+    }
+
+    /// A file on a disk that fills after `room` bytes.
+    struct Full {
+        inner: std::io::Cursor<Vec<u8>>,
+        room: usize,
+    }
+
+    impl Write for Full {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            if self.inner.get_ref().len() + b.len() > self.room {
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+            self.inner.write(b)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for Full {
+        fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.inner.seek(to)
+        }
+    }
+
+    /// The disk's own error reaches the user, not the mcap crate's "I/O error from writing".
+    #[test]
+    fn a_full_disk_is_said_as_such() {
+        let full = Full { inner: std::io::Cursor::new(Vec::new()), room: 600 };
+        let first = McapLog::new(full, "run.mcap").and_then(|mut log| {
+            for k in 0..2000 {
+                log.write("/st/events", &Event::Docked { time: SimTime(k), battery: 0.5 })?;
+            }
+            log.finish()
+        });
+        let e = first.expect_err("the disk fills").to_string();
+        assert_eq!(e, format!("run.mcap: {}", std::io::Error::from_raw_os_error(28)));
     }
 
     #[test]
