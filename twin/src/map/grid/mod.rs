@@ -417,17 +417,7 @@ impl Map4D {
     /// The last observed state of every cell, in linear order.
     pub fn states(&self, out: &mut [CellState]) -> Result<(), MapError> {
         self.check_len(out.len())?;
-        self.for_each_row(|block, l0, start, w| {
-            let row = &mut out[start..start + w];
-            match block {
-                None => row.fill(CellState::Unknown),
-                Some(b) => {
-                    for (dx, o) in row.iter_mut().enumerate() {
-                        *o = CellState::from_u8(b.state[l0 + dx]).unwrap_or(CellState::Unknown);
-                    }
-                }
-            }
-        });
+        self.for_each_row(|block, l0, start, w| state_row(&mut out[start..start + w], block, l0));
         Ok(())
     }
 
@@ -439,17 +429,7 @@ impl Map4D {
         let since = made.filter(|&(l, _)| l == self.lineage.0).map(|(_, stamp)| stamp);
         self.for_each_row_of(
             |_, block| since.is_none_or(|stamp| block.is_some_and(|b| b.changed > stamp)),
-            |block, l0, start, w| {
-                let row = &mut out[start..start + w];
-                match block {
-                    None => row.fill(CellState::Unknown),
-                    Some(b) => {
-                        for (dx, o) in row.iter_mut().enumerate() {
-                            *o = CellState::from_u8(b.state[l0 + dx]).unwrap_or(CellState::Unknown);
-                        }
-                    }
-                }
-            },
+            |block, l0, start, w| state_row(&mut out[start..start + w], block, l0),
         );
         *made = Some((self.lineage.0, self.stamp));
         Ok(())
@@ -564,6 +544,18 @@ impl Map4D {
             }
         }
         self.digest_of(content)
+    }
+}
+
+/// The states of one row of cells (`row`), from cell `l0` of `block` (`None`: never observed).
+fn state_row(row: &mut [CellState], block: Option<&Block>, l0: usize) {
+    match block {
+        None => row.fill(CellState::Unknown),
+        Some(b) => {
+            for (dx, o) in row.iter_mut().enumerate() {
+                *o = CellState::from_u8(b.state[l0 + dx]).unwrap_or(CellState::Unknown);
+            }
+        }
     }
 }
 
