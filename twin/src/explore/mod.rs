@@ -21,6 +21,7 @@ pub use scheduler::{schedule, schedule_authors, DaySchedule, ScheduleKind, Sched
 pub use visibility::{GainKind, Visibility};
 
 use crate::map::baseline::gain_naive;
+use crate::map::gain::Changes;
 use crate::map::gain::KeptWalk;
 use crate::map::{InfoMap, RayTree};
 use crate::robot::nav::{Grid2, NavMap};
@@ -140,11 +141,13 @@ pub fn choose(points: &[[f64; 2]], mut e: Vec<f64>, k: usize, radius: f64) -> Pl
 /// The gain field: each candidate's reachability cell, its centre, and its E.
 pub type FieldCells = (Vec<usize>, Vec<[f64; 2]>, Vec<f64>);
 
-/// The walks of the last plan (its information map, each candidate's kept walk), for
-/// [`Planner::field_cells_reusing`]; and how many gains were asked for and walked again.
+/// The walks of the last plan (which making of the information map they were kept on, each
+/// candidate's kept walk), for [`Planner::plan_on_reusing`]; and how many gains were asked for
+/// and walked again.
 #[derive(Clone, Debug, Default)]
 pub struct LastGains {
-    info: InfoMap,
+    /// The information map's making the walks were kept on (0: none).
+    made: u64,
     /// The candidates' reachability cells, and their walks.
     cells: Vec<usize>,
     walks: Vec<KeptWalk>,
@@ -199,15 +202,16 @@ impl Planner<'_> {
         self.field_cells_reusing(map, reach, threads, None)
     }
 
-    /// `field_cells`, bringing up to date from `last` (the walks of an earlier plan) the gain of
-    /// every candidate it holds from the cells that changed since: the same bits as walking it
-    /// again ([`RayTree::update_walk`]). `last` is then this plan's.
-    pub fn field_cells_reusing(
+    /// `field_cells`, bringing up to date from `last` (the walks of an earlier plan, and the
+    /// cells that changed since, from the map they were kept on to `map`) the gain of every
+    /// candidate it holds: the same bits as walking it again ([`RayTree::update_walk`]); with no
+    /// changes, every candidate is walked again. `last` is then this plan's.
+    fn field_cells_reusing(
         &self,
         map: &InfoMap,
         reach: &ReachabilityMap,
         threads: usize,
-        last: Option<&mut LastGains>,
+        last: Option<(&mut LastGains, Option<Changes>)>,
     ) -> Result<FieldCells, crate::map::MapError> {
         self.tree.check(map)?;
         let cands: Vec<(usize, f64)> = (0..reach.len()).map(|i| (i, reach.p(i))).filter(|c| c.1 > 0.0).collect();
@@ -226,8 +230,7 @@ impl Planner<'_> {
                     0
                 });
             }
-            Some(l) => {
-                let changes = self.tree.changes(&l.info, map);
+            Some((l, changes)) => {
                 // The kept walks of the candidates still there (both lists ascend).
                 let mut old = std::mem::take(&mut l.walks).into_iter().zip(std::mem::take(&mut l.cells)).peekable();
                 let mut walks: Vec<KeptWalk> = Vec::with_capacity(cands.len());
@@ -249,7 +252,7 @@ impl Planner<'_> {
                     }
                     walked
                 });
-                l.info.clone_from(map);
+                l.made = map.made();
                 l.cells = cands.iter().map(|c| c.0).collect();
                 l.walks = walks;
                 l.walked += walked;
@@ -286,8 +289,17 @@ impl Planner<'_> {
         threads: usize,
         last: Option<&mut LastGains>,
     ) -> Result<(Plan, Vec<usize>, Vec<f64>), crate::map::MapError> {
-        self.tree.info_map_weighted(pred, occupied_threshold, self.weights, info);
-        let (cells, points, e) = self.field_cells_reusing(info, reach, threads, last)?;
+        // The walks kept on this very map: it is brought up to date in place, with its changes.
+        let changes = match &last {
+            Some(l) if l.made != 0 && l.made == info.made() => {
+                self.tree.info_map_update(pred, occupied_threshold, self.weights, info)
+            }
+            _ => {
+                self.tree.info_map_weighted(pred, occupied_threshold, self.weights, info);
+                None
+            }
+        };
+        let (cells, points, e) = self.field_cells_reusing(info, reach, threads, last.map(|l| (l, changes)))?;
         let plan = choose(&points, e.clone(), self.config.goals, self.config.suppression_radius);
         Ok((plan, cells, e))
     }

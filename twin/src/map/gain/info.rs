@@ -16,13 +16,33 @@ pub(super) const STOP: u32 = 1 << 31;
 /// range, of cells that stop rays and hold nothing: a ray that leaves the grid stops there,
 /// exactly as if it had been cut off, so the walk needs no bounds check. Built by
 /// [`RayTree::info_map`](super::RayTree::info_map).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct InfoMap {
     /// Per cell of the padded grid (x fastest): the stop bit and the information in fixed point.
-    pub cells: Vec<u32>,
+    pub(crate) cells: Vec<u32>,
     /// The margin in x and y, and the padded grid's size in x and y.
     pub(super) pad: [usize; 2],
     pub(super) padded: [usize; 2],
+    /// Which making of a map this content is (a number no other making has; 0 for a map read
+    /// back or never made): a plan's kept walks name the map they were kept on, so that the next
+    /// plan can bring it up to date in place ([`RayTree::info_map_update`]). Neither saved nor
+    /// compared.
+    ///
+    /// [`RayTree::info_map_update`]: super::RayTree::info_map_update
+    #[serde(skip)]
+    pub(super) made: u64,
+}
+
+impl PartialEq for InfoMap {
+    fn eq(&self, other: &Self) -> bool {
+        self.cells == other.cells && self.pad == other.pad && self.padded == other.padded
+    }
+}
+
+/// A number for a new making of an information map, none given twice in a process.
+pub(super) fn next_made() -> u64 {
+    static MADE: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    MADE.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl InfoMap {
@@ -41,6 +61,16 @@ impl InfoMap {
 
     pub fn len(&self) -> usize {
         self.cells.len()
+    }
+
+    /// Per cell of the padded grid (x fastest): the stop bit and the information in fixed point.
+    pub fn cells(&self) -> &[u32] {
+        &self.cells
+    }
+
+    /// Which making of a map this content is (0: read back, or never made).
+    pub fn made(&self) -> u64 {
+        self.made
     }
 
     pub fn is_empty(&self) -> bool {

@@ -9,7 +9,7 @@ pub(super) const TILE: usize = 8;
 
 /// The cells that changed between two information maps ([`RayTree::changes`]), gathered by tiles
 /// of 8 × 8 columns of the padded grid.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Changes {
     /// Tiles in x and y.
     pub(super) tiles: [usize; 2],
@@ -26,7 +26,7 @@ impl Changes {
 }
 
 /// A changed cell: its place in the padded grid, its value before and after.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) struct Change {
     pub(super) x: u32,
     pub(super) y: u32,
@@ -88,7 +88,6 @@ impl RayTree {
         }
         let [px, py] = a.padded;
         let tiles = [px.div_ceil(TILE), py.div_ceil(TILE)];
-        let tile_of = |x: usize, y: usize| x / TILE + tiles[0] * (y / TILE);
         let mut cells = Vec::new();
         // Row by row (a row alike in both is one comparison of memory), in linear order.
         for (r, (ra, rb)) in a.cells.chunks(px).zip(b.cells.chunks(px)).enumerate() {
@@ -102,6 +101,14 @@ impl RayTree {
                 }
             }
         }
+        Some(Changes::gathered(tiles, cells))
+    }
+}
+
+impl Changes {
+    /// The changed `cells` (in linear order) gathered by tiles of columns, `tiles` in x and y.
+    pub(super) fn gathered(tiles: [usize; 2], cells: Vec<Change>) -> Changes {
+        let tile_of = |x: usize, y: usize| x / TILE + tiles[0] * (y / TILE);
         // Gathered by tile (a counting sort, stable).
         let mut start = vec![0u32; tiles[0] * tiles[1] + 1];
         for c in &cells {
@@ -117,9 +124,11 @@ impl RayTree {
             sorted[next[t] as usize] = c;
             next[t] += 1;
         }
-        Some(Changes { tiles, start, cells: sorted })
+        Changes { tiles, start, cells: sorted }
     }
+}
 
+impl RayTree {
     /// The gain from `sensor` on `map` (checked), walked again, with the walk kept in `w` for
     /// [`RayTree::update_walk`].
     pub fn walk_kept(&self, map: &InfoMap, sensor: [f64; 3], w: &mut KeptWalk) -> f64 {

@@ -62,6 +62,13 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
     sensors.push([-1.0, 5.0, 1.75]);
     let mut map = InfoMap::default();
     t.info_map(&prob, 0.7, &mut map);
+    // The same maps brought up to date in place, with their changes; and weighted.
+    let mut inplace = InfoMap::default();
+    assert!(t.info_map_update(&prob, 0.7, None, &mut inplace).is_none(), "no map of this grid before");
+    assert_eq!(inplace, map);
+    let weights: Vec<f32> = (0..g.len()).map(|i| (i % 7) as f32 / 6.0).collect();
+    let (mut weighted, mut weighted_fresh) = (InfoMap::default(), InfoMap::default());
+    t.info_map_weighted(&prob, 0.7, Some(&weights), &mut weighted);
     let mut kept = vec![KeptWalk::default(); sensors.len()];
     for (s, k) in sensors.iter().zip(&mut kept) {
         assert_eq!(t.walk_kept(&map, *s, k).to_bits(), t.gain(&map, *s).unwrap().to_bits());
@@ -86,6 +93,15 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
         t.info_map(&next, 0.7, &mut new);
         let changes = t.changes(&map, &new).unwrap();
         assert!(!changes.is_empty());
+        let made = inplace.made();
+        assert_eq!(t.info_map_update(&next, 0.7, None, &mut inplace), Some(changes.clone()));
+        assert_eq!(inplace, new);
+        assert_ne!(inplace.made(), made, "a new making");
+        let before = weighted.clone();
+        let wchanges = t.info_map_update(&next, 0.7, Some(&weights), &mut weighted).unwrap();
+        t.info_map_weighted(&next, 0.7, Some(&weights), &mut weighted_fresh);
+        assert_eq!(weighted, weighted_fresh);
+        assert_eq!(Some(wchanges), t.changes(&before, &weighted_fresh));
         for (s, k) in sensors.iter().zip(&mut kept) {
             let fresh = t.gain(&new, *s).unwrap();
             let before = t.gain(&map, *s).unwrap();
@@ -116,7 +132,7 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
 fn take_out_sums_and_clears_exactly_the_bits_of_its_range() {
     // 300 nodes, each its own cell of value i + 1; every third one visited.
     let nodes: Vec<LevelNode> = (0..300).map(|i| LevelNode { off: i, skip: i as u32 + 1 }).collect();
-    let map = InfoMap { cells: (1..=300).collect(), pad: [0, 0], padded: [300, 1] };
+    let map = InfoMap { cells: (1..=300).collect(), pad: [0, 0], padded: [300, 1], made: 0 };
     let all: Vec<u64> =
         (0..5).map(|w| (0..64).filter(|b| (w * 64 + b) % 3 == 0).fold(0u64, |m, b| m | 1 << b)).collect();
     for (from, to) in [(0, 300), (5, 5), (63, 64), (64, 128), (10, 200), (127, 129), (299, 300), (1, 2)] {

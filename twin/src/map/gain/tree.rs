@@ -2,7 +2,8 @@
 //! height), and the walks that sum a sweep's gain on an [`InfoMap`].
 
 use super::fov::FieldOfView;
-use super::info::{bits_of, cell_value, fixed, weighted_value, InfoMap, SCALE, STOP};
+use super::info::{bits_of, cell_value, fixed, next_made, weighted_value, InfoMap, SCALE, STOP};
+use super::kept::{Change, Changes, TILE};
 use crate::map::fremen::information;
 use crate::map::geometry::GridGeometry;
 use crate::map::{raycast, MapError};
@@ -292,26 +293,83 @@ impl RayTree {
         out.padded = [px, py];
         out.cells.clear();
         out.cells.resize(px * py * nz, STOP);
-        let (thr, half, half_bits) = (occupied_threshold as f32, fixed(information(0.5)), information(0.5));
+        out.made = next_made();
+        let mut row = vec![0u32; nx];
         for z in 0..nz {
             for y in 0..ny {
-                let src = &prob[nx * (y + ny * z)..nx * (y + ny * z) + nx];
+                self.info_row(prob, occupied_threshold, weights, (y, z), &mut row);
                 let start = out.at(0, y, z);
-                match weights {
-                    None => {
-                        for (o, &p) in out.cells[start..start + nx].iter_mut().zip(src) {
-                            *o = cell_value(p, thr, half);
-                        }
-                    }
-                    Some(w) => {
-                        let w = &w[nx * (y + ny * z)..nx * (y + ny * z) + nx];
-                        for ((o, &p), &w) in out.cells[start..start + nx].iter_mut().zip(src).zip(w) {
-                            *o = weighted_value(p, thr, w, half_bits);
-                        }
+                out.cells[start..start + nx].copy_from_slice(&row);
+            }
+        }
+    }
+
+    /// Real row (`y`, `z`) of [`RayTree::info_map_weighted`]'s map, into `row`.
+    #[inline]
+    fn info_row(
+        &self,
+        prob: &[f32],
+        occupied_threshold: f64,
+        weights: Option<&[f32]>,
+        (y, z): (usize, usize),
+        row: &mut [u32],
+    ) {
+        let [nx, ny, _] = self.geom.dims.map(|d| d as usize);
+        let (thr, half, half_bits) = (occupied_threshold as f32, fixed(information(0.5)), information(0.5));
+        let at = nx * (y + ny * z);
+        let src = &prob[at..at + nx];
+        match weights {
+            None => {
+                for (o, &p) in row.iter_mut().zip(src) {
+                    *o = cell_value(p, thr, half);
+                }
+            }
+            Some(w) => {
+                for ((o, &p), &w) in row.iter_mut().zip(src).zip(&w[at..at + nx]) {
+                    *o = weighted_value(p, thr, w, half_bits);
+                }
+            }
+        }
+    }
+
+    /// [`RayTree::info_map_weighted`] into `out` in place, with the cells that changed: when
+    /// `out` is a map of this tree's grid, the same changes as [`RayTree::changes`] from `out`
+    /// before to `out` after (and `None` otherwise). One pass, without a second map to compare.
+    pub fn info_map_update(
+        &self,
+        prob: &[f32],
+        occupied_threshold: f64,
+        weights: Option<&[f32]>,
+        out: &mut InfoMap,
+    ) -> Option<Changes> {
+        if self.check(out).is_err() {
+            self.info_map_weighted(prob, occupied_threshold, weights, out);
+            return None;
+        }
+        let [nx, ny, nz] = self.geom.dims.map(|d| d as usize);
+        let [px, py] = out.padded;
+        out.made = next_made();
+        let mut row = vec![0u32; nx];
+        let mut cells = Vec::new();
+        // Real rows only (the margin never changes), in linear order, as `changes` finds them.
+        for z in 0..nz {
+            for y in 0..ny {
+                self.info_row(prob, occupied_threshold, weights, (y, z), &mut row);
+                let start = out.at(0, y, z);
+                let old = &mut out.cells[start..start + nx];
+                if *old == *row {
+                    continue;
+                }
+                let (py_, pz) = ((y + self.pad) as u32, z as u32);
+                for (x, (o, &n)) in (self.pad as u32..).zip(old.iter_mut().zip(&row)) {
+                    if *o != n {
+                        cells.push(Change { x, y: py_, z: pz, old: *o, new: n });
+                        *o = n;
                     }
                 }
             }
         }
+        Some(Changes::gathered([px.div_ceil(TILE), py.div_ceil(TILE)], cells))
     }
 
     /// Like `gain`, also calling `seen(linear index)` for every cell of the grid the sweep would
