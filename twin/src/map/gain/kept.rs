@@ -16,7 +16,16 @@ pub struct Changes {
     /// Per tile (x fastest), where its changes start in `cells`; and the end.
     pub(super) start: Vec<u32>,
     pub(super) cells: Vec<Change>,
+    /// Per cell of `cells`, its place in the tree's offset table (`x + wx · (y + wy · z)`, with
+    /// `wx`, `wy` the widths of `RayTree::level_at`: a kept walk adds its own offset), and the
+    /// top bit set where it starts or stops blocking rays; with its value's difference, new minus
+    /// old. Empty where a place does not fit in 31 bits (a walk then checks every cell).
+    pub(super) keys: Vec<u32>,
+    pub(super) deltas: Vec<i32>,
 }
+
+/// The bit of a change's key that marks a cell starting or stopping blocking rays.
+const FLIP: u32 = 1 << 31;
 
 impl Changes {
     /// Whether no cell changed.
@@ -101,7 +110,22 @@ impl RayTree {
                 }
             }
         }
-        Some(Changes::gathered(tiles, cells))
+        Some(self.keyed(Changes::gathered(tiles, cells)))
+    }
+
+    /// `changes` with its keys and differences (see [`Changes::keys`]).
+    pub(super) fn keyed(&self, mut changes: Changes) -> Changes {
+        let [rx, ry] = [self.reach[0] as u64, self.reach[1] as u64];
+        let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
+        let key = |c: &Change| c.x as u64 + wx * (c.y as u64 + wy * c.z as u64);
+        if changes.cells.iter().map(key).max().unwrap_or(0) >= FLIP as u64 {
+            return changes;
+        }
+        changes.keys =
+            changes.cells.iter().map(|c| key(c) as u32 | if (c.old ^ c.new) & STOP != 0 { FLIP } else { 0 }).collect();
+        // Both values are below 2^31: the difference fits.
+        changes.deltas = changes.cells.iter().map(|c| (c.new & !STOP) as i32 - (c.old & !STOP) as i32).collect();
+        changes
     }
 }
 
@@ -124,7 +148,7 @@ impl Changes {
             sorted[next[t] as usize] = c;
             next[t] += 1;
         }
-        Changes { tiles, start, cells: sorted }
+        Changes { tiles, start, cells: sorted, keys: Vec::new(), deltas: Vec::new() }
     }
 }
 
@@ -175,19 +199,43 @@ impl RayTree {
         let mut flips = std::mem::take(&mut w.flips);
         flips.clear();
         let mut sum = w.sum;
+        let keyed = changes.keys.len() == changes.cells.len();
+        // A change's place in `level_at`: its key plus this walk's offset.
+        let off = (rx - cx) + wx * (ry - cy);
+        let visited = &w.visited;
+        let seen = |node: u32| node != u32::MAX && (visited[node as usize >> 6] >> (node & 63)) & 1 == 1;
         for ty in ty0..=ty1 {
             let row = ty * changes.tiles[0] as i64;
-            let (a, b) = (changes.start[(row + tx0) as usize], changes.start[(row + tx1 + 1) as usize]);
-            for ch in &changes.cells[a as usize..b as usize] {
-                let (dx, dy) = (ch.x as i64 - cx, ch.y as i64 - cy);
-                if dx.abs() > rx || dy.abs() > ry {
+            // Whether the tiles of this row lie within the reach in y (and below, in x).
+            let y_in = ty * t >= cy - ry && ty * t + t - 1 <= cy + ry;
+            for tx in tx0..=tx1 {
+                let (a, b) =
+                    (changes.start[(row + tx) as usize] as usize, changes.start[(row + tx + 1) as usize] as usize);
+                if keyed && y_in && tx * t >= cx - rx && tx * t + t - 1 <= cx + rx {
+                    // A tile within the reach: no cell of it to check.
+                    for (j, (&k, &d)) in changes.keys[a..b].iter().zip(&changes.deltas[a..b]).enumerate() {
+                        let node = self.level_at[((k & !FLIP) as i64 + off) as usize];
+                        if seen(node) {
+                            sum = sum.wrapping_add(d as i64 as u64);
+                            if k & FLIP != 0 {
+                                let ch = changes.cells[a + j];
+                                flips.push((node, ch.old, ch.new));
+                            }
+                        }
+                    }
                     continue;
                 }
-                let node = self.level_at[((dx + rx) + wx * ((dy + ry) + wy * ch.z as i64)) as usize];
-                if node != u32::MAX && (w.visited[node as usize >> 6] >> (node & 63)) & 1 == 1 {
-                    sum = sum.wrapping_sub((ch.old & !STOP) as u64).wrapping_add((ch.new & !STOP) as u64);
-                    if (ch.old ^ ch.new) & STOP != 0 {
-                        flips.push((node, ch.old, ch.new));
+                for ch in &changes.cells[a..b] {
+                    let (dx, dy) = (ch.x as i64 - cx, ch.y as i64 - cy);
+                    if dx.abs() > rx || dy.abs() > ry {
+                        continue;
+                    }
+                    let node = self.level_at[((dx + rx) + wx * ((dy + ry) + wy * ch.z as i64)) as usize];
+                    if seen(node) {
+                        sum = sum.wrapping_sub((ch.old & !STOP) as u64).wrapping_add((ch.new & !STOP) as u64);
+                        if (ch.old ^ ch.new) & STOP != 0 {
+                            flips.push((node, ch.old, ch.new));
+                        }
                     }
                 }
             }

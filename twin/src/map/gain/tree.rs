@@ -369,7 +369,7 @@ impl RayTree {
                 }
             }
         }
-        Some(Changes::gathered([px.div_ceil(TILE), py.div_ceil(TILE)], cells))
+        Some(self.keyed(Changes::gathered([px.div_ceil(TILE), py.div_ceil(TILE)], cells)))
     }
 
     /// Like `gain`, also calling `seen(linear index)` for every cell of the grid the sweep would
