@@ -667,11 +667,12 @@ pub fn census(
     let diag = 0.87 * geom.resolution;
     for g in goals {
         let o = [g[0], g[1], fov.height];
-        let aim = aims.of(geom, o, fov.range);
-        // Each direction cast once, when a cell first needs it (NaN: not cast yet; infinite: no
-        // surface within range).
-        let mut ranges = vec![f64::NAN; dirs.len()];
-        tree.visit_values(info, o, false, |i, bits| {
+        let (aim, cast) = aims.of(geom, o, fov.range, dirs.len());
+        // Each direction cast once, when a cell first needs it (`cast.range`: infinite where no
+        // surface lies within range), through the boxes within range of the goal, binned by
+        // direction, as a sweep casts.
+        let mut culled = None;
+        tree.visit_values_at(info, o, false, |i, cell, bits| {
             if states[i] != CellState::Unknown {
                 c.observed += bits;
                 return;
@@ -684,11 +685,12 @@ pub fn census(
                 }
                 return;
             }
-            let (k, dist) = aim.get(geom, i, || direction_of(geom, o, i, (pan, tilt), band));
-            if ranges[k].is_nan() {
-                ranges[k] = scene.cast(o, dirs[k], fov.range).unwrap_or(f64::INFINITY);
-            }
-            match ranges[k] {
+            let (k, dist) = aim.get(cell, || direction_of(geom, o, cell, (pan, tilt), band));
+            let range = cast.range(k, || {
+                let culled = culled.get_or_insert_with(|| crate::world::cull::Culled::new(scene, o, fov.range));
+                culled.cast(dirs[k]).unwrap_or(f64::INFINITY)
+            });
+            match range {
                 r if r.is_infinite() => c.no_return += bits,
                 r if r < dist - diag => c.occluded += bits,
                 _ => c.resolvable += bits,
@@ -699,15 +701,15 @@ pub fn census(
 }
 
 /// The direction of a `pan` × `tilt` grid over the tilt band `(t0, t1)` nearest to the centre
-/// of cell `i` seen from `o`, and the centre's distance.
+/// of `cell` seen from `o`, and the centre's distance.
 fn direction_of(
     geom: &GridGeometry,
     o: [f64; 3],
-    i: usize,
+    cell: [u32; 3],
     (pan, tilt): (usize, usize),
     (t0, t1): (f64, f64),
 ) -> (usize, f64) {
-    let p = geom.center(geom.coords(i));
+    let p = geom.center(cell);
     let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
     let flat = libm::hypot(d[0], d[1]);
     let dist = libm::hypot(flat, d[2]);
@@ -732,6 +734,8 @@ const AIMS: usize = 12;
 pub struct Aims {
     list: Vec<Aim>,
     tick: u64,
+    /// The ranges cast for the goal of the moment.
+    cast: Cast,
 }
 
 /// One goal's directions over a box of cells around it (`u32::MAX`: not computed yet).
@@ -745,9 +749,42 @@ pub struct Aim {
     used: u64,
 }
 
+/// The ranges cast from one goal, by direction: `range[k]` holds for the directions whose
+/// `stamp[k]` is the goal's `now` (a new goal takes the next number: nothing to clear).
+#[derive(Debug, Default)]
+pub struct Cast {
+    range: Vec<f64>,
+    stamp: Vec<u32>,
+    now: u32,
+}
+
+impl Cast {
+    /// A new goal's, over `n` directions.
+    fn begin(&mut self, n: usize) {
+        self.now = self.now.wrapping_add(1);
+        if self.now == 0 || self.stamp.len() != n {
+            self.stamp.clear();
+            self.stamp.resize(n, 0);
+            self.range.resize(n, 0.0);
+            self.now = 1;
+        }
+    }
+
+    /// Direction `k`'s range: cast before from this goal, or `cast` now.
+    #[inline]
+    fn range(&mut self, k: usize, cast: impl FnOnce() -> f64) -> f64 {
+        if self.stamp[k] != self.now {
+            self.range[k] = cast();
+            self.stamp[k] = self.now;
+        }
+        self.range[k]
+    }
+}
+
 impl Aims {
-    /// The memo of goal `o`'s directions, over the cells within `range` of it (and a margin).
-    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64) -> &mut Aim {
+    /// The memo of goal `o`'s directions, over the cells within `range` of it (and a margin),
+    /// and the casts of a new look from it over `n` directions.
+    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64, n: usize) -> (&mut Aim, &mut Cast) {
         let key = o.map(f64::to_bits);
         self.tick += 1;
         let i = if let Some(i) = self.list.iter().position(|a| a.key == key) {
@@ -766,22 +803,21 @@ impl Aims {
             crate::lru::put(&mut self.list, AIMS, aim, |a| a.used)
         };
         self.list[i].used = self.tick;
-        &mut self.list[i]
+        self.cast.begin(n);
+        (&mut self.list[i], &mut self.cast)
     }
 }
 
 impl Aim {
-    /// Cell `i`'s direction and distance: remembered, or `compute`d (and remembered if the cell
+    /// `cell`'s direction and distance: remembered, or `compute`d (and remembered if the cell
     /// lies in the box).
     #[inline]
-    fn get(&mut self, geom: &GridGeometry, i: usize, compute: impl FnOnce() -> (usize, f64)) -> (usize, f64) {
-        let c = geom.coords(i);
-        let inside = (0..3).all(|a| c[a] >= self.lo[a] && ((c[a] - self.lo[a]) as usize) < self.w[a]);
-        if !inside {
+    fn get(&mut self, c: [u32; 3], compute: impl FnOnce() -> (usize, f64)) -> (usize, f64) {
+        let d = [0, 1, 2].map(|a| c[a].wrapping_sub(self.lo[a]) as usize);
+        if !(d[0] < self.w[0] && d[1] < self.w[1] && d[2] < self.w[2]) {
             return compute();
         }
-        let j = (c[0] - self.lo[0]) as usize
-            + self.w[0] * ((c[1] - self.lo[1]) as usize + self.w[1] * (c[2] - self.lo[2]) as usize);
+        let j = d[0] + self.w[0] * (d[1] + self.w[1] * d[2]);
         if self.k[j] == u32::MAX {
             let (k, dist) = compute();
             self.k[j] = k as u32;
@@ -842,13 +878,89 @@ mod tests {
         for round in 0..3 {
             for o in &goals {
                 for i in (round * 7..geom.len()).step_by(977) {
-                    let want = direction_of(&geom, *o, i, (500, 200), band);
-                    let got = aims.of(&geom, *o, 4.0).get(&geom, i, || direction_of(&geom, *o, i, (500, 200), band));
+                    let c = geom.coords(i);
+                    let want = direction_of(&geom, *o, c, (500, 200), band);
+                    let got = aims.of(&geom, *o, 4.0, 10).0.get(c, || direction_of(&geom, *o, c, (500, 200), band));
                     assert_eq!((got.0, got.1.to_bits()), (want.0, want.1.to_bits()), "goal {o:?}, cell {i}");
                 }
             }
         }
         assert_eq!(aims.list.len(), AIMS);
+    }
+
+    #[test]
+    fn the_census_is_each_cell_classified_afresh() {
+        // The real week's office at 10:00 on day 1, a map of random beliefs and states, goals
+        // over the office (two alike, so the second looks again from a remembered goal): the
+        // census is, bit for bit, each cell seen classified with its direction computed anew
+        // and its range cast against every box.
+        let world = World::builtin();
+        let cfg = crate::experiment::Config::default();
+        let activity = cfg.activity(&world).unwrap();
+        let geom = cfg.map.geometry().unwrap();
+        let fov = crate::map::FieldOfView::default();
+        let tree = crate::map::RayTree::new(&geom, &fov).unwrap();
+        let t = SimTime(10 * crate::kernel::HOUR_MS);
+        let mut truth = TruthCache::default();
+        truth.at(&world, &activity, &geom, t);
+        let scene = world.scene_at(&activity, t);
+        let mut x = 99u64;
+        let mut next = move || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x >> 33
+        };
+        // Few cells that stop rays (walks go far), and each of the other kinds.
+        let prob: Vec<f32> = (0..geom.len())
+            .map(|_| if next() % 400 == 0 { 0.8 } else { [0.5, 0.3, 0.05][(next() % 3) as usize] })
+            .collect();
+        let states: Vec<CellState> = (0..geom.len())
+            .map(|_| {
+                [CellState::Unknown, CellState::Unknown, CellState::Free, CellState::Occupied][(next() % 4) as usize]
+            })
+            .collect();
+        let mut info = crate::map::InfoMap::default();
+        tree.info_map(&prob, fov.occupied_threshold, &mut info);
+        let (pan, tilt) = (300, 60);
+        let dirs = fov.directions(pan, tilt);
+        let goals = [[4.5, 6.5], [1.0, 2.0], [8.0, 9.0], [4.5, 6.5]];
+        let mut aims = Aims::default();
+        let band = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
+        let diag = 0.87 * geom.resolution;
+        for round in 0..2 {
+            let got = census(&tree, &info, &geom, &states, &truth, &scene, &fov, (&dirs, pan, tilt), &goals, &mut aims);
+            let mut want = Census::default();
+            for g in &goals {
+                let o = [g[0], g[1], fov.height];
+                tree.visit_values(&info, o, false, |i, bits| {
+                    let part = if states[i] != CellState::Unknown {
+                        &mut want.observed
+                    } else if truth.truth[i] {
+                        if truth.visible[i] == SURFACE {
+                            &mut want.unseen_surfaces
+                        } else {
+                            &mut want.inside_objects
+                        }
+                    } else {
+                        let (k, dist) = direction_of(&geom, o, geom.coords(i), (pan, tilt), band);
+                        match scene.cast_every_box(o, dirs[k], fov.range) {
+                            None => &mut want.no_return,
+                            Some(r) if r < dist - diag => &mut want.occluded,
+                            Some(_) => &mut want.resolvable,
+                        }
+                    };
+                    *part += bits;
+                });
+            }
+            let bits = |c: &Census| {
+                [c.observed, c.no_return, c.inside_objects, c.occluded, c.unseen_surfaces, c.resolvable]
+                    .map(f64::to_bits)
+            };
+            assert_eq!(bits(&got), bits(&want), "round {round}");
+            assert!(
+                want.no_return > 0.0 && want.occluded > 0.0 && want.resolvable > 0.0 && want.unseen_surfaces > 0.0,
+                "{want:?}"
+            );
+        }
     }
 
     #[test]

@@ -381,6 +381,18 @@ impl RayTree {
     /// Like [`RayTree::visit`], telling `seen(linear index, cell value in bits)`; with `all`
     /// false, only the cells of nonzero value.
     pub fn visit_values(&self, map: &InfoMap, sensor: [f64; 3], all: bool, mut seen: impl FnMut(usize, f64)) -> f64 {
+        self.visit_values_at(map, sensor, all, |i, _, v| seen(i, v))
+    }
+
+    /// Like [`RayTree::visit_values`], telling also each cell's coordinates:
+    /// `seen(linear index, cell, value in bits)`.
+    pub fn visit_values_at(
+        &self,
+        map: &InfoMap,
+        sensor: [f64; 3],
+        all: bool,
+        mut seen: impl FnMut(usize, [u32; 3], f64),
+    ) -> f64 {
         let [nx, ny, _] = self.geom.dims.map(|d| d as usize);
         if let Some(c) = self.geom.cell_of(sensor) {
             if c[2] == self.level.0 && !self.level.1.is_empty() && self.check(map).is_ok() {
@@ -398,7 +410,12 @@ impl RayTree {
                         let [dx, dy, dz] = self.level_d[i].map(|d| d as i64);
                         let (x, y) = (cx + dx, cy + dy);
                         if x >= 0 && y >= 0 && (x as usize) < nx && (y as usize) < ny {
-                            seen(x as usize + nx * (y as usize + ny * (cz + dz) as usize), value as f64 / SCALE);
+                            let z = (cz + dz) as usize;
+                            seen(
+                                x as usize + nx * (y as usize + ny * z),
+                                [x as u32, y as u32, z as u32],
+                                value as f64 / SCALE,
+                            );
                         }
                     }
                     i = if v & STOP != 0 { node.skip as usize } else { i + 1 };
@@ -412,7 +429,8 @@ impl RayTree {
             let (x, y, z) = (idx % px, (idx / px) % py, idx / (px * py));
             let value = map.cells[idx] & !STOP;
             if (pad..pad + nx).contains(&x) && (pad..pad + ny).contains(&y) && (all || value != 0) {
-                seen((x - pad) + nx * ((y - pad) + ny * z), value as f64 / SCALE);
+                let (x, y) = (x - pad, y - pad);
+                seen(x + nx * (y + ny * z), [x as u32, y as u32, z as u32], value as f64 / SCALE);
             }
         })
     }
