@@ -172,19 +172,22 @@ pub(super) fn bin_box(b: &Placed, origin: [f64; 3], range: f64, mut push: impl F
 impl<'s> Culled<'s> {
     /// The boxes of `scene` within `range` of `origin`, binned.
     pub fn new(scene: &'s Scene, origin: [f64; 3], range: f64) -> Self {
-        let mut lists: Vec<Vec<(f32, u32)>> = vec![Vec::new(); BINS];
+        // Every (bin, bound, box) in one list, sorted by bin, then nearest first, equal bounds in
+        // box order (the order within a bin only decides when to stop; a box is listed in a bin
+        // at most once, so the order is total).
+        let mut all: Vec<(u32, f32, u32)> = Vec::new();
         for (i, b) in scene.boxes.iter().enumerate() {
-            bin_box(b, origin, range, |bin, bound| lists[bin].push((bound, i as u32)));
+            bin_box(b, origin, range, |bin, bound| all.push((bin as u32, bound, i as u32)));
         }
-        let mut starts = Vec::with_capacity(BINS + 1);
-        let mut entries = Vec::with_capacity(lists.iter().map(Vec::len).sum());
-        for mut l in lists {
-            starts.push(entries.len() as u32);
-            // Nearest first; equal bounds in box order (the order only decides when to stop).
-            l.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            entries.extend(l);
+        all.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut starts = vec![0u32; BINS + 1];
+        for e in &all {
+            starts[e.0 as usize + 1] += 1;
         }
-        starts.push(entries.len() as u32);
+        for b in 1..starts.len() {
+            starts[b] += starts[b - 1];
+        }
+        let entries = all.into_iter().map(|(_, bound, i)| (bound, i)).collect();
         let o = super::f32_ray(origin, [0.0; 3]).origin;
         let local = scene.shapes.iter().map(|(_, iso)| iso.inverse_transform_point(&o)).collect();
         Culled { scene, origin, range, starts, entries, local }
