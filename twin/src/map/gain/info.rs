@@ -31,6 +31,10 @@ pub struct InfoMap {
     /// [`RayTree::info_map_update`]: super::RayTree::info_map_update
     #[serde(skip)]
     pub(super) made: u64,
+    /// The probabilities the map was made from, when it was made without weights (else
+    /// empty): rows alike in the next are not computed again. Neither saved nor compared.
+    #[serde(skip)]
+    pub(super) from: Vec<f32>,
 }
 
 impl PartialEq for InfoMap {

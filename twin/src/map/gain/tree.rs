@@ -294,6 +294,10 @@ impl RayTree {
         out.cells.clear();
         out.cells.resize(px * py * nz, STOP);
         out.made = next_made();
+        out.from.clear();
+        if weights.is_none() {
+            out.from.extend_from_slice(prob);
+        }
         let mut row = vec![0u32; nx];
         for z in 0..nz {
             for y in 0..ny {
@@ -351,9 +355,23 @@ impl RayTree {
         out.made = next_made();
         let mut row = vec![0u32; nx];
         let mut cells = Vec::new();
+        // Without weights, a row whose probabilities equal those it was made from has the same
+        // values (equal probabilities, ±0 included, give equal values).
+        let known = weights.is_none() && out.from.len() == prob.len();
+        if !known {
+            out.from.clear();
+        }
         // Real rows only (the margin never changes), in linear order, as `changes` finds them.
         for z in 0..nz {
             for y in 0..ny {
+                if known {
+                    let at = nx * (y + ny * z);
+                    let (was, now) = (&mut out.from[at..at + nx], &prob[at..at + nx]);
+                    if *was == *now {
+                        continue;
+                    }
+                    was.copy_from_slice(now);
+                }
                 self.info_row(prob, occupied_threshold, weights, (y, z), &mut row);
                 let start = out.at(0, y, z);
                 let old = &mut out.cells[start..start + nx];
@@ -368,6 +386,9 @@ impl RayTree {
                     }
                 }
             }
+        }
+        if weights.is_none() && !known {
+            out.from.extend_from_slice(prob);
         }
         Some(self.keyed(Changes::gathered([px.div_ceil(TILE), py.div_ceil(TILE)], cells)))
     }
