@@ -279,7 +279,8 @@ impl Planner<'_> {
     }
 
     /// [`Planner::plan_on`], with each candidate's walk kept in `last` from plan to plan and
-    /// brought up to date (the same plan, bit for bit: [`Planner::field_cells_reusing`]).
+    /// brought up to date (the same plan, bit for bit: [`RayTree::update_walk`], from the map's changes
+    /// of [`RayTree::info_map_update`]).
     pub fn plan_on_reusing(
         &self,
         pred: &[f32],
