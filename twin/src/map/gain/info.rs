@@ -32,9 +32,10 @@ pub struct InfoMap {
     #[serde(skip)]
     pub(super) made: u64,
     /// The probabilities the map was made from, when it was made without weights (else
-    /// empty): rows alike in the next are not computed again. Neither saved nor compared.
+    /// empty), and the occupied threshold's bits: rows alike in the next with the same threshold
+    /// are not computed again. Neither saved nor compared.
     #[serde(skip)]
-    pub(super) from: Vec<f32>,
+    pub(super) from: (Vec<f32>, u64),
 }
 
 impl PartialEq for InfoMap {

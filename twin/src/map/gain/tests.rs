@@ -116,6 +116,13 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
         }
         (prob, map) = (next, new);
     }
+    // Another threshold: every row computed again.
+    let mut other = InfoMap::default();
+    t.info_map(&prob, 0.9, &mut other);
+    let mut again = map.clone();
+    t.info_map_update(&prob, 0.9, None, &mut again).unwrap();
+    assert_eq!(again, other);
+    assert_ne!(other, map, "the threshold changes which cells stop rays");
     // A map made with weights, brought up to date without: every row computed again.
     let before = weighted.clone();
     let changes = t.info_map_update(&prob, 0.7, None, &mut weighted).unwrap();
@@ -137,7 +144,7 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
 fn take_out_sums_and_clears_exactly_the_bits_of_its_range() {
     // 300 nodes, each its own cell of value i + 1; every third one visited.
     let nodes: Vec<LevelNode> = (0..300).map(|i| LevelNode { off: i, skip: i as u32 + 1 }).collect();
-    let map = InfoMap { cells: (1..=300).collect(), pad: [0, 0], padded: [300, 1], made: 0, from: Vec::new() };
+    let map = InfoMap { cells: (1..=300).collect(), pad: [0, 0], padded: [300, 1], made: 0, from: (Vec::new(), 0) };
     let all: Vec<u64> =
         (0..5).map(|w| (0..64).filter(|b| (w * 64 + b) % 3 == 0).fold(0u64, |m, b| m | 1 << b)).collect();
     for (from, to) in [(0, 300), (5, 5), (63, 64), (64, 128), (10, 200), (127, 129), (299, 300), (1, 2)] {

@@ -294,9 +294,9 @@ impl RayTree {
         out.cells.clear();
         out.cells.resize(px * py * nz, STOP);
         out.made = next_made();
-        out.from.clear();
+        out.from.0.clear();
         if weights.is_none() {
-            out.from.extend_from_slice(prob);
+            out.from = (prob.to_vec(), occupied_threshold.to_bits());
         }
         let mut row = vec![0u32; nx];
         for z in 0..nz {
@@ -357,16 +357,16 @@ impl RayTree {
         let mut cells = Vec::new();
         // Without weights, a row whose probabilities equal those it was made from has the same
         // values (equal probabilities, ±0 included, give equal values).
-        let known = weights.is_none() && out.from.len() == prob.len();
+        let known = weights.is_none() && out.from.0.len() == prob.len() && out.from.1 == occupied_threshold.to_bits();
         if !known {
-            out.from.clear();
+            out.from.0.clear();
         }
         // Real rows only (the margin never changes), in linear order, as `changes` finds them.
         for z in 0..nz {
             for y in 0..ny {
                 if known {
                     let at = nx * (y + ny * z);
-                    let (was, now) = (&mut out.from[at..at + nx], &prob[at..at + nx]);
+                    let (was, now) = (&mut out.from.0[at..at + nx], &prob[at..at + nx]);
                     if *was == *now {
                         continue;
                     }
@@ -388,7 +388,7 @@ impl RayTree {
             }
         }
         if weights.is_none() && !known {
-            out.from.extend_from_slice(prob);
+            out.from = (prob.to_vec(), occupied_threshold.to_bits());
         }
         Some(self.keyed(Changes::gathered([px.div_ceil(TILE), py.div_ceil(TILE)], cells)))
     }
