@@ -62,13 +62,16 @@ pub enum LogError {
     Decode { file: String, topic: String, index: usize, reason: String },
 }
 
-/// What went wrong in the `mcap` crate, said as a reader of our errors needs it: an I/O error as
-/// itself (mcap's own text, "I/O error from writing, or reading a compression stream", hides
-/// whether the disk was full).
-fn mcap_reason(e: &mcap::McapError) -> String {
-    match e {
-        mcap::McapError::Io(io) => io.to_string(),
-        other => other.to_string(),
+impl LogError {
+    /// What went wrong in the `mcap` crate with `file`, said as a reader of our errors needs it:
+    /// an I/O error as itself (mcap's own text, "I/O error from writing, or reading a compression
+    /// stream", hides whether the disk was full).
+    fn mcap(file: &str, e: &mcap::McapError) -> LogError {
+        let reason = match e {
+            mcap::McapError::Io(io) => io.to_string(),
+            other => other.to_string(),
+        };
+        LogError::Mcap { file: file.into(), reason }
     }
 }
 
@@ -141,7 +144,7 @@ impl McapLog<BufWriter<std::fs::File>> {
 impl<W: Write + Seek> McapLog<W> {
     /// A log written to `w`; `file` names it in errors.
     pub fn new(w: W, file: &str) -> Result<Self, LogError> {
-        let err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: mcap_reason(&e) };
+        let err = |e: mcap::McapError| LogError::mcap(file, &e);
         let mut writer = mcap::WriteOptions::new()
             .library(LIBRARY)
             .profile("")
@@ -174,7 +177,7 @@ impl<W: Write + Seek> McapLog<W> {
             let c = self
                 .writer
                 .add_channel(self.schema, topic, "json", &BTreeMap::new())
-                .map_err(|e| LogError::Mcap { file: self.file.clone(), reason: mcap_reason(&e) })?;
+                .map_err(|e| LogError::mcap(&self.file, &e))?;
             self.channels.insert(topic.to_string(), c);
             c
         };
@@ -185,15 +188,13 @@ impl<W: Write + Seek> McapLog<W> {
             mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
         self.sequence += 1;
         let file = &self.file;
-        self.writer
-            .write_to_known_channel(&header, &data)
-            .map_err(|e| LogError::Mcap { file: file.clone(), reason: mcap_reason(&e) })
+        self.writer.write_to_known_channel(&header, &data).map_err(|e| LogError::mcap(file, &e))
     }
 
     /// Writes a sweep on `topic`, stamped `at` (when it was folded into the map).
     pub fn write_sweep(&mut self, topic: &str, at: crate::SimTime, sweep: &SweepData) -> Result<(), LogError> {
         let file = self.file.clone();
-        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: mcap_reason(&e) };
+        let err = |e: mcap::McapError| LogError::mcap(&file, &e);
         let channel = if let Some(&c) = self.sweep_channels.get(topic) {
             c
         } else {
@@ -219,7 +220,7 @@ impl<W: Write + Seek> McapLog<W> {
         value: &serde_json::Value,
     ) -> Result<(), LogError> {
         let file = self.file.clone();
-        let err = |e: mcap::McapError| LogError::Mcap { file: file.clone(), reason: mcap_reason(&e) };
+        let err = |e: mcap::McapError| LogError::mcap(&file, &e);
         let sid = if let Some(&s) = self.json_schemas.get(schema_name) {
             s
         } else {
@@ -248,13 +249,13 @@ impl<W: Write + Seek> McapLog<W> {
         let file = self.file.clone();
         self.writer
             .write_metadata(&mcap::records::Metadata { name: name.into(), metadata: values })
-            .map_err(|e| LogError::Mcap { file, reason: mcap_reason(&e) })
+            .map_err(|e| LogError::mcap(&file, &e))
     }
 
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<(), LogError> {
         let file = self.file.clone();
-        self.writer.finish().map_err(|e| LogError::Mcap { file, reason: mcap_reason(&e) })?;
+        self.writer.finish().map_err(|e| LogError::mcap(&file, &e))?;
         Ok(())
     }
 }
@@ -576,7 +577,7 @@ pub fn metadata_of(bytes: &[u8], file: &str) -> Result<BTreeMap<String, BTreeMap
 
 fn metadata_from(mut r: impl Read, file: &str) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    let mcap_err = |e: mcap::McapError| LogError::Mcap { file: file.into(), reason: mcap_reason(&e) };
+    let mcap_err = |e: mcap::McapError| LogError::mcap(file, &e);
     // Metadata records lie outside chunks: the chunks are passed over whole.
     let mut reader = LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
     let mut metadata = BTreeMap::new();

@@ -68,11 +68,6 @@ impl InfoMap {
         self.cells.len()
     }
 
-    /// Per cell of the padded grid (x fastest): the stop bit and the information in fixed point.
-    pub fn cells(&self) -> &[u32] {
-        &self.cells
-    }
-
     /// Which making of a map this content is (0: read back, or never made).
     pub fn made(&self) -> u64 {
         self.made

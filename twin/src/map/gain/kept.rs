@@ -7,8 +7,9 @@ use super::tree::{walk_nodes, LevelNode, RayTree};
 /// Tiles of columns the changes are gathered by.
 pub(super) const TILE: usize = 8;
 
-/// The cells that changed between two information maps ([`RayTree::changes`]), gathered by tiles
-/// of 8 × 8 columns of the padded grid.
+/// The cells that changed between two information maps ([`RayTree::changes`], or a map and
+/// itself brought up to date: [`RayTree::info_map_update`]), gathered by tiles of 8 × 8 columns
+/// of the padded grid.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Changes {
     /// Tiles in x and y.
@@ -57,6 +58,16 @@ pub struct KeptWalk {
     pub(super) valid: bool,
 }
 
+/// The cells of a row that differ between `old` and `new` (the row's first cell at `x0`, `y`,
+/// `z` of the padded grid), pushed onto `cells` in order.
+pub(super) fn push_row_changes(cells: &mut Vec<Change>, (x0, y, z): (u32, u32, u32), old: &[u32], new: &[u32]) {
+    for (x, (&u, &v)) in (x0..).zip(old.iter().zip(new)) {
+        if u != v {
+            cells.push(Change { x, y, z, old: u, new: v });
+        }
+    }
+}
+
 /// The nodes `from..to` set in `visited`, taken out: their values on `map` summed, their bits
 /// cleared.
 pub(super) fn take_out(
@@ -103,12 +114,7 @@ impl RayTree {
             if ra == rb {
                 continue;
             }
-            let (y, z) = ((r % py) as u32, (r / py) as u32);
-            for (x, (&u, &v)) in (0u32..).zip(ra.iter().zip(rb)) {
-                if u != v {
-                    cells.push(Change { x, y, z, old: u, new: v });
-                }
-            }
+            push_row_changes(&mut cells, (0, (r % py) as u32, (r / py) as u32), ra, rb);
         }
         Some(self.keyed(Changes::gathered(tiles, cells)))
     }

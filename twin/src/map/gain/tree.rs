@@ -3,7 +3,7 @@
 
 use super::fov::FieldOfView;
 use super::info::{bits_of, cell_value, fixed, next_made, weighted_value, InfoMap, SCALE, STOP};
-use super::kept::{Change, Changes, TILE};
+use super::kept::{push_row_changes, Changes, TILE};
 use crate::map::fremen::information;
 use crate::map::geometry::GridGeometry;
 use crate::map::{raycast, MapError};
@@ -378,13 +378,8 @@ impl RayTree {
                 if *old == *row {
                     continue;
                 }
-                let (py_, pz) = ((y + self.pad) as u32, z as u32);
-                for (x, (o, &n)) in (self.pad as u32..).zip(old.iter_mut().zip(&row)) {
-                    if *o != n {
-                        cells.push(Change { x, y: py_, z: pz, old: *o, new: n });
-                        *o = n;
-                    }
-                }
+                push_row_changes(&mut cells, (self.pad as u32, (y + self.pad) as u32, z as u32), old, &row);
+                old.copy_from_slice(&row);
             }
         }
         if weights.is_none() && !known {
