@@ -43,8 +43,11 @@ setsid node "$node_dir/live_viewer.mjs" "http://127.0.0.1:$web" "rerun+http://12
 watcher=$!; pids+=($watcher)
 for _ in $(seq 1 180); do [ -e "$out/ready" ] && break; sleep 1; done
 [ -e "$out/ready" ] || { cat "$out/watch.log"; echo "the web viewer never opened" >&2; exit 1; }
-# A day of the default office (about 10 s here): long enough to be watched as it goes.
-"$twin" run --days 1 --out "$out/connect" --connect "rerun+http://127.0.0.1:$grpc/proxy" > "$out/connect.log" 2>&1 \
+# The default week (about a minute here with the stream): long enough for several screenshots
+# while it goes, a screenshot of software WebGL taking up to 30 s on two busy cores and the viewer
+# drawing nothing in the first 15-20 s (one day, some 20 s, gave a single shot during the run,
+# taken before the viewer drew; three days, some 40 s, a single one too).
+"$twin" run --out "$out/connect" --connect "rerun+http://127.0.0.1:$grpc/proxy" > "$out/connect.log" 2>&1 \
     || { cat "$out/connect.log"; exit 1; }
 touch "$out/done"
 wait "$watcher" || { cat "$out/watch.log"; exit 1; }
