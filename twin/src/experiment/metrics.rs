@@ -93,7 +93,7 @@ impl TruthCache {
         if self.key.as_ref() == Some(&key) {
             return false;
         }
-        world.scene_at(activity, t).voxelize(geom, &mut self.truth);
+        world.voxelize_at(activity, t, geom, &mut self.truth);
         visible_truth(&self.truth, geom, &mut self.visible);
         self.key = Some(key);
         self.made += 1;
@@ -183,7 +183,7 @@ impl Scenes {
             if sc.last.as_ref() == Some(&key) {
                 continue;
             }
-            world.scene_at(activity, t).voxelize(geom, &mut truth);
+            world.voxelize_at(activity, t, geom, &mut truth);
             sc.made += 1;
             match &sc.first {
                 None => sc.first = Some((key.clone(), truth.clone())),

@@ -84,6 +84,7 @@ impl NavMap {
             if x1 < 0.0 || y1 < 0.0 {
                 continue;
             }
+            let turn = libm::sincos(b.yaw);
             for y in y0..=y1 as usize {
                 for x in x0..=x1 as usize {
                     let c = [
@@ -91,7 +92,7 @@ impl NavMap {
                         min[1] + (y as f64 + 0.5) * resolution,
                         f64::midpoint(lo[2], hi[2]),
                     ];
-                    if b.contains(c, [half, half, 0.0]) {
+                    if b.contains_turned(c, [half, half, 0.0], turn) {
                         obstacle[x + dims[0] * y] = true;
                     }
                 }

@@ -203,8 +203,13 @@ impl Placed {
 
     /// Whether point `p` lies within the box grown by `margin` along each of its own axes.
     pub fn contains(&self, p: [f64; 3], margin: [f64; 3]) -> bool {
+        self.contains_turned(p, margin, libm::sincos(self.yaw))
+    }
+
+    /// `contains` with its yaw's sine and cosine given (`libm::sincos(self.yaw)`): the same
+    /// bits, the pair computed once for many points.
+    pub fn contains_turned(&self, p: [f64; 3], margin: [f64; 3], (s, c): (f64, f64)) -> bool {
         let d = [p[0] - self.center[0], p[1] - self.center[1], p[2] - self.center[2]];
-        let (s, c) = libm::sincos(self.yaw);
         let local = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
         (0..3).all(|i| local[i].abs() <= self.half[i] + margin[i])
     }
@@ -215,12 +220,14 @@ impl Placed {
 pub struct World {
     pub file: WorldFile,
     statics: Vec<Placed>,
+    /// The static boxes voxelized (`voxelize_at`), for the first geometry asked.
+    statics_voxels: std::sync::OnceLock<(GridGeometry, Vec<bool>)>,
 }
 
 impl World {
     pub fn new(file: WorldFile) -> Self {
         let statics = file.solids.iter().map(Placed::from_box).collect();
-        World { file, statics }
+        World { file, statics, statics_voxels: std::sync::OnceLock::new() }
     }
 
     pub fn builtin() -> Self {
@@ -249,6 +256,31 @@ impl World {
     /// The scene at `t`, ready for ray casting and ground truth.
     pub fn scene_at(&self, activity: &Activity, t: SimTime) -> Scene {
         Scene::new(self.boxes_at(activity, t))
+    }
+
+    /// The ground truth at `t` (what `scene_at(activity, t).voxelize(geom, out)` gives, the same
+    /// bits): the static boxes' cells voxelized once (for the first geometry asked), then the
+    /// door's and the objects' added.
+    pub fn voxelize_at(&self, activity: &Activity, t: SimTime, geom: &GridGeometry, out: &mut Vec<bool>) {
+        let mut moving = Vec::new();
+        if !activity.door_open(t) {
+            moving.push(Placed::from_box(&self.file.office.door));
+        }
+        for ob in &self.file.objects {
+            let (state, jitter) = activity.state(ob.column, t);
+            kind::shapes(ob, state, jitter, &mut moving);
+        }
+        let statics = || {
+            let mut v = vec![false; geom.len()];
+            voxelize_onto(&self.statics, geom, &mut v);
+            (*geom, v)
+        };
+        out.clear();
+        match self.statics_voxels.get_or_init(statics) {
+            (g, v) if g == geom => out.extend_from_slice(v),
+            _ => out.extend_from_slice(&statics().1),
+        }
+        voxelize_onto(&moving, geom, out);
     }
 }
 
@@ -336,35 +368,43 @@ impl Scene {
     pub fn voxelize(&self, geom: &GridGeometry, out: &mut Vec<bool>) {
         out.clear();
         out.resize(geom.len(), false);
-        let r = geom.resolution;
-        for b in &self.boxes {
-            let (lo, hi) = b.aabb();
-            let cell = |v: f64, i: usize| ((v - geom.origin[i]) / r).floor();
-            let range = |i: usize| -> Option<(u32, u32)> {
-                let a = cell(lo[i] - r / 2.0, i).max(0.0);
-                let z = cell(hi[i] + r / 2.0, i).min(geom.dims[i] as f64 - 1.0);
-                (a <= z).then_some((a as u32, z as u32))
-            };
-            let (Some(rx), Some(ry), Some(rz)) = (range(0), range(1), range(2)) else { continue };
-            let axis_aligned = (b.yaw / std::f64::consts::FRAC_PI_2).fract().abs() < 1e-9;
-            let margin = [r / 2.0; 3];
-            for z in rz.0..=rz.1 {
-                for y in ry.0..=ry.1 {
-                    let row = geom.index(0, y, z);
-                    for x in rx.0..=rx.1 {
-                        let i = row + x as usize;
-                        if out[i] {
-                            continue;
-                        }
-                        let p = geom.center([x, y, z]);
-                        // Strictly inside the grown box: a cell that only touches a face is free.
-                        let inside = if axis_aligned {
-                            b.contains(p, [margin[0] - 1e-9, margin[1] - 1e-9, margin[2] - 1e-9])
-                        } else {
-                            b.contains(p, margin)
-                        };
-                        out[i] = inside;
+        voxelize_onto(&self.boxes, geom, out);
+    }
+}
+
+/// Marks in `out` (a cell of `geom` each, linear order) the cells of `boxes` as
+/// [`Scene::voxelize`] does, keeping those already marked: the cells of a union of boxes are the
+/// same whatever the boxes' order or grouping.
+fn voxelize_onto(boxes: &[Placed], geom: &GridGeometry, out: &mut [bool]) {
+    let r = geom.resolution;
+    for b in boxes {
+        let (lo, hi) = b.aabb();
+        let cell = |v: f64, i: usize| ((v - geom.origin[i]) / r).floor();
+        let range = |i: usize| -> Option<(u32, u32)> {
+            let a = cell(lo[i] - r / 2.0, i).max(0.0);
+            let z = cell(hi[i] + r / 2.0, i).min(geom.dims[i] as f64 - 1.0);
+            (a <= z).then_some((a as u32, z as u32))
+        };
+        let (Some(rx), Some(ry), Some(rz)) = (range(0), range(1), range(2)) else { continue };
+        let axis_aligned = (b.yaw / std::f64::consts::FRAC_PI_2).fract().abs() < 1e-9;
+        let margin = [r / 2.0; 3];
+        let turn = libm::sincos(b.yaw);
+        for z in rz.0..=rz.1 {
+            for y in ry.0..=ry.1 {
+                let row = geom.index(0, y, z);
+                for x in rx.0..=rx.1 {
+                    let i = row + x as usize;
+                    if out[i] {
+                        continue;
                     }
+                    let p = geom.center([x, y, z]);
+                    // Strictly inside the grown box: a cell that only touches a face is free.
+                    let inside = if axis_aligned {
+                        b.contains_turned(p, [margin[0] - 1e-9, margin[1] - 1e-9, margin[2] - 1e-9], turn)
+                    } else {
+                        b.contains_turned(p, margin, turn)
+                    };
+                    out[i] = inside;
                 }
             }
         }
@@ -778,5 +818,29 @@ mod tests {
         assert!(!v[geom.index(air[0], air[1], air[2])]);
         let n = v.iter().filter(|&&b| b).count();
         assert!(n > 1000 && n < geom.len() / 4, "{n} occupied cells");
+    }
+
+    #[test]
+    fn the_truth_at_a_time_is_its_scene_voxelized() {
+        let w = World::builtin();
+        let geom = GridGeometry::new([-5.55, 0.95, -0.05], 0.1, [161, 121, 30]).unwrap();
+        let life = life::generate(&w.file, &life::LifeConfig::default(), 14, &crate::kernel::Seeds::new(3));
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut differ = 0;
+        let mut last: Option<Vec<bool>> = None;
+        // Every 97 minutes over two weeks: doors open and shut, objects in every state.
+        for t in (0..14 * 24 * 60).step_by(97).map(|m| SimTime(m * crate::kernel::MINUTE_MS)) {
+            w.voxelize_at(&life, t, &geom, &mut a);
+            w.scene_at(&life, t).voxelize(&geom, &mut b);
+            assert!(a == b, "at {t:?}");
+            differ += usize::from(last.as_ref().is_some_and(|l| *l != a));
+            last = Some(a.clone());
+        }
+        assert!(differ > 50, "only {differ} scenes differed from the one before");
+        // Another geometry than the one cached: voxelized afresh.
+        let other = GridGeometry::new([-5.5, 1.0, 0.0], 0.2, [80, 60, 15]).unwrap();
+        w.voxelize_at(&life, SimTime(0), &other, &mut a);
+        w.scene_at(&life, SimTime(0)).voxelize(&other, &mut b);
+        assert!(a == b);
     }
 }
