@@ -1,5 +1,5 @@
 //! A run's checkpoints: at every midnight inside the run, both robots' whole state
-//! (`Run::save_state`) and how far the run's stream had gone, in `checkpoint.bin` (versioned and
+//! (`Run::save_state_into`) and how far the run's stream had gone, in `checkpoint.bin` (versioned and
 //! checksummed like a map file, written whole or not at all); and `run.journal`, the stream the
 //! run's sinks (its MCAP log, its Rerun recording) were given, so that a resumed run gives its
 //! sinks again exactly what they took before the checkpoint (the MCAP log rewritten from it) and
@@ -270,13 +270,45 @@ fn err(file: &Path, reason: impl Into<String>) -> CheckpointError {
 
 /// Writes `c` to `path` through a temporary file renamed into place.
 pub fn write(path: &Path, c: &Checkpoint) -> Result<(), CheckpointError> {
-    let payload = postcard::to_stdvec(c).map_err(|e| err(path, e.to_string()))?;
+    let parts = payload_parts(c).map_err(|e| err(path, e.to_string()))?;
+    let mut crc = crc32fast::Hasher::new();
+    for p in &parts {
+        crc.update(p);
+    }
+    let len: usize = parts.iter().map(|p| p.len()).sum();
     let mut head = Vec::with_capacity(24);
     head.extend_from_slice(MAGIC);
     head.extend_from_slice(&VERSION.to_le_bytes());
-    head.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    head.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-    crate::host::write_atomic_parts(path, &[&head, &payload]).map_err(|e| err(path, e.to_string()))
+    head.extend_from_slice(&(len as u64).to_le_bytes());
+    head.extend_from_slice(&crc.finalize().to_le_bytes());
+    let mut all: Vec<&[u8]> = vec![&head];
+    all.extend(parts.iter().map(|p| &**p));
+    crate::host::write_atomic_parts(path, &all).map_err(|e| err(path, e.to_string()))
+}
+
+/// `postcard::to_stdvec(c)` in parts, in order (their concatenation is those bytes): the robots'
+/// states borrowed, not copied into one buffer beside them (a year's are some 90 MB). Postcard
+/// writes a struct or a tuple as its fields one after the other, a string or a byte string as its
+/// length (a varint) then its bytes, and a sequence as its length then its items.
+fn payload_parts(c: &Checkpoint) -> postcard::Result<Vec<std::borrow::Cow<'_, [u8]>>> {
+    use std::borrow::Cow;
+    let mut parts = vec![Cow::Owned(postcard::to_stdvec(&(
+        &c.program,
+        &c.config,
+        &c.logs,
+        c.view_stride,
+        c.every_slots,
+        c.slot,
+        c.day,
+        c.items,
+        c.robots.len(),
+    ))?)];
+    for (name, state) in &c.robots {
+        parts.push(Cow::Owned(postcard::to_stdvec(&(name, state.len()))?));
+        parts.push(Cow::Borrowed(&state[..]));
+    }
+    parts.push(Cow::Owned(postcard::to_stdvec(&(c.records_len, &c.scores))?));
+    Ok(parts)
 }
 
 /// Reads a checkpoint, checking its magic, version, length, checksum and program.
@@ -787,6 +819,37 @@ mod tests {
             robots: vec![("st".into(), vec![1, 2, 3]), ("so".into(), vec![4, 5])],
             records_len: 12,
             scores: vec![Vec::new(), Vec::new()],
+        }
+    }
+
+    #[test]
+    fn the_payload_in_parts_is_postcards_bytes_of_the_checkpoint() {
+        let score = |t: i64| super::super::metrics::SlotScore {
+            time: crate::kernel::SimTime(t),
+            cells: 300 + t as u64,
+            wrong: 7,
+            dynamic_cells: 1 << 40,
+            dynamic_wrong: 0,
+        };
+        let long = Checkpoint {
+            config: "x".repeat(300),
+            view_stride: 1 << 35,
+            every_slots: 200_000,
+            slot: 35_040,
+            day: 365,
+            items: u64::MAX,
+            robots: vec![
+                ("st".into(), (0..=255u8).cycle().take(70_000).collect()),
+                ("so".into(), Vec::new()),
+                ("a robot with a long name".into(), vec![9; 129]),
+            ],
+            records_len: 1 << 33,
+            scores: vec![vec![score(0), score(900_000)], Vec::new(), vec![score(5)]],
+            ..sample()
+        };
+        for c in [sample(), long, Checkpoint { robots: Vec::new(), scores: Vec::new(), ..sample() }] {
+            let parts: Vec<u8> = payload_parts(&c).unwrap().concat();
+            assert_eq!(parts, postcard::to_stdvec(&c).unwrap());
         }
     }
 

@@ -86,7 +86,7 @@ pub struct Moment {
     pub slot: u32,
     pub day: u32,
     pub robot: usize,
-    /// At a checkpoint: its state ([`Run::save_state`]) and the items it had given the sink.
+    /// At a checkpoint: its state ([`Run::save_state_into`]) and the items it had given the sink.
     pub state: Option<(Vec<u8>, u64)>,
     /// At a midnight: its records since the last midnight (or the run's start).
     pub records: Option<DayRecords>,

@@ -105,10 +105,12 @@ pub struct Run<'a> {
     pending_sweep: Option<(Sweep, Vec<u16>)>,
     /// The next slot start (inside the run) not yet passed, where `on_slot` and `stop` look.
     next_slot: u32,
+    /// The size of the last state saved: the room the next one is serialized into.
+    state_len: usize,
     /// Called before the first step of a slot inside the run: at every midnight with the records
     /// split off the referee's since the last (a run with a hook keeps only the current day's
     /// records), at every checkpoint (each `every` slots, and where a stop is agreed) with the
-    /// robot's state then ([`Run::save_state`]) and the items it had given its sink.
+    /// robot's state then ([`Run::save_state_into`]) and the items it had given its sink.
     on_slot: Option<(u32, SlotHook<'a>)>,
     /// Asked at every slot start: the run checkpoints and stops where it says (this robot's
     /// index in it).
@@ -148,6 +150,7 @@ impl<'a> Run<'a> {
             slot: 0,
             pending_sweep: None,
             next_slot: 1,
+            state_len: 0,
             on_slot: None,
             stop: None,
         })
@@ -291,7 +294,12 @@ impl<'a> Run<'a> {
             if midnight || checkpoint {
                 // The records go to the hook (the run's records file), not into the state.
                 let records = midnight.then(|| self.referee.record.split_off());
-                let state = checkpoint.then(|| (self.save_state(), self.tel.emitted));
+                let state = checkpoint.then(|| {
+                    // Room for the state to have grown by an eighth since the last.
+                    let state = self.save_state_into(Vec::with_capacity(self.state_len + self.state_len / 8));
+                    self.state_len = state.len();
+                    (state, self.tel.emitted)
+                });
                 if let Some((_, hook)) = self.on_slot.as_mut() {
                     hook(slot, state, records);
                 }

@@ -80,9 +80,13 @@ struct In {
 
 impl Run<'_> {
     /// The robot's state now (its own, the referee's, the kernel's), as bytes.
-    pub fn save_state(&self) -> Vec<u8> {
+    ///
+    /// Written into `out` (cleared first): a vector with room for it is never copied as it grows
+    /// (a year's state is some 40 MB).
+    pub fn save_state_into(&self, mut out: Vec<u8>) -> Vec<u8> {
+        out.clear();
         let (robot, referee, tel) = (&self.robot, &self.referee, &self.tel);
-        let out = Out {
+        let state = Out {
             scheduler: &robot.scheduler,
             exec: &robot.exec,
             record: &referee.record,
@@ -111,10 +115,10 @@ impl Run<'_> {
             last_time: tel.last_time,
             last_docked: tel.last_docked,
         };
-        postcard::to_stdvec(&out).expect("a run's state serializes")
+        postcard::serialize_with_flavor(&state, Appended(out)).expect("a run's state serializes")
     }
 
-    /// Puts back the state `bytes` (from [`Run::save_state`] of a robot of the same config and
+    /// Puts back the state `bytes` (from [`Run::save_state_into`] of a robot of the same config and
     /// strategy); the run then goes on from there with [`Run::resume_with`].
     pub fn restore_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         let s: In = postcard::from_bytes(bytes).map_err(StateError::Read)?;
@@ -165,4 +169,25 @@ pub enum StateError {
     OtherMap,
     #[error("a robot's events do not read: {0}")]
     Events(serde_json::Error),
+}
+
+/// Postcard's output appended to a vector given (`postcard::to_stdvec` starts from an empty one).
+struct Appended(Vec<u8>);
+
+impl postcard::ser_flavors::Flavor for Appended {
+    type Output = Vec<u8>;
+
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        self.0.extend_from_slice(data);
+        Ok(())
+    }
+
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        self.0.push(data);
+        Ok(())
+    }
+
+    fn finalize(self) -> postcard::Result<Vec<u8>> {
+        Ok(self.0)
+    }
 }
