@@ -243,14 +243,20 @@ impl World {
     /// for object column `i`, as drawn by the activity).
     pub fn boxes_at(&self, activity: &Activity, t: SimTime) -> Vec<Placed> {
         let mut v = self.statics.clone();
+        self.moving_boxes_at(activity, t, &mut v);
+        v
+    }
+
+    /// The boxes present at `t` that are not static (the door, if shut, and the objects'),
+    /// appended to `v`.
+    fn moving_boxes_at(&self, activity: &Activity, t: SimTime, v: &mut Vec<Placed>) {
         if !activity.door_open(t) {
             v.push(Placed::from_box(&self.file.office.door));
         }
         for ob in &self.file.objects {
             let (state, jitter) = activity.state(ob.column, t);
-            kind::shapes(ob, state, jitter, &mut v);
+            kind::shapes(ob, state, jitter, v);
         }
-        v
     }
 
     /// The scene at `t`, ready for ray casting and ground truth.
@@ -263,22 +269,18 @@ impl World {
     /// door's and the objects' added.
     pub fn voxelize_at(&self, activity: &Activity, t: SimTime, geom: &GridGeometry, out: &mut Vec<bool>) {
         let mut moving = Vec::new();
-        if !activity.door_open(t) {
-            moving.push(Placed::from_box(&self.file.office.door));
-        }
-        for ob in &self.file.objects {
-            let (state, jitter) = activity.state(ob.column, t);
-            kind::shapes(ob, state, jitter, &mut moving);
-        }
-        let statics = || {
+        self.moving_boxes_at(activity, t, &mut moving);
+        let statics = self.statics_voxels.get_or_init(|| {
             let mut v = vec![false; geom.len()];
             voxelize_onto(&self.statics, geom, &mut v);
             (*geom, v)
-        };
+        });
         out.clear();
-        match self.statics_voxels.get_or_init(statics) {
-            (g, v) if g == geom => out.extend_from_slice(v),
-            _ => out.extend_from_slice(&statics().1),
+        if statics.0 == *geom {
+            out.extend_from_slice(&statics.1);
+        } else {
+            out.resize(geom.len(), false);
+            voxelize_onto(&self.statics, geom, out);
         }
         voxelize_onto(&moving, geom, out);
     }

@@ -115,7 +115,7 @@ impl Run<'_> {
             last_time: tel.last_time,
             last_docked: tel.last_docked,
         };
-        postcard::serialize_with_flavor(&state, Appended(out)).expect("a run's state serializes")
+        postcard::to_extend(&state, out).expect("a run's state serializes")
     }
 
     /// Puts back the state `bytes` (from [`Run::save_state_into`] of a robot of the same config and
@@ -169,25 +169,4 @@ pub enum StateError {
     OtherMap,
     #[error("a robot's events do not read: {0}")]
     Events(serde_json::Error),
-}
-
-/// Postcard's output appended to a vector given (`postcard::to_stdvec` starts from an empty one).
-struct Appended(Vec<u8>);
-
-impl postcard::ser_flavors::Flavor for Appended {
-    type Output = Vec<u8>;
-
-    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
-        self.0.extend_from_slice(data);
-        Ok(())
-    }
-
-    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
-        self.0.push(data);
-        Ok(())
-    }
-
-    fn finalize(self) -> postcard::Result<Vec<u8>> {
-        Ok(self.0)
-    }
 }
