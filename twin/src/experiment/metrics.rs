@@ -646,8 +646,8 @@ impl Census {
 }
 
 /// The referee's census of a plan ([`Census`]): the sweeps of `goals` walked on the plan's
-/// information map `info`, each never-observed cell classified by the truth `truth` and by a
-/// noise-free sweep of the true `scene` from the goal (on `dirs`, a `pan` × `tilt` grid of the
+/// information map `info`, each never-observed cell classified by the truth (`truth`, occupied
+/// per cell, and its `visible` truth, as in [`TruthCache`]) and by a noise-free sweep of the true `scene` from the goal (on `dirs`, a `pan` × `tilt` grid of the
 /// field of view `fov`: a cell takes the nearest direction's range).
 #[allow(clippy::too_many_arguments)]
 pub fn census(
@@ -655,7 +655,7 @@ pub fn census(
     info: &crate::map::InfoMap,
     geom: &GridGeometry,
     states: &[CellState],
-    truth: &TruthCache,
+    (truth, visible): (&[bool], &[u8]),
     scene: &Scene,
     fov: &crate::map::FieldOfView,
     (dirs, pan, tilt): (&[[f64; 3]], usize, usize),
@@ -677,8 +677,8 @@ pub fn census(
                 c.observed += bits;
                 return;
             }
-            if truth.truth[i] {
-                if truth.visible[i] == SURFACE {
+            if truth[i] {
+                if visible[i] == SURFACE {
                     c.unseen_surfaces += bits;
                 } else {
                     c.inside_objects += bits;
@@ -927,7 +927,18 @@ mod tests {
         let band = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
         let diag = 0.87 * geom.resolution;
         for round in 0..2 {
-            let got = census(&tree, &info, &geom, &states, &truth, &scene, &fov, (&dirs, pan, tilt), &goals, &mut aims);
+            let got = census(
+                &tree,
+                &info,
+                &geom,
+                &states,
+                (&truth.truth, &truth.visible),
+                &scene,
+                &fov,
+                (&dirs, pan, tilt),
+                &goals,
+                &mut aims,
+            );
             let mut want = Census::default();
             for g in &goals {
                 let o = [g[0], g[1], fov.height];

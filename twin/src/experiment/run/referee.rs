@@ -11,8 +11,9 @@ use crate::experiment::scorer::Scorer;
 use crate::kernel::{SimTime, HOUR_MS};
 use crate::map::{CellState, FieldOfView, GridGeometry, MapError};
 use crate::world::activity::Activity;
-use crate::world::World;
+use crate::world::{Scene, World};
 use events::Event;
+use std::sync::{mpsc, Arc};
 
 /// How the kernel tells the referee what the robot does. Each call is given the robot to read;
 /// nothing the referee does is ever given to the robot.
@@ -58,12 +59,12 @@ pub struct Referee<'a> {
     pub(super) book: Bookkeeping,
     /// The robot's map's states, read at plans and dockings, and the map and stamp they were
     /// read at (`Map4D::states_again`: only the blocks changed since read again).
-    pub(super) states: Vec<CellState>,
+    pub(super) states: Arc<Vec<CellState>>,
     pub(super) states_made: Option<(u64, u64)>,
     /// The noise-free direction grid of the census (pan, tilt steps).
-    census_dirs: (Vec<[f64; 3]>, usize, usize),
-    /// The census's directions of each cell from the goals planned lately.
-    aims: metrics::Aims,
+    census_dirs: Arc<(Vec<[f64; 3]>, usize, usize)>,
+    /// The census of each plan, made beside the robot's run.
+    census: CensusRunner,
     /// Where the robot's belief at each slot goes to be scored beside the other robots', and the
     /// robot's index there.
     pub(super) scorer: Option<(&'a Scorer, usize)>,
@@ -108,6 +109,130 @@ impl Observer<'_> {
     }
 }
 
+/// What the census of one plan is made of, owned ([`metrics::census`] is a pure function of
+/// it: made on the census's thread, it has the same bits as made in place).
+struct CensusJob {
+    tree: Arc<crate::map::RayTree>,
+    /// The plan's information map and the map's states (shared with the robot and the referee
+    /// while the census is made, let go of once it is).
+    info: Option<Arc<crate::map::InfoMap>>,
+    geom: GridGeometry,
+    states: Option<Arc<Vec<CellState>>>,
+    truth: Vec<bool>,
+    visible: Vec<u8>,
+    scene: Option<Scene>,
+    fov: FieldOfView,
+    dirs: Arc<(Vec<[f64; 3]>, usize, usize)>,
+    goals: Vec<[f64; 2]>,
+    /// The census's directions of each cell from the goals planned lately (a memo: it changes
+    /// no census).
+    aims: metrics::Aims,
+}
+
+impl CensusJob {
+    /// Done: the maps shared with the robot and the referee let go of.
+    fn let_go(mut self: Box<Self>) -> Box<Self> {
+        (self.info, self.states, self.scene) = (None, None, None);
+        self
+    }
+
+    fn run(&mut self) -> metrics::Census {
+        let (dirs, pan, tilt) = &*self.dirs;
+        let (Some(scene), Some(info), Some(states)) = (&self.scene, &self.info, &self.states) else {
+            return metrics::Census::default();
+        };
+        metrics::census(
+            &self.tree,
+            info,
+            &self.geom,
+            states,
+            (&self.truth, &self.visible),
+            scene,
+            &self.fov,
+            (dirs, *pan, *tilt),
+            &self.goals,
+            &mut self.aims,
+        )
+    }
+}
+
+/// The referee's census of each plan, made on a thread of its own while the robot goes on with
+/// its tour (the robot's thread is what a run waits on), and taken back before the tour's
+/// record is read or saved ([`Referee::settle_census`]). Made in place if no thread could be
+/// started.
+#[derive(Default)]
+struct CensusRunner {
+    /// What the next census is made of (its buffers kept from the last), when none is being made.
+    spare: Option<Box<CensusJob>>,
+    /// A census being made on the thread.
+    running: bool,
+    /// A census made in place, not taken yet.
+    made: Option<metrics::Census>,
+    thread: Option<CensusThread>,
+}
+
+/// The census's thread: jobs in, censuses (and the jobs, for their buffers) back.
+struct CensusThread {
+    jobs: Option<mpsc::Sender<Box<CensusJob>>>,
+    done: mpsc::Receiver<(metrics::Census, Box<CensusJob>)>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for CensusThread {
+    /// The thread ends once the job in its hands, if any, is done.
+    fn drop(&mut self) {
+        self.jobs.take();
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+impl CensusRunner {
+    /// The census of `job` begun (the last one taken: [`CensusRunner::finish`]).
+    fn start(&mut self, mut job: Box<CensusJob>) {
+        debug_assert!(!self.running && self.made.is_none(), "a census not taken");
+        if self.thread.is_none() {
+            let (jobs, inbox) = mpsc::channel::<Box<CensusJob>>();
+            let (outbox, done) = mpsc::channel();
+            let spawned = std::thread::Builder::new().name("census".into()).spawn(move || {
+                for mut job in inbox {
+                    let census = job.run();
+                    if outbox.send((census, job)).is_err() {
+                        break;
+                    }
+                }
+            });
+            if let Ok(handle) = spawned {
+                self.thread = Some(CensusThread { jobs: Some(jobs), done, handle: Some(handle) });
+            }
+        }
+        if let Some(jobs) = self.thread.as_ref().and_then(|t| t.jobs.as_ref()) {
+            match jobs.send(job) {
+                Ok(()) => {
+                    self.running = true;
+                    return;
+                }
+                Err(mpsc::SendError(back)) => job = back,
+            }
+        }
+        self.made = Some(job.run());
+        self.spare = Some(job.let_go());
+    }
+
+    /// The census begun last, once made (`None` if it was taken already, or none was begun).
+    fn finish(&mut self) -> Option<metrics::Census> {
+        if !self.running {
+            return self.made.take();
+        }
+        self.running = false;
+        let thread = self.thread.as_ref().expect("a census running has its thread");
+        let (census, job) = thread.done.recv().expect("the census thread panicked");
+        self.spare = Some(job.let_go());
+        Some(census)
+    }
+}
+
 impl<'a> Referee<'a> {
     /// The referee of a robot of `cfg` in `world` over `activity`.
     pub(crate) fn new(
@@ -136,7 +261,7 @@ impl<'a> Referee<'a> {
         }
         let fov = cfg.robot.sensor.fov;
         let (cp, ct) = fov.steps_for(20_000);
-        let census_dirs = (fov.directions(cp, ct), cp, ct);
+        let census_dirs = Arc::new((fov.directions(cp, ct), cp, ct));
         Ok(Referee {
             world,
             activity,
@@ -156,12 +281,23 @@ impl<'a> Referee<'a> {
             table1_of,
             truth: TruthCache::default(),
             book: Bookkeeping::new(n),
-            states: vec![CellState::Unknown; n],
+            states: Arc::new(vec![CellState::Unknown; n]),
             states_made: None,
             census_dirs,
-            aims: metrics::Aims::default(),
+            census: CensusRunner::default(),
             scorer: None,
         })
+    }
+
+    /// The census of the tour in progress, once made, in the tour's record (before the record
+    /// is read or saved).
+    pub(super) fn settle_census(&mut self) {
+        let Some(census) = self.census.finish() else { return };
+        if let Some(tour) = &mut self.tour {
+            let never = census.never_observed();
+            tour.unknown_share = if census.total() > 0.0 { never / census.total() } else { f64::NAN };
+            tour.census = census;
+        }
     }
 
     /// The record so far.
@@ -231,33 +367,44 @@ impl Watch for Referee<'_> {
     }
 
     /// The census of the plan (where the information it expects comes from, with the truth
-    /// and a noise-free cast of the true scene), and the tour's record begun.
+    /// and a noise-free cast of the true scene) begun beside the run, and the tour's record
+    /// begun (its census filled in when made, before the record is read or saved).
     fn tour_planned(&mut self, t: SimTime, e_g: f64, goals: &[[f64; 2]], robot: &Robot) -> Result<(), MapError> {
-        robot.map().states_again(&mut self.states, &mut self.states_made)?;
+        self.settle_census();
+        robot.map().states_again(Arc::<Vec<CellState>>::make_mut(&mut self.states), &mut self.states_made)?;
         self.truth.at(self.world, self.activity, &self.geom, t);
-        let scene = self.world.scene_at(self.activity, t);
-        let (dirs, pan, tilt) = &self.census_dirs;
-        let census = metrics::census(
-            robot.tree(),
-            robot.info(),
-            &self.geom,
-            &self.states,
-            &self.truth,
-            &scene,
-            &self.fov,
-            (dirs, *pan, *tilt),
-            goals,
-            &mut self.aims,
-        );
-        let never = census.never_observed();
+        let mut job = self.census.spare.take().unwrap_or_else(|| {
+            Box::new(CensusJob {
+                tree: robot.shared_tree(),
+                info: None,
+                geom: self.geom,
+                states: None,
+                truth: Vec::new(),
+                visible: Vec::new(),
+                scene: None,
+                fov: self.fov,
+                dirs: self.census_dirs.clone(),
+                goals: Vec::new(),
+                aims: metrics::Aims::default(),
+            })
+        });
+        job.tree = robot.shared_tree();
+        job.info = Some(robot.shared_info());
+        job.states = Some(self.states.clone());
+        job.truth.clone_from(&self.truth.truth);
+        job.visible.clone_from(&self.truth.visible);
+        job.scene = Some(self.world.scene_at(self.activity, t));
+        job.goals.clear();
+        job.goals.extend_from_slice(goals);
+        self.census.start(job);
         self.tour = Some(TourRecord {
             start: t,
             e_g,
             sweeps: 0,
             changes: Default::default(),
             info_bits: 0.0,
-            unknown_share: if census.total() > 0.0 { never / census.total() } else { f64::NAN },
-            census,
+            unknown_share: f64::NAN,
+            census: metrics::Census::default(),
         });
         self.snapshot = Some(self.book.snapshot(&self.states));
         Ok(())
@@ -296,9 +443,10 @@ impl Watch for Referee<'_> {
     }
 
     fn docked(&mut self, robot: &Robot) -> Result<(), MapError> {
+        self.settle_census();
         if let Some(mut tour) = self.tour.take() {
             if let Some(snap) = self.snapshot.take() {
-                robot.map().states_again(&mut self.states, &mut self.states_made)?;
+                robot.map().states_again(Arc::<Vec<CellState>>::make_mut(&mut self.states), &mut self.states_made)?;
                 tour.changes = snap.changes(&self.states, &self.book.truth_at_obs);
             }
             self.record.tours.push(tour);
@@ -333,5 +481,86 @@ impl Watch for Referee<'_> {
             s.so_error = so as f64 / n.max(1) as f64;
         }
         self.summary.scenes_voxelized = self.truth.made;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_census_made_on_its_thread_is_the_one_made_in_place() {
+        // The real week's office at three hours, each with a map of random beliefs and states
+        // and its goals (a goal again, so that the memo answers): the runner's census of each,
+        // made on its thread with the buffers and the memo of the job before, is, bit for bit,
+        // `metrics::census` made in place with a memo of its own.
+        let world = World::builtin();
+        let cfg = crate::experiment::Config::default();
+        let activity = cfg.activity(&world).unwrap();
+        let geom = cfg.map.geometry().unwrap();
+        let fov = FieldOfView::default();
+        let tree = Arc::new(crate::map::RayTree::new(&geom, &fov).unwrap());
+        let dirs = Arc::new((fov.directions(300, 60), 300, 60));
+        let mut x = 7u64;
+        let mut next = move || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x >> 33
+        };
+        let (mut runner, mut aims, mut truth) =
+            (CensusRunner::default(), metrics::Aims::default(), TruthCache::default());
+        for (hour, goals) in
+            [(10, vec![[4.5, 6.5], [1.0, 2.0]]), (11, vec![[4.5, 6.5], [8.0, 9.0]]), (15, vec![[2.0, 5.0]])]
+        {
+            let t = SimTime(hour * HOUR_MS);
+            truth.at(&world, &activity, &geom, t);
+            let scene = world.scene_at(&activity, t);
+            let prob: Vec<f32> = (0..geom.len())
+                .map(|_| if next() % 400 == 0 { 0.8 } else { [0.5, 0.3, 0.05][(next() % 3) as usize] })
+                .collect();
+            let states: Vec<CellState> = (0..geom.len())
+                .map(|_| [CellState::Unknown, CellState::Free, CellState::Occupied][(next() % 3) as usize])
+                .collect();
+            let mut info = crate::map::InfoMap::default();
+            tree.info_map(&prob, fov.occupied_threshold, &mut info);
+            let want = metrics::census(
+                &tree,
+                &info,
+                &geom,
+                &states,
+                (&truth.truth, &truth.visible),
+                &scene,
+                &fov,
+                (&dirs.0, dirs.1, dirs.2),
+                &goals,
+                &mut aims,
+            );
+            let mut job = runner.spare.take().unwrap_or_else(|| {
+                Box::new(CensusJob {
+                    tree: tree.clone(),
+                    info: None,
+                    geom,
+                    states: None,
+                    truth: Vec::new(),
+                    visible: Vec::new(),
+                    scene: None,
+                    fov,
+                    dirs: dirs.clone(),
+                    goals: Vec::new(),
+                    aims: metrics::Aims::default(),
+                })
+            });
+            job.info = Some(Arc::new(info.clone()));
+            job.states = Some(Arc::new(states.clone()));
+            job.truth.clone_from(&truth.truth);
+            job.visible.clone_from(&truth.visible);
+            job.scene = Some(scene);
+            job.goals.clone_from(&goals);
+            runner.start(job);
+            assert!(runner.running, "made on its thread");
+            let got = runner.finish().expect("the census begun");
+            assert!(want.total() > 0.0 && want.never_observed() > 0.0);
+            assert_eq!(format!("{got:?}"), format!("{want:?}"), "at {hour}:00");
+            assert!(runner.finish().is_none(), "taken once");
+        }
     }
 }

@@ -58,12 +58,12 @@ pub struct Robot {
     pub(super) pos: [f64; 2],
     /// Its dock.
     home: [f64; 2],
-    tree: RayTree,
+    tree: std::sync::Arc<RayTree>,
     /// The belief it plans on, for the time last asked (ST: predicted; SO: last observed), kept
     /// so that a new one remakes only the blocks that can differ.
     pub(super) pred: Forecast,
     /// The last plan's information map.
-    pub(super) info: InfoMap,
+    pub(super) info: std::sync::Arc<InfoMap>,
     /// The last plan's gains: a cache (the gains of candidates with no change within the
     /// sensor's reach are the same bits), not part of the state.
     last_gains: LastGains,
@@ -115,9 +115,9 @@ impl Robot {
             battery: Battery::full(r.battery_wh),
             pos: home,
             home,
-            tree,
+            tree: std::sync::Arc::new(tree),
             pred: Forecast::from_values(vec![0.0; n]),
-            info: InfoMap::default(),
+            info: std::sync::Arc::default(),
             last_gains: LastGains::default(),
             vis: Visibility::new(n),
             eye: Eye { noise, dirs: r.sensor.fov.directions(pan, tilt), steps: (pan, tilt) },
@@ -137,9 +137,21 @@ impl Robot {
         &self.tree
     }
 
+    /// The ray tree, shared (the referee's census walks it on a thread of its own).
+    pub fn shared_tree(&self) -> std::sync::Arc<RayTree> {
+        self.tree.clone()
+    }
+
     /// The last plan's information map.
     pub fn info(&self) -> &InfoMap {
         &self.info
+    }
+
+    /// The last plan's information map, shared (the referee's census reads it on its thread;
+    /// the next plan brings the robot's up to date in place once nothing else holds it, or a
+    /// copy of it).
+    pub fn shared_info(&self) -> std::sync::Arc<InfoMap> {
+        self.info.clone()
     }
 
     pub fn reachability(&self) -> &ReachabilityMap {
@@ -175,7 +187,7 @@ impl Robot {
         let (plan, cells, e) = planner.plan_on_reusing(
             self.pred.values(),
             fov.occupied_threshold,
-            &mut self.info,
+            std::sync::Arc::make_mut(&mut self.info),
             &self.reach,
             self.config.threads(),
             Some(&mut self.last_gains),

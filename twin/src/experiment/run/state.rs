@@ -83,8 +83,10 @@ impl Run<'_> {
     ///
     /// Written into `out` (cleared first): a vector with room for it is never copied as it grows
     /// (a year's state is some 40 MB).
-    pub fn save_state_into(&self, mut out: Vec<u8>) -> Vec<u8> {
+    pub fn save_state_into(&mut self, mut out: Vec<u8>) -> Vec<u8> {
         out.clear();
+        // The census of the tour in progress is part of its record.
+        self.referee.settle_census();
         let (robot, referee, tel) = (&self.robot, &self.referee, &self.tel);
         let state = Out {
             scheduler: &robot.scheduler,
@@ -135,7 +137,7 @@ impl Run<'_> {
         referee.truth = s.truth;
         referee.book = s.book;
         self.slot = s.slot;
-        referee.states = s.states;
+        referee.states = std::sync::Arc::new(s.states);
         referee.states_made = None;
         robot.map = s.map;
         robot.map.set_threads(threads);
@@ -145,7 +147,7 @@ impl Run<'_> {
         robot.pos = s.pos;
         robot.reach = s.reach;
         robot.pred = Forecast::from_values(s.pred);
-        robot.info = s.info;
+        robot.info = std::sync::Arc::new(s.info);
         robot.eye.noise = s.sensor_rng;
         self.pending_sweep = s.pending_sweep;
         tel.world_states = s.world_states;
