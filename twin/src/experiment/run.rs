@@ -89,6 +89,15 @@ impl Senses for Office<'_> {
     }
 }
 
+/// The least room a state is serialized into (33 MiB): a buffer this large is, for glibc's
+/// malloc, above the largest threshold it serves from a thread's arena (32 MiB on 64-bit), so it
+/// comes from pages of its own that go back to the system when the buffer is freed (after the
+/// checkpoint is written). A smaller one, taken from and given back to the robot's arena, stayed
+/// resident there: 40 days of generated life read 499.1 MB at day 30 with states in rooms of
+/// their own size, 424.9 MB with this room, 404.7 MB with no checkpoints (the same results).
+/// Pages never written are never resident.
+const STATE_ROOM: usize = 33 << 20;
+
 /// One robot in one office, for a run: the kernel between the robot, the office and the referee.
 pub struct Run<'a> {
     cfg: &'a Config,
@@ -295,8 +304,10 @@ impl<'a> Run<'a> {
                 // The records go to the hook (the run's records file), not into the state.
                 let records = midnight.then(|| self.referee.record.split_off());
                 let state = checkpoint.then(|| {
-                    // Room for the state to have grown by an eighth since the last.
-                    let state = self.save_state_into(Vec::with_capacity(self.state_len + self.state_len / 8));
+                    // Room for the state to have grown by an eighth since the last, and never
+                    // less than `STATE_ROOM`.
+                    let room = (self.state_len + self.state_len / 8).max(STATE_ROOM);
+                    let state = self.save_state_into(Vec::with_capacity(room));
                     self.state_len = state.len();
                     (state, self.tel.emitted)
                 });
