@@ -130,6 +130,28 @@ struct CensusJob {
 }
 
 impl CensusJob {
+    /// A job with nothing to read yet (its buffers empty, its memo new), for the robot's `tree`.
+    fn empty(
+        tree: Arc<crate::map::RayTree>,
+        geom: GridGeometry,
+        fov: FieldOfView,
+        dirs: Arc<(Vec<[f64; 3]>, usize, usize)>,
+    ) -> Box<Self> {
+        Box::new(CensusJob {
+            tree,
+            info: None,
+            geom,
+            states: None,
+            truth: Vec::new(),
+            visible: Vec::new(),
+            scene: None,
+            fov,
+            dirs,
+            goals: Vec::new(),
+            aims: metrics::Aims::default(),
+        })
+    }
+
     /// Done: the maps shared with the robot and the referee let go of.
     fn let_go(mut self: Box<Self>) -> Box<Self> {
         (self.info, self.states, self.scene) = (None, None, None);
@@ -373,22 +395,10 @@ impl Watch for Referee<'_> {
         self.settle_census();
         robot.map().states_again(Arc::<Vec<CellState>>::make_mut(&mut self.states), &mut self.states_made)?;
         self.truth.at(self.world, self.activity, &self.geom, t);
-        let mut job = self.census.spare.take().unwrap_or_else(|| {
-            Box::new(CensusJob {
-                tree: robot.shared_tree(),
-                info: None,
-                geom: self.geom,
-                states: None,
-                truth: Vec::new(),
-                visible: Vec::new(),
-                scene: None,
-                fov: self.fov,
-                dirs: self.census_dirs.clone(),
-                goals: Vec::new(),
-                aims: metrics::Aims::default(),
-            })
-        });
-        job.tree = robot.shared_tree();
+        let mut job =
+            self.census.spare.take().unwrap_or_else(|| {
+                CensusJob::empty(robot.shared_tree(), self.geom, self.fov, self.census_dirs.clone())
+            });
         job.info = Some(robot.shared_info());
         job.states = Some(self.states.clone());
         job.truth.clone_from(&self.truth.truth);
@@ -534,21 +544,8 @@ mod tests {
                 &goals,
                 &mut aims,
             );
-            let mut job = runner.spare.take().unwrap_or_else(|| {
-                Box::new(CensusJob {
-                    tree: tree.clone(),
-                    info: None,
-                    geom,
-                    states: None,
-                    truth: Vec::new(),
-                    visible: Vec::new(),
-                    scene: None,
-                    fov,
-                    dirs: dirs.clone(),
-                    goals: Vec::new(),
-                    aims: metrics::Aims::default(),
-                })
-            });
+            let mut job =
+                runner.spare.take().unwrap_or_else(|| CensusJob::empty(tree.clone(), geom, fov, dirs.clone()));
             job.info = Some(Arc::new(info.clone()));
             job.states = Some(Arc::new(states.clone()));
             job.truth.clone_from(&truth.truth);
