@@ -1,6 +1,7 @@
 //! What the twin takes from the machine it runs on, in one place: how many worker threads a
 //! kernel uses (never a result: every threaded kernel gives the same bits on any number), and
-//! files written whole (a reader, or a kill, never sees half a file).
+//! files written whole (a reader, or a kill, never sees half a file), and a thread's share of
+//! the cores (its priority: never a result either).
 
 use std::path::Path;
 
@@ -16,6 +17,44 @@ pub fn cores() -> usize {
 /// Worker threads for one kernel: the cores, at most [`MAX_WORKER_THREADS`].
 pub fn worker_threads() -> usize {
     cores().min(MAX_WORKER_THREADS)
+}
+
+/// How much a thread off a run's critical path lowers its priority ([`yield_priority`]): at
+/// niceness 5 a thread weighs about a third of one at 0 when both want the same core.
+pub const YIELD_NICENESS: i32 = 5;
+
+/// Lowers the calling thread's scheduling priority by [`YIELD_NICENESS`] (on Linux niceness is
+/// a thread's own; threads it starts afterwards inherit it): for a thread ahead of the one a run
+/// waits for. Whether it did: elsewhere, or when the system refuses, nothing changes (it is
+/// only ever a matter of speed).
+pub fn yield_priority() -> bool {
+    renice(YIELD_NICENESS)
+}
+
+/// Raises the calling thread's priority back by [`YIELD_NICENESS`] (after [`yield_priority`]);
+/// whether it did: an unprivileged thread may not (Linux's `RLIMIT_NICE`), and stays where it is.
+pub fn restore_priority() -> bool {
+    renice(-YIELD_NICENESS)
+}
+
+/// The calling thread's niceness changed by `by` (within -20..=19): whether it was.
+fn renice(by: i32) -> bool {
+    #[cfg(target_os = "linux")]
+    if let Ok(nice) = rustix::process::getpriority_process(None) {
+        let to = (nice + by).clamp(-20, 19);
+        return to != nice && rustix::process::setpriority_process(None, to).is_ok();
+    }
+    let _ = by;
+    false
+}
+
+/// The calling thread's niceness (Linux; elsewhere 0).
+pub fn niceness() -> i32 {
+    #[cfg(target_os = "linux")]
+    if let Ok(nice) = rustix::process::getpriority_process(None) {
+        return nice;
+    }
+    0
 }
 
 /// Writes `bytes` to `path` through a temporary file beside it (`path` with the extension

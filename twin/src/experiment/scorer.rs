@@ -3,7 +3,10 @@
 //! no map of a past slot is kept: each robot's referee deposits its robot's belief at each slot
 //! start, and the slot is scored once every robot has deposited it. A robot that runs more than
 //! a window of slots ahead of the slowest waits for it (memory stays that window's maps), and one
-//! that stops (its run over, or failed) is waited for no more.
+//! that stops (its run over, or failed) is waited for no more. A robot found half a window ahead
+//! of the slowest lowers its thread's priority ([`crate::host::yield_priority`]), and takes it
+//! back once it is the slowest itself, where the system lets it: the slowest robot is the run's
+//! critical path, and the cores are shared (scheduling only: no result depends on it).
 //!
 //! The dynamic cells (those whose true state changes at some slot of the run) are the referee's,
 //! computed from the truth before the run ([`metrics::dynamic_cells`]).
@@ -29,6 +32,8 @@ struct State {
     /// Per robot, the next slot it will deposit; whether it stopped.
     next: Vec<u32>,
     stopped: Vec<bool>,
+    /// Per robot, whether its thread yields its priority (found ahead).
+    yielded: Vec<bool>,
     /// Slots some robot deposited and not every robot yet: per robot its belief.
     pending: BTreeMap<u32, Vec<Option<SlotBits>>>,
     /// Per robot, the score of every slot scored so far from slot `base`, in slot order (those
@@ -51,6 +56,7 @@ impl Scorer {
             state: Mutex::new(State {
                 next: vec![from; robots],
                 stopped: vec![false; robots],
+                yielded: vec![false; robots],
                 pending: BTreeMap::new(),
                 scores,
                 base,
@@ -61,15 +67,27 @@ impl Scorer {
 
     /// Robot `k`'s belief at the start of slot `slot` (time `t`): `bits` what its map says
     /// ([`SlotBits::of`]), `shown` the visible truth at `t`. Waits while `k` is a window ahead
-    /// of a robot still running.
+    /// of a robot still running; half a window ahead, lowers its thread's priority, and the
+    /// slowest, raises it back.
     pub fn deposit(&self, k: usize, slot: u32, t: SimTime, bits: SlotBits, shown: &Shown) {
         let mut st = self.state.lock().expect("the scorer");
+        // Half a window ahead of the slowest: this robot's thread yields priority to it; the
+        // slowest again, takes it back (where the system lets a thread do so).
+        let mut yields = None;
         if let Some(w) = self.window {
             loop {
                 let slowest = (0..self.robots).filter(|&j| j != k && !st.stopped[j]).map(|j| st.next[j]).min();
                 match slowest {
                     Some(s) if slot >= s.saturating_add(w) => st = self.moved.wait(st).expect("the scorer"),
-                    _ => break,
+                    Some(s) => {
+                        if !st.yielded[k] && slot >= s.saturating_add((w / 2).max(1)) {
+                            yields = Some(true);
+                        } else if st.yielded[k] && slot < s {
+                            yields = Some(false);
+                        }
+                        break;
+                    }
+                    None => break,
                 }
             }
         }
@@ -86,6 +104,17 @@ impl Scorer {
         }
         drop(st);
         self.moved.notify_all();
+        match yields {
+            Some(true) if crate::host::yield_priority() => self.state.lock().expect("the scorer").yielded[k] = true,
+            Some(false) if crate::host::restore_priority() => self.state.lock().expect("the scorer").yielded[k] = false,
+            _ => {}
+        }
+    }
+
+    /// The robots whose threads yield their priority (found half a window ahead of the slowest,
+    /// and not the slowest since).
+    pub fn yielded(&self) -> Vec<bool> {
+        self.state.lock().expect("the scorer").yielded.clone()
     }
 
     /// Robot `k` deposits no more: nobody waits for it.
@@ -174,6 +203,40 @@ mod tests {
         assert_eq!((a.cells, a.wrong, a.dynamic_cells, a.dynamic_wrong), (3, 1, 1, 1));
         assert_eq!((b.cells, b.wrong, b.dynamic_cells, b.dynamic_wrong), (3, 0, 1, 0));
         assert_eq!(scores[0].len(), 5);
+    }
+
+    #[test]
+    fn a_robot_half_a_window_ahead_yields_its_priority_and_the_slowest_never() {
+        let visible = [metrics::FREE];
+        let scorer = Scorer::new(2, &[false], Some(4), 0, Vec::new());
+        let deposit = |k: usize, slots: std::ops::Range<u32>| {
+            for slot in slots {
+                deposit_raw(&scorer, k, slot, SimTime(i64::from(slot)), &[0.5], &[0], &visible);
+            }
+        };
+        let linux = cfg!(target_os = "linux");
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                let before = crate::host::niceness();
+                // Robot 1 alone: slots 0 and 1 are less than half a window (2) ahead of robot 0.
+                deposit(1, 0..2);
+                assert_eq!((scorer.yielded(), crate::host::niceness()), (vec![false, false], before));
+                deposit(1, 2..4);
+                if linux && before < 19 {
+                    assert_eq!(scorer.yielded(), [false, true]);
+                    assert_eq!(crate::host::niceness(), (before + crate::host::YIELD_NICENESS).min(19));
+                }
+                // Robot 0, behind, deposits: it never yields.
+                deposit(0, 0..6);
+                assert_eq!(scorer.yielded()[0], false);
+                // Robot 1 now the slowest: it takes its priority back where it may.
+                deposit(1, 4..5);
+                let back = scorer.yielded() == [false, false];
+                assert_eq!(crate::host::niceness() == before, back || !linux || before == 19);
+            })
+            .join()
+            .unwrap();
+        });
     }
 
     #[test]
