@@ -667,10 +667,11 @@ pub fn census(
     let diag = 0.87 * geom.resolution;
     for g in goals {
         let o = [g[0], g[1], fov.height];
-        let (aim, cast) = aims.of(geom, o, fov.range, dirs.len());
-        // Each direction cast once, when a cell first needs it (`cast.range`: infinite where no
+        let aim = aims.of(geom, o, fov.range, dirs, scene);
+        // Each direction cast once, when a cell first needs it (`aim.range`: infinite where no
         // surface lies within range), through the boxes within range of the goal, binned by
-        // direction, as a sweep casts.
+        // direction, as a sweep casts; or kept from the last look from this goal, where no box
+        // of its direction's bin came or went since.
         let mut culled = None;
         tree.visit_values_at(info, o, false, |i, cell, bits| {
             if states[i] != CellState::Unknown {
@@ -686,7 +687,7 @@ pub fn census(
                 return;
             }
             let (k, dist) = aim.get(cell, || direction_of(geom, o, cell, (pan, tilt), band));
-            let range = cast.range(k, || {
+            let range = aim.range(k, || {
                 let culled = culled.get_or_insert_with(|| crate::world::cull::Culled::new(scene, o, fov.range));
                 culled.cast(dirs[k]).unwrap_or(f64::INFINITY)
             });
@@ -729,16 +730,20 @@ const AIMS: usize = 12;
 
 /// For the goals the census looked from lately, each cell's nearest direction and distance
 /// (`direction_of`, computed once per goal and cell): a robot plans the same goals again and
-/// again, and these do not change. Nothing here changes a census.
+/// again, and these do not change; and the ranges cast from the goal, by direction, with the
+/// office's boxes they were cast among (a range depends only on the boxes of its direction's
+/// bin, `world::recast`). Nothing here changes a census.
 #[derive(Debug, Default)]
 pub struct Aims {
     list: Vec<Aim>,
     tick: u64,
-    /// The ranges cast for the goal of the moment.
-    cast: Cast,
+    /// The directions the ranges are kept for (a fingerprint of their bits), and their bins.
+    dirs: u64,
+    bins: Vec<u32>,
 }
 
-/// One goal's directions over a box of cells around it (`u32::MAX`: not computed yet).
+/// One goal's directions over a box of cells around it (`u32::MAX`: not computed yet), and its
+/// ranges by direction (NaN: not cast since the boxes of its bin last changed).
 #[derive(Debug)]
 pub struct Aim {
     key: [u64; 3],
@@ -747,44 +752,26 @@ pub struct Aim {
     k: Vec<u32>,
     dist: Vec<f64>,
     used: u64,
-}
-
-/// The ranges cast from one goal, by direction: `range[k]` holds for the directions whose
-/// `stamp[k]` is the goal's `now` (a new goal takes the next number: nothing to clear).
-#[derive(Debug, Default)]
-pub struct Cast {
+    /// The sensor's range the ranges were cast to (its bits), and the office's boxes then
+    /// (`recast::sorted`).
+    reach: u64,
+    boxes: Vec<crate::world::Placed>,
     range: Vec<f64>,
-    stamp: Vec<u32>,
-    now: u32,
-}
-
-impl Cast {
-    /// A new goal's, over `n` directions.
-    fn begin(&mut self, n: usize) {
-        self.now = self.now.wrapping_add(1);
-        if self.now == 0 || self.stamp.len() != n {
-            self.stamp.clear();
-            self.stamp.resize(n, 0);
-            self.range.resize(n, 0.0);
-            self.now = 1;
-        }
-    }
-
-    /// Direction `k`'s range: cast before from this goal, or `cast` now.
-    #[inline]
-    fn range(&mut self, k: usize, cast: impl FnOnce() -> f64) -> f64 {
-        if self.stamp[k] != self.now {
-            self.range[k] = cast();
-            self.stamp[k] = self.now;
-        }
-        self.range[k]
-    }
 }
 
 impl Aims {
     /// The memo of goal `o`'s directions, over the cells within `range` of it (and a margin),
-    /// and the casts of a new look from it over `n` directions.
-    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64, n: usize) -> (&mut Aim, &mut Cast) {
+    /// and its ranges over `dirs` made good for a look at `scene`: those of the directions
+    /// whose bins' boxes changed since its last look forgotten.
+    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64, dirs: &[[f64; 3]], scene: &Scene) -> &mut Aim {
+        use crate::world::recast;
+        let print = recast::fingerprint(dirs);
+        if print != self.dirs || self.bins.len() != dirs.len() {
+            self.dirs = print;
+            self.bins = recast::direction_bins(dirs);
+            // Ranges of other directions: none holds.
+            self.list.iter_mut().for_each(|a| a.range.clear());
+        }
         let key = o.map(f64::to_bits);
         self.tick += 1;
         let i = if let Some(i) = self.list.iter().position(|a| a.key == key) {
@@ -799,12 +786,35 @@ impl Aims {
             let hi = [cell(0, reach), cell(1, reach), cell(2, reach)];
             let w = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
             let n = w[0] * w[1] * w[2];
-            let aim = Aim { key, lo, w, k: vec![u32::MAX; n], dist: vec![0.0; n], used: 0 };
+            let aim = Aim {
+                key,
+                lo,
+                w,
+                k: vec![u32::MAX; n],
+                dist: vec![0.0; n],
+                used: 0,
+                reach: 0,
+                boxes: Vec::new(),
+                range: Vec::new(),
+            };
             crate::lru::put(&mut self.list, AIMS, aim, |a| a.used)
         };
-        self.list[i].used = self.tick;
-        self.cast.begin(n);
-        (&mut self.list[i], &mut self.cast)
+        let aim = &mut self.list[i];
+        aim.used = self.tick;
+        let boxes = recast::sorted(&scene.boxes);
+        if aim.range.len() != dirs.len() || aim.reach != range.to_bits() {
+            aim.range.clear();
+            aim.range.resize(dirs.len(), f64::NAN);
+            aim.reach = range.to_bits();
+        } else if let Some(dirty) = recast::changed_bins(&aim.boxes, &boxes, o, range) {
+            for (r, &bin) in aim.range.iter_mut().zip(&self.bins) {
+                if dirty[bin as usize] {
+                    *r = f64::NAN;
+                }
+            }
+        }
+        aim.boxes = boxes;
+        aim
     }
 }
 
@@ -824,6 +834,16 @@ impl Aim {
             self.dist[j] = dist;
         }
         (self.k[j] as usize, self.dist[j])
+    }
+
+    /// Direction `k`'s range: kept, or `cast` now.
+    #[inline]
+    fn range(&mut self, k: usize, cast: impl FnOnce() -> f64) -> f64 {
+        let r = &mut self.range[k];
+        if r.is_nan() {
+            *r = cast();
+        }
+        *r
     }
 }
 
@@ -867,12 +887,24 @@ mod tests {
         assert_eq!(SlotBits::of(&p, &first, 10).error(&Shown::of(&visible)), (observed, wrong));
     }
 
+    fn recast_sorted(boxes: &[crate::world::Placed]) -> Vec<[u64; 7]> {
+        crate::world::recast::sorted(boxes)
+            .iter()
+            .map(|b| {
+                let [c0, c1, c2] = b.center.map(f64::to_bits);
+                let [h0, h1, h2] = b.half.map(f64::to_bits);
+                [c0, c1, c2, h0, h1, h2, b.yaw.to_bits()]
+            })
+            .collect()
+    }
+
     #[test]
     fn the_census_remembers_each_goals_directions_exactly() {
         // More goals than are remembered, in turns, and cells near and beyond the range.
         let geom = GridGeometry::new([-5.55, 0.95, -0.05], 0.1, [161, 121, 30]).unwrap();
         let band = (-0.9, 0.6);
         let mut aims = Aims::default();
+        let (dirs, scene) = (crate::map::FieldOfView::default().directions(5, 2), Scene::new(Vec::new()));
         let goals: Vec<[f64; 3]> =
             (0..AIMS + 5).map(|g| [0.75 + 0.5 * g as f64, 5.25 + 0.25 * (g % 3) as f64, 1.69]).collect();
         for round in 0..3 {
@@ -880,7 +912,8 @@ mod tests {
                 for i in (round * 7..geom.len()).step_by(977) {
                     let c = geom.coords(i);
                     let want = direction_of(&geom, *o, c, (500, 200), band);
-                    let got = aims.of(&geom, *o, 4.0, 10).0.get(c, || direction_of(&geom, *o, c, (500, 200), band));
+                    let got =
+                        aims.of(&geom, *o, 4.0, &dirs, &scene).get(c, || direction_of(&geom, *o, c, (500, 200), band));
                     assert_eq!((got.0, got.1.to_bits()), (want.0, want.1.to_bits()), "goal {o:?}, cell {i}");
                 }
             }
@@ -890,20 +923,21 @@ mod tests {
 
     #[test]
     fn the_census_is_each_cell_classified_afresh() {
-        // The real week's office at 10:00 on day 1, a map of random beliefs and states, goals
-        // over the office (two alike, so the second looks again from a remembered goal): the
-        // census is, bit for bit, each cell seen classified with its direction computed anew
-        // and its range cast against every box.
+        // The real week's office at 10:00 on day 1, then again (every range kept), at 10:30
+        // and 15:00 (people moved: some ranges kept, the others cast again) and at 10:00 again;
+        // a map of random beliefs and states, goals over the office (two alike, so the second
+        // looks again from a remembered goal): the census is, bit for bit, each cell seen
+        // classified with its direction computed anew and its range cast against every box.
         let world = World::builtin();
         let cfg = crate::experiment::Config::default();
         let activity = cfg.activity(&world).unwrap();
         let geom = cfg.map.geometry().unwrap();
         let fov = crate::map::FieldOfView::default();
         let tree = crate::map::RayTree::new(&geom, &fov).unwrap();
-        let t = SimTime(10 * crate::kernel::HOUR_MS);
-        let mut truth = TruthCache::default();
-        truth.at(&world, &activity, &geom, t);
-        let scene = world.scene_at(&activity, t);
+        let hour = crate::kernel::HOUR_MS;
+        let times = [10 * hour, 10 * hour, 10 * hour + hour / 2, 15 * hour, 10 * hour].map(SimTime);
+        let scene_at = |t: SimTime| recast_sorted(&world.scene_at(&activity, t).boxes);
+        assert!(scene_at(times[2]) != scene_at(times[0]) && scene_at(times[3]) != scene_at(times[2]));
         let mut x = 99u64;
         let mut next = move || {
             x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -926,7 +960,10 @@ mod tests {
         let mut aims = Aims::default();
         let band = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
         let diag = 0.87 * geom.resolution;
-        for round in 0..2 {
+        for (round, &t) in times.iter().enumerate() {
+            let mut truth = TruthCache::default();
+            truth.at(&world, &activity, &geom, t);
+            let scene = world.scene_at(&activity, t);
             let got = census(
                 &tree,
                 &info,

@@ -43,16 +43,57 @@ fn box_bits(b: &Placed) -> [u64; 7] {
     [c0, c1, c2, h0, h1, h2, b.yaw.to_bits()]
 }
 
-fn sorted(boxes: &[Placed]) -> Vec<Placed> {
+/// `boxes` in a total order of their bits (what [`changed_bins`] compares).
+pub fn sorted(boxes: &[Placed]) -> Vec<Placed> {
     let mut v = boxes.to_vec();
     v.sort_by_key(box_bits);
     v
 }
 
+/// The bin of each direction of `dirs` (the bins [`changed_bins`] marks).
+pub fn direction_bins(dirs: &[[f64; 3]]) -> Vec<u32> {
+    dirs.iter().map(|&d| bin_of(d) as u32).collect()
+}
+
+/// The direction bins, seen from `origin`, of the boxes of one scene and not the other (`old`
+/// and `new`, both [`sorted`], duplicates counted) within `range`: a ray from `origin` whose bin
+/// is not marked has the same range in both (it is the nearest hit among its bin's boxes).
+/// `None` when no bin is.
+pub fn changed_bins(old: &[Placed], new: &[Placed], origin: [f64; 3], range: f64) -> Option<Vec<bool>> {
+    let mut dirty = vec![false; bins()];
+    let mut any = false;
+    let mut mark = |b: &Placed| {
+        bin_box(b, origin, range, |bin, _| {
+            dirty[bin] = true;
+            any = true;
+        });
+    };
+    let (mut a, mut b) = (0, 0);
+    while a < old.len() || b < new.len() {
+        let order = match (old.get(a), new.get(b)) {
+            (Some(x), Some(y)) => box_bits(x).cmp(&box_bits(y)),
+            (Some(_), None) => std::cmp::Ordering::Less,
+            _ => std::cmp::Ordering::Greater,
+        };
+        match order {
+            std::cmp::Ordering::Equal => (a, b) = (a + 1, b + 1),
+            std::cmp::Ordering::Less => {
+                mark(&old[a]);
+                a += 1;
+            }
+            std::cmp::Ordering::Greater => {
+                mark(&new[b]);
+                b += 1;
+            }
+        }
+    }
+    any.then_some(dirty)
+}
+
 /// A hash of every bit of `dirs`, in four independent lanes (a direction's three components
 /// and the next's first, and so on), so that the multiplications of one lane do not wait for
 /// the others'.
-fn fingerprint(dirs: &[[f64; 3]]) -> u64 {
+pub fn fingerprint(dirs: &[[f64; 3]]) -> u64 {
     let step = |h: u64, v: f64| (h ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3).rotate_left(29);
     let values = dirs.as_flattened();
     let mut lanes = [0xcbf2_9ce4_8422_2325u64 ^ dirs.len() as u64, 1, 2, 3];
@@ -84,7 +125,7 @@ impl SensorMemo {
         let print = fingerprint(dirs);
         if print != self.dirs || self.bins.len() != dirs.len() {
             self.dirs = print;
-            self.bins = dirs.iter().map(|&d| bin_of(d) as u32).collect();
+            self.bins = direction_bins(dirs);
             self.list.clear();
         }
         let o = sensor.origin(position);
@@ -103,30 +144,8 @@ impl SensorMemo {
         let boxes = sorted(&scene.boxes);
         let entry = &mut self.list[i];
         entry.used = self.tick;
-        let mut dirty = vec![false; bins()];
-        let mut mark = |b: &Placed| bin_box(b, o, range, |bin, _| dirty[bin] = true);
-        // The boxes of one scene and not the other (both in order, duplicates counted).
-        let (mut a, mut b) = (0, 0);
-        while a < entry.boxes.len() || b < boxes.len() {
-            let order = match (entry.boxes.get(a), boxes.get(b)) {
-                (Some(x), Some(y)) => box_bits(x).cmp(&box_bits(y)),
-                (Some(_), None) => std::cmp::Ordering::Less,
-                _ => std::cmp::Ordering::Greater,
-            };
-            match order {
-                std::cmp::Ordering::Equal => (a, b) = (a + 1, b + 1),
-                std::cmp::Ordering::Less => {
-                    mark(&entry.boxes[a]);
-                    a += 1;
-                }
-                std::cmp::Ordering::Greater => {
-                    mark(&boxes[b]);
-                    b += 1;
-                }
-            }
-        }
         self.answered += dirs.len() as u64;
-        if dirty.iter().any(|&d| d) {
+        if let Some(dirty) = changed_bins(&entry.boxes, &boxes, o, range) {
             let culled = Culled::new(scene, o, range);
             // The sensor draws nothing: its stream is not read.
             let mut none = Stream::sub(0, 0);
