@@ -263,6 +263,11 @@ impl Map4D {
             i => &self.blocks[i as usize].1,
         };
         match (&block.pred, cs) {
+            // A cell not in the mixed class has no periodic component (its `re` and `im` stay
+            // zero, and α0 + 0·cos − 0·sin is α0): `cell_of`'s bits, reading α0 alone.
+            (Some(pr), Some(_)) if !super::Records::is_mixed(block.slot[l]) => {
+                pr.alpha0[l].clamp(P_MIN as f32, P_MAX as f32)
+            }
             (Some(pr), Some(cs)) => {
                 let (cos_t, sin_t) = cs.split_at(self.periods.len());
                 cell_of(pr, l, self.order, cos_t, sin_t)
