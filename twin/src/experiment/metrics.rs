@@ -737,8 +737,8 @@ const AIMS: usize = 12;
 pub struct Aims {
     list: Vec<Aim>,
     tick: u64,
-    /// The directions the ranges are kept for (a fingerprint of their bits), and their bins.
-    dirs: u64,
+    /// The directions the ranges are kept for, and their bins.
+    dirs: Vec<[f64; 3]>,
     bins: Vec<u32>,
 }
 
@@ -765,9 +765,8 @@ impl Aims {
     /// whose bins' boxes changed since its last look forgotten.
     fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64, dirs: &[[f64; 3]], scene: &Scene) -> &mut Aim {
         use crate::world::recast;
-        let print = recast::fingerprint(dirs);
-        if print != self.dirs || self.bins.len() != dirs.len() {
-            self.dirs = print;
+        if !recast::same_directions(&self.dirs, dirs) {
+            self.dirs = dirs.to_vec();
             self.bins = recast::direction_bins(dirs);
             // Ranges of other directions: none holds.
             self.list.iter_mut().for_each(|a| a.range.clear());

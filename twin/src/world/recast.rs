@@ -25,9 +25,8 @@ struct Entry {
 /// The sweeps remembered for one robot's sensor, the least recently used forgotten first.
 #[derive(Debug, Default)]
 pub struct SensorMemo {
-    /// The direction grid the entries were made for (a fingerprint of its bits), and the bin of
-    /// each of its directions.
-    dirs: u64,
+    /// The direction grid the entries were made for, and the bin of each of its directions.
+    dirs: Vec<[f64; 3]>,
     bins: Vec<u32>,
     list: Vec<Entry>,
     tick: u64,
@@ -90,21 +89,10 @@ pub fn changed_bins(old: &[Placed], new: &[Placed], origin: [f64; 3], range: f64
     any.then_some(dirty)
 }
 
-/// A hash of every bit of `dirs`, in four independent lanes (a direction's three components
-/// and the next's first, and so on), so that the multiplications of one lane do not wait for
-/// the others'.
-pub fn fingerprint(dirs: &[[f64; 3]]) -> u64 {
-    let step = |h: u64, v: f64| (h ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3).rotate_left(29);
-    let values = dirs.as_flattened();
-    let mut lanes = [0xcbf2_9ce4_8422_2325u64 ^ dirs.len() as u64, 1, 2, 3];
-    let mut quads = values.chunks_exact(4);
-    for q in &mut quads {
-        for (h, &v) in lanes.iter_mut().zip(q) {
-            *h = step(*h, v);
-        }
-    }
-    let tail = quads.remainder().iter().fold(lanes[0], |h, &v| step(h, v));
-    lanes[1..].iter().fold(tail, |h, &l| step(h, f64::from_bits(l)))
+/// Whether `a` and `b` are the same directions, bit for bit (a comparison of memory: cheaper
+/// than hashing them, and no hash can collide).
+pub fn same_directions(a: &[[f64; 3]], b: &[[f64; 3]]) -> bool {
+    a.len() == b.len() && a.as_flattened().iter().zip(b.as_flattened()).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 impl SensorMemo {
@@ -122,9 +110,8 @@ impl SensorMemo {
         if sensor.dropout > 0.0 || sensor.noise_at_1m > 0.0 {
             return sensor.ranges(scene, position, dirs, rng, threads);
         }
-        let print = fingerprint(dirs);
-        if print != self.dirs || self.bins.len() != dirs.len() {
-            self.dirs = print;
+        if !same_directions(&self.dirs, dirs) {
+            self.dirs = dirs.to_vec();
             self.bins = direction_bins(dirs);
             self.list.clear();
         }
