@@ -25,26 +25,26 @@ pub const YIELD_NICENESS: i32 = 5;
 
 /// Lowers the calling thread's scheduling priority by [`YIELD_NICENESS`] (on Linux niceness is
 /// a thread's own; threads it starts afterwards inherit it): for a thread ahead of the one a run
-/// waits for. Whether it did: elsewhere, or when the system refuses, nothing changes (it is
-/// only ever a matter of speed).
-pub fn yield_priority() -> bool {
-    renice(YIELD_NICENESS)
+/// waits for. The niceness it had, if it changed: elsewhere, or when the system refuses, nothing
+/// changes (it is only ever a matter of speed).
+pub fn yield_priority() -> Option<i32> {
+    let nice = niceness();
+    set_niceness((nice + YIELD_NICENESS).min(19)).then_some(nice)
 }
 
-/// Raises the calling thread's priority back by [`YIELD_NICENESS`] (after [`yield_priority`]);
-/// whether it did: an unprivileged thread may not (Linux's `RLIMIT_NICE`), and stays where it is.
-pub fn restore_priority() -> bool {
-    renice(-YIELD_NICENESS)
+/// Gives the calling thread back its niceness `nice` (from [`yield_priority`]); whether it did:
+/// an unprivileged thread may not raise its priority (Linux's `RLIMIT_NICE`), and stays as it is.
+pub fn restore_priority(nice: i32) -> bool {
+    set_niceness(nice)
 }
 
-/// The calling thread's niceness changed by `by` (within -20..=19): whether it was.
-fn renice(by: i32) -> bool {
+/// The calling thread's niceness set to `to`, if it is another: whether it was.
+fn set_niceness(to: i32) -> bool {
     #[cfg(target_os = "linux")]
     if let Ok(nice) = rustix::process::getpriority_process(None) {
-        let to = (nice + by).clamp(-20, 19);
         return to != nice && rustix::process::setpriority_process(None, to).is_ok();
     }
-    let _ = by;
+    let _ = to;
     false
 }
 

@@ -32,8 +32,8 @@ struct State {
     /// Per robot, the next slot it will deposit; whether it stopped.
     next: Vec<u32>,
     stopped: Vec<bool>,
-    /// Per robot, whether its thread yields its priority (found ahead).
-    yielded: Vec<bool>,
+    /// Per robot, whether its thread yields its priority (found ahead): the niceness it had.
+    yielded: Vec<Option<i32>>,
     /// Slots some robot deposited and not every robot yet: per robot its belief.
     pending: BTreeMap<u32, Vec<Option<SlotBits>>>,
     /// Per robot, the score of every slot scored so far from slot `base`, in slot order (those
@@ -56,7 +56,7 @@ impl Scorer {
             state: Mutex::new(State {
                 next: vec![from; robots],
                 stopped: vec![false; robots],
-                yielded: vec![false; robots],
+                yielded: vec![None; robots],
                 pending: BTreeMap::new(),
                 scores,
                 base,
@@ -73,6 +73,7 @@ impl Scorer {
         let mut st = self.state.lock().expect("the scorer");
         // Half a window ahead of the slowest: this robot's thread yields priority to it; the
         // slowest again, takes it back (where the system lets a thread do so).
+        // (Some(None): yield; Some(Some(nice)): take back niceness `nice`.)
         let mut yields = None;
         if let Some(w) = self.window {
             loop {
@@ -80,10 +81,10 @@ impl Scorer {
                 match slowest {
                     Some(s) if slot >= s.saturating_add(w) => st = self.moved.wait(st).expect("the scorer"),
                     Some(s) => {
-                        if !st.yielded[k] && slot >= s.saturating_add((w / 2).max(1)) {
-                            yields = Some(true);
-                        } else if st.yielded[k] && slot < s {
-                            yields = Some(false);
+                        if st.yielded[k].is_none() && slot >= s.saturating_add((w / 2).max(1)) {
+                            yields = Some(None);
+                        } else if st.yielded[k].is_some() && slot < s {
+                            yields = Some(st.yielded[k]);
                         }
                         break;
                     }
@@ -105,8 +106,14 @@ impl Scorer {
         drop(st);
         self.moved.notify_all();
         match yields {
-            Some(true) if crate::host::yield_priority() => self.state.lock().expect("the scorer").yielded[k] = true,
-            Some(false) if crate::host::restore_priority() => self.state.lock().expect("the scorer").yielded[k] = false,
+            Some(None) => {
+                if let Some(nice) = crate::host::yield_priority() {
+                    self.state.lock().expect("the scorer").yielded[k] = Some(nice);
+                }
+            }
+            Some(Some(nice)) if crate::host::restore_priority(nice) => {
+                self.state.lock().expect("the scorer").yielded[k] = None;
+            }
             _ => {}
         }
     }
@@ -114,7 +121,7 @@ impl Scorer {
     /// The robots whose threads yield their priority (found half a window ahead of the slowest,
     /// and not the slowest since).
     pub fn yielded(&self) -> Vec<bool> {
-        self.state.lock().expect("the scorer").yielded.clone()
+        self.state.lock().expect("the scorer").yielded.iter().map(Option::is_some).collect()
     }
 
     /// Robot `k` deposits no more: nobody waits for it.
@@ -228,7 +235,7 @@ mod tests {
                 }
                 // Robot 0, behind, deposits: it never yields.
                 deposit(0, 0..6);
-                assert_eq!(scorer.yielded()[0], false);
+                assert!(!scorer.yielded()[0]);
                 // Robot 1 now the slowest: it takes its priority back where it may.
                 deposit(1, 4..5);
                 let back = scorer.yielded() == [false, false];
