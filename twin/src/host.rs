@@ -29,7 +29,8 @@ pub const YIELD_NICENESS: i32 = 5;
 /// changes (it is only ever a matter of speed).
 pub fn yield_priority() -> Option<i32> {
     let nice = niceness();
-    set_niceness((nice + YIELD_NICENESS).min(19)).then_some(nice)
+    let to = (nice + YIELD_NICENESS).min(19);
+    (to != nice && set_niceness(to)).then_some(nice)
 }
 
 /// Gives the calling thread back its niceness `nice` (from [`yield_priority`]); whether it did:
@@ -38,14 +39,15 @@ pub fn restore_priority(nice: i32) -> bool {
     set_niceness(nice)
 }
 
-/// The calling thread's niceness set to `to`, if it is another: whether it was.
+/// The calling thread's niceness set to `to`: whether it was.
 fn set_niceness(to: i32) -> bool {
     #[cfg(target_os = "linux")]
-    if let Ok(nice) = rustix::process::getpriority_process(None) {
-        return to != nice && rustix::process::setpriority_process(None, to).is_ok();
+    return rustix::process::setpriority_process(None, to).is_ok();
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = to;
+        false
     }
-    let _ = to;
-    false
 }
 
 /// The calling thread's niceness (Linux; elsewhere 0).

@@ -665,9 +665,11 @@ pub fn census(
     let mut c = Census::default();
     let band = (fov.tilt_min_deg.to_radians(), fov.tilt_max_deg.to_radians());
     let diag = 0.87 * geom.resolution;
+    aims.look_along(dirs);
+    let boxes = crate::world::recast::sorted(&scene.boxes);
     for g in goals {
         let o = [g[0], g[1], fov.height];
-        let aim = aims.of(geom, o, fov.range, dirs, scene);
+        let aim = aims.of(geom, o, fov.range, &boxes);
         // Each direction cast once, when a cell first needs it (`aim.range`: infinite where no
         // surface lies within range), through the boxes within range of the goal, binned by
         // direction, as a sweep casts; or kept from the last look from this goal, where no box
@@ -738,8 +740,7 @@ pub struct Aims {
     list: Vec<Aim>,
     tick: u64,
     /// The directions the ranges are kept for, and their bins.
-    dirs: Vec<[f64; 3]>,
-    bins: Vec<u32>,
+    dirs: crate::world::recast::DirectionBins,
 }
 
 /// One goal's directions over a box of cells around it (`u32::MAX`: not computed yet), and its
@@ -760,17 +761,18 @@ pub struct Aim {
 }
 
 impl Aims {
-    /// The memo of goal `o`'s directions, over the cells within `range` of it (and a margin),
-    /// and its ranges over `dirs` made good for a look at `scene`: those of the directions
-    /// whose bins' boxes changed since its last look forgotten.
-    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64, dirs: &[[f64; 3]], scene: &Scene) -> &mut Aim {
-        use crate::world::recast;
-        if !recast::same_directions(&self.dirs, dirs) {
-            self.dirs = dirs.to_vec();
-            self.bins = recast::direction_bins(dirs);
-            // Ranges of other directions: none holds.
+    /// The looks that follow cast along `dirs`: ranges kept along other directions forgotten.
+    fn look_along(&mut self, dirs: &[[f64; 3]]) {
+        if self.dirs.keep(dirs) {
             self.list.iter_mut().for_each(|a| a.range.clear());
         }
+    }
+
+    /// The memo of goal `o`'s directions, over the cells within `range` of it (and a margin),
+    /// and its ranges along the directions of [`Aims::look_along`] made good for a look among
+    /// `boxes` (`recast::sorted`): those of the directions whose bins' boxes changed since its
+    /// last look forgotten.
+    fn of(&mut self, geom: &GridGeometry, o: [f64; 3], range: f64, boxes: &[crate::world::Placed]) -> &mut Aim {
         let key = o.map(f64::to_bits);
         self.tick += 1;
         let i = if let Some(i) = self.list.iter().position(|a| a.key == key) {
@@ -800,19 +802,19 @@ impl Aims {
         };
         let aim = &mut self.list[i];
         aim.used = self.tick;
-        let boxes = recast::sorted(&scene.boxes);
-        if aim.range.len() != dirs.len() || aim.reach != range.to_bits() {
+        let bins = self.dirs.bins();
+        if aim.range.len() != bins.len() || aim.reach != range.to_bits() {
             aim.range.clear();
-            aim.range.resize(dirs.len(), f64::NAN);
+            aim.range.resize(bins.len(), f64::NAN);
             aim.reach = range.to_bits();
-        } else if let Some(dirty) = recast::changed_bins(&aim.boxes, &boxes, o, range) {
-            for (r, &bin) in aim.range.iter_mut().zip(&self.bins) {
+        } else if let Some(dirty) = crate::world::recast::changed_bins(&aim.boxes, boxes, o, range) {
+            for (r, &bin) in aim.range.iter_mut().zip(bins) {
                 if dirty[bin as usize] {
                     *r = f64::NAN;
                 }
             }
         }
-        aim.boxes = boxes;
+        boxes.clone_into(&mut aim.boxes);
         aim
     }
 }
@@ -886,24 +888,13 @@ mod tests {
         assert_eq!(SlotBits::of(&p, &first, 10).error(&Shown::of(&visible)), (observed, wrong));
     }
 
-    fn recast_sorted(boxes: &[crate::world::Placed]) -> Vec<[u64; 7]> {
-        crate::world::recast::sorted(boxes)
-            .iter()
-            .map(|b| {
-                let [c0, c1, c2] = b.center.map(f64::to_bits);
-                let [h0, h1, h2] = b.half.map(f64::to_bits);
-                [c0, c1, c2, h0, h1, h2, b.yaw.to_bits()]
-            })
-            .collect()
-    }
-
     #[test]
     fn the_census_remembers_each_goals_directions_exactly() {
         // More goals than are remembered, in turns, and cells near and beyond the range.
         let geom = GridGeometry::new([-5.55, 0.95, -0.05], 0.1, [161, 121, 30]).unwrap();
         let band = (-0.9, 0.6);
         let mut aims = Aims::default();
-        let (dirs, scene) = (crate::map::FieldOfView::default().directions(5, 2), Scene::new(Vec::new()));
+        aims.look_along(&crate::map::FieldOfView::default().directions(5, 2));
         let goals: Vec<[f64; 3]> =
             (0..AIMS + 5).map(|g| [0.75 + 0.5 * g as f64, 5.25 + 0.25 * (g % 3) as f64, 1.69]).collect();
         for round in 0..3 {
@@ -911,8 +902,7 @@ mod tests {
                 for i in (round * 7..geom.len()).step_by(977) {
                     let c = geom.coords(i);
                     let want = direction_of(&geom, *o, c, (500, 200), band);
-                    let got =
-                        aims.of(&geom, *o, 4.0, &dirs, &scene).get(c, || direction_of(&geom, *o, c, (500, 200), band));
+                    let got = aims.of(&geom, *o, 4.0, &[]).get(c, || direction_of(&geom, *o, c, (500, 200), band));
                     assert_eq!((got.0, got.1.to_bits()), (want.0, want.1.to_bits()), "goal {o:?}, cell {i}");
                 }
             }
@@ -935,7 +925,7 @@ mod tests {
         let tree = crate::map::RayTree::new(&geom, &fov).unwrap();
         let hour = crate::kernel::HOUR_MS;
         let times = [10 * hour, 10 * hour, 10 * hour + hour / 2, 15 * hour, 10 * hour].map(SimTime);
-        let scene_at = |t: SimTime| recast_sorted(&world.scene_at(&activity, t).boxes);
+        let scene_at = |t: SimTime| crate::world::recast::sorted(&world.scene_at(&activity, t).boxes);
         assert!(scene_at(times[2]) != scene_at(times[0]) && scene_at(times[3]) != scene_at(times[2]));
         let mut x = 99u64;
         let mut next = move || {

@@ -26,8 +26,7 @@ struct Entry {
 #[derive(Debug, Default)]
 pub struct SensorMemo {
     /// The direction grid the entries were made for, and the bin of each of its directions.
-    dirs: Vec<[f64; 3]>,
-    bins: Vec<u32>,
+    dirs: DirectionBins,
     list: Vec<Entry>,
     tick: u64,
     /// Rays cast again and rays in all, over the sweeps answered from an entry.
@@ -47,11 +46,6 @@ pub fn sorted(boxes: &[Placed]) -> Vec<Placed> {
     let mut v = boxes.to_vec();
     v.sort_by_key(box_bits);
     v
-}
-
-/// The bin of each direction of `dirs` (the bins [`changed_bins`] marks).
-pub fn direction_bins(dirs: &[[f64; 3]]) -> Vec<u32> {
-    dirs.iter().map(|&d| bin_of(d) as u32).collect()
 }
 
 /// The direction bins, seen from `origin`, of the boxes of one scene and not the other (`old`
@@ -89,10 +83,31 @@ pub fn changed_bins(old: &[Placed], new: &[Placed], origin: [f64; 3], range: f64
     any.then_some(dirty)
 }
 
-/// Whether `a` and `b` are the same directions, bit for bit (a comparison of memory: cheaper
-/// than hashing them, and no hash can collide).
-pub fn same_directions(a: &[[f64; 3]], b: &[[f64; 3]]) -> bool {
-    a.len() == b.len() && a.as_flattened().iter().zip(b.as_flattened()).all(|(x, y)| x.to_bits() == y.to_bits())
+/// A direction grid and the bin of each of its directions (what [`changed_bins`] marks), kept
+/// by a memo of ranges along it.
+#[derive(Debug, Default)]
+pub struct DirectionBins {
+    dirs: Vec<[f64; 3]>,
+    bins: Vec<u32>,
+}
+
+impl DirectionBins {
+    /// Made for `dirs` unless it already is (the same directions, bit for bit: a comparison of
+    /// memory, cheaper than hashing them, and no hash can collide); whether it was remade.
+    pub fn keep(&mut self, dirs: &[[f64; 3]]) -> bool {
+        let same = self.dirs.len() == dirs.len()
+            && self.dirs.as_flattened().iter().zip(dirs.as_flattened()).all(|(x, y)| x.to_bits() == y.to_bits());
+        if !same {
+            self.dirs = dirs.to_vec();
+            self.bins = dirs.iter().map(|&d| bin_of(d) as u32).collect();
+        }
+        !same
+    }
+
+    /// The bin of each direction.
+    pub fn bins(&self) -> &[u32] {
+        &self.bins
+    }
 }
 
 impl SensorMemo {
@@ -110,9 +125,7 @@ impl SensorMemo {
         if sensor.dropout > 0.0 || sensor.noise_at_1m > 0.0 {
             return sensor.ranges(scene, position, dirs, rng, threads);
         }
-        if !same_directions(&self.dirs, dirs) {
-            self.dirs = dirs.to_vec();
-            self.bins = direction_bins(dirs);
+        if self.dirs.keep(dirs) {
             self.list.clear();
         }
         let o = sensor.origin(position);
@@ -137,7 +150,7 @@ impl SensorMemo {
             // The sensor draws nothing: its stream is not read.
             let mut none = Stream::sub(0, 0);
             for (k, d) in dirs.iter().enumerate() {
-                if dirty[self.bins[k] as usize] {
+                if dirty[self.dirs.bins()[k] as usize] {
                     entry.ranges[k] = sensor.range(&culled, *d, &mut none);
                     self.recast += 1;
                 }
