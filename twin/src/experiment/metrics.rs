@@ -41,32 +41,34 @@ pub const SURFACE: u8 = 2;
 /// cell, [`SURFACE`] for an occupied cell with a free face neighbour inside the grid, [`HIDDEN`]
 /// for the others (the inside of objects, and occupied cells walled in at the grid's edge).
 pub fn visible_truth(truth: &[bool], geom: &GridGeometry, out: &mut Vec<u8>) {
-    let [nx, ny, nz] = geom.dims.map(|d| d as usize);
-    out.clear();
-    out.resize(truth.len(), HIDDEN);
-    let (sx, sy) = (1, nx);
+    let [nx, ny, _] = geom.dims.map(|d| d as usize);
+    let n = truth.len();
     let sz = nx * ny;
-    for z in 0..nz {
-        for y in 0..ny {
-            let row = sz * z + sy * y;
-            for x in 0..nx {
-                let i = row + x;
-                if !truth[i] {
-                    out[i] = FREE;
-                    continue;
-                }
-                let free = (x > 0 && !truth[i - sx])
-                    || (x + 1 < nx && !truth[i + sx])
-                    || (y > 0 && !truth[i - sy])
-                    || (y + 1 < ny && !truth[i + sy])
-                    || (z > 0 && !truth[i - sz])
-                    || (z + 1 < nz && !truth[i + sz]);
-                if free {
-                    out[i] = SURFACE;
-                }
-            }
+    // Per cell 1 when free, then per cell 1 when a face neighbour inside the grid is free: each
+    // of the six neighbours as one pass over whole slices (rows for x, planes' rows for y, the
+    // grid for z), which the compiler does many cells at a time.
+    let free: Vec<u8> = truth.iter().map(|&t| u8::from(!t)).collect();
+    let mut near = vec![0u8; n];
+    let or_from = |near: &mut [u8], from: &[u8]| near.iter_mut().zip(from).for_each(|(a, &f)| *a |= f);
+    if nx > 1 {
+        for (a, f) in near.chunks_exact_mut(nx).zip(free.chunks_exact(nx)) {
+            or_from(&mut a[1..], &f[..nx - 1]);
+            or_from(&mut a[..nx - 1], &f[1..]);
         }
     }
+    if ny > 1 {
+        for (a, f) in near.chunks_exact_mut(sz).zip(free.chunks_exact(sz)) {
+            or_from(&mut a[nx..], &f[..sz - nx]);
+            or_from(&mut a[..sz - nx], &f[nx..]);
+        }
+    }
+    if n > sz {
+        or_from(&mut near[sz..], &free[..n - sz]);
+        or_from(&mut near[..n - sz], &free[sz..]);
+    }
+    // FREE (1) for a free cell, SURFACE (2) for an occupied one beside a free one, else HIDDEN (0).
+    out.clear();
+    out.extend(free.iter().zip(&near).map(|(&f, &a)| f | ((a & (f ^ 1)) << 1)));
 }
 
 /// The voxelized truth and visible truth of the office at a time, made again only when the scene
@@ -240,6 +242,12 @@ impl SlotBits {
     /// measurement when it was first observed in an earlier slot (`first_seen`).
     pub fn of(p: &[f32], first_seen: &[u32], slot: u32) -> Self {
         SlotBits { occupied: bits_of(p, |x| x > 0.5), observed: bits_of(&first_seen[..p.len()], |x| x < slot) }
+    }
+
+    /// `p` the probabilities the strategy plans on, `observed` the cells counted as observed
+    /// ([`Bookkeeping::observed_before`]: the bits of [`SlotBits::of`]).
+    pub fn with_observed(p: &[f32], observed: &CellBits) -> Self {
+        SlotBits { occupied: bits_of(p, |x| x > 0.5), observed: observed.clone() }
     }
 
     /// The cells of the visible truth `shown` observed, and how many of them the map has wrong
@@ -428,12 +436,30 @@ pub struct Bookkeeping {
     /// Per cell: 0 never seen, 1 free, 2 occupied (in truth, when last observed).
     pub truth_at_obs: Vec<u8>,
     /// Per cell, the slot it was first observed in (`u32::MAX`: never).
-    pub first_seen: Vec<u32>,
+    first_seen: Vec<u32>,
+    /// The cells first observed before a slot as bits, kept up to date as cells are first
+    /// observed (made again from `first_seen` when missing, as after a restore).
+    #[serde(skip)]
+    before: Option<SeenBefore>,
+}
+
+/// The bits of the cells first observed before `slot`, and the cells first observed since they
+/// were made that are not among them yet.
+#[derive(Clone, Debug)]
+struct SeenBefore {
+    slot: u32,
+    bits: CellBits,
+    pending: Vec<u32>,
 }
 
 impl Bookkeeping {
     pub fn new(cells: usize) -> Self {
-        Bookkeeping { truth_at_obs: vec![0; cells], first_seen: vec![u32::MAX; cells] }
+        Bookkeeping { truth_at_obs: vec![0; cells], first_seen: vec![u32::MAX; cells], before: None }
+    }
+
+    /// Per cell, the slot it was first observed in (`u32::MAX`: never).
+    pub fn first_seen(&self) -> &[u32] {
+        &self.first_seen
     }
 
     /// Cell `i` observed during slot `slot`, truly occupied or not then.
@@ -442,7 +468,35 @@ impl Bookkeeping {
         let f = &mut self.first_seen[i];
         if *f == u32::MAX {
             *f = slot;
+            if let Some(b) = &mut self.before {
+                b.pending.push(i as u32);
+            }
         }
+    }
+
+    /// The cells first observed in a slot before `slot`, as bits (those of
+    /// `first_seen() < slot`): only the cells first observed since the last call are looked at
+    /// when `slot` is no earlier than its.
+    pub fn observed_before(&mut self, slot: u32) -> &CellBits {
+        let first = &self.first_seen;
+        match &mut self.before {
+            Some(b) if b.slot <= slot => {
+                b.pending.retain(|&c| {
+                    let before = first[c as usize] < slot;
+                    if before {
+                        b.bits[c as usize / 64] |= 1 << (c % 64);
+                    }
+                    !before
+                });
+                b.slot = slot;
+            }
+            _ => {
+                let pending = (0..first.len() as u32).filter(|&c| (slot..u32::MAX).contains(&first[c as usize]));
+                let pending = pending.collect();
+                self.before = Some(SeenBefore { slot, bits: bits_of(first, |x| x < slot), pending });
+            }
+        }
+        &self.before.as_ref().expect("made above").bits
     }
 
     /// The last-observed map (its `states`) at the start of a tour.
@@ -1000,6 +1054,79 @@ mod tests {
         }
     }
 
+    /// The visible truth cell by cell, as first written: the reference of the slice-wise one.
+    fn visible_truth_by_cell(truth: &[bool], geom: &GridGeometry) -> Vec<u8> {
+        let [nx, ny, nz] = geom.dims.map(|d| d as usize);
+        let mut out = vec![HIDDEN; truth.len()];
+        let (sy, sz) = (nx, nx * ny);
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let i = sz * z + sy * y + x;
+                    if !truth[i] {
+                        out[i] = FREE;
+                        continue;
+                    }
+                    let free = (x > 0 && !truth[i - 1])
+                        || (x + 1 < nx && !truth[i + 1])
+                        || (y > 0 && !truth[i - sy])
+                        || (y + 1 < ny && !truth[i + sy])
+                        || (z > 0 && !truth[i - sz])
+                        || (z + 1 < nz && !truth[i + sz]);
+                    if free {
+                        out[i] = SURFACE;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_visible_truth_slice_by_slice_is_the_one_cell_by_cell() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for dims in
+            [[1, 1, 1], [1, 1, 7], [7, 1, 1], [1, 6, 1], [2, 3, 4], [5, 5, 5], [64, 3, 2], [65, 9, 11], [160, 12, 3]]
+        {
+            let geom = GridGeometry::new([0.0; 3], 0.1, dims).unwrap();
+            for density in [0.0, 0.2, 0.5, 0.8, 1.0] {
+                let truth: Vec<bool> = (0..geom.len()).map(|_| rng.random_bool(density)).collect();
+                let mut v = vec![9; 3];
+                visible_truth(&truth, &geom, &mut v);
+                assert_eq!(v, visible_truth_by_cell(&truth, &geom), "{dims:?} at {density}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_bits_of_cells_observed_before_a_slot_are_kept_as_cells_are_first_observed() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let cells = 1000;
+        let mut book = Bookkeeping::new(cells);
+        let want = |book: &Bookkeeping, slot| bits_of(book.first_seen(), |x| x < slot);
+        let mut slot = 0u32;
+        for step in 0..400 {
+            // Sweeps of the slot in progress; now and then the slot measured, sometimes twice or
+            // an earlier one (made again), and the bookkeeping restored from its bytes.
+            for _ in 0..rng.random_range(0..40) {
+                book.observed(rng.random_range(0..cells), rng.random_bool(0.5), slot);
+            }
+            match rng.random_range(0..10) {
+                0 => slot = slot.saturating_sub(rng.random_range(0..3)),
+                1 => book = postcard::from_bytes(&postcard::to_allocvec(&book).unwrap()).unwrap(),
+                2 => {}
+                _ => slot += 1,
+            }
+            for s in [slot, slot + 1] {
+                let w = want(&book, s);
+                assert_eq!(book.observed_before(s), &w, "step {step}, slot {s} (in {slot})");
+            }
+        }
+        assert!(book.first_seen().iter().filter(|&&f| f != u32::MAX).count() > 500);
+    }
+
     #[test]
     fn the_visible_truth_is_free_space_and_surfaces() {
         // A 5 × 5 × 5 grid with a 3 × 3 × 3 block in its middle: 26 surface cells, 1 hidden.
@@ -1165,7 +1292,7 @@ mod tests {
         b_p[cell(3, 1)] = 0.05;
         let (mut a, mut b) = (SlotMaps::new(geom.len()), SlotMaps::new(geom.len()));
         for (m, p) in [(&mut a, &truth_p), (&mut b, &b_p)] {
-            m.first_seen = book.first_seen.clone();
+            m.first_seen = book.first_seen().to_vec();
             for &t in &times[..=k] {
                 m.push(t, p);
             }

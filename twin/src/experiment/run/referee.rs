@@ -366,7 +366,7 @@ impl Watch for Referee<'_> {
             return None;
         }
         self.truth.at(self.world, self.activity, &self.geom, t);
-        let bits = metrics::SlotBits::of(pred, &self.book.first_seen, slot);
+        let bits = metrics::SlotBits::with_observed(pred, self.book.observed_before(slot));
         let shown = self.truth.shown();
         let (observed, wrong) = bits.error(shown);
         if let Some((scorer, k)) = self.scorer {
