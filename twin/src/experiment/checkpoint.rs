@@ -33,7 +33,7 @@ const RECORDS_MAGIC: &[u8; 8] = b"TWINRECS";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
 /// The checkpoint format this program writes and reads (5: at any slot start, not only at
 /// midnight).
-pub const VERSION: u32 = 5;
+pub const VERSION: u32 = 6;
 /// The program that wrote a checkpoint: a checkpoint resumes only in the same program.
 pub const PROGRAM: &str = concat!("twin ", env!("CARGO_PKG_VERSION"));
 
@@ -863,7 +863,7 @@ mod tests {
         let good = std::fs::read(&p).unwrap();
         for (k, (at, value, want)) in [
             (30, 0x55, "the checksum does not match"),
-            (8, 9, "checkpoint format version 9; this program reads version 5"),
+            (8, 9, "checkpoint format version 9; this program reads version 6"),
             (0, b'X', "no TWINCKPT magic"),
         ]
         .into_iter()

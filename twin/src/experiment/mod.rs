@@ -444,6 +444,30 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_run_whose_events_nobody_hears_spares_the_digest_and_changes_nothing() {
+        let c = small();
+        let world = World::new(c.world_file().unwrap());
+        let activity = c.activity(&world).unwrap();
+        let both = [Strategy::St, Strategy::So];
+        let heard = run_experiment(&c, &world, &activity, &both, |_, _| {}, &mut NullSink).unwrap();
+        let control = RunControl::default();
+        assert!(!control.keep_events);
+        let unheard = run_experiment_with(&c, &world, &activity, &both, |_, _| {}, &mut NullSink, &control).unwrap();
+        for (h, u) in heard.iter().zip(&unheard) {
+            assert!(u.events.is_empty() && !h.events.is_empty());
+            assert_eq!((&h.record, &h.summary, &h.scores), (&u.record, &u.summary, &u.scores));
+            let (hm, um) = (h.map.as_ref().unwrap(), u.map.as_ref().unwrap());
+            // The map given back keeps its digest again: the last one the heard run told.
+            assert!(um.keeps_digest());
+            let told = h.events.iter().rev().find_map(|e| match e {
+                Event::MapDigest { digest, .. } => Some(*digest),
+                _ => None,
+            });
+            assert_eq!((um.digest(), Some(um.digest())), (hm.digest(), told));
+        }
+    }
+
     /// A sink that fails stops the run with its error.
     #[test]
     fn a_failing_sink_stops_the_run() {

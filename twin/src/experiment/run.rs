@@ -274,6 +274,8 @@ impl<'a> Run<'a> {
     }
 
     fn go_on_to_end(&mut self, slot_done: &mut impl FnMut(u32)) -> Result<(), RunError> {
+        // The map's digest kept only when its events are heard (a restored map's as it was saved).
+        self.robot.map.keep_digest(self.tel.heard());
         let slots = self.cfg.experiment.slots() as u32;
         let slot_ms = self.cfg.experiment.slot_ms();
         let looks = self.on_slot.is_some() || self.stop.is_some();
@@ -325,6 +327,7 @@ impl<'a> Run<'a> {
 
     /// Schedules every slot of the configured days.
     pub(super) fn start(&mut self) {
+        self.robot.map.keep_digest(self.tel.heard());
         let e = &self.cfg.experiment;
         for s in 0..e.slots() as u32 {
             self.queue.schedule(SimTime(i64::from(s) * e.slot_ms()), Step::Slot(s));
@@ -487,8 +490,13 @@ impl<'a> Run<'a> {
             };
             self.tel.send(Emitted::Sweep { at: t, data });
         }
-        let digest = self.robot.map().digest();
-        self.emit(Event::MapUpdated { time: t, stats, digest });
+        if self.tel.heard() {
+            let digest = self.robot.map().digest();
+            self.emit(Event::MapUpdated { time: t, stats, digest });
+        } else {
+            // Only the stream hears it (the referee does nothing with it).
+            self.tel.unheard(t);
+        }
         Ok(())
     }
 
@@ -534,6 +542,11 @@ impl<'a> Run<'a> {
     /// A `MapDigest` event: the robot's map's digest now, for replays to check against, and its
     /// occupied cells.
     fn log_digest(&mut self, t: SimTime) {
+        if !self.tel.heard() {
+            // Only the stream hears it (the referee does nothing with it; no sink, no cells).
+            self.tel.unheard(t);
+            return;
+        }
         let map = self.robot.map();
         let (digest, cells_observed) = (map.digest(), map.observed_cells() as u64);
         self.emit(Event::MapDigest { time: t, digest, cells_observed });
@@ -546,6 +559,8 @@ impl<'a> Run<'a> {
         let t = self.tel.last_time;
         self.log_digest(t);
         self.referee.finish(t, &self.robot);
+        // The map given back keeps its digest again.
+        self.robot.map.keep_digest(true);
     }
 }
 

@@ -147,6 +147,9 @@ pub(crate) struct Records {
     /// A hash of each mixed record's content, for the map's digest.
     #[serde(with = "keep_capacity")]
     mix_hash: Vec<u64>,
+    /// Whether the hashes are kept up to date as records change (`Map4D::keep_digest`); when
+    /// not, they are stale and read afresh.
+    hashed: bool,
 }
 
 impl Records {
@@ -166,7 +169,24 @@ impl Records {
             mix_counts: Vec::new(),
             mix_sums: Vec::new(),
             mix_hash: Vec::new(),
+            hashed: true,
         }
+    }
+
+    /// Whether each record's hash is kept up to date.
+    pub(crate) fn hashed(&self) -> bool {
+        self.hashed
+    }
+
+    /// Each record's hash kept up to date from now on (every one made afresh, when they were
+    /// not), or no longer.
+    pub(crate) fn keep_hashes(&mut self, keep: bool) {
+        if keep && !self.hashed {
+            self.hashed = true;
+            (0..self.hist_n.len()).for_each(|h| self.rehash_history(h));
+            (0..self.mix_counts.len()).for_each(|m| self.rehash_mixed(m));
+        }
+        self.hashed = keep;
     }
 
     /// Cells observed at least once.
@@ -256,11 +276,17 @@ impl Records {
     }
 
     fn rehash_history(&mut self, h: usize) {
+        if !self.hashed {
+            return;
+        }
         let k2 = 2 * self.k;
         self.hist_hash[h] = content_hash(1, [self.hist_n[h], 0], &self.hist_bal[h * k2..(h + 1) * k2]);
     }
 
     fn rehash_mixed(&mut self, m: usize) {
+        if !self.hashed {
+            return;
+        }
         let k4 = 4 * self.k;
         self.mix_hash[m] = content_hash(2, self.mix_counts[m], &self.mix_sums[m * k4..(m + 1) * k4]);
     }
@@ -274,8 +300,7 @@ impl Records {
         }
     }
 
-    /// The hash of the record in `slot`, computed afresh from its content (for checks).
-    #[cfg(test)]
+    /// The hash of the record in `slot`, computed afresh from its content.
     pub(crate) fn record_hash_fresh(&self, slot: u32) -> u64 {
         match slot {
             NONE => 0,

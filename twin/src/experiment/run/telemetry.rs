@@ -50,6 +50,19 @@ impl Telemetry<'_> {
         self.sink.enabled()
     }
 
+    /// Whether anybody hears the stream's events (kept, or a sink): a run whose events go
+    /// nowhere spares the map's digest ([`crate::map::Map4D::keep_digest`]).
+    pub(super) fn heard(&self) -> bool {
+        self.keep || self.sink.enabled()
+    }
+
+    /// An event of `time` that nobody hears ([`Telemetry::heard`]) and so is not made: only its
+    /// time is the stream's last.
+    pub(super) fn unheard(&mut self, time: SimTime) {
+        debug_assert!(!self.heard());
+        self.last_time = time;
+    }
+
     /// The map's occupied cells now, for the viewers.
     pub(super) fn map_cells(&mut self, t: SimTime, map: &Map4D) {
         if self.sink.enabled() {

@@ -290,11 +290,14 @@ impl Map4D {
         }
         let was_occupied = old_state == CellState::Occupied as u8;
         let key = (b * BLOCK_CELLS + l) as u64;
-        if slot != NONE {
+        let hashed = self.records.hashed();
+        if hashed && slot != NONE {
             self.content = self.content.wrapping_sub(cell_term(key, old_state, self.records.record_hash(slot)));
         }
         let slot = self.records.observe(slot, was_occupied, occupied, e);
-        self.content = self.content.wrapping_add(cell_term(key, new_state, self.records.record_hash(slot)));
+        if hashed {
+            self.content = self.content.wrapping_add(cell_term(key, new_state, self.records.record_hash(slot)));
+        }
         block.slot[l] = slot;
         block.state[l] = new_state;
         if Records::is_mixed(slot) {

@@ -189,7 +189,8 @@ pub struct Map4D {
     components: Components,
     threshold: f32,
     /// Σ over observed cells of a hash of (position, state, record), kept up to date by every
-    /// update: the map's digest in O(1), whatever the layout in memory.
+    /// update while the records' hashes are (`keep_digest`): the map's digest in O(1), whatever
+    /// the layout in memory.
     content: u64,
     /// Which map this is for a kept [`Forecast`] (no other map, clone or restored map has it),
     /// and the number of sweeps folded in since (each block keeps the one that last changed it).
@@ -518,10 +519,42 @@ impl Map4D {
 
     /// A digest of the map's whole learned state: the grid, the order, and the sum over observed
     /// cells of a hash of each cell's position, last state, counts and the bits of its sums. Kept
-    /// up to date by every update (O(1) to read); equal maps have equal digests, whatever their
-    /// layout in memory (a loaded map's is the saved one's).
+    /// up to date by every update (O(1) to read) while the map keeps it ([`Map4D::keep_digest`]),
+    /// else computed afresh from every cell (the same value); equal maps have equal digests,
+    /// whatever their layout in memory (a loaded map's is the saved one's).
     pub fn digest(&self) -> u64 {
-        self.digest_of(self.content)
+        if self.records.hashed() {
+            self.digest_of(self.content)
+        } else {
+            self.digest_recomputed()
+        }
+    }
+
+    /// Whether the digest is kept up to date by every update.
+    pub fn keeps_digest(&self) -> bool {
+        self.records.hashed()
+    }
+
+    /// The digest kept up to date by every update from now on (made afresh once, when it was
+    /// not), or no longer: a map whose digest is read only now and then (a run whose events go
+    /// nowhere) spares the hashing of every observation. No other result depends on it.
+    pub fn keep_digest(&mut self, keep: bool) {
+        if keep && !self.records.hashed() {
+            self.records.keep_hashes(true);
+            let mut content = 0u64;
+            for (bi, b) in self.ordered_blocks() {
+                for l in 0..BLOCK_CELLS {
+                    if b.slot[l] != NONE {
+                        let key = (bi as usize * BLOCK_CELLS + l) as u64;
+                        content = content.wrapping_add(cell_term(key, b.state[l], self.records.record_hash(b.slot[l])));
+                    }
+                }
+            }
+            self.content = content;
+        } else if !keep {
+            self.records.keep_hashes(false);
+            self.content = 0;
+        }
     }
 
     fn digest_of(&self, content: u64) -> u64 {
@@ -530,8 +563,7 @@ impl Map4D {
         mix64(content ^ shape ^ mix64(self.observed_cells() as u64))
     }
 
-    /// The digest computed afresh from every cell (for checks of the one kept up to date).
-    #[cfg(test)]
+    /// The digest computed afresh from every cell.
     fn digest_recomputed(&self) -> u64 {
         let mut content = 0u64;
         for (bi, b) in self.ordered_blocks() {

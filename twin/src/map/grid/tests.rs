@@ -187,6 +187,34 @@ fn the_digest_kept_up_to_date_is_the_digest_computed_afresh() {
 }
 
 #[test]
+fn a_map_that_does_not_keep_its_digest_has_the_same_digest_and_takes_it_up_again() {
+    let cfg = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() };
+    let (mut kept, mut spared) = (cfg.build().unwrap(), cfg.build().unwrap());
+    spared.keep_digest(false);
+    assert!(kept.keeps_digest() && !spared.keeps_digest());
+    let sweeps = demo_sweeps(2, 120, 40);
+    let (sweeps, more) = sweeps.split_at(sweeps.len() - 1);
+    for (i, sweep) in sweeps.iter().enumerate() {
+        kept.integrate(sweep).unwrap();
+        spared.integrate(sweep).unwrap();
+        // Off for the first sweeps, on again, off and on (its hashes made afresh each time).
+        if [15, 30, 31, 60].contains(&i) {
+            spared.keep_digest(!spared.keeps_digest());
+        }
+        assert_eq!(spared.digest(), kept.digest(), "after sweep {i}");
+        let (mut a, mut b) = (vec![0.0; kept.geometry().len()], vec![0.0; kept.geometry().len()]);
+        kept.predict(sweep.time, &mut a).unwrap();
+        spared.predict(sweep.time, &mut b).unwrap();
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "after sweep {i}");
+    }
+    assert!(spared.keeps_digest() && kept.mixed_cells() > 50);
+    // Kept again, it is kept up to date: one more sweep, and the digest read in O(1) is right.
+    spared.integrate(&more[0]).unwrap();
+    kept.integrate(&more[0]).unwrap();
+    assert_eq!((spared.digest(), spared.digest()), (kept.digest(), spared.digest_recomputed()));
+}
+
+#[test]
 fn every_history_counts_the_cells_that_refer_to_it() {
     let mut m = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() }.build().unwrap();
     for sweep in demo_sweeps(2, 120, 40) {
