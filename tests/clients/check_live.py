@@ -33,12 +33,21 @@ def main(folder):
         d = differ(live[0]["file"], live[-1]["file"])
         print(f"the 3D view changed by {d:.2f} per channel between the first and the last of them")
         ok = ok and d > 0.3
-    last = counts(shots[-1]["file"])
     need = {"office": 2000, "static cells": 300, "ST robot": 20, "SO robot": 20, "ST error line": 150,
             "SO error line": 150, "log text rows": 6}
-    bad = [f"{k} {last[k]} < {v}" for k, v in need.items() if last[k] < v]
-    if bad:
-        print(f"FAILED after the run: {'; '.join(bad)}")
+    # The shots taken once the viewer settled (older shot lists: the last shot alone); one of them
+    # must show the recording's end.
+    after = [s for s in shots if s.get("after")] or shots[-1:]
+    misses = []
+    for s in after:
+        c = counts(s["file"])
+        bad = [f"{k} {c[k]} < {v}" for k, v in need.items() if c[k] < v]
+        if not bad:
+            print(f"{s['file']} shows the recording's end")
+            break
+        misses.append(f"{s['file']}: {'; '.join(bad)}")
+    else:
+        print(f"FAILED after the run: {' / '.join(misses)}")
         ok = False
     return 0 if ok else 1
 

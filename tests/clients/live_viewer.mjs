@@ -56,10 +56,15 @@ try {
     if (Buffer.compare(now, last) === 0) break;
     last = now;
   }
-  const file = `${out}/after.png`;
-  await page.screenshot({ path: file });
-  shots.push({ file, running: false, s: (Date.now() - t0) / 1000 });
-  console.log(`${file}: the viewer settled (${((Date.now() - t0) / 1000).toFixed(0)} s)`);
+  // Three shots 15 s apart once it settled (or the wait ran out): a viewer still catching up on
+  // a slow machine may be caught between two frames of the map's cells.
+  for (let k = 0; k < 3; k++) {
+    if (k > 0) await sleep(15000);
+    const file = `${out}/after${k ? `-${k}` : ''}.png`;
+    await page.screenshot({ path: file });
+    shots.push({ file, running: false, after: true, s: (Date.now() - t0) / 1000 });
+    console.log(`${file}: the viewer settled (${((Date.now() - t0) / 1000).toFixed(0)} s)`);
+  }
 } finally {
   fs.writeFileSync(`${out}/shots.json`, JSON.stringify(shots, null, 1));
   await browser.close();
