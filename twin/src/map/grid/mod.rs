@@ -541,16 +541,7 @@ impl Map4D {
     pub fn keep_digest(&mut self, keep: bool) {
         if keep && !self.records.hashed() {
             self.records.keep_hashes(true);
-            let mut content = 0u64;
-            for (bi, b) in self.ordered_blocks() {
-                for l in 0..BLOCK_CELLS {
-                    if b.slot[l] != NONE {
-                        let key = (bi as usize * BLOCK_CELLS + l) as u64;
-                        content = content.wrapping_add(cell_term(key, b.state[l], self.records.record_hash(b.slot[l])));
-                    }
-                }
-            }
-            self.content = content;
+            self.content = self.content_of(Records::record_hash);
         } else if !keep {
             self.records.keep_hashes(false);
             self.content = 0;
@@ -565,17 +556,21 @@ impl Map4D {
 
     /// The digest computed afresh from every cell.
     fn digest_recomputed(&self) -> u64 {
+        self.digest_of(self.content_of(Records::record_hash_fresh))
+    }
+
+    /// Σ over observed cells of `cell_term`, each record's hash read by `hash`.
+    fn content_of(&self, hash: fn(&Records, u32) -> u64) -> u64 {
         let mut content = 0u64;
         for (bi, b) in self.ordered_blocks() {
             for l in 0..BLOCK_CELLS {
                 if b.slot[l] != NONE {
                     let key = (bi as usize * BLOCK_CELLS + l) as u64;
-                    content =
-                        content.wrapping_add(cell_term(key, b.state[l], self.records.record_hash_fresh(b.slot[l])));
+                    content = content.wrapping_add(cell_term(key, b.state[l], hash(&self.records, b.slot[l])));
                 }
             }
         }
-        self.digest_of(content)
+        content
     }
 }
 
