@@ -77,6 +77,34 @@ mod keep_capacity {
     }
 }
 
+/// Puts record `old[i]` (`stride` items each) of `v` at `i`, in place (cycle by cycle);
+/// `old` is a permutation of the records. `done` is scratch.
+fn permute<T: Copy>(v: &mut [T], stride: usize, old: &[u32], done: &mut Vec<bool>) {
+    debug_assert_eq!(v.len(), old.len() * stride);
+    done.clear();
+    done.resize(old.len(), false);
+    let mut tmp: Vec<T> = Vec::with_capacity(stride);
+    for start in 0..old.len() {
+        if done[start] || old[start] as usize == start {
+            done[start] = true;
+            continue;
+        }
+        tmp.clear();
+        tmp.extend_from_slice(&v[start * stride..(start + 1) * stride]);
+        let mut at = start;
+        loop {
+            done[at] = true;
+            let from = old[at] as usize;
+            if from == start {
+                v[at * stride..(at + 1) * stride].copy_from_slice(&tmp);
+                break;
+            }
+            v.copy_within(from * stride..(from + 1) * stride, at * stride);
+            at = from;
+        }
+    }
+}
+
 /// A 64-bit mix (the finaliser of SplitMix64).
 #[inline]
 pub(crate) fn mix64(mut x: u64) -> u64 {
@@ -406,6 +434,58 @@ impl Records {
         }
         self.rehash_mixed(m);
         slot
+    }
+
+    /// The current sweep's number (1, 2, …; it wraps after 2^32 sweeps).
+    pub(crate) fn sweep(&self) -> u32 {
+        self.sweep
+    }
+
+    /// Renumbers the records in the order their cells are visited: `visit` is called once and
+    /// must call `slot` once with the slot of every observed cell (never twice for one cell),
+    /// storing back the cell's new slot it returns. Histories get their numbers as cells first
+    /// refer to them, the free ones the numbers after (reused lowest first), mixed records as
+    /// their cells come; every pool keeps its length and capacity, the content and the counts
+    /// are unchanged. A sweep's updates then walk the pools in the order they walk the cells.
+    /// Only between sweeps (what each history moved to in the current sweep is forgotten).
+    pub(crate) fn renumber(&mut self, visit: impl FnOnce(&mut dyn FnMut(u32) -> u32)) {
+        let (nh, nm) = (self.hist_n.len(), self.mix_counts.len());
+        let mut new_of_old = vec![NONE; nh];
+        let mut hist_old: Vec<u32> = Vec::with_capacity(nh);
+        let mut mix_old: Vec<u32> = Vec::with_capacity(nm);
+        visit(&mut |slot| match slot {
+            NONE => NONE,
+            s if s & UNIFORM != 0 => {
+                let h = (s & !UNIFORM) as usize;
+                if new_of_old[h] == NONE {
+                    new_of_old[h] = hist_old.len() as u32;
+                    hist_old.push(h as u32);
+                }
+                UNIFORM | new_of_old[h]
+            }
+            s => {
+                mix_old.push(s);
+                (mix_old.len() - 1) as u32
+            }
+        });
+        assert_eq!(hist_old.len(), nh - self.free.len(), "a history in use that no cell refers to");
+        assert_eq!(mix_old.len(), nm, "a mixed record that no cell refers to");
+        // The free histories after those in use, in their old order.
+        hist_old.extend((0..nh as u32).filter(|&h| new_of_old[h as usize] == NONE));
+        let mut done = Vec::new();
+        permute(&mut self.hist_n, 1, &hist_old, &mut done);
+        permute(&mut self.hist_refs, 1, &hist_old, &mut done);
+        permute(&mut self.hist_hash, 1, &hist_old, &mut done);
+        permute(&mut self.hist_bal, 2 * self.k, &hist_old, &mut done);
+        permute(&mut self.mix_counts, 1, &mix_old, &mut done);
+        permute(&mut self.mix_hash, 1, &mix_old, &mut done);
+        permute(&mut self.mix_sums, 4 * self.k, &mix_old, &mut done);
+        self.hist_next.iter_mut().for_each(|n| *n = Next::default());
+        self.first = Next::default();
+        let live = (nh - self.free.len()) as u32;
+        self.free.clear();
+        // Popped from the back: the lowest first.
+        self.free.extend((live..nh as u32).rev());
     }
 
     /// The cells referring to each history, and the free histories (for consistency checks).

@@ -10,6 +10,10 @@ use crate::map::raycast::{self, Clip};
 use crate::map::MapError;
 use std::sync::atomic::{AtomicU8, Ordering};
 
+/// Sweeps between two renumberings of the learning records (`Map4D::renumber_records`): a pure
+/// function of the sweep count, so the same on every machine and after a resume.
+const RENUMBER_EVERY: u32 = 128;
+
 impl Map4D {
     /// Integrates one sweep: the cells each ray crosses are observed free, the end cell of a ray
     /// that hit a surface is observed occupied; each cell counts once per sweep, occupied winning.
@@ -239,6 +243,11 @@ impl Map4D {
         }
         // The belief's cos and sin at the sweep's time, as `predict` makes them.
         let cs = (belief == Some(Belief::Predicted)).then(|| self.cos_sin(sweep.time));
+        // Now and then, the records put back in the order the cells are walked (the histories
+        // made since were numbered as they came).
+        if self.records.sweep().is_multiple_of(RENUMBER_EVERY) {
+            self.renumber_records();
+        }
         self.records.begin_sweep();
         self.stamp += 1;
         let mut scratch = CellScratch::new(k, self.threshold);

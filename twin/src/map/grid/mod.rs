@@ -339,6 +339,35 @@ impl Map4D {
         (b, l)
     }
 
+    /// The learning records renumbered in the grid's linear order (x fastest, then y, then z),
+    /// the order a sweep's updates walk the cells in (`Records::renumber`): the same content,
+    /// every result the same.
+    pub(super) fn renumber_records(&mut self) {
+        let [dx, dy, dz] = self.geom.dims;
+        let (block_of, blocks, records) = (&self.block_of, &mut self.blocks, &mut self.records);
+        records.renumber(|slot| {
+            for z in 0..dz {
+                for y in 0..dy {
+                    for x in (0..dx).step_by(BLOCK) {
+                        let [bx, by, _] = self.geom.blocks();
+                        let b = (x as usize / BLOCK) + bx * ((y as usize / BLOCK) + by * (z as usize / BLOCK));
+                        let i = block_of[b];
+                        if i == NONE {
+                            continue;
+                        }
+                        let block = &mut blocks[i as usize].1;
+                        let row = (y as usize % BLOCK) << 3 | (z as usize % BLOCK) << 6;
+                        for l in row..row + (dx - x).min(BLOCK as u32) as usize {
+                            if block.slot[l] != NONE {
+                                block.slot[l] = slot(block.slot[l]);
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    }
+
     /// The last observed state of a cell (the SO map's value).
     pub fn state(&self, c: [u32; 3]) -> CellState {
         let (b, l) = self.locate(c[0], c[1], c[2]);

@@ -438,3 +438,55 @@ fn a_kept_forecast_is_the_whole_maps_belief() {
     assert!(st.remade() == nb && bits(st.values()) == bits(&whole));
     assert!(m.predict_again(t, &mut Forecast::from_values(vec![0.0; 3])).is_err());
 }
+
+#[test]
+fn renumbered_records_change_nothing_but_their_order() {
+    let cfg = crate::map::MapConfig { size: [80, 60, 15], resolution: 0.2, ..Default::default() };
+    let (mut plain, mut renumbered) = (cfg.build().unwrap(), cfg.build().unwrap());
+    for (i, sweep) in demo_sweeps(2, 120, 40).iter().enumerate() {
+        plain.integrate(sweep).unwrap();
+        renumbered.integrate(sweep).unwrap();
+        renumbered.renumber_records();
+        assert_eq!(renumbered.digest(), plain.digest(), "after sweep {i}");
+        assert_eq!(renumbered.digest_recomputed(), plain.digest(), "after sweep {i}");
+        assert_eq!(
+            (renumbered.histories(), renumbered.mixed_cells(), renumbered.memory_bytes()),
+            (plain.histories(), plain.mixed_cells(), plain.memory_bytes()),
+            "after sweep {i}"
+        );
+        let (mut a, mut b) = (vec![0.0; plain.geometry().len()], vec![0.0; plain.geometry().len()]);
+        plain.predict(sweep.time, &mut a).unwrap();
+        renumbered.predict(sweep.time, &mut b).unwrap();
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "after sweep {i}");
+    }
+    assert!(plain.mixed_cells() > 50);
+    assert_eq!(crate::map::store::to_bytes(&renumbered), crate::map::store::to_bytes(&plain));
+    // In the grid's linear order, histories come as 0, 1, 2, … and mixed records as 0, 1, 2, ….
+    let g = *renumbered.geometry();
+    let (mut next_h, mut next_m) = (0u32, 0u32);
+    let (refs, free) = renumbered.records.history_refs();
+    for i in 0..g.len() {
+        let c = g.coords(i);
+        let (b, l) = renumbered.locate(c[0], c[1], c[2]);
+        let slot = match renumbered.block_of[b] {
+            NONE => continue,
+            bi => renumbered.blocks[bi as usize].1.slot[l],
+        };
+        match Records::history_of_slot(slot) {
+            _ if slot == NONE => {}
+            Some(h) => {
+                assert!(h <= next_h, "history {h} before {next_h}");
+                assert!(refs[h as usize] > 0);
+                next_h = next_h.max(h + 1);
+            }
+            None => {
+                assert_eq!(slot, next_m);
+                next_m += 1;
+            }
+        }
+    }
+    assert_eq!(next_h as usize, refs.len() - free.len());
+    assert_eq!(next_m as usize, renumbered.mixed_cells());
+    // The free histories are the numbers after those in use, the lowest reused first.
+    assert!(free.iter().rev().copied().eq(next_h..refs.len() as u32));
+}
