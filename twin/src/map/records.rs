@@ -16,7 +16,9 @@
 //! When a uniform cell sees its first different state it moves to the mixed class; its
 //! Σ s·e^(−jωt) is rebuilt exactly (0, or Σ e^(−jωt)), so the result is bit for bit what keeping
 //! both sums all along gives. Histories are reused last-freed first and cells are updated in
-//! linear order, so the layout is a pure function of the observations.
+//! linear order, and every 128 sweeps the records are renumbered in the grid's linear order
+//! (`Records::renumber`, so that a sweep's updates walk the pools in order), so the layout is a
+//! pure function of the observations.
 
 use std::collections::HashMap;
 
