@@ -344,12 +344,13 @@ impl Map4D {
     /// every result the same.
     pub(super) fn renumber_records(&mut self) {
         let [dx, dy, dz] = self.geom.dims;
+        let [bx, by, _] = self.geom.blocks();
         let (block_of, blocks, records) = (&self.block_of, &mut self.blocks, &mut self.records);
         records.renumber(|slot| {
             for z in 0..dz {
                 for y in 0..dy {
                     for x in (0..dx).step_by(BLOCK) {
-                        let [bx, by, _] = self.geom.blocks();
+                        // `locate`'s block and row (it borrows the whole map).
                         let b = (x as usize / BLOCK) + bx * ((y as usize / BLOCK) + by * (z as usize / BLOCK));
                         let i = block_of[b];
                         if i == NONE {
