@@ -183,6 +183,9 @@ fn run_one_from_every(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<
     crate::folder::check_run_folder(out, &config_text)?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let _lock = crate::folder::FolderLock::take(out)?;
+    // States spilled by a run of this folder killed before their checkpoint was written.
+    twin::experiment::spill::remove_spilled(out)
+        .with_context(|| format!("{}: cannot remove its spilled states", out.display()))?;
     // The run's whole configuration, every key (what `twin run --config` takes back).
     let config_path = out.join("config.toml");
     std::fs::write(&config_path, config_text).with_context(|| format!("{}: cannot write", config_path.display()))?;
@@ -246,6 +249,8 @@ fn run_one_from_every(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<
             std::fs::remove_file(&p).with_context(|| format!("{}: cannot remove", p.display()))?;
         }
     }
+    twin::experiment::spill::remove_spilled(out)
+        .with_context(|| format!("{}: cannot remove its spilled states", out.display()))?;
     let total_s = wall.elapsed().as_secs_f64();
     let mut figures = serde_json::Map::new();
     figures.insert("experiment_s".into(), run_s.into());
@@ -318,7 +323,7 @@ fn simulate(
         }
         let events::sink::Fanout(mut sinks) = logs;
         sinks.insert(0, &mut journal);
-        let resume = resumed.map(states_of);
+        let resume = resumed.map(states_of).transpose()?;
         let run = Robots { cfg, world, activity, opts, progress, every };
         let results = run.collected(&collector, resume, &mut events::sink::Fanout(sinks));
         // The stream is over (the robots at its end, or stopped): a checkpoint that waited for
@@ -345,7 +350,7 @@ fn simulate(
         if let Some(stop) = &stop {
             collector.stop_with(stop.clone());
         }
-        let resume = resumed.map(states_of);
+        let resume = resumed.map(states_of).transpose()?;
         let run = Robots { cfg, world, activity, opts, progress, every };
         let results = run.collected(&collector, resume, &mut events::sink::NullSink);
         let results = stopped_whole(cfg, results, stop.as_deref(), &collector, None)?;
@@ -403,7 +408,14 @@ impl Robots<'_> {
     ) -> Result<Vec<twin::experiment::StrategyResult>> {
         let hook = |m| collector.offer(m);
         let stop = collector.stop.as_deref();
-        let control = RunControl { checkpoint: Some(&hook), every_slots: self.every, resume, keep_events: false, stop };
+        let control = RunControl {
+            checkpoint: Some(&hook),
+            every_slots: self.every,
+            resume,
+            keep_events: false,
+            stop,
+            spill: Some(collector.spill_dir()),
+        };
         let (cfg, world, activity) = (self.cfg, self.world, self.activity);
         let results = run_experiment_with(cfg, world, activity, self.opts.strategies, self.progress, sink, &control);
         // The last checkpoints in their file before the run's outcome is judged.
@@ -510,11 +522,11 @@ fn base_checkpoint(cfg: &Config, opts: &RunOpts, every_slots: u32) -> Checkpoint
 
 /// Where the robots go on from: the checkpoint's states, and the scores of the slots since the
 /// last midnight (the days' before it are in the records file, read again at the end).
-fn states_of(r: Resumed) -> twin::experiment::Resume {
+fn states_of(r: Resumed) -> std::io::Result<twin::experiment::Resume> {
     let n = r.checkpoint.robots.len();
     let scores: Vec<_> = r.checkpoint.scores.into_iter().take(n).collect();
-    let states = r.checkpoint.robots.into_iter().map(|(_, s)| s).collect();
-    twin::experiment::Resume { slot: r.checkpoint.slot, states, scores }
+    let states = r.checkpoint.robots.into_iter().map(|(_, s)| s.into_bytes()).collect::<std::io::Result<_>>()?;
+    Ok(twin::experiment::Resume { slot: r.checkpoint.slot, states, scores })
 }
 
 /// The run's records file: new, or a resumed run's cut to what its checkpoint counts.

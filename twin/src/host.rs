@@ -67,13 +67,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// [`write_atomic`] of the concatenation of `parts` (without making it).
 pub fn write_atomic_parts(path: &Path, parts: &[&[u8]]) -> std::io::Result<()> {
-    let tmp = path.with_extension("partial");
-    let written = (|| {
+    write_atomic_with(path, |f| {
         use std::io::Write;
-        let mut f = std::fs::File::create(&tmp)?;
         for bytes in parts {
             f.write_all(bytes)?;
         }
+        Ok(())
+    })
+}
+
+/// [`write_atomic_parts`] with what `write` writes into the temporary file.
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let tmp = path.with_extension("partial");
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        write(&mut f)?;
         // On the disk before it replaces the old file (a crash of the machine leaves one whole).
         f.sync_all()
     })();

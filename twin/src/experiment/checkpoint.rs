@@ -17,6 +17,7 @@
 //! tagged, which postcard does not read), a sweep as its time (i64) and `SweepData` bytes, the rest
 //! as postcard.
 
+pub use super::spill::{SavedState, Spilled};
 use events::sink::{Emitted, EventSink, SinkError};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
@@ -139,7 +140,7 @@ pub struct Checkpoint {
     /// midnights keeps its records since the last). Each state as postcard's bytes (its length,
     /// then the bytes: what a sequence of `u8` is too, written and read at once).
     #[serde(with = "states")]
-    pub robots: Vec<(String, Vec<u8>)>,
+    pub robots: Vec<(String, SavedState)>,
     /// The length of `records.bin` that holds every robot's records before the last midnight.
     pub records_len: u64,
     /// Every robot's scores of the slots from the last midnight to the checkpoint.
@@ -147,17 +148,29 @@ pub struct Checkpoint {
 }
 
 /// The robots' states as byte strings (the same bytes as a sequence of `u8`, without a call per
-/// byte).
+/// byte). A spilled state is written by [`write`], which copies its file; serde writes held ones.
 mod states {
+    use super::SavedState;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(robots: &[(String, Vec<u8>)], s: S) -> Result<S::Ok, S::Error> {
-        s.collect_seq(robots.iter().map(|(name, state)| (name, serde_bytes::Bytes::new(state))))
+    pub fn serialize<S: Serializer>(robots: &[(String, SavedState)], s: S) -> Result<S::Ok, S::Error> {
+        fn held<E: serde::ser::Error>(state: &SavedState) -> Result<&serde_bytes::Bytes, E> {
+            match state {
+                SavedState::Held(b) => Ok(serde_bytes::Bytes::new(b)),
+                SavedState::Spilled(f) => Err(serde::ser::Error::custom(format!(
+                    "{}: a spilled state is copied by checkpoint::write, not serialized",
+                    f.path().display()
+                ))),
+            }
+        }
+        let robots: Vec<_> =
+            robots.iter().map(|(name, state)| held::<S::Error>(state).map(|b| (name, b))).collect::<Result<_, _>>()?;
+        s.collect_seq(robots)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(String, Vec<u8>)>, D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(String, SavedState)>, D::Error> {
         let robots: Vec<(String, serde_bytes::ByteBuf)> = Deserialize::deserialize(d)?;
-        Ok(robots.into_iter().map(|(name, state)| (name, state.into_vec())).collect())
+        Ok(robots.into_iter().map(|(name, state)| (name, SavedState::Held(state.into_vec()))).collect())
     }
 
     #[cfg(test)]
@@ -166,14 +179,16 @@ mod states {
         #[derive(serde::Serialize)]
         struct AsSeq(Vec<(String, Vec<u8>)>);
         #[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
-        struct AsBytes(#[serde(with = "super")] Vec<(String, Vec<u8>)>);
+        struct AsBytes(#[serde(with = "super")] Vec<(String, super::SavedState)>);
 
         #[test]
         fn the_states_are_the_bytes_a_sequence_of_u8_was() {
-            let robots = vec![("st".to_string(), (0..=255u8).cycle().take(70_000).collect()), ("so".into(), vec![])];
-            let bytes = postcard::to_stdvec(&AsBytes(robots.clone())).unwrap();
+            let robots: Vec<(String, Vec<u8>)> =
+                vec![("st".to_string(), (0..=255u8).cycle().take(70_000).collect()), ("so".into(), vec![])];
+            let held = || robots.iter().map(|(n, s)| (n.clone(), super::SavedState::Held(s.clone()))).collect();
+            let bytes = postcard::to_stdvec(&AsBytes(held())).unwrap();
             assert_eq!(bytes, postcard::to_stdvec(&AsSeq(robots.clone())).unwrap());
-            assert_eq!(postcard::from_bytes::<AsBytes>(&bytes).unwrap(), AsBytes(robots));
+            assert_eq!(postcard::from_bytes::<AsBytes>(&bytes).unwrap(), AsBytes(held()));
         }
     }
 }
@@ -268,31 +283,69 @@ fn err(file: &Path, reason: impl Into<String>) -> CheckpointError {
     CheckpointError { file: file.display().to_string(), reason: reason.into() }
 }
 
-/// Writes `c` to `path` through a temporary file renamed into place.
+/// Writes `c` to `path` through a temporary file renamed into place (a spilled state's file
+/// copied into it: the same bytes as the state held).
 pub fn write(path: &Path, c: &Checkpoint) -> Result<(), CheckpointError> {
     let parts = payload_parts(c).map_err(|e| err(path, e.to_string()))?;
     let mut crc = crc32fast::Hasher::new();
     for p in &parts {
-        crc.update(p);
+        match p {
+            Part::Bytes(b) => crc.update(b),
+            Part::File(s) => crc.combine(&crc32fast::Hasher::new_with_initial_len(s.crc, s.len)),
+        }
     }
-    let len: usize = parts.iter().map(|p| p.len()).sum();
+    let len: u64 = parts.iter().map(Part::len).sum();
     let mut head = Vec::with_capacity(24);
     head.extend_from_slice(MAGIC);
     head.extend_from_slice(&VERSION.to_le_bytes());
-    head.extend_from_slice(&(len as u64).to_le_bytes());
+    head.extend_from_slice(&len.to_le_bytes());
     head.extend_from_slice(&crc.finalize().to_le_bytes());
-    let mut all: Vec<&[u8]> = vec![&head];
-    all.extend(parts.iter().map(|p| &**p));
-    crate::host::write_atomic_parts(path, &all).map_err(|e| err(path, e.to_string()))
+    crate::host::write_atomic_with(path, |f| {
+        f.write_all(&head)?;
+        for p in &parts {
+            match p {
+                Part::Bytes(b) => f.write_all(b)?,
+                Part::File(s) => {
+                    let mut from = std::fs::File::open(s.path())?;
+                    let n = std::io::copy(&mut from, f)?;
+                    if n != s.len {
+                        return Err(std::io::Error::other(format!(
+                            "{}: {n} bytes of a state spilled as {}",
+                            s.path().display(),
+                            s.len
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    })
+    .map_err(|e| err(path, e.to_string()))
 }
 
-/// `postcard::to_stdvec(c)` in parts, in order (their concatenation is those bytes): the robots'
-/// states borrowed, not copied into one buffer beside them (a year's are some 90 MB). Postcard
-/// writes a struct or a tuple as its fields one after the other, a string or a byte string as its
-/// length (a varint) then its bytes, and a sequence as its length then its items.
-fn payload_parts(c: &Checkpoint) -> postcard::Result<Vec<std::borrow::Cow<'_, [u8]>>> {
+/// A part of a checkpoint's payload: bytes, or a spilled state's file.
+enum Part<'a> {
+    Bytes(std::borrow::Cow<'a, [u8]>),
+    File(&'a Spilled),
+}
+
+impl Part<'_> {
+    fn len(&self) -> u64 {
+        match self {
+            Part::Bytes(b) => b.len() as u64,
+            Part::File(s) => s.len,
+        }
+    }
+}
+
+/// `postcard::to_stdvec(c)` in parts, in order (their concatenation is those bytes, with every
+/// state held): the robots' states borrowed or in their files, not copied into one buffer beside
+/// them (a year's are some 90 MB). Postcard writes a struct or a tuple as its fields one after
+/// the other, a string or a byte string as its length (a varint) then its bytes, and a sequence
+/// as its length then its items.
+fn payload_parts(c: &Checkpoint) -> postcard::Result<Vec<Part<'_>>> {
     use std::borrow::Cow;
-    let mut parts = vec![Cow::Owned(postcard::to_stdvec(&(
+    let mut parts = vec![Part::Bytes(Cow::Owned(postcard::to_stdvec(&(
         &c.program,
         &c.config,
         &c.logs,
@@ -302,12 +355,15 @@ fn payload_parts(c: &Checkpoint) -> postcard::Result<Vec<std::borrow::Cow<'_, [u
         c.day,
         c.items,
         c.robots.len(),
-    ))?)];
+    ))?))];
     for (name, state) in &c.robots {
-        parts.push(Cow::Owned(postcard::to_stdvec(&(name, state.len()))?));
-        parts.push(Cow::Borrowed(&state[..]));
+        parts.push(Part::Bytes(Cow::Owned(postcard::to_stdvec(&(name, state.len() as usize))?)));
+        parts.push(match state {
+            SavedState::Held(b) => Part::Bytes(Cow::Borrowed(&b[..])),
+            SavedState::Spilled(s) => Part::File(s),
+        });
     }
-    parts.push(Cow::Owned(postcard::to_stdvec(&(c.records_len, &c.scores))?));
+    parts.push(Part::Bytes(Cow::Owned(postcard::to_stdvec(&(c.records_len, &c.scores))?)));
     Ok(parts)
 }
 
@@ -581,7 +637,7 @@ impl EventSink for Journal {
 }
 
 /// A robot's state at a checkpoint, and the items it had emitted.
-type RobotState = (Vec<u8>, u64);
+type RobotState = (SavedState, u64);
 
 /// What the robots gave at one slot start so far.
 #[derive(Default)]
@@ -598,6 +654,8 @@ struct AtSlot {
 /// handed to the journal.
 pub struct Collector {
     robots: Vec<String>,
+    /// The run's folder (where the robots spill their states: [`Collector::spill_dir`]).
+    dir: PathBuf,
     base: Checkpoint,
     slots: Mutex<BTreeMap<u32, AtSlot>>,
     target: Target,
@@ -695,6 +753,7 @@ impl Collector {
         let records = Mutex::new(records);
         Collector {
             robots,
+            dir: dir.to_path_buf(),
             base,
             slots: Mutex::new(BTreeMap::new()),
             target,
@@ -711,6 +770,12 @@ impl Collector {
         if let Target::File(w) = &self.target {
             w.flush(&self.error);
         }
+    }
+
+    /// Where the robots spill their states for it ([`super::RunControl::spill`]): the run's
+    /// folder.
+    pub fn spill_dir(&self) -> &Path {
+        &self.dir
     }
 
     /// Each checkpoint written to its file is told to `stop`.
@@ -816,7 +881,7 @@ mod tests {
             slot: 200,
             day: 2,
             items: 17,
-            robots: vec![("st".into(), vec![1, 2, 3]), ("so".into(), vec![4, 5])],
+            robots: vec![("st".into(), SavedState::Held(vec![1, 2, 3])), ("so".into(), SavedState::Held(vec![4, 5]))],
             records_len: 12,
             scores: vec![Vec::new(), Vec::new()],
         }
@@ -839,18 +904,69 @@ mod tests {
             day: 365,
             items: u64::MAX,
             robots: vec![
-                ("st".into(), (0..=255u8).cycle().take(70_000).collect()),
-                ("so".into(), Vec::new()),
-                ("a robot with a long name".into(), vec![9; 129]),
+                ("st".into(), SavedState::Held((0..=255u8).cycle().take(70_000).collect())),
+                ("so".into(), SavedState::Held(Vec::new())),
+                ("a robot with a long name".into(), SavedState::Held(vec![9; 129])),
             ],
             records_len: 1 << 33,
             scores: vec![vec![score(0), score(900_000)], Vec::new(), vec![score(5)]],
             ..sample()
         };
         for c in [sample(), long, Checkpoint { robots: Vec::new(), scores: Vec::new(), ..sample() }] {
-            let parts: Vec<u8> = payload_parts(&c).unwrap().concat();
+            let parts: Vec<u8> = payload_parts(&c)
+                .unwrap()
+                .iter()
+                .flat_map(|p| match p {
+                    Part::Bytes(b) => b.to_vec(),
+                    Part::File(_) => unreachable!("every state held"),
+                })
+                .collect();
             assert_eq!(parts, postcard::to_stdvec(&c).unwrap());
         }
+    }
+
+    #[test]
+    fn a_checkpoint_of_spilled_states_is_the_file_of_the_states_held() {
+        let d = std::env::temp_dir().join(format!("twin-ckpt-spill-{}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        std::fs::create_dir_all(&d).unwrap();
+        let big: Vec<u8> = (0..3_000_000u32).map(|i| (i % 253) as u8).collect();
+        let spill = |robot: &str, bytes: &[u8]| {
+            let s = crate::experiment::spill::spill(crate::experiment::spill::spill_path(&d, robot, 200), |w| {
+                w.write_all(bytes).map_err(|e| e.to_string())
+            })
+            .unwrap();
+            SavedState::Spilled(s)
+        };
+        let held = Checkpoint {
+            robots: vec![("st".into(), SavedState::Held(big.clone())), ("so".into(), SavedState::Held(vec![4, 5]))],
+            ..sample()
+        };
+        let spilled = Checkpoint {
+            robots: vec![("st".into(), spill("st", &big)), ("so".into(), spill("so", &[4, 5]))],
+            ..sample()
+        };
+        // serde refuses a spilled state rather than writing something else.
+        assert!(postcard::to_stdvec(&spilled).is_err());
+        let (a, b) = (d.join("held.bin"), d.join("spilled.bin"));
+        write(&a, &held).unwrap();
+        write(&b, &spilled).unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert_eq!(read(&b).unwrap(), held);
+        let files = |d: &Path| std::fs::read_dir(d).unwrap().count();
+        assert_eq!(files(&d), 4, "the two checkpoints and the two spilled states");
+        drop(spilled);
+        assert_eq!(files(&d), 2, "the spilled states go with their checkpoint");
+        // A spilled state whose file changed after it was spilled: no checkpoint, the old one whole.
+        let short = spill("st", &big);
+        if let SavedState::Spilled(s) = &short {
+            std::fs::write(s.path(), &big[..10]).unwrap();
+        }
+        let e = write(&b, &Checkpoint { robots: vec![("st".into(), short)], ..sample() }).unwrap_err();
+        assert!(e.to_string().contains("spilled.bin") && e.to_string().contains("checkpoint.st.200.state"), "{e}");
+        assert_eq!(read(&b).unwrap(), held);
+        assert!(!d.join("spilled.partial").exists());
+        std::fs::remove_dir_all(&d).ok();
     }
 
     #[test]
@@ -899,7 +1015,7 @@ mod tests {
             slot: 96,
             day: 1,
             robot,
-            state: Some((state, emitted)),
+            state: Some((SavedState::Held(state), emitted)),
             records: Some(Default::default()),
             day_scores: None,
             since_midnight: None,
@@ -910,7 +1026,7 @@ mod tests {
         j.emit("st", ev(3)).unwrap();
         j.emit("st", ev(4)).unwrap();
         let back = read(&d.join(CHECKPOINT)).unwrap();
-        assert_eq!((back.slot, back.day, back.items, back.robots[1].1.clone()), (96, 1, 3, vec![8]));
+        assert_eq!((back.slot, back.day, back.items, back.robots[1].1.clone()), (96, 1, 3, SavedState::Held(vec![8])));
         let frames = read_records(&d.join(RECORDS), back.records_len).unwrap();
         assert_eq!((frames.len(), frames[0].day, frames[0].robots.len()), (1, 1, 2));
         assert!(read_records(&d.join(RECORDS), back.records_len + 1).unwrap_err().to_string().contains("cut short"));
@@ -952,11 +1068,21 @@ mod tests {
             dynamic_cells: 0,
             dynamic_wrong: 0,
         };
+        // Robot 1's states spilled to the run's folder, robot 0's held.
+        let saved = |robot: usize, slot: u32, s: Vec<u8>| match robot {
+            1 => SavedState::Spilled(
+                crate::experiment::spill::spill(crate::experiment::spill::spill_path(&d, "so", slot), |w| {
+                    w.write_all(&s).map_err(|e| e.to_string())
+                })
+                .unwrap(),
+            ),
+            _ => SavedState::Held(s),
+        };
         let moment = |robot, slot, state: Option<Vec<u8>>, midnight: bool, since| crate::experiment::Moment {
             slot,
             day: slot / 4,
             robot,
-            state: state.map(|s| (s, 0)),
+            state: state.map(|s| (saved(robot, slot, s), 0)),
             records: midnight.then(Default::default),
             day_scores: None,
             since_midnight: since,
@@ -973,6 +1099,8 @@ mod tests {
         c.flush();
         let back = read(&d.join(CHECKPOINT)).unwrap();
         assert_eq!((back.slot, back.day, back.scores.clone()), (6, 1, since));
+        assert_eq!(back.robots[1].1, SavedState::Held(vec![9]));
+        assert!(!crate::experiment::spill::spill_path(&d, "so", 6).exists(), "a spilled state goes once written");
         assert_eq!(read_records(&d.join(RECORDS), back.records_len).unwrap().len(), 1);
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -25,10 +25,12 @@ pub mod records;
 pub mod report;
 pub mod run;
 pub mod scorer;
+pub mod spill;
 
 pub use config::Config;
 pub use records::{DayRecords, Record, SlotError, StrategyResult, Summary, Table1Sample, TourRecord};
 pub use run::Run;
+pub use spill::SavedState;
 
 /// Why a run stops: its map's error, its log's, or a checkpoint it cannot go on from.
 #[derive(Debug, thiserror::Error)]
@@ -86,8 +88,9 @@ pub struct Moment {
     pub slot: u32,
     pub day: u32,
     pub robot: usize,
-    /// At a checkpoint: its state ([`Run::save_state_into`]) and the items it had given the sink.
-    pub state: Option<(Vec<u8>, u64)>,
+    /// At a checkpoint: its state ([`Run::save_state_into`]'s bytes, held or spilled) and the
+    /// items it had given the sink.
+    pub state: Option<(SavedState, u64)>,
     /// At a midnight: its records since the last midnight (or the run's start).
     pub records: Option<DayRecords>,
     /// At a midnight: every robot's scores of the day that ends, once every robot has reached
@@ -128,6 +131,9 @@ pub struct RunControl<'c> {
     pub keep_events: bool,
     /// A stop requested: the robots agree on a slot start, checkpoint there and stop.
     pub stop: Option<&'c checkpoint::Stop>,
+    /// The folder the robots spill their states to at checkpoints ([`spill`]); none: the
+    /// states are held in memory until their checkpoint is written.
+    pub spill: Option<&'c std::path::Path>,
 }
 
 /// [`run_experiment`], with checkpoints at every midnight, or going on from one.
@@ -191,6 +197,9 @@ pub fn run_experiment_with(
         }
         if let Some(stop) = control.stop {
             run.stop_when(stop, k);
+        }
+        if let Some(dir) = control.spill {
+            run.spill_states_to(dir);
         }
         let tick = |_| progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         match &control.resume {

@@ -43,7 +43,8 @@ enum Step {
 /// What a run calls at the slot starts inside it where something is kept: (slot, at a
 /// checkpoint the state and the items emitted, at a midnight the records split off since the
 /// last).
-pub type SlotHook<'a> = Box<dyn FnMut(u32, Option<(Vec<u8>, u64)>, Option<super::records::DayRecords>) + Send + 'a>;
+pub type SlotHook<'a> =
+    Box<dyn FnMut(u32, Option<(super::SavedState, u64)>, Option<super::records::DayRecords>) + Send + 'a>;
 
 /// An obstacle map, with the boxes and the bits of the robot's grid step and radius it was made for.
 type KeptNav = (Vec<crate::world::Placed>, [u64; 2], NavMap);
@@ -124,6 +125,8 @@ pub struct Run<'a> {
     /// Asked at every slot start: the run checkpoints and stops where it says (this robot's
     /// index in it).
     stop: Option<(&'a crate::experiment::checkpoint::Stop, usize)>,
+    /// The folder its states are spilled to at checkpoints (none: held in memory).
+    spill: Option<std::path::PathBuf>,
 }
 
 impl<'a> Run<'a> {
@@ -162,6 +165,7 @@ impl<'a> Run<'a> {
             state_len: 0,
             on_slot: None,
             stop: None,
+            spill: None,
         })
     }
 
@@ -185,6 +189,12 @@ impl<'a> Run<'a> {
     /// (0: none but a stop's; see [`SlotHook`]).
     pub fn on_slot(&mut self, every: u32, hook: SlotHook<'a>) {
         self.on_slot = Some((every, hook));
+    }
+
+    /// Its states at checkpoints are spilled to files of `dir` as they are serialized
+    /// ([`super::spill`]), not held in memory until their checkpoint is written.
+    pub fn spill_states_to(&mut self, dir: &std::path::Path) {
+        self.spill = Some(dir.to_path_buf());
     }
 
     pub fn strategy(&self) -> Strategy {
@@ -306,11 +316,15 @@ impl<'a> Run<'a> {
                 // The records go to the hook (the run's records file), not into the state.
                 let records = midnight.then(|| self.referee.record.split_off());
                 let state = checkpoint.then(|| {
-                    // Room for the state to have grown by an eighth since the last, and never
-                    // less than `STATE_ROOM`.
-                    let room = (self.state_len + self.state_len / 8).max(STATE_ROOM);
-                    let state = self.save_state_into(Vec::with_capacity(room));
-                    self.state_len = state.len();
+                    // Spilled to its file; a state that cannot be (a full disk) is held, and
+                    // its checkpoint's writer says what went wrong.
+                    let state = self.spilled_state(slot).unwrap_or_else(|| {
+                        // Room for the state to have grown by an eighth since the last, and
+                        // never less than `STATE_ROOM`.
+                        let room = (self.state_len + self.state_len / 8).max(STATE_ROOM);
+                        super::SavedState::Held(self.save_state_into(Vec::with_capacity(room)))
+                    });
+                    self.state_len = state.len() as usize;
                     (state, self.tel.emitted)
                 });
                 if let Some((_, hook)) = self.on_slot.as_mut() {
@@ -323,6 +337,13 @@ impl<'a> Run<'a> {
             return Err(RunError::Stopped { slot, at });
         }
         Ok(())
+    }
+
+    /// Its state at `slot`, spilled to its file (when it spills and can).
+    fn spilled_state(&mut self, slot: u32) -> Option<super::SavedState> {
+        let path = super::spill::spill_path(self.spill.as_deref()?, &self.tel.name, slot);
+        let spilled = super::spill::spill(path, |w| self.save_state_to(w).map_err(|e| e.to_string()));
+        spilled.ok().map(super::SavedState::Spilled)
     }
 
     /// Schedules every slot of the configured days.

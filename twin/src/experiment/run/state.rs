@@ -85,6 +85,16 @@ impl Run<'_> {
     /// (a year's state is some 40 MB).
     pub fn save_state_into(&mut self, mut out: Vec<u8>) -> Vec<u8> {
         out.clear();
+        self.with_state(|state| postcard::to_extend(state, out)).expect("a run's state serializes")
+    }
+
+    /// [`Run::save_state_into`]'s bytes written to `w` as they are made.
+    pub fn save_state_to(&mut self, w: impl std::io::Write) -> postcard::Result<()> {
+        self.with_state(|state| postcard::to_io(state, w)).map(drop)
+    }
+
+    /// `f` of the state now.
+    fn with_state<R>(&mut self, f: impl FnOnce(&Out<'_>) -> R) -> R {
         // The census of the tour in progress is part of its record.
         self.referee.settle_census();
         let (robot, referee, tel) = (&self.robot, &self.referee, &self.tel);
@@ -117,7 +127,7 @@ impl Run<'_> {
             last_time: tel.last_time,
             last_docked: tel.last_docked,
         };
-        postcard::to_extend(&state, out).expect("a run's state serializes")
+        f(&state)
     }
 
     /// Puts back the state `bytes` (from [`Run::save_state_into`] of a robot of the same config and

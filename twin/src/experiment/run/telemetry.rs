@@ -16,7 +16,7 @@ pub(super) struct Telemetry<'a> {
     /// The first error of the sink (the run stops at the next step).
     pub(super) sink_error: Option<SinkError>,
     /// The name of the robot's stream.
-    name: String,
+    pub(super) name: String,
     /// The events so far, when `keep`.
     pub(super) events: Vec<Event>,
     pub(super) keep: bool,
