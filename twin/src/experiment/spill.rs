@@ -146,6 +146,34 @@ impl SpillWriter {
     }
 }
 
+/// A [`SpillWriter`] as postcard's output: a byte at a time into the buffer, without the
+/// `io::Write` calls postcard's own writer makes for each (a year's state is some 40 million
+/// bytes, most of them written one by one).
+pub struct SpillFlavor<'w>(pub &'w mut SpillWriter);
+
+impl postcard::ser_flavors::Flavor for SpillFlavor<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        let w = &mut *self.0;
+        if w.buf.len() == w.buf.capacity() {
+            w.drain().map_err(|_| postcard::Error::SerializeBufferFull)?;
+        }
+        w.buf.push(data);
+        Ok(())
+    }
+
+    #[inline]
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        self.0.write_all(data).map_err(|_| postcard::Error::SerializeBufferFull)
+    }
+
+    fn finalize(self) -> postcard::Result<()> {
+        self.0.drain().map_err(|_| postcard::Error::SerializeBufferFull)
+    }
+}
+
 impl Write for SpillWriter {
     fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
         if self.buf.len() + b.len() > self.buf.capacity() {
@@ -216,6 +244,27 @@ mod tests {
         assert!(path.exists(), "a handle is left");
         drop(again);
         assert!(!path.exists());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn postcard_through_the_flavor_writes_its_own_bytes() {
+        let dir = scratch("flavor");
+        // Varints, floats, strings and a byte string longer than the buffer.
+        let value = (
+            (0..300_000u64).map(|i| i * i).collect::<Vec<_>>(),
+            vec![1.5f32; 1000],
+            "a state".to_string(),
+            serde_bytes::ByteBuf::from(vec![7u8; SPILL_BUFFER + 3]),
+        );
+        let want = postcard::to_stdvec(&value).unwrap();
+        let s = spill(spill_path(&dir, "st", 1), |w| {
+            postcard::serialize_with_flavor(&value, SpillFlavor(w)).map_err(|e| e.to_string())
+        })
+        .unwrap();
+        assert_eq!((s.len, s.crc), (want.len() as u64, crc32fast::hash(&want)));
+        assert_eq!(std::fs::read(s.path()).unwrap(), want);
+        drop(s);
         std::fs::remove_dir_all(&dir).ok();
     }
 

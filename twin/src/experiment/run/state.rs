@@ -89,8 +89,8 @@ impl Run<'_> {
     }
 
     /// [`Run::save_state_into`]'s bytes written to `w` as they are made.
-    pub fn save_state_to(&mut self, w: impl std::io::Write) -> postcard::Result<()> {
-        self.with_state(|state| postcard::to_io(state, w)).map(drop)
+    pub fn save_state_to(&mut self, w: &mut crate::experiment::spill::SpillWriter) -> postcard::Result<()> {
+        self.with_state(|state| postcard::serialize_with_flavor(state, crate::experiment::spill::SpillFlavor(w)))
     }
 
     /// `f` of the state now.
