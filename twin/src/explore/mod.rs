@@ -22,7 +22,7 @@ pub use visibility::{GainKind, Visibility};
 
 use crate::map::baseline::gain_naive;
 use crate::map::gain::Changes;
-use crate::map::gain::KeptWalk;
+use crate::map::gain::{KeptWalk, Slots};
 use crate::map::{InfoMap, RayTree};
 use crate::robot::nav::{Grid2, NavMap};
 use serde::{Deserialize, Serialize};
@@ -151,6 +151,8 @@ pub struct LastGains {
     /// The candidates' reachability cells, and their walks.
     cells: Vec<usize>,
     walks: Vec<KeptWalk>,
+    /// The slots of the cells that changed in recent plans (the walks' bits of them).
+    slots: Slots,
     pub asked: u64,
     pub walked: u64,
 }
@@ -238,12 +240,18 @@ impl Planner<'_> {
                     while old.next_if(|o| o.1 < c.0).is_some() {}
                     walks.push(old.next_if(|o| o.1 == c.0).map(|o| o.0).unwrap_or_default());
                 }
+                if let Some(ch) = &changes {
+                    l.slots.assign(map, ch);
+                }
+                let slots = &l.slots;
                 let chunks = gains.chunks_mut(per).enumerate().zip(walks.chunks_mut(per)).collect();
                 let walked = in_parallel(chunks, |((w, out), kept): ((usize, &mut [f64]), &mut [KeptWalk])| {
                     let mut walked = 0;
                     for (j, (v, k)) in out.iter_mut().zip(kept).enumerate() {
                         let s = sensors[w * per + j];
-                        *v = if let Some(g) = changes.as_ref().and_then(|ch| self.tree.update_walk(map, ch, s, k)) {
+                        *v = if let Some(g) =
+                            changes.as_ref().and_then(|ch| self.tree.update_walk_slotted(map, ch, slots, s, k))
+                        {
                             g
                         } else {
                             walked += 1;

@@ -1,5 +1,7 @@
 //! Kept walks: a candidate's walk kept ([`KeptWalk`]) and brought up to date from the cells that
-//! changed since ([`Changes`]), the same bits as a new walk.
+//! changed since ([`Changes`]), the same bits as a new walk; the cells that changed in recent
+//! plans given slots ([`Slots`]), so that a walk reads whether it visits a changed cell from a
+//! bit of its own a slot ([`RayTree::update_walk_slotted`]).
 
 use super::info::{bits_of, InfoMap, STOP};
 use super::tree::{walk_nodes, LevelNode, RayTree};
@@ -56,6 +58,102 @@ pub struct KeptWalk {
     pub(super) flips: Vec<(u32, u32, u32)>,
     /// Whether the walk was kept (a level walk, or a sensor outside the grid).
     pub(super) valid: bool,
+    /// Per slot of [`Slots`] (of its start `slots_start`), whether the walk visits the slot's
+    /// cell (a bit a slot); only the first `slots_known` are up to date.
+    pub(super) slot_bits: Vec<u64>,
+    pub(super) slots_known: usize,
+    pub(super) slots_start: u64,
+}
+
+/// No slot (a cell of [`Slots::of_cell`] not given one).
+const NO_SLOT: u32 = u32::MAX;
+
+/// Slots for the cells that changed in the plans since the last start ([`Slots::assign`]): a
+/// planner's, kept from plan to plan beside its walks. The cells a robot's belief changes from
+/// slot to slot are mostly the same (the periodic ones), so a walk keeps a bit a slot (whether
+/// it visits the slot's cell) and reads a change's bit from its own small array where it would
+/// look up the change's node in the tree and then its bit. Past `limit` slots, the next plan
+/// starts again from none. Never a result: a walk's bits mirror its visited nodes exactly.
+#[derive(Clone, Debug)]
+pub struct Slots {
+    /// Starts so far (a walk's bits of an earlier start are stale).
+    start: u64,
+    /// Per cell of the padded information map, its slot ([`NO_SLOT`]: none).
+    of_cell: Vec<u32>,
+    /// Per slot, its cell: place in the padded map, and padded x, y, z.
+    cells: Vec<(u32, [u32; 3])>,
+    /// Per change of the last [`Slots::assign`], its slot; empty when those changes had no keys.
+    now: Vec<u32>,
+    /// The number of slots past which the next plan starts again.
+    limit: usize,
+}
+
+impl Default for Slots {
+    fn default() -> Self {
+        Slots::with_limit(1 << 16)
+    }
+}
+
+impl Slots {
+    /// Slots starting again past `limit` of them.
+    pub fn with_limit(limit: usize) -> Self {
+        Slots { start: 1, of_cell: Vec::new(), cells: Vec::new(), now: Vec::new(), limit: limit.max(1) }
+    }
+
+    /// Slots in use.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// How many times they started again from none (the first start included).
+    pub fn starts(&self) -> u64 {
+        self.start
+    }
+
+    /// Gives every cell of `changes` (between two maps like `map`) a slot, new ones after the
+    /// others, starting again from none first if they would go past the limit.
+    pub fn assign(&mut self, map: &InfoMap, changes: &Changes) {
+        self.now.clear();
+        if changes.keys.len() != changes.cells.len() {
+            return;
+        }
+        let [px, py] = map.padded;
+        let place = |c: &Change| c.x as usize + px * (c.y as usize + py * c.z as usize);
+        if self.of_cell.len() != map.cells.len() {
+            self.of_cell = vec![NO_SLOT; map.cells.len()];
+            self.cells.clear();
+            self.start += 1;
+        }
+        let new = changes.cells.iter().filter(|c| self.of_cell.get(place(c)).is_some_and(|&s| s == NO_SLOT)).count();
+        if self.cells.len() + new > self.limit && !self.cells.is_empty() {
+            for &(p, _) in &self.cells {
+                self.of_cell[p as usize] = NO_SLOT;
+            }
+            self.cells.clear();
+            self.start += 1;
+        }
+        for c in &changes.cells {
+            let p = place(c);
+            let Some(&s) = self.of_cell.get(p) else {
+                // Not a cell of this map: no slot, the walks look each change up.
+                self.now.clear();
+                return;
+            };
+            let s = if s == NO_SLOT {
+                let s = self.cells.len() as u32;
+                self.of_cell[p] = s;
+                self.cells.push((p as u32, [c.x, c.y, c.z]));
+                s
+            } else {
+                s
+            };
+            self.now.push(s);
+        }
+    }
 }
 
 /// The cells of a row that differ between `old` and `new` (the row's first cell at `x0`, `y`,
@@ -70,6 +168,7 @@ pub(super) fn push_row_changes(cells: &mut Vec<Change>, (x0, y, z): (u32, u32, u
 
 /// The nodes `from..to` set in `visited`, taken out: their values on `map` summed, their bits
 /// cleared.
+#[cfg(test)]
 pub(super) fn take_out(
     nodes: &[LevelNode],
     map: &InfoMap,
@@ -77,6 +176,18 @@ pub(super) fn take_out(
     from: usize,
     to: usize,
     visited: &mut [u64],
+) -> u64 {
+    take_out_telling(nodes, map, base, (from, to), visited, |_| {})
+}
+
+/// [`take_out`], calling `cleared(place)` with the place in `map` of every node taken out.
+pub(super) fn take_out_telling(
+    nodes: &[LevelNode],
+    map: &InfoMap,
+    base: i64,
+    (from, to): (usize, usize),
+    visited: &mut [u64],
+    mut cleared: impl FnMut(usize),
 ) -> u64 {
     let mut sum = 0u64;
     if from >= to {
@@ -92,7 +203,9 @@ pub(super) fn take_out(
         *word &= !mask;
         while bits != 0 {
             let i = (at << 6) + bits.trailing_zeros() as usize;
-            sum += (map.cells[(base + nodes[i].off as i64) as usize] & !STOP) as u64;
+            let place = (base + nodes[i].off as i64) as usize;
+            sum += (map.cells[place] & !STOP) as u64;
+            cleared(place);
             bits &= bits - 1;
         }
     }
@@ -164,6 +277,7 @@ impl RayTree {
     pub fn walk_kept(&self, map: &InfoMap, sensor: [f64; 3], w: &mut KeptWalk) -> f64 {
         w.cell = self.geom.cell_of(sensor);
         w.valid = false;
+        w.slots_known = 0;
         let Some(c) = w.cell else {
             // Outside the grid: it sees nothing, whatever changes.
             w.sum = 0;
@@ -246,9 +360,27 @@ impl RayTree {
                 }
             }
         }
+        w.flips = flips;
+        let sum = self.apply_flips(new, c, sum, w, |_, _| {});
+        w.sum = sum;
+        Some(bits_of(sum))
+    }
+
+    /// The flips of `w.flips` (node, old value, new value; the walk's sum `sum` brought up to
+    /// date by every changed cell's difference) applied to the walk on `new` from cell `c`: its
+    /// new sum. `told(place, visited)` hears of every node whose visited bit it clears or sets.
+    fn apply_flips(
+        &self,
+        new: &InfoMap,
+        c: [u32; 3],
+        mut sum: u64,
+        w: &mut KeptWalk,
+        mut told: impl FnMut(usize, bool),
+    ) -> u64 {
         // In the walk's order, the outermost first: a flip inside a part hidden or uncovered is
         // that part's. A hidden part's cells (seen before, now each at its new value in the sum)
         // are taken out at their new values; an uncovered part is walked on `new`.
+        let mut flips = std::mem::take(&mut w.flips);
         flips.sort_unstable_by_key(|h| h.0);
         let nodes = &self.level.1;
         let base = new.at(c[0] as usize, c[1] as usize, c[2] as usize) as i64;
@@ -260,13 +392,116 @@ impl RayTree {
             }
             let end = nodes[j].skip as usize;
             if o & STOP == 0 && n & STOP != 0 {
-                sum = sum.wrapping_sub(take_out(nodes, new, base, j + 1, end, &mut w.visited));
+                let out = take_out_telling(nodes, new, base, (j + 1, end), &mut w.visited, |p| told(p, false));
+                sum = sum.wrapping_sub(out);
             } else if o & STOP != 0 && n & STOP == 0 {
-                sum = sum.wrapping_add(walk_nodes::<true>(nodes, new, base, (j + 1, end), &mut w.visited, |_| {}));
+                sum = sum.wrapping_add(walk_nodes::<true>(nodes, new, base, (j + 1, end), &mut w.visited, |p| {
+                    told(p, true);
+                }));
             }
             until = end;
         }
         w.flips = flips;
+        sum
+    }
+
+    /// [`RayTree::update_walk`] with the changes' slots (`slots`, given them by
+    /// [`Slots::assign`]): the same bits. The walk's bit of each slot is made once (from its
+    /// visited nodes, as `update_walk` tests a change), then read for every change of the slot's
+    /// cell, and kept as the walk's visited nodes change. Without slots for these changes (no
+    /// keys), `update_walk` itself.
+    pub fn update_walk_slotted(
+        &self,
+        new: &InfoMap,
+        changes: &Changes,
+        slots: &Slots,
+        sensor: [f64; 3],
+        w: &mut KeptWalk,
+    ) -> Option<f64> {
+        let slotted = slots.now.len() == changes.cells.len()
+            && changes.keys.len() == changes.cells.len()
+            && slots.of_cell.len() == new.cells.len();
+        if !slotted || changes.is_empty() {
+            return self.update_walk(new, changes, sensor, w);
+        }
+        let c = self.geom.cell_of(sensor);
+        if !w.valid || w.cell != c {
+            return None;
+        }
+        let Some(c) = c else { return Some(0.0) };
+        let [rx, ry] = [self.reach[0] as i64, self.reach[1] as i64];
+        let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
+        let (cx, cy) = (c[0] as i64 + self.pad as i64, c[1] as i64 + self.pad as i64);
+        // The walk's bits of the slots made since it last looked (all of them, for bits of an
+        // earlier start or a walk made anew).
+        if w.slots_start != slots.start {
+            (w.slots_start, w.slots_known) = (slots.start, 0);
+        }
+        w.slot_bits.resize(slots.cells.len().div_ceil(64), 0);
+        {
+            let visited = &w.visited;
+            let level_at = &self.level_at;
+            let seen = |x: u32, y: u32, z: u32| {
+                let (dx, dy) = (x as i64 - cx, y as i64 - cy);
+                if dx.abs() > rx || dy.abs() > ry {
+                    return false;
+                }
+                let node = level_at[((dx + rx) + wx * ((dy + ry) + wy * z as i64)) as usize];
+                node != u32::MAX && (visited[node as usize >> 6] >> (node & 63)) & 1 == 1
+            };
+            for (s, &(_, [x, y, z])) in slots.cells.iter().enumerate().skip(w.slots_known) {
+                let bit = 1u64 << (s & 63);
+                if seen(x, y, z) {
+                    w.slot_bits[s >> 6] |= bit;
+                } else {
+                    w.slot_bits[s >> 6] &= !bit;
+                }
+            }
+        }
+        w.slots_known = slots.cells.len();
+        let t = TILE as i64;
+        let (tx0, tx1) = ((cx - rx).max(0) / t, ((cx + rx) / t).min(changes.tiles[0] as i64 - 1));
+        let (ty0, ty1) = ((cy - ry).max(0) / t, ((cy + ry) / t).min(changes.tiles[1] as i64 - 1));
+        let mut flips = std::mem::take(&mut w.flips);
+        flips.clear();
+        let mut sum = w.sum;
+        // A change's place in `level_at`: its key plus this walk's offset (a change whose bit is
+        // set is within the reach).
+        let off = (rx - cx) + wx * (ry - cy);
+        let bits = &w.slot_bits;
+        for ty in ty0..=ty1 {
+            let row = ty * changes.tiles[0] as i64;
+            let (a, b) =
+                (changes.start[(row + tx0) as usize] as usize, changes.start[(row + tx1 + 1) as usize] as usize);
+            for j in a..b {
+                let s = slots.now[j] as usize;
+                if (bits[s >> 6] >> (s & 63)) & 1 == 1 {
+                    sum = sum.wrapping_add(changes.deltas[j] as i64 as u64);
+                    let k = changes.keys[j];
+                    if k & FLIP != 0 {
+                        let node = self.level_at[((k & !FLIP) as i64 + off) as usize];
+                        let ch = changes.cells[j];
+                        flips.push((node, ch.old, ch.new));
+                    }
+                }
+            }
+        }
+        w.flips = flips;
+        // The nodes whose visited bits the flips change change their slots' bits too.
+        let (of_cell, known) = (&slots.of_cell, w.slots_known);
+        let mut bits = std::mem::take(&mut w.slot_bits);
+        let sum = self.apply_flips(new, c, sum, w, |place, visited| {
+            let s = of_cell[place] as usize;
+            if s < known {
+                let bit = 1u64 << (s & 63);
+                if visited {
+                    bits[s >> 6] |= bit;
+                } else {
+                    bits[s >> 6] &= !bit;
+                }
+            }
+        });
+        w.slot_bits = bits;
         w.sum = sum;
         Some(bits_of(sum))
     }

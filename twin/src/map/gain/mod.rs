@@ -30,7 +30,7 @@ mod tree;
 
 pub use fov::FieldOfView;
 pub use info::InfoMap;
-pub use kept::{Changes, KeptWalk};
+pub use kept::{Changes, KeptWalk, Slots};
 pub use tree::RayTree;
 
 #[cfg(test)]

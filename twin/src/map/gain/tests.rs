@@ -60,6 +60,7 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
     let mut sensors: Vec<[f64; 3]> =
         (0..20).flat_map(|y| (0..20).map(move |x| [0.25 + 0.5 * x as f64, 0.25 + 0.5 * y as f64, 1.75])).collect();
     sensors.push([-1.0, 5.0, 1.75]);
+    let pool: Vec<usize> = (0..5000).map(|_| rand() % g.len()).collect();
     let mut map = InfoMap::default();
     t.info_map(&prob, 0.7, &mut map);
     // The same maps brought up to date in place, with their changes; and weighted.
@@ -73,20 +74,25 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
     for (s, k) in sensors.iter().zip(&mut kept) {
         assert_eq!(t.walk_kept(&map, *s, k).to_bits(), t.gain(&map, *s).unwrap().to_bits());
     }
+    // The same walks brought up to date through slots, with a limit the rounds go past (slots
+    // start again), and some walks made anew on the way (their bits made again).
+    let mut slotted = kept.clone();
+    let mut slots = Slots::with_limit(6000);
     let (mut moved, mut reshaped) = (0, 0);
     for round in 0..6 {
         // Cells change: most keep whether they stop rays (0.3 ↔ 0.6, 0.75 ↔ 0.95), some
         // (fewer each round) start or stop blocking.
         let mut next = prob.clone();
         for _ in 0..4000 {
-            let i = rand() % g.len();
+            // Mostly cells of the pool, which change again and again (as periodic cells do).
+            let i = if rand() % 4 == 0 { rand() % g.len() } else { pool[rand() % pool.len()] };
             next[i] = match next[i] {
                 p if p < 0.7 => [0.3, 0.6, 0.5][rand() % 3],
                 _ => [0.75, 0.95][rand() % 2],
             };
         }
         for _ in 0..100 * (6 - round) {
-            let i = rand() % g.len();
+            let i = if rand() % 2 == 0 { rand() % g.len() } else { pool[rand() % pool.len()] };
             next[i] = if next[i] >= 0.7 { 0.3 } else { 0.95 };
         }
         let mut new = InfoMap::default();
@@ -114,8 +120,23 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
             t.visit(&new, *s, |i| b.push(i));
             reshaped += (a != b) as u32;
         }
+        slots.assign(&new, &changes);
+        for (i, (s, k)) in sensors.iter().zip(&mut slotted).enumerate() {
+            let got = if (i + round) % 11 == 0 {
+                t.walk_kept(&new, *s, k)
+            } else {
+                t.update_walk_slotted(&new, &changes, &slots, *s, k).expect("a kept walk")
+            };
+            assert_eq!(got.to_bits(), t.gain(&new, *s).unwrap().to_bits(), "slotted: round {round}, sensor {s:?}");
+        }
         (prob, map) = (next, new);
     }
+    assert!(slots.starts() >= 3, "the slots started again ({} starts)", slots.starts());
+    // Slots given to changes without keys are none: the walk looks each change up.
+    let mut unkeyed = t.changes(&map, &map).unwrap();
+    unkeyed.keys.clear();
+    slots.assign(&map, &unkeyed);
+    assert!(t.update_walk_slotted(&map, &unkeyed, &slots, sensors[3], &mut slotted[3]).is_some());
     // Another threshold: every row computed again.
     let mut other = InfoMap::default();
     t.info_map(&prob, 0.9, &mut other);
