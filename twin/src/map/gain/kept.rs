@@ -82,7 +82,8 @@ pub struct Slots {
     of_cell: Vec<u32>,
     /// Per slot, its cell: place in the padded map, and padded x, y, z.
     cells: Vec<(u32, [u32; 3])>,
-    /// Per change of the last [`Slots::assign`], its slot; empty when those changes had no keys.
+    /// Per change of the last [`Slots::assign`], its slot, with [`FLIP`] where the change starts
+    /// or stops blocking rays; empty when those changes had no keys.
     now: Vec<u32>,
     /// The number of slots past which the next plan starts again.
     limit: usize,
@@ -136,7 +137,7 @@ impl Slots {
             self.cells.clear();
             self.start += 1;
         }
-        for c in &changes.cells {
+        for (c, &k) in changes.cells.iter().zip(&changes.keys) {
             let p = place(c);
             let Some(&s) = self.of_cell.get(p) else {
                 // Not a cell of this map: no slot, the walks look each change up.
@@ -151,7 +152,7 @@ impl Slots {
             } else {
                 s
             };
-            self.now.push(s);
+            self.now.push(s | (k & FLIP));
         }
     }
 }
@@ -473,16 +474,16 @@ impl RayTree {
             let row = ty * changes.tiles[0] as i64;
             let (a, b) =
                 (changes.start[(row + tx0) as usize] as usize, changes.start[(row + tx1 + 1) as usize] as usize);
-            for j in a..b {
-                let s = slots.now[j] as usize;
-                if (bits[s >> 6] >> (s & 63)) & 1 == 1 {
-                    sum = sum.wrapping_add(changes.deltas[j] as i64 as u64);
-                    let k = changes.keys[j];
-                    if k & FLIP != 0 {
-                        let node = self.level_at[((k & !FLIP) as i64 + off) as usize];
-                        let ch = changes.cells[j];
-                        flips.push((node, ch.old, ch.new));
-                    }
+            // Without a branch on the bit (a walk visits about half the cells within its reach):
+            // the difference masked by it.
+            for (j, (&sf, &d)) in (a..b).zip(slots.now[a..b].iter().zip(&changes.deltas[a..b])) {
+                let s = (sf & !FLIP) as usize;
+                let bit = (bits[s >> 6] >> (s & 63)) & 1;
+                sum = sum.wrapping_add(d as i64 as u64 & bit.wrapping_neg());
+                if sf & FLIP != 0 && bit == 1 {
+                    let node = self.level_at[((changes.keys[j] & !FLIP) as i64 + off) as usize];
+                    let ch = changes.cells[j];
+                    flips.push((node, ch.old, ch.new));
                 }
             }
         }
@@ -492,6 +493,7 @@ impl RayTree {
         let mut bits = std::mem::take(&mut w.slot_bits);
         let sum = self.apply_flips(new, c, sum, w, |place, visited| {
             let s = of_cell[place] as usize;
+            // (A cell without a slot reads as `u32::MAX`, past every known slot.)
             if s < known {
                 let bit = 1u64 << (s & 63);
                 if visited {

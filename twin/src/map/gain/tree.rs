@@ -3,7 +3,7 @@
 
 use super::fov::FieldOfView;
 use super::info::{bits_of, cell_value, fixed, next_made, weighted_value, InfoMap, SCALE, STOP};
-use super::kept::{push_row_changes, Changes, TILE};
+use super::kept::{push_row_changes, Change, Changes, TILE};
 use crate::map::fremen::information;
 use crate::map::geometry::GridGeometry;
 use crate::map::{raycast, MapError};
@@ -361,16 +361,31 @@ impl RayTree {
         if !known {
             out.from.0.clear();
         }
+        let (thr, half) = (occupied_threshold as f32, fixed(information(0.5)));
         // Real rows only (the margin never changes), in linear order, as `changes` finds them.
         for z in 0..nz {
             for y in 0..ny {
                 if known {
                     let at = nx * (y + ny * z);
+                    let (start, pad) = (out.at(0, y, z), self.pad as u32);
                     let (was, now) = (&mut out.from.0[at..at + nx], &prob[at..at + nx]);
                     if *was == *now {
                         continue;
                     }
+                    // Only the cells whose probability changed can change value (a value is a
+                    // function of the probability alone), in the row's order.
+                    for (x, (&w, &p)) in was.iter().zip(now).enumerate() {
+                        if w == p {
+                            continue;
+                        }
+                        let (old, new) = (out.cells[start + x], cell_value(p, thr, half));
+                        if old != new {
+                            out.cells[start + x] = new;
+                            cells.push(Change { x: pad + x as u32, y: (y + self.pad) as u32, z: z as u32, old, new });
+                        }
+                    }
                     was.copy_from_slice(now);
+                    continue;
                 }
                 self.info_row(prob, occupied_threshold, weights, (y, z), &mut row);
                 let start = out.at(0, y, z);
