@@ -91,12 +91,19 @@ pub struct DirectionBins {
     bins: Vec<u32>,
 }
 
+/// Whether `a` and `b` (of one length) hold the same bits: 16 values at a time, their
+/// differences gathered without a branch (a loop the compiler vectorises), one test a block.
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.chunks(16)
+        .zip(b.chunks(16))
+        .all(|(x, y)| x.iter().zip(y).fold(0u64, |d, (p, q)| d | (p.to_bits() ^ q.to_bits())) == 0)
+}
+
 impl DirectionBins {
     /// Made for `dirs` unless it already is (the same directions, bit for bit: a comparison of
     /// memory, cheaper than hashing them, and no hash can collide); whether it was remade.
     pub fn keep(&mut self, dirs: &[[f64; 3]]) -> bool {
-        let same = self.dirs.len() == dirs.len()
-            && self.dirs.as_flattened().iter().zip(dirs.as_flattened()).all(|(x, y)| x.to_bits() == y.to_bits());
+        let same = self.dirs.len() == dirs.len() && same_bits(self.dirs.as_flattened(), dirs.as_flattened());
         if !same {
             self.dirs = dirs.to_vec();
             self.bins = dirs.iter().map(|&d| bin_of(d) as u32).collect();
@@ -165,6 +172,24 @@ impl SensorMemo {
 mod tests {
     use super::*;
     use crate::kernel::Seeds;
+
+    #[test]
+    fn same_bits_is_bitwise_equality() {
+        let a: Vec<f64> = (0..37).map(|i| i as f64 * 0.1).collect();
+        assert!(same_bits(&a, &a.clone()));
+        for at in [0, 15, 16, 36] {
+            let mut b = a.clone();
+            b[at] = f64::from_bits(b[at].to_bits() ^ 1);
+            assert!(!same_bits(&a, &b), "a change at {at}");
+        }
+        // Bits, not values: −0 is not +0, and a NaN is itself.
+        assert!(!same_bits(&[0.0], &[-0.0]));
+        assert!(same_bits(&[f64::NAN], &[f64::NAN]));
+        let mut bins = DirectionBins::default();
+        let dirs = vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        assert!(bins.keep(&dirs) && !bins.keep(&dirs.clone()));
+        assert!(bins.keep(&[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]));
+    }
 
     /// Two stops visited in turn while boxes come, go and move: every sweep's ranges, and the
     /// robot's stream after it, are those of casting every ray; few rays are cast again.
