@@ -65,8 +65,13 @@ pub struct KeptWalk {
     pub(super) slots_start: u64,
 }
 
-/// No slot (a cell of [`Slots::of_cell`] not given one).
+/// A cell of [`Slots::of_cell`] that has not changed since the slots started, and one that
+/// changed once: a cell gets a slot when it changes a second time (most cells a plan changes
+/// early in a run change once, as they are first seen).
 const NO_SLOT: u32 = u32::MAX;
+const ONCE: u32 = u32::MAX - 1;
+/// A change of [`Slots::now`] without a slot (its cell's first change): looked up.
+const UNSLOTTED: u32 = !FLIP;
 
 /// Slots for the cells that changed in the plans since the last start ([`Slots::assign`]): a
 /// planner's, kept from plan to plan beside its walks. The cells a robot's belief changes from
@@ -82,11 +87,15 @@ pub struct Slots {
     of_cell: Vec<u32>,
     /// Per slot, its cell: place in the padded map, and padded x, y, z.
     cells: Vec<(u32, [u32; 3])>,
-    /// Per change of the last [`Slots::assign`], its slot, with [`FLIP`] where the change starts
-    /// or stops blocking rays; empty when those changes had no keys.
+    /// The places of the cells that changed once.
+    once: Vec<u32>,
+    /// Per change of the last [`Slots::assign`], its slot ([`UNSLOTTED`]: none), with [`FLIP`]
+    /// where the change starts or stops blocking rays; empty when those changes had no keys.
     now: Vec<u32>,
-    /// The number of slots past which the next plan starts again.
+    /// The number of slots past which the next plan starts again, and the most changes a plan
+    /// gives slots to.
     limit: usize,
+    most: usize,
 }
 
 impl Default for Slots {
@@ -96,9 +105,17 @@ impl Default for Slots {
 }
 
 impl Slots {
-    /// Slots starting again past `limit` of them.
+    /// Slots starting again past `limit` of them (or past four times as many cells changed
+    /// once), given to the changes of plans of at most that many.
     pub fn with_limit(limit: usize) -> Self {
-        Slots { start: 1, of_cell: Vec::new(), cells: Vec::new(), now: Vec::new(), limit: limit.max(1) }
+        Slots::with_limits(limit, limit)
+    }
+
+    /// Slots starting again past `limit` of them, given to the changes of plans of at most
+    /// `most` (a plan of more changes looks each of them up).
+    pub fn with_limits(limit: usize, most: usize) -> Self {
+        let limit = limit.clamp(1, UNSLOTTED as usize - 1);
+        Slots { start: 1, of_cell: Vec::new(), cells: Vec::new(), once: Vec::new(), now: Vec::new(), limit, most }
     }
 
     /// Slots in use.
@@ -115,11 +132,15 @@ impl Slots {
         self.start
     }
 
-    /// Gives every cell of `changes` (between two maps like `map`) a slot, new ones after the
-    /// others, starting again from none first if they would go past the limit.
+    /// Gives every cell of `changes` (between two maps like `map`) that changed before its slot,
+    /// new ones after the others, starting again from none first if they would go past the
+    /// limit; a cell's first change is marked, without a slot. More changes
+    /// than a plan gives slots to (a map seen anew, early in a run) get none: the walks look each
+    /// of them up, as without slots (a walk's bits, made for every slot it does not know, would
+    /// cost more than the lookups they save).
     pub fn assign(&mut self, map: &InfoMap, changes: &Changes) {
         self.now.clear();
-        if changes.keys.len() != changes.cells.len() {
+        if changes.keys.len() != changes.cells.len() || changes.cells.len() > self.most {
             return;
         }
         let [px, py] = map.padded;
@@ -127,14 +148,17 @@ impl Slots {
         if self.of_cell.len() != map.cells.len() {
             self.of_cell = vec![NO_SLOT; map.cells.len()];
             self.cells.clear();
+            self.once.clear();
             self.start += 1;
         }
-        let new = changes.cells.iter().filter(|c| self.of_cell.get(place(c)).is_some_and(|&s| s == NO_SLOT)).count();
-        if self.cells.len() + new > self.limit && !self.cells.is_empty() {
-            for &(p, _) in &self.cells {
+        let of = |s: u32| changes.cells.iter().filter(|c| self.of_cell.get(place(c)).is_some_and(|&o| o == s)).count();
+        let (new, first) = (of(ONCE), of(NO_SLOT));
+        if self.cells.len() + new > self.limit || self.once.len() + first > 4 * self.limit {
+            for p in self.cells.iter().map(|c| c.0).chain(self.once.iter().copied()) {
                 self.of_cell[p as usize] = NO_SLOT;
             }
             self.cells.clear();
+            self.once.clear();
             self.start += 1;
         }
         for (c, &k) in changes.cells.iter().zip(&changes.keys) {
@@ -144,13 +168,19 @@ impl Slots {
                 self.now.clear();
                 return;
             };
-            let s = if s == NO_SLOT {
-                let s = self.cells.len() as u32;
-                self.of_cell[p] = s;
-                self.cells.push((p as u32, [c.x, c.y, c.z]));
-                s
-            } else {
-                s
+            let s = match s {
+                NO_SLOT => {
+                    self.of_cell[p] = ONCE;
+                    self.once.push(p as u32);
+                    UNSLOTTED
+                }
+                ONCE => {
+                    let s = self.cells.len() as u32;
+                    self.of_cell[p] = s;
+                    self.cells.push((p as u32, [c.x, c.y, c.z]));
+                    s
+                }
+                s => s,
             };
             self.now.push(s | (k & FLIP));
         }
@@ -423,7 +453,12 @@ impl RayTree {
             && changes.keys.len() == changes.cells.len()
             && slots.of_cell.len() == new.cells.len();
         if !slotted || changes.is_empty() {
-            return self.update_walk(new, changes, sensor, w);
+            let gain = self.update_walk(new, changes, sensor, w);
+            if !w.flips.is_empty() {
+                // Its visited nodes changed: its bits are made again when next read.
+                w.slots_known = 0;
+            }
+            return gain;
         }
         let c = self.geom.cell_of(sensor);
         if !w.valid || w.cell != c {
@@ -469,7 +504,7 @@ impl RayTree {
         // A change's place in `level_at`: its key plus this walk's offset (a change whose bit is
         // set is within the reach).
         let off = (rx - cx) + wx * (ry - cy);
-        let bits = &w.slot_bits;
+        let (bits, visited) = (&w.slot_bits, &w.visited);
         for ty in ty0..=ty1 {
             let row = ty * changes.tiles[0] as i64;
             let (a, b) =
@@ -477,8 +512,22 @@ impl RayTree {
             // Without a branch on the bit (a walk visits about half the cells within its reach):
             // the difference masked by it.
             for (j, (&sf, &d)) in (a..b).zip(slots.now[a..b].iter().zip(&changes.deltas[a..b])) {
-                let s = (sf & !FLIP) as usize;
-                let bit = (bits[s >> 6] >> (s & 63)) & 1;
+                let s = sf & !FLIP;
+                let bit = if s == UNSLOTTED {
+                    // A cell's first change: its node looked up (a change whose tile is not
+                    // wholly within the reach is checked first).
+                    let ch = changes.cells[j];
+                    let (dx, dy) = (ch.x as i64 - cx, ch.y as i64 - cy);
+                    if dx.abs() > rx || dy.abs() > ry {
+                        0
+                    } else {
+                        let node = self.level_at[((changes.keys[j] & !FLIP) as i64 + off) as usize];
+                        u64::from(node != u32::MAX && (visited[node as usize >> 6] >> (node & 63)) & 1 == 1)
+                    }
+                } else {
+                    let s = s as usize;
+                    (bits[s >> 6] >> (s & 63)) & 1
+                };
                 sum = sum.wrapping_add(d as i64 as u64 & bit.wrapping_neg());
                 if sf & FLIP != 0 && bit == 1 {
                     let node = self.level_at[((changes.keys[j] & !FLIP) as i64 + off) as usize];

@@ -46,6 +46,10 @@ fn tree_covers_the_field_of_view_once() {
 }
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one sequence of maps, each step checked by every way of bringing walks up to date"
+)]
 fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
     let g = geom();
     let t = RayTree::new(&g, &FieldOfView { range: 2.0, ..FieldOfView::band_90() }).unwrap();
@@ -77,7 +81,12 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
     // The same walks brought up to date through slots, with a limit the rounds go past (slots
     // start again), and some walks made anew on the way (their bits made again).
     let mut slotted = kept.clone();
-    let mut slots = Slots::with_limit(6000);
+    let mut slots = Slots::with_limits(3000, 6000);
+    // And through slots given to no plan of these rounds' sizes but every other round's (the
+    // walks look the changes up, their bits made again where their visits changed).
+    let mut sometimes = kept.clone();
+    let mut small = Slots::with_limits(6000, 6000);
+    let mut never = Slots::with_limits(6000, 100);
     let (mut moved, mut reshaped) = (0, 0);
     for round in 0..6 {
         // Cells change: most keep whether they stop rays (0.3 ↔ 0.6, 0.75 ↔ 0.95), some
@@ -128,6 +137,12 @@ fn a_kept_walk_brought_up_to_date_is_the_same_bits_as_a_new_walk() {
                 t.update_walk_slotted(&new, &changes, &slots, *s, k).expect("a kept walk")
             };
             assert_eq!(got.to_bits(), t.gain(&new, *s).unwrap().to_bits(), "slotted: round {round}, sensor {s:?}");
+        }
+        let by = if round % 2 == 0 { &mut small } else { &mut never };
+        by.assign(&new, &changes);
+        for (s, k) in sensors.iter().zip(&mut sometimes) {
+            let got = t.update_walk_slotted(&new, &changes, by, *s, k).expect("a kept walk");
+            assert_eq!(got.to_bits(), t.gain(&new, *s).unwrap().to_bits(), "sometimes: round {round}, sensor {s:?}");
         }
         (prob, map) = (next, new);
     }
