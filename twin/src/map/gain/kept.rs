@@ -334,11 +334,11 @@ impl RayTree {
     /// stops no longer, the part it uncovers is walked. `None` (and `w` unchanged) for a walk not
     /// kept for this sensor.
     pub fn update_walk(&self, new: &InfoMap, changes: &Changes, sensor: [f64; 3], w: &mut KeptWalk) -> Option<f64> {
-        let c = self.geom.cell_of(sensor);
-        if !w.valid || w.cell != c {
-            return None;
-        }
-        let Some(c) = c else { return Some(0.0) };
+        let c = match self.kept_cell(sensor, w) {
+            Some(Ok(c)) => c,
+            Some(Err(gain)) => return Some(gain),
+            None => return None,
+        };
         let [rx, ry] = [self.reach[0] as i64, self.reach[1] as i64];
         let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
         let (cx, cy) = (c[0] as i64 + self.pad as i64, c[1] as i64 + self.pad as i64);
@@ -395,6 +395,16 @@ impl RayTree {
         let sum = self.apply_flips(new, c, sum, w, |_, _| {});
         w.sum = sum;
         Some(bits_of(sum))
+    }
+
+    /// The sensor's cell of a walk kept for `sensor` (`Err`: its gain, 0, outside the grid;
+    /// `None`: a walk not kept for it), what both updates start from.
+    fn kept_cell(&self, sensor: [f64; 3], w: &KeptWalk) -> Option<Result<[u32; 3], f64>> {
+        let c = self.geom.cell_of(sensor);
+        if !w.valid || w.cell != c {
+            return None;
+        }
+        Some(c.ok_or(0.0))
     }
 
     /// The flips of `w.flips` (node, old value, new value; the walk's sum `sum` brought up to
@@ -460,11 +470,11 @@ impl RayTree {
             }
             return gain;
         }
-        let c = self.geom.cell_of(sensor);
-        if !w.valid || w.cell != c {
-            return None;
-        }
-        let Some(c) = c else { return Some(0.0) };
+        let c = match self.kept_cell(sensor, w) {
+            Some(Ok(c)) => c,
+            Some(Err(gain)) => return Some(gain),
+            None => return None,
+        };
         let [rx, ry] = [self.reach[0] as i64, self.reach[1] as i64];
         let (wx, wy) = (2 * rx + 1, 2 * ry + 1);
         let (cx, cy) = (c[0] as i64 + self.pad as i64, c[1] as i64 + self.pad as i64);
