@@ -143,11 +143,15 @@ fn a_checkpoint_of_another_program_or_none_is_one_clear_line() {
     let mut bytes = Vec::new();
     twin::experiment::checkpoint::write(&d.join("checkpoint.bin"), &c).unwrap();
     bytes.extend(std::fs::read(d.join("checkpoint.bin")).unwrap());
-    bytes[8] = 7;
+    // A version this program does not read (the one before its own).
+    let old = twin::experiment::checkpoint::VERSION - 1;
+    bytes[8..12].copy_from_slice(&old.to_le_bytes());
     std::fs::write(d.join("checkpoint.bin"), &bytes).unwrap();
     let e = twin(&["run", "--resume", d.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&e.stderr);
-    let want =
-        format!("checkpoint format version 7; this program reads version {}", twin::experiment::checkpoint::VERSION);
+    let want = format!(
+        "checkpoint format version {old}; this program reads version {}",
+        twin::experiment::checkpoint::VERSION
+    );
     assert!(err.contains(&want), "{err}");
 }

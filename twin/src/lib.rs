@@ -23,6 +23,7 @@ pub mod kernel;
 pub mod keys;
 pub mod lru;
 pub mod map;
+pub(crate) mod plain;
 pub mod replay;
 pub mod robot;
 pub mod series;

@@ -33,8 +33,8 @@ pub const JOURNAL_PART: &str = "run.journal.part";
 const RECORDS_MAGIC: &[u8; 8] = b"TWINRECS";
 const MAGIC: &[u8; 8] = b"TWINCKPT";
 /// The checkpoint format this program writes and reads (5: at any slot start, not only at
-/// midnight).
-pub const VERSION: u32 = 6;
+/// midnight; 7: the state's plain arrays as bytes, `crate::plain`).
+pub const VERSION: u32 = 7;
 /// The program that wrote a checkpoint: a checkpoint resumes only in the same program.
 pub const PROGRAM: &str = concat!("twin ", env!("CARGO_PKG_VERSION"));
 
@@ -979,7 +979,7 @@ mod tests {
         let good = std::fs::read(&p).unwrap();
         for (k, (at, value, want)) in [
             (30, 0x55, "the checksum does not match"),
-            (8, 9, "checkpoint format version 9; this program reads version 6"),
+            (8, 9, "checkpoint format version 9; this program reads version 7"),
             (0, b'X', "no TWINCKPT magic"),
         ]
         .into_iter()

@@ -78,8 +78,10 @@ pub fn visible_truth(truth: &[bool], geom: &GridGeometry, out: &mut Vec<u8>) {
 pub struct TruthCache {
     key: Option<Vec<u64>>,
     /// Occupied per cell (the whole volume of every box).
+    #[serde(with = "crate::plain")]
     pub truth: Vec<bool>,
     /// [`visible_truth`] of `truth`.
+    #[serde(with = "crate::plain")]
     pub visible: Vec<u8>,
     /// How many times the scene was voxelized.
     pub made: u64,
@@ -434,8 +436,10 @@ impl TourSnapshot {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Bookkeeping {
     /// Per cell: 0 never seen, 1 free, 2 occupied (in truth, when last observed).
+    #[serde(with = "crate::plain")]
     pub truth_at_obs: Vec<u8>,
     /// Per cell, the slot it was first observed in (`u32::MAX`: never).
+    #[serde(with = "crate::plain")]
     first_seen: Vec<u32>,
     /// The cells first observed before a slot as bits, kept up to date as cells are first
     /// observed (made again from `first_seen` when missing, as after a restore).

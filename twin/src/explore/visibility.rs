@@ -52,7 +52,9 @@ impl GainKind {
 /// few cells to bring up to date.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Visibility {
+    #[serde(with = "crate::plain")]
     in_view: Vec<u16>,
+    #[serde(with = "crate::plain")]
     resolved: Vec<u16>,
     sweeps: u32,
     /// The sweep that last counted each cell (so a cell counts once a sweep; within a sweep only,

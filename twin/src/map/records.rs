@@ -41,12 +41,14 @@ fn grow<T>(v: &mut Vec<T>, stride: usize) {
 mod keep_capacity {
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-    pub fn serialize<T: Serialize, S: Serializer>(v: &Vec<T>, s: S) -> Result<S::Ok, S::Error> {
-        (v.capacity() as u64, v).serialize(s)
+    use crate::plain::{Of, Plain};
+
+    pub fn serialize<T: Plain, S: Serializer>(v: &Vec<T>, s: S) -> Result<S::Ok, S::Error> {
+        (v.capacity() as u64, Of(v.as_slice())).serialize(s)
     }
 
-    pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(d: D) -> Result<Vec<T>, D::Error> {
-        let (cap, v): (u64, Vec<T>) = Deserialize::deserialize(d)?;
+    pub fn deserialize<'de, T: Plain, D: Deserializer<'de>>(d: D) -> Result<Vec<T>, D::Error> {
+        let (cap, Of(v)): (u64, Of<Vec<T>>) = Deserialize::deserialize(d)?;
         let cap = usize::try_from(cap).map_err(serde::de::Error::custom)?;
         if cap < v.len() || cap > v.len().saturating_mul(2).max(1 << 20) {
             return Err(serde::de::Error::custom(format!("a pool of {} records with a capacity of {cap}", v.len())));
@@ -141,6 +143,16 @@ struct Next {
     /// The sweep (`Records::sweep`) in which `to` was made; 0 never.
     sweep: u32,
     to: u32,
+}
+
+impl crate::plain::Plain for Next {
+    const BYTES: usize = 8;
+    fn put(self, out: &mut [u8]) {
+        crate::plain::Plain::put([self.sweep, self.to], out);
+    }
+    fn get(b: &[u8]) -> Option<Self> {
+        <[u32; 2] as crate::plain::Plain>::get(b).map(|[sweep, to]| Next { sweep, to })
+    }
 }
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]

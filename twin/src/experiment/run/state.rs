@@ -1,8 +1,9 @@
 //! A robot's whole state at a moment, for a run's checkpoint: everything `Run` (its robot, its
 //! referee, its kernel) carries from one step to the next (its map with its layout, its
 //! reachability map, its random streams, its event queue, its records so far, the cache of the
-//! truth), as compact exact bytes (postcard: floats as their bits). What a run can rebuild from its config (the ray tree, the sensor's
-//! directions, the Table I locations) is rebuilt, not kept.
+//! truth), as compact exact bytes (postcard: floats as their bits; the arrays over the grid as
+//! their little-endian bytes, `crate::plain`). What a run can rebuild from its config (the ray
+//! tree, the sensor's directions, the Table I locations) is rebuilt, not kept.
 
 use super::{Run, Step};
 use crate::experiment::metrics::{Bookkeeping, TourSnapshot, TruthCache};
@@ -25,6 +26,7 @@ struct Out<'a> {
     truth: &'a TruthCache,
     book: &'a Bookkeeping,
     slot: u32,
+    #[serde(with = "crate::plain")]
     states: &'a [CellState],
     map: &'a Map4D,
     /// As JSON: the event vocabulary is internally tagged, which postcard does not read.
@@ -33,10 +35,12 @@ struct Out<'a> {
     battery: &'a Battery,
     pos: [f64; 2],
     reach: &'a ReachabilityMap,
+    #[serde(with = "crate::plain")]
     pred: &'a [f32],
     info: &'a InfoMap,
     sensor_rng: &'a Stream,
     pending_sweep: &'a Option<(Sweep, Vec<u16>)>,
+    #[serde(with = "crate::plain")]
     world_states: &'a [u8],
     door_open: Option<bool>,
     summary: &'a Summary,
@@ -57,6 +61,7 @@ struct In {
     truth: TruthCache,
     book: Bookkeeping,
     slot: u32,
+    #[serde(with = "crate::plain")]
     states: Vec<CellState>,
     map: Map4D,
     events: String,
@@ -64,10 +69,12 @@ struct In {
     battery: Battery,
     pos: [f64; 2],
     reach: ReachabilityMap,
+    #[serde(with = "crate::plain")]
     pred: Vec<f32>,
     info: InfoMap,
     sensor_rng: Stream,
     pending_sweep: Option<(Sweep, Vec<u16>)>,
+    #[serde(with = "crate::plain")]
     world_states: Vec<u8>,
     door_open: Option<bool>,
     summary: Summary,

@@ -19,6 +19,7 @@ pub(super) const STOP: u32 = 1 << 31;
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct InfoMap {
     /// Per cell of the padded grid (x fastest): the stop bit and the information in fixed point.
+    #[serde(with = "crate::plain")]
     pub(crate) cells: Vec<u32>,
     /// The margin in x and y, and the padded grid's size in x and y.
     pub(super) pad: [usize; 2],

@@ -51,6 +51,16 @@ pub enum CellState {
     Occupied = 2,
 }
 
+impl crate::plain::Plain for CellState {
+    const BYTES: usize = 1;
+    fn put(self, out: &mut [u8]) {
+        out[0] = self as u8;
+    }
+    fn get(b: &[u8]) -> Option<Self> {
+        CellState::from_u8(*b.first()?)
+    }
+}
+
 impl CellState {
     pub fn from_u8(v: u8) -> Option<Self> {
         match v {
@@ -67,7 +77,9 @@ impl CellState {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct Block {
     /// Index of the cell's learning record in the pool, `NONE` if never observed.
+    #[serde(with = "crate::plain")]
     slot: Box<[u32]>,
+    #[serde(with = "crate::plain")]
     state: Box<[u8]>,
     /// `None` while every cell of the block is uniform (or unknown): then a cell predicts its
     /// last state, which is what its record would say (α0 = 0 or 1, no components).
@@ -81,10 +93,14 @@ struct Block {
 /// The prediction records of a block's cells: α0 and the `order` chosen components.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct Pred {
+    #[serde(with = "crate::plain")]
     alpha0: Box<[f32]>,
     /// Component `i` of cell `l` at `i * BLOCK_CELLS + l`.
+    #[serde(with = "crate::plain")]
     comp: Box<[u16]>,
+    #[serde(with = "crate::plain")]
     re: Box<[f32]>,
+    #[serde(with = "crate::plain")]
     im: Box<[f32]>,
 }
 
@@ -168,6 +184,7 @@ pub struct Map4D {
     periods: Vec<Period>,
     order: usize,
     /// Block table: index into `blocks`, or `NONE`.
+    #[serde(with = "crate::plain")]
     block_of: Vec<u32>,
     /// Allocated blocks, with their index in the block table.
     blocks: Vec<(u32, Block)>,
