@@ -12,7 +12,7 @@ mod state;
 mod telemetry;
 
 pub use referee::{Observer, Referee, Tally, Watch};
-pub use robot::{Robot, Senses};
+pub use robot::{Robot, Sensed, Senses};
 pub use state::StateError;
 
 use super::records::{Record, StrategyResult, Summary};
@@ -20,7 +20,6 @@ use super::RunError;
 use super::{Config, Strategy};
 use crate::explore::Next;
 use crate::kernel::{streams, EventQueue, Seeds, SimTime, Stream};
-use crate::map::Sweep;
 use crate::robot::nav::{NavMap, Path};
 use crate::robot::RobotConfig;
 use crate::world::activity::Activity;
@@ -112,7 +111,7 @@ pub struct Run<'a> {
     /// The slot in progress.
     slot: u32,
     /// The sweep taken, until it is folded in.
-    pending_sweep: Option<(Sweep, Vec<u16>)>,
+    pending_sweep: Option<Sensed>,
     /// The next slot start (inside the run) not yet passed, where `on_slot` and `stop` look.
     next_slot: u32,
     /// The size of the last state saved: the room the next one is serialized into.
@@ -390,19 +389,20 @@ impl<'a> Run<'a> {
             Step::Arrived(g) => {
                 self.robot.arrive(g);
                 self.emit(Event::NavigationEnded { time: t, goal: g, success: true });
-                let (sweep, ranges) = self.robot.sweep(t, &self.office);
-                let hits = sweep.rays.iter().filter(|r| r.hit).count();
-                let (position, rays) = (self.robot.pos, sweep.rays.len());
+                let sweep = self.robot.sweep(t, &self.office);
+                let (rays, hits) =
+                    crate::world::ray_counts(&sweep.ranges, self.robot.config.sensor.fov.carve_no_return);
+                let position = self.robot.pos;
                 self.emit(Event::SweepTaken { time: t, goal: g, position, rays, hits });
-                self.pending_sweep = Some((sweep, ranges));
+                self.pending_sweep = Some(sweep);
                 let s = self.robot.config.sweep_s;
                 self.queue.schedule(t + Self::secs(s), Step::SweepDone(g));
             }
             Step::SweepDone(g) => {
                 let s = self.robot.config.sweep_s;
                 self.robot.work(s);
-                if let Some((sweep, ranges)) = self.pending_sweep.take() {
-                    self.fold(t, &sweep, ranges)?;
+                if let Some(sweep) = self.pending_sweep.take() {
+                    self.fold(t, sweep)?;
                 }
                 self.robot.done(g);
                 self.go_on(t);
@@ -490,10 +490,9 @@ impl<'a> Run<'a> {
     /// robot's belief for the sweep's time, the map it plans on, cell by cell as the sweep
     /// observes them), watched by the referee; then logged, and what it did to the map (a replay
     /// checks the digest there).
-    fn fold(&mut self, t: SimTime, sweep: &Sweep, ranges: Vec<u16>) -> Result<(), RunError> {
+    fn fold(&mut self, t: SimTime, sweep: Sensed) -> Result<(), RunError> {
         let mut observer = self.referee.sweep_begins(sweep.time, self.slot);
-        let stats =
-            self.robot.integrate(sweep, &ranges, |i, occupied, belief| observer.observed(i, occupied, belief))?;
+        let stats = self.robot.integrate(&sweep, |i, occupied, belief| observer.observed(i, occupied, belief))?;
         let tally = observer.tally();
         self.referee.sweep_ends(sweep.time, tally);
         if self.tel.enabled() {
@@ -507,7 +506,7 @@ impl<'a> Run<'a> {
                 tilt_min_deg: fov.tilt_min_deg,
                 tilt_max_deg: fov.tilt_max_deg,
                 range: fov.range,
-                ranges,
+                ranges: sweep.ranges,
             };
             self.tel.send(Emitted::Sweep { at: t, data });
         }

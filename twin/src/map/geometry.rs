@@ -115,4 +115,17 @@ pub struct Sweep {
     pub rays: Vec<Ray>,
 }
 
+/// A sensor's fixed grid of directions, a sweep along which is one code per direction (a range,
+/// say): `Map4D::integrate_coded` remembers a sweep's codes and, from an origin swept from
+/// before, makes the rays of the directions whose code changed only.
+pub trait DirectionGrid {
+    /// A name for the grid, its directions and how codes become rays: two grids with one name
+    /// give the same ray (the same bits) for the same origin, direction and code.
+    fn name(&self) -> u64;
+    /// Whether `code` gives a ray at all (a dropped return gives none).
+    fn kept(&self, code: u16) -> bool;
+    /// The ray along direction `k` from `origin` with `code` (kept).
+    fn ray(&self, origin: [f64; 3], k: usize, code: u16) -> Ray;
+}
+
 pub use events::IntegrateStats;

@@ -16,11 +16,11 @@ pub mod gain;
 pub mod geometry;
 pub mod grid;
 pub mod raycast;
-mod records;
+pub(crate) mod records;
 pub mod store;
 
 pub use gain::{FieldOfView, InfoMap, RayTree};
-pub use geometry::{GridGeometry, IntegrateStats, Ray, Sweep};
+pub use geometry::{DirectionGrid, GridGeometry, IntegrateStats, Ray, Sweep};
 pub use grid::{CellAt, CellReport, CellState, Components, Map4D};
 
 use crate::kernel::SimTime;

@@ -613,11 +613,67 @@ pub const RANGE_MAX: u16 = u16::MAX;
 pub fn rays_from_ranges(origin: [f64; 3], dirs: &[[f64; 3]], ranges: &[u16], range: f64, carve: bool) -> Vec<Ray> {
     // Room for every ray at once (a filtered iterator would grow the vector step by step).
     let mut rays = Vec::with_capacity(ranges.len().min(dirs.len()));
-    rays.extend(dirs.iter().zip(ranges).filter(|(_, &r)| kept(r, carve)).map(|(d, &r)| {
-        let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
-        Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
-    }));
+    rays.extend(dirs.iter().zip(ranges).filter(|(_, &r)| kept(r, carve)).map(|(d, &r)| ray_of(origin, d, r, range)));
     rays
+}
+
+/// The ray along `d` from `origin` with range `r` (kept), `range` the maximum range.
+#[inline(always)]
+fn ray_of(origin: [f64; 3], d: &[f64; 3], r: u16, range: f64) -> Ray {
+    let (dist, hit) = if r == RANGE_MAX { (range, false) } else { (r as f64 / 1000.0, true) };
+    Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
+}
+
+/// A sensor's directions as a [`DirectionGrid`] whose codes are its ranges: the rays
+/// [`rays_from_ranges`] gives, one direction at a time (`Map4D::integrate_coded`).
+#[derive(Clone, Copy, Debug)]
+pub struct RangeGrid<'a> {
+    dirs: &'a [[f64; 3]],
+    range: f64,
+    carve: bool,
+    name: u64,
+}
+
+impl<'a> RangeGrid<'a> {
+    /// The grid of `dirs` with maximum range `range`, no-returns carved if `carve`, and its
+    /// `name` ([`RangeGrid::name_of`] of the same, made once: it reads every direction).
+    pub fn new(dirs: &'a [[f64; 3]], range: f64, carve: bool, name: u64) -> Self {
+        RangeGrid { dirs, range, carve, name }
+    }
+
+    /// A name for the grid: a hash of every direction's bits, the range's and the carving.
+    pub fn name_of(dirs: &[[f64; 3]], range: f64, carve: bool) -> u64 {
+        use crate::map::records::mix64;
+        let mut h = mix64(range.to_bits() ^ u64::from(carve) ^ (dirs.len() as u64) << 1);
+        for d in dirs {
+            for v in d {
+                h = mix64(h ^ v.to_bits());
+            }
+        }
+        h
+    }
+}
+
+impl crate::map::DirectionGrid for RangeGrid<'_> {
+    fn name(&self) -> u64 {
+        self.name
+    }
+
+    fn kept(&self, code: u16) -> bool {
+        kept(code, self.carve)
+    }
+
+    fn ray(&self, origin: [f64; 3], k: usize, code: u16) -> Ray {
+        ray_of(origin, &self.dirs[k], code, self.range)
+    }
+}
+
+/// Of a sweep's `ranges`: the rays they give (`rays_from_ranges`), and of those the ones that
+/// hit a surface.
+pub fn ray_counts(ranges: &[u16], carve: bool) -> (usize, usize) {
+    let rays = ranges.iter().filter(|&&r| kept(r, carve)).count();
+    let hits = ranges.iter().filter(|&&r| r != RANGE_DROPPED && r != RANGE_MAX).count();
+    (rays, hits)
 }
 
 /// Whether a range gives a ray (`rays_from_ranges`): not dropped, and not a no-return unless

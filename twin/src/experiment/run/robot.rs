@@ -12,9 +12,10 @@ use crate::explore::{
 };
 use crate::kernel::{SimTime, Stream};
 use crate::map::grid::{Belief, Forecast};
-use crate::map::{InfoMap, IntegrateStats, Map4D, MapError, RayTree, Sweep};
+use crate::map::{InfoMap, IntegrateStats, Map4D, MapError, RayTree};
 use crate::robot::nav::{NavMap, Path};
 use crate::robot::{Battery, RobotConfig};
+use crate::world::RangeGrid;
 
 /// All the robot learns of the office: what its depth sensor measures and what its navigation
 /// sees of the obstacles when it sets off. The kernel's office implements it; the robot is given
@@ -38,8 +39,20 @@ pub trait Senses {
 pub(super) struct Eye {
     pub(super) noise: Stream,
     pub(super) dirs: Vec<[f64; 3]>,
+    /// The name of the grid of `dirs` (`world::RangeGrid::name_of`), made once.
+    grid: u64,
     /// The direction grid (pan, tilt steps).
     pub(super) steps: (usize, usize),
+}
+
+/// A depth sweep as the sensor gave it: its time, its origin, and one range per direction of
+/// the robot's grid (`world::DepthSensor::ranges`; the rays `world::rays_from_ranges` makes).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sensed {
+    pub time: SimTime,
+    pub origin: [f64; 3],
+    #[serde(with = "crate::plain")]
+    pub ranges: Vec<u16>,
 }
 
 /// One robot: its knowledge (map, belief, reachability, per-cell visibility) and its means
@@ -96,6 +109,7 @@ impl Robot {
         map.set_threads(cfg.robot.threads());
         let r = &cfg.robot;
         let (pan, tilt) = r.sensor.fov.steps_for(r.sensor.rays);
+        let (fov, dirs) = (&r.sensor.fov, r.sensor.fov.directions(pan, tilt));
         let (plan, min, max) = building;
         let reach = ReachabilityMap::new(min, max, 0.5, plan);
         let tree = RayTree::new(map.geometry(), &r.sensor.fov)?;
@@ -120,7 +134,12 @@ impl Robot {
             info: std::sync::Arc::default(),
             last_gains: LastGains::default(),
             vis: Visibility::new(n),
-            eye: Eye { noise, dirs: r.sensor.fov.directions(pan, tilt), steps: (pan, tilt) },
+            eye: Eye {
+                noise,
+                grid: RangeGrid::name_of(&dirs, fov.range, fov.carve_no_return),
+                dirs,
+                steps: (pan, tilt),
+            },
         })
     }
 
@@ -261,12 +280,9 @@ impl Robot {
     }
 
     /// A sweep at its position at `t`: the rays it folds in, and the ranges measured.
-    pub(crate) fn sweep(&mut self, t: SimTime, senses: &impl Senses) -> (Sweep, Vec<u16>) {
+    pub(crate) fn sweep(&mut self, t: SimTime, senses: &impl Senses) -> Sensed {
         let ranges = senses.depth(t, &self.config, self.pos, &self.eye.dirs, &mut self.eye.noise);
-        let fov = &self.config.sensor.fov;
-        let origin = self.config.sensor.origin(self.pos);
-        let rays = crate::world::rays_from_ranges(origin, &self.eye.dirs, &ranges, fov.range, fov.carve_no_return);
-        (Sweep { time: t, origin, rays }, ranges)
+        Sensed { time: t, origin: self.config.sensor.origin(self.pos), ranges }
     }
 
     /// The sweep folded into its map; `watch(cell, occupied, belief)` is told of every cell it
@@ -276,8 +292,7 @@ impl Robot {
     /// nothing reads them, and they are not kept.
     pub(crate) fn integrate(
         &mut self,
-        sweep: &Sweep,
-        ranges: &[u16],
+        sweep: &Sensed,
         mut watch: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
         let counting = self.planner.gain == GainKind::Observable;
@@ -289,13 +304,15 @@ impl Robot {
             Strategy::St => Belief::Predicted,
             Strategy::So => Belief::Observed,
         };
-        let keys = crate::world::ray_keys(ranges, self.config.sensor.fov.carve_no_return);
-        let stats = self.map.integrate_keyed(sweep, &keys, belief, |i, occupied, p| {
-            watch(i, occupied, p);
-            if counting {
-                vis.resolved(i);
-            }
-        })?;
+        let fov = &self.config.sensor.fov;
+        let grid = RangeGrid::new(&self.eye.dirs, fov.range, fov.carve_no_return, self.eye.grid);
+        let stats =
+            self.map.integrate_coded((sweep.time, sweep.origin), &sweep.ranges, &grid, belief, |i, occupied, p| {
+                watch(i, occupied, p);
+                if counting {
+                    vis.resolved(i);
+                }
+            })?;
         if counting && !self.info.is_empty() && self.tree.check(&self.info).is_ok() {
             let vis = &mut self.vis;
             self.tree.visit(&self.info, sweep.origin, |i| vis.in_view(i));

@@ -5,13 +5,13 @@
 //! their little-endian bytes, `crate::plain`). What a run can rebuild from its config (the ray
 //! tree, the sensor's directions, the Table I locations) is rebuilt, not kept.
 
-use super::{Run, Step};
+use super::{Run, Sensed, Step};
 use crate::experiment::metrics::{Bookkeeping, TourSnapshot, TruthCache};
 use crate::experiment::records::{Record, Summary, TourRecord};
 use crate::explore::{Executioner, ReachabilityMap, Scheduler, Visibility};
 use crate::kernel::{EventQueue, SimTime, Stream};
 use crate::map::grid::Forecast;
-use crate::map::{CellState, InfoMap, Map4D, Sweep};
+use crate::map::{CellState, InfoMap, Map4D};
 use crate::robot::Battery;
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +39,7 @@ struct Out<'a> {
     pred: &'a [f32],
     info: &'a InfoMap,
     sensor_rng: &'a Stream,
-    pending_sweep: &'a Option<(Sweep, Vec<u16>)>,
+    pending_sweep: &'a Option<Sensed>,
     #[serde(with = "crate::plain")]
     world_states: &'a [u8],
     door_open: Option<bool>,
@@ -73,7 +73,7 @@ struct In {
     pred: Vec<f32>,
     info: InfoMap,
     sensor_rng: Stream,
-    pending_sweep: Option<(Sweep, Vec<u16>)>,
+    pending_sweep: Option<Sensed>,
     #[serde(with = "crate::plain")]
     world_states: Vec<u8>,
     door_open: Option<bool>,

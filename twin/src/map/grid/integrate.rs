@@ -5,7 +5,8 @@
 
 use super::{cell_term, refresh_record};
 use super::{Block, CellScratch, CellState, Map4D, Records, NONE};
-use crate::map::geometry::{GridGeometry, IntegrateStats, Ray, Sweep, BLOCK_CELLS};
+use crate::kernel::SimTime;
+use crate::map::geometry::{DirectionGrid, GridGeometry, IntegrateStats, Ray, Sweep, BLOCK_CELLS};
 use crate::map::raycast::{self, Clip};
 use crate::map::MapError;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -29,7 +30,7 @@ impl Map4D {
         sweep: &Sweep,
         mut seen: impl FnMut(usize, bool),
     ) -> Result<IntegrateStats, MapError> {
-        self.integrate_inner(sweep, None, None, |i, occupied, _| seen(i, occupied))
+        self.integrate_inner(sweep, None, None, |i, occupied, _| seen(i, occupied), true)
     }
 
     /// Like `integrate_with`, with `keys[i]` the direction ray `i` was cast along (see
@@ -41,7 +42,7 @@ impl Map4D {
         mut seen: impl FnMut(usize, bool),
     ) -> Result<IntegrateStats, MapError> {
         Self::check_keys(sweep, keys)?;
-        self.integrate_inner(sweep, Some(keys), None, |i, occupied, _| seen(i, occupied))
+        self.integrate_inner(sweep, Some(keys), None, |i, occupied, _| seen(i, occupied), true)
     }
 
     /// `keys` must give one key per ray.
@@ -64,7 +65,7 @@ impl Map4D {
         belief: Belief,
         seen: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
-        self.integrate_inner(sweep, None, Some(belief), seen)
+        self.integrate_inner(sweep, None, Some(belief), seen, true)
     }
 
     /// Like `integrate_believing`, with `keys[i]` the direction ray `i` was cast along
@@ -79,19 +80,70 @@ impl Map4D {
         seen: impl FnMut(usize, bool, f32),
     ) -> Result<IntegrateStats, MapError> {
         Self::check_keys(sweep, keys)?;
-        self.integrate_inner(sweep, Some(keys), Some(belief), seen)
+        self.integrate_inner(sweep, Some(keys), Some(belief), seen, true)
     }
 
-    #[expect(
-        clippy::too_many_lines,
-        reason = "the hot path: marking on threads, then the cells' updates in linear order, kept in one function for its borrows"
-    )]
+    /// Like `integrate_keyed`, for the sweep at `time` from `origin` given by `codes[k]` along
+    /// direction `k` of `grid`: its rays are those of the kept codes, keyed by their direction.
+    /// From an origin swept from before along the same grid, only the rays of the directions whose
+    /// code changed are made (`memo`). The same bits as `integrate_keyed` of those rays.
+    pub fn integrate_coded<G: DirectionGrid>(
+        &mut self,
+        (time, origin): (SimTime, [f64; 3]),
+        codes: &[u16],
+        grid: &G,
+        belief: Belief,
+        mut seen: impl FnMut(usize, bool, f32),
+    ) -> Result<IntegrateStats, MapError> {
+        if origin.iter().any(|v| !v.is_finite()) {
+            return Err(MapError::BadSweep { time, reason: format!("sensor origin {origin:?} is not finite") });
+        }
+        let all = || {
+            let (mut rays, mut keys) = (Vec::with_capacity(codes.len()), Vec::with_capacity(codes.len()));
+            for (k, &c) in (0u32..).zip(codes) {
+                if grid.kept(c) {
+                    rays.push(grid.ray(origin, k as usize, c));
+                    keys.push(k);
+                }
+            }
+            (rays, keys)
+        };
+        let geom = self.geom;
+        let mut memos = std::mem::take(&mut self.memos);
+        let answer = memos.update_coded(&geom, (origin, codes, grid), || {
+            let rays = all().0;
+            let bounds = sweep_box(&geom, origin, &rays);
+            (rays, bounds)
+        });
+        if let Some(memo) = answer {
+            let mut st = IntegrateStats { rays: memo.rays(), ..Default::default() };
+            memo.add_counts(&mut st);
+            let (cross, ends) = (&memo.cross, &memo.ends);
+            self.fold_marked(
+                time,
+                Some(belief),
+                (memo.lo, memo.w),
+                |i| u8::from(cross[i] > 0) + u8::from(ends[i] > 0),
+                &mut seen,
+                &mut st,
+            );
+            self.memos = memos;
+            return Ok(st);
+        }
+        self.memos = memos;
+        let (rays, keys) = all();
+        self.integrate_inner(&Sweep { time, origin, rays }, Some(&keys), Some(belief), seen, false)
+    }
+
+    /// The sweep's cells observed and folded in: from its origin's memo (`remember`, and the
+    /// memo can answer), or by walking every ray on the map's threads.
     fn integrate_inner(
         &mut self,
         sweep: &Sweep,
         keys: Option<&[u32]>,
         belief: Option<Belief>,
         mut seen: impl FnMut(usize, bool, f32),
+        remember: bool,
     ) -> Result<IntegrateStats, MapError> {
         // Rays per chunk a thread takes (below).
         const CHUNK: usize = 1024;
@@ -103,42 +155,15 @@ impl Map4D {
         }
         let mut st = IntegrateStats { rays: sweep.rays.len() as u64, ..Default::default() };
         let geom = self.geom;
-        // The box of cells this sweep can touch: a segment's cells lie in the box of its two
-        // end points (clamped to the grid).
-        // The walks compute cells as (p − origin) · (1 / resolution), and their last cell from
-        // a + 1·(b − a): rounding can put a walk's cell one step beyond the box of the end
-        // points' cells, so the box has a margin of one cell (within the grid).
-        let inv = 1.0 / geom.resolution;
-        let clamp_cell = |p: [f64; 3], margin: f64| -> [u32; 3] {
-            [0, 1, 2].map(|i| {
-                let v = ((p[i] - geom.origin[i]) * inv).floor() + margin;
-                v.clamp(0.0, geom.dims[i] as f64 - 1.0) as u32
-            })
-        };
-        // (The cell of a point is monotone in each coordinate: the cells of the least and the
-        // greatest coordinates bound them all.)
-        // In f32, the rays' own type (widening to f64 is exact and keeps the order); a
-        // non-finite end point leaves the bounds as they are.
-        let (mut emin, mut emax) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-        for ray in &sweep.rays {
-            let e = ray.end;
-            let finite = e[0].is_finite() & e[1].is_finite() & e[2].is_finite();
-            for a in 0..3 {
-                let (lo, hi) = if finite { (e[a], e[a]) } else { (f32::INFINITY, f32::NEG_INFINITY) };
-                emin[a] = emin[a].min(lo);
-                emax[a] = emax[a].max(hi);
-            }
-        }
-        let pmin = [0, 1, 2].map(|a| sweep.origin[a].min(emin[a] as f64));
-        let pmax = [0, 1, 2].map(|a| sweep.origin[a].max(emax[a] as f64));
-        let (lo, hi) = (clamp_cell(pmin, -1.0), clamp_cell(pmax, 1.0));
+        let (lo, hi) = sweep_box(&geom, sweep.origin, &sweep.rays);
         // A sweep from an origin swept from before: only its changed rays are walked (`memo`).
+        // (Not when the caller asked a memo already: `integrate_coded`.)
         let mut memos = std::mem::take(&mut self.memos);
-        if let Some(memo) = memos.update(&geom, (sweep, keys), (lo, hi)) {
+        if let Some(memo) = remember.then(|| memos.update(&geom, (sweep, keys), (lo, hi))).flatten() {
             memo.add_counts(&mut st);
             let (cross, ends) = (&memo.cross, &memo.ends);
             self.fold_marked(
-                sweep,
+                sweep.time,
                 belief,
                 (memo.lo, memo.w),
                 |i| u8::from(cross[i] > 0) + u8::from(ends[i] > 0),
@@ -215,7 +240,7 @@ impl Map4D {
             }
         }
 
-        self.fold_marked(sweep, belief, (lo, w), |i| marks[i].load(Ordering::Relaxed), &mut seen, &mut st);
+        self.fold_marked(sweep.time, belief, (lo, w), |i| marks[i].load(Ordering::Relaxed), &mut seen, &mut st);
         self.marks.0 = marks;
         self.hits = hits;
         Ok(st)
@@ -225,7 +250,7 @@ impl Map4D {
     /// of the box's `i`-th cell is 0 unseen, 1 seen free, 2 seen occupied.
     fn fold_marked(
         &mut self,
-        sweep: &Sweep,
+        time: SimTime,
         belief: Option<Belief>,
         (lo, w): ([u32; 3], [usize; 3]),
         mark: impl Fn(usize) -> u8,
@@ -237,12 +262,12 @@ impl Map4D {
         let k = self.periods.len();
         let mut e = vec![0.0f32; 2 * k];
         for (i, p) in self.periods.iter().enumerate() {
-            let u = p.unit(sweep.time);
+            let u = p.unit(time);
             e[i] = u[0] as f32;
             e[k + i] = u[1] as f32;
         }
         // The belief's cos and sin at the sweep's time, as `predict` makes them.
-        let cs = (belief == Some(Belief::Predicted)).then(|| self.cos_sin(sweep.time));
+        let cs = (belief == Some(Belief::Predicted)).then(|| self.cos_sin(time));
         // Now and then, the records put back in the order the cells are walked (the histories
         // made since were numbered as they came).
         if self.records.sweep().is_multiple_of(RENUMBER_EVERY) {
@@ -326,6 +351,40 @@ pub enum Belief {
     Predicted,
     /// The last observed map (SO).
     Observed,
+}
+
+/// The cell of point `p` moved by `margin` cells along each axis, clamped to the grid.
+pub(super) fn cell_box(geom: &GridGeometry, p: [f64; 3], margin: f64) -> [u32; 3] {
+    let inv = 1.0 / geom.resolution;
+    [0, 1, 2].map(|i| {
+        let v = ((p[i] - geom.origin[i]) * inv).floor() + margin;
+        v.clamp(0.0, geom.dims[i] as f64 - 1.0) as u32
+    })
+}
+
+/// The box of cells a sweep from `origin` with `rays` can touch: a segment's cells lie in the
+/// box of its two end points (clamped to the grid). The walks compute cells as
+/// (p − origin) · (1 / resolution), and their last cell from a + 1·(b − a): rounding can put a
+/// walk's cell one step beyond the box of the end points' cells, so the box has a margin of one
+/// cell (within the grid).
+fn sweep_box(geom: &GridGeometry, origin: [f64; 3], rays: &[Ray]) -> ([u32; 3], [u32; 3]) {
+    // (The cell of a point is monotone in each coordinate: the cells of the least and the
+    // greatest coordinates bound them all.)
+    // In f32, the rays' own type (widening to f64 is exact and keeps the order); a
+    // non-finite end point leaves the bounds as they are.
+    let (mut emin, mut emax) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for ray in rays {
+        let e = ray.end;
+        let finite = e[0].is_finite() & e[1].is_finite() & e[2].is_finite();
+        for a in 0..3 {
+            let (lo, hi) = if finite { (e[a], e[a]) } else { (f32::INFINITY, f32::NEG_INFINITY) };
+            emin[a] = emin[a].min(lo);
+            emax[a] = emax[a].max(hi);
+        }
+    }
+    let pmin = [0, 1, 2].map(|a| origin[a].min(emin[a] as f64));
+    let pmax = [0, 1, 2].map(|a| origin[a].max(emax[a] as f64));
+    (cell_box(geom, pmin, -1.0), cell_box(geom, pmax, 1.0))
 }
 
 /// Per-sweep marks (scratch: a clone of the map starts without them).

@@ -6,8 +6,12 @@
 //! in): the cells it observes are those crossed at least once, occupied those a surface ray ends
 //! in, the same cells in the same states as walking every ray (`integrate`). Nothing here
 //! changes a result; a map without its memos (a clone, a map read back) gives the same bits.
+//! A sweep given by codes along a fixed grid of directions (`Map4D::integrate_coded`) is
+//! remembered by its codes instead: the rays of the directions whose code changed are made and
+//! walked, the others never made at all.
 
-use crate::map::geometry::{GridGeometry, IntegrateStats, Ray, Sweep};
+use super::integrate::cell_box;
+use crate::map::geometry::{DirectionGrid, GridGeometry, IntegrateStats, Ray, Sweep};
 use crate::map::raycast::{Clip, Walker};
 
 /// Origins remembered per map (a memo holds about 3 MB for a sweep of 100,000 rays).
@@ -23,6 +27,11 @@ pub(super) struct Memo {
     /// The remembered rays, and each one's key (its direction, or its place in the sweep).
     rays: Vec<Ray>,
     keys: Vec<u32>,
+    /// Or, for a sweep given by codes (then `rays` and `keys` are empty): its grid's name, its
+    /// code along each direction, and how many of them gave a ray.
+    grid: Option<u64>,
+    codes: Vec<u16>,
+    coded_rays: u64,
     /// Whether the counts below are those of `rays` (an origin seen once, or whose last sweep
     /// changed too much to be worth counting, has its rays only).
     counted: bool,
@@ -81,24 +90,19 @@ impl Memos {
         let key = bits(sweep.origin);
         self.tick += 1;
         let Some(i) = self.list.iter().position(|m| m.origin == key) else {
-            let memo = Memo {
-                origin: key,
-                rays: sweep.rays.clone(),
-                keys: Vec::new(),
-                counted: false,
-                lo: [0; 3],
-                w: [0; 3],
-                cross: Vec::new(),
-                ends: Vec::new(),
-                counts: [0; 3],
-                used: self.tick,
-            };
+            let memo = Memo { rays: sweep.rays.clone(), ..Memo::new(key, self.tick) };
             let i = crate::lru::put(&mut self.list, CAPACITY, memo, |m| m.used);
             self.list[i].set_keys(keys, sweep.rays.len());
             return None;
         };
         let m = &mut self.list[i];
         m.used = self.tick;
+        if m.grid.is_some() {
+            // Remembered by codes: remembered by rays from now on.
+            *m = Memo { rays: sweep.rays.clone(), ..Memo::new(key, self.tick) };
+            m.set_keys(keys, sweep.rays.len());
+            return None;
+        }
         let shared = m.shared(sweep, keys);
         // Taking out and putting in the rays not shared walks no more rays than the new sweep has.
         let worth = m.rays.len() + sweep.rays.len() - 2 * shared <= sweep.rays.len();
@@ -116,9 +120,106 @@ impl Memos {
         }
         Some(&self.list[i])
     }
+
+    /// [`Memos::update`] for a sweep from `origin` given by `codes` along `grid`'s directions:
+    /// brought up to date by making and walking the rays of the directions whose code changed
+    /// (the old code's ray taken out, the new one's put in), or counted afresh from `all()` (every
+    /// ray, and the box of cells they can touch). `None` when the origin is new, its memo was of
+    /// rays or of another grid, or most codes changed: the caller walks every ray.
+    pub(super) fn update_coded<G: DirectionGrid>(
+        &mut self,
+        geom: &GridGeometry,
+        (origin, codes, grid): ([f64; 3], &[u16], &G),
+        all: impl FnOnce() -> (Vec<Ray>, ([u32; 3], [u32; 3])),
+    ) -> Option<&Memo> {
+        let key = bits(origin);
+        self.tick += 1;
+        let name = grid.name();
+        let rays = codes.iter().filter(|&&c| grid.kept(c)).count() as u64;
+        let coded = |tick| Memo { grid: Some(name), codes: codes.to_vec(), coded_rays: rays, ..Memo::new(key, tick) };
+        let Some(i) = self.list.iter().position(|m| m.origin == key) else {
+            crate::lru::put(&mut self.list, CAPACITY, coded(self.tick), |m| m.used);
+            return None;
+        };
+        let m = &mut self.list[i];
+        if m.grid != Some(name) || m.codes.len() != codes.len() {
+            *m = coded(self.tick);
+            return None;
+        }
+        m.used = self.tick;
+        let changed: Vec<usize> = (0..codes.len()).filter(|&k| m.codes[k] != codes[k]).collect();
+        let walks: u64 =
+            changed.iter().map(|&k| u64::from(grid.kept(m.codes[k])) + u64::from(grid.kept(codes[k]))).sum();
+        // As for rays: taking out and putting in walks no more rays than the new sweep has.
+        let worth = walks <= rays;
+        let mut answered = false;
+        if worth && m.counted {
+            let new: Vec<Ray> =
+                changed.iter().filter(|&&k| grid.kept(codes[k])).map(|&k| grid.ray(origin, k, codes[k])).collect();
+            // The rays kept fit the box (they were counted in it); the new ones must too.
+            let fits = new.iter().all(|r| {
+                let end = r.end.map(f64::from);
+                let (lo, hi) = (cell_box(geom, end, -1.0), cell_box(geom, end, 1.0));
+                (0..3).all(|a| lo[a] >= m.lo[a] && hi[a] < m.lo[a] + m.w[a] as u32)
+            });
+            if fits {
+                let walker = Walker::new(geom, origin);
+                for &k in &changed {
+                    let old = m.codes[k];
+                    if grid.kept(old) {
+                        m.walk(&walker, &grid.ray(origin, k, old), false);
+                    }
+                }
+                for r in &new {
+                    m.walk(&walker, r, true);
+                }
+                self.answered += 1;
+                answered = true;
+            }
+        }
+        if worth && !answered {
+            let (all, bounds) = all();
+            m.count(geom, origin, &all, bounds);
+        }
+        m.codes.copy_from_slice(codes);
+        m.coded_rays = rays;
+        if !worth {
+            m.counted = false;
+            return None;
+        }
+        Some(&self.list[i])
+    }
 }
 
 impl Memo {
+    /// A memo of nothing yet for the origin of `key`.
+    fn new(key: [u64; 3], tick: u64) -> Self {
+        Memo {
+            origin: key,
+            rays: Vec::new(),
+            keys: Vec::new(),
+            grid: None,
+            codes: Vec::new(),
+            coded_rays: 0,
+            counted: false,
+            lo: [0; 3],
+            w: [0; 3],
+            cross: Vec::new(),
+            ends: Vec::new(),
+            counts: [0; 3],
+            used: tick,
+        }
+    }
+
+    /// Rays of the sweep remembered.
+    pub(super) fn rays(&self) -> u64 {
+        if self.grid.is_some() {
+            self.coded_rays
+        } else {
+            self.rays.len() as u64
+        }
+    }
+
     /// Counts `sweep`'s walks afresh, over the box `lo`..`hi` grown by a margin.
     fn recount(
         &mut self,
@@ -126,6 +227,13 @@ impl Memo {
         (sweep, keys): (&Sweep, Option<&[u32]>),
         (lo, hi): ([u32; 3], [u32; 3]),
     ) {
+        self.count(geom, sweep.origin, &sweep.rays, (lo, hi));
+        self.rays.clone_from(&sweep.rays);
+        self.set_keys(keys, sweep.rays.len());
+    }
+
+    /// Counts the walks of `rays` from `origin` afresh, over the box `lo`..`hi` grown by a margin.
+    fn count(&mut self, geom: &GridGeometry, origin: [f64; 3], rays: &[Ray], (lo, hi): ([u32; 3], [u32; 3])) {
         let lo = lo.map(|v| v.saturating_sub(MARGIN));
         let hi = [0, 1, 2].map(|a| (hi[a] + MARGIN).min(geom.dims[a] - 1));
         self.lo = lo;
@@ -136,13 +244,11 @@ impl Memo {
             v.resize(n, 0);
         }
         self.counts = [0; 3];
-        let walker = Walker::new(geom, sweep.origin);
-        for ray in &sweep.rays {
+        let walker = Walker::new(geom, origin);
+        for ray in rays {
             self.walk(&walker, ray, true);
         }
         self.counted = true;
-        self.rays.clone_from(&sweep.rays);
-        self.set_keys(keys, sweep.rays.len());
     }
 
     /// Rays of `sweep` the same (by key and bits) as the remembered ones.

@@ -490,3 +490,80 @@ fn renumbered_records_change_nothing_but_their_order() {
     // The free histories are the numbers after those in use, the lowest reused first.
     assert!(free.iter().rev().copied().eq(next_h..refs.len() as u32));
 }
+
+/// Sweeps given by ranges along a sensor's grid (`integrate_coded`) give the cells, states,
+/// beliefs, counts and map bytes of their rays walked in full, whatever changed between two
+/// sweeps from one origin: a few ranges, every range, returns dropped, rays reaching beyond the
+/// remembered box, another grid, a sweep given by rays in between.
+#[test]
+fn coded_sweeps_are_their_rays() {
+    use crate::world::{rays_from_ranges, RangeGrid, RANGE_DROPPED, RANGE_MAX};
+    // A grid much larger than the room, so that the boxes counted are not the whole grid.
+    let cfg = crate::map::MapConfig { size: [200, 150, 40], resolution: 0.2, ..Default::default() };
+    let fov = crate::map::FieldOfView::band_90();
+    let dirs = fov.directions(120, 40);
+    let names = [true, false].map(|carve| RangeGrid::name_of(&dirs, fov.range, carve));
+    assert_ne!(names[0], names[1]);
+    let (mut m, mut reference) = (cfg.build().unwrap(), cfg.build().unwrap());
+    let mut by_rays = 0;
+    for (k, sweep) in demo_sweeps(3, 120, 40).iter().enumerate() {
+        assert_eq!(sweep.rays.len(), dirs.len());
+        let mut ranges: Vec<u16> = sweep
+            .rays
+            .iter()
+            .map(|r| {
+                let d = libm::sqrt((0..3).map(|a| r.end[a] as f64 - sweep.origin[a]).map(|v| v * v).sum::<f64>());
+                if r.hit {
+                    (d * 1000.0).round() as u16
+                } else {
+                    RANGE_MAX
+                }
+            })
+            .collect();
+        for (j, r) in ranges.iter_mut().enumerate() {
+            match (j + 7 * k) % 97 {
+                0 => *r = RANGE_DROPPED,
+                // In the fourth round of the stops, rays beyond the box counted before.
+                1 if k / 6 == 3 => *r = 60_000,
+                2 => *r /= 2,
+                3 => *r = RANGE_MAX,
+                _ => {}
+            }
+            // Now and then every range changes (a noisy sensor).
+            if k % 9 == 8 && *r < 50_000 {
+                *r += 13;
+            }
+        }
+        // Once, another grid (no-returns not carved).
+        let carve = k != 27;
+        let grid = RangeGrid::new(&dirs, fov.range, carve, names[usize::from(!carve)]);
+        let belief = if k % 2 == 0 { Belief::Predicted } else { Belief::Observed };
+        let rays = rays_from_ranges(sweep.origin, &dirs, &ranges, fov.range, carve);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let sa = if k == 13 || k == 29 {
+            by_rays += 1;
+            let keys = crate::world::ray_keys(&ranges, carve);
+            m.integrate_keyed(&Sweep { rays: rays.clone(), ..sweep.clone() }, &keys, belief, |i, o, p| {
+                a.push((i, o, p.to_bits()));
+            })
+        } else {
+            m.integrate_coded((sweep.time, sweep.origin), &ranges, &grid, belief, |i, o, p| a.push((i, o, p.to_bits())))
+        }
+        .unwrap();
+        // A clone has no memos: every ray walked.
+        reference = reference.clone();
+        let sb = reference
+            .integrate_believing(&Sweep { rays, ..sweep.clone() }, belief, |i, o, p| b.push((i, o, p.to_bits())))
+            .unwrap();
+        assert_eq!(sa, sb, "sweep {k}");
+        assert!(a == b, "sweep {k}: the cells seen differ");
+    }
+    let (answered, counted) = m.memos.answered();
+    assert!(by_rays == 2 && answered >= 12 && counted >= 3, "{answered} sweeps brought up to date, {counted} counted");
+    assert_eq!(crate::map::store::to_bytes(&m), crate::map::store::to_bytes(&reference));
+    // A non-finite origin is refused.
+    let grid = RangeGrid::new(&dirs, fov.range, true, names[0]);
+    assert!(m
+        .integrate_coded((SimTime(0), [f64::NAN, 1.0, 1.0]), &[1000], &grid, Belief::Observed, |_, _, _| {})
+        .is_err());
+}
