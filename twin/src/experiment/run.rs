@@ -66,7 +66,7 @@ impl Senses for Office<'_> {
         t: SimTime,
         robot: &RobotConfig,
         position: [f64; 2],
-        dirs: &[[f64; 3]],
+        dirs: &std::sync::Arc<[[f64; 3]]>,
         noise: &mut Stream,
     ) -> Vec<u16> {
         let scene = self.world.scene_at(self.activity, t);

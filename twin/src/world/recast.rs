@@ -89,6 +89,8 @@ pub fn changed_bins(old: &[Placed], new: &[Placed], origin: [f64; 3], range: f64
 pub struct DirectionBins {
     dirs: Vec<[f64; 3]>,
     bins: Vec<u32>,
+    /// The shared grid last kept (`keep_shared`): held, so it cannot change.
+    shared: Option<std::sync::Arc<[[f64; 3]]>>,
 }
 
 /// Whether `a` and `b` (of one length) hold the same bits: 16 values at a time, their
@@ -111,6 +113,16 @@ impl DirectionBins {
         !same
     }
 
+    /// [`DirectionBins::keep`] of a shared grid: the very grid kept last is known without
+    /// reading it (it is held here, so no one can have changed it), another compared.
+    pub fn keep_shared(&mut self, dirs: &std::sync::Arc<[[f64; 3]]>) -> bool {
+        if self.shared.as_ref().is_some_and(|s| std::sync::Arc::ptr_eq(s, dirs)) {
+            return false;
+        }
+        self.shared = Some(dirs.clone());
+        self.keep(dirs)
+    }
+
     /// The bin of each direction.
     pub fn bins(&self) -> &[u32] {
         &self.bins
@@ -125,14 +137,14 @@ impl SensorMemo {
         sensor: &DepthSensor,
         scene: &Scene,
         position: [f64; 2],
-        dirs: &[[f64; 3]],
+        dirs: &std::sync::Arc<[[f64; 3]]>,
         rng: &mut Stream,
         threads: usize,
     ) -> Vec<u16> {
         if sensor.dropout > 0.0 || sensor.noise_at_1m > 0.0 {
             return sensor.ranges(scene, position, dirs, rng, threads);
         }
-        if self.dirs.keep(dirs) {
+        if self.dirs.keep_shared(dirs) {
             self.list.clear();
         }
         let o = sensor.origin(position);
@@ -189,6 +201,11 @@ mod tests {
         let dirs = vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
         assert!(bins.keep(&dirs) && !bins.keep(&dirs.clone()));
         assert!(bins.keep(&[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]));
+        // A shared grid: known again by itself, another one read (the same bits: not remade).
+        let shared: std::sync::Arc<[[f64; 3]]> = dirs.clone().into();
+        assert!(bins.keep_shared(&shared) && !bins.keep_shared(&shared));
+        assert!(!bins.keep_shared(&dirs.clone().into()) && bins.keep_shared(&vec![[0.0, 0.0, 1.0]].into()));
+        assert!(bins.keep_shared(&shared) && bins.bins().len() == 2);
     }
 
     /// Two stops visited in turn while boxes come, go and move: every sweep's ranges, and the
@@ -196,7 +213,7 @@ mod tests {
     #[test]
     fn remembered_sweeps_give_the_ranges_of_every_ray_cast() {
         let sensor = DepthSensor::default();
-        let dirs = sensor.fov.directions(180, 60);
+        let dirs: std::sync::Arc<[[f64; 3]]> = sensor.fov.directions(180, 60).into();
         let wall = |x: f64, y: f64, hx: f64, hy: f64| Placed { center: [x, y, 1.0], half: [hx, hy, 1.0], yaw: 0.0 };
         let base = vec![
             wall(0.0, -3.0, 6.0, 0.1),

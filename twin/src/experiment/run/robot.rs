@@ -22,13 +22,14 @@ use crate::world::RangeGrid;
 /// it for the moment of a sweep or a departure, and keeps nothing of it but what it measured.
 pub trait Senses {
     /// The ranges the robot's depth sensor (`robot.sensor`, with its noise drawn from `noise`)
-    /// measures at `position` at `t`, one per direction of `dirs`.
+    /// measures at `position` at `t`, one per direction of `dirs` (shared: the same grid is
+    /// known again without reading it).
     fn depth(
         &self,
         t: SimTime,
         robot: &RobotConfig,
         position: [f64; 2],
-        dirs: &[[f64; 3]],
+        dirs: &std::sync::Arc<[[f64; 3]]>,
         noise: &mut Stream,
     ) -> Vec<u16>;
     /// The obstacles its navigation sees at `t`, inflated by its radius.
@@ -38,7 +39,7 @@ pub trait Senses {
 /// The robot's depth sensor as it sweeps: its direction grid and its noise stream.
 pub(super) struct Eye {
     pub(super) noise: Stream,
-    pub(super) dirs: Vec<[f64; 3]>,
+    pub(super) dirs: std::sync::Arc<[[f64; 3]]>,
     /// The name of the grid of `dirs` (`world::RangeGrid::name_of`), made once.
     grid: u64,
     /// The direction grid (pan, tilt steps).
@@ -109,7 +110,7 @@ impl Robot {
         map.set_threads(cfg.robot.threads());
         let r = &cfg.robot;
         let (pan, tilt) = r.sensor.fov.steps_for(r.sensor.rays);
-        let (fov, dirs) = (&r.sensor.fov, r.sensor.fov.directions(pan, tilt));
+        let (fov, dirs): (_, std::sync::Arc<[[f64; 3]]>) = (&r.sensor.fov, r.sensor.fov.directions(pan, tilt).into());
         let (plan, min, max) = building;
         let reach = ReachabilityMap::new(min, max, 0.5, plan);
         let tree = RayTree::new(map.geometry(), &r.sensor.fov)?;
