@@ -157,7 +157,7 @@ same-bytes:
 bench:
 	$(CARGO) run --release --locked --bin twin -- bench $(ARGS)
 
-# Whole runs timed as a user runs them (about 45 minutes here): the real week, 20 days and a year
+# Whole runs timed as a user runs them (about 8 minutes here): the real week, 20 days and a year
 # of generated life; `make bench-long ARGS="--before OLD_TWIN"` times an earlier build's week too.
 bench-long:
 	$(CARGO) run --release --locked --bin twin -- bench --long 20,365 $(ARGS)

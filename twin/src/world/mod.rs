@@ -624,8 +624,9 @@ fn ray_of(origin: [f64; 3], d: &[f64; 3], r: u16, range: f64) -> Ray {
     Ray { end: [0, 1, 2].map(|i| (origin[i] + d[i] * dist) as f32), hit }
 }
 
-/// A sensor's directions as a [`DirectionGrid`] whose codes are its ranges: the rays
-/// [`rays_from_ranges`] gives, one direction at a time (`Map4D::integrate_coded`).
+/// A sensor's directions as a [`DirectionGrid`](crate::map::DirectionGrid) whose codes are its
+/// ranges: the rays [`rays_from_ranges`] gives, one direction at a time
+/// (`Map4D::integrate_coded`).
 #[derive(Clone, Copy, Debug)]
 pub struct RangeGrid<'a> {
     dirs: &'a [[f64; 3]],
