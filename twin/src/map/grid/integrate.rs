@@ -117,16 +117,7 @@ impl Map4D {
         });
         if let Some(memo) = answer {
             let mut st = IntegrateStats { rays: memo.rays(), ..Default::default() };
-            memo.add_counts(&mut st);
-            let (cross, ends) = (&memo.cross, &memo.ends);
-            self.fold_marked(
-                time,
-                Some(belief),
-                (memo.lo, memo.w),
-                |i| u8::from(cross[i] > 0) + u8::from(ends[i] > 0),
-                &mut seen,
-                &mut st,
-            );
+            self.fold_memo(memo, time, Some(belief), &mut seen, &mut st);
             self.memos = memos;
             return Ok(st);
         }
@@ -160,16 +151,7 @@ impl Map4D {
         // (Not when the caller asked a memo already: `integrate_coded`.)
         let mut memos = std::mem::take(&mut self.memos);
         if let Some(memo) = remember.then(|| memos.update(&geom, (sweep, keys), (lo, hi))).flatten() {
-            memo.add_counts(&mut st);
-            let (cross, ends) = (&memo.cross, &memo.ends);
-            self.fold_marked(
-                sweep.time,
-                belief,
-                (memo.lo, memo.w),
-                |i| u8::from(cross[i] > 0) + u8::from(ends[i] > 0),
-                &mut seen,
-                &mut st,
-            );
+            self.fold_memo(memo, sweep.time, belief, &mut seen, &mut st);
             self.memos = memos;
             return Ok(st);
         }
@@ -244,6 +226,21 @@ impl Map4D {
         self.marks.0 = marks;
         self.hits = hits;
         Ok(st)
+    }
+
+    /// The sweep a memo answered for, folded in: its rays' counts into `st`, the cells its walks
+    /// cross or end in observed.
+    fn fold_memo(
+        &mut self,
+        memo: &super::memo::Memo,
+        time: SimTime,
+        belief: Option<Belief>,
+        seen: &mut impl FnMut(usize, bool, f32),
+        st: &mut IntegrateStats,
+    ) {
+        memo.add_counts(st);
+        let (cross, ends) = (&memo.cross, &memo.ends);
+        self.fold_marked(time, belief, (memo.lo, memo.w), |i| u8::from(cross[i] > 0) + u8::from(ends[i] > 0), seen, st);
     }
 
     /// Updates every marked cell of the box (`lo`, widths `w`) once, in linear order: `mark(i)`
