@@ -4,7 +4,7 @@
 // over) and one more after it. `shots.json` in OUT_DIR lists the screenshots, each with whether
 // the run was still going when it was taken.
 // usage: node live_viewer.mjs VIEWER_URL DATA_URL OUT_DIR READY_FILE DONE_FILE
-import puppeteer from 'puppeteer-core';
+import { launchChromium } from './chromium.mjs';
 import fs from 'node:fs';
 
 const [viewer, data, out, ready, done] = process.argv.slice(2);
@@ -12,17 +12,7 @@ const every = Number(process.env.EVERY_MS || 3000);
 const settle = Number(process.env.SETTLE_MS || 180000);
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 fs.mkdirSync(out, { recursive: true });
-const browser = await puppeteer.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  // A screenshot of software WebGL on two busy cores can take minutes: not a protocol error.
-  protocolTimeout: 600000,
-  args: [
-    '--no-sandbox', '--disable-gpu', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-    '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update',
-    '--disable-sync', '--window-size=1600,900',
-  ],
-});
+const browser = await launchChromium();
 const shots = [];
 try {
   const page = await browser.newPage();

@@ -14,7 +14,7 @@ here="$(cd "$(dirname "$0")" && pwd)"
 rerun="$(cd "$(dirname "$0")/../.." && pwd)/.venv/bin/rerun"
 python3_venv="$(dirname "$rerun")/python"
 rm -rf "$out" && mkdir -p "$out"
-cp "$here/live_viewer.mjs" "$node_dir/"
+cp "$here/live_viewer.mjs" "$here/chromium.mjs" "$node_dir/"
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill -- -"$p" 2>/dev/null || true; done; }
 trap cleanup EXIT

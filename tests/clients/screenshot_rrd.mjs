@@ -5,7 +5,7 @@
 // The viewer opens paused with the time panel folded (our blueprint); each moment is reached as
 // a person reaches it, by typing it into the time field (the panel's row is found on a first
 // screenshot).
-import puppeteer from 'puppeteer-core';
+import { launchChromium } from './chromium.mjs';
 import fs from 'node:fs';
 import zlib from 'node:zlib';
 
@@ -70,17 +70,7 @@ function findTimePanel(img) {
 
 const settle = Number(process.env.SETTLE_MS || 25000);
 fs.mkdirSync(out, { recursive: true });
-const browser = await puppeteer.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  // A screenshot of software WebGL on two busy cores can take minutes: not a protocol error.
-  protocolTimeout: 600000,
-  args: [
-    '--no-sandbox', '--disable-gpu', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-    '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update',
-    '--disable-sync', '--window-size=1600,900',
-  ],
-});
+const browser = await launchChromium();
 try {
   const page = await browser.newPage();
   await page.setViewport({ width: 1600, height: 900 });

@@ -10,7 +10,7 @@ if curl -s "http://127.0.0.1:$web/" > /dev/null; then
     echo "port $web is taken: another viewer is serving there" >&2
     exit 1
 fi
-cp "$here/screenshot_rrd.mjs" "$node_dir/"
+cp "$here/screenshot_rrd.mjs" "$here/chromium.mjs" "$node_dir/"
 # The web viewer (rerun 0.36.3's wasm) sometimes panics ("RuntimeError: unreachable") or stops
 # taking typed times: screenshot_rrd.mjs then exits with status 3, and the server and the browser
 # are started again, three times at most. Any other failure ends the check.
