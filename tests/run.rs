@@ -80,6 +80,30 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
 /// for its wall-clock timings and the Rerun file's row ids), and the aggregate's figures are the
 /// seeds' own.
 #[test]
+fn timings_give_the_maps_heap_at_each_midnight_and_at_the_end() {
+    // Two days: the midnight between them (both robots there), then the run's end, whose figures
+    // are the summary's own (`runs.<robot>.map_bytes`). The maps only grow in two days.
+    let d = scratch("run-maps-along");
+    let o = run_in(&d, &SMALL.replace("days = 1", "days = 2"), &["--logs", "none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(d.join("out").join(f)).unwrap()).unwrap()
+    };
+    let (timings, summary) = (json("timings.json"), json("summary.json"));
+    let maps = timings["maps_along"].as_array().expect("maps_along");
+    let days: Vec<i64> = maps.iter().map(|m| m["days"].as_i64().unwrap()).collect();
+    assert_eq!(days, [1, 2], "{maps:?}");
+    for robot in ["st", "so"] {
+        let end = summary["runs"][robot]["map_bytes"].as_f64().unwrap() / 1e6;
+        assert_eq!(maps[1][format!("{robot}_mb")].as_f64().unwrap(), end, "{robot}: the end is the summary's");
+        let first = maps[0][format!("{robot}_mb")].as_f64().unwrap();
+        assert!(first > 0.0 && first <= end, "{robot}: {first} MB at the midnight, {end} MB at the end");
+    }
+    let sum = maps[1]["st_mb"].as_f64().unwrap() + maps[1]["so_mb"].as_f64().unwrap();
+    assert!((maps[1]["mb"].as_f64().unwrap() - sum).abs() < 1e-6);
+}
+
+#[test]
 fn seeds_run_as_single_runs_and_aggregate_their_figures() {
     let (one, many) = (scratch("seeds-one"), scratch("seeds-many"));
     let o = run_in(&one, SMALL, &["--seed", "2"]);

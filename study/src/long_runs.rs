@@ -1,8 +1,8 @@
 //! `twin bench --long`: whole runs timed as a user runs them, each a child process (`twin run
 //! --logs none`, seed 1): the real week's 5 days, then N days of generated life for each N asked
 //! (a year: 365). For each: the wall time, the peak resident memory, the seconds per simulated
-//! day, the resident memory and the seconds per day along the run (from its `timings.json`), and
-//! the size of its checkpoint along the run (polled). With `--before OLD_TWIN` the 5-day run is
+//! day, the resident memory, both maps' heap and the seconds per day along the run (from its
+//! `timings.json`), and the size of its checkpoint along the run (polled). With `--before OLD_TWIN` the 5-day run is
 //! made by that earlier build too, beside this one, in the same bench run. Draws `along.png`.
 
 use anyhow::{bail, Context, Result};
@@ -19,6 +19,8 @@ pub struct LongRun {
     pub s_per_day: f64,
     /// Along the run: (simulated days done, wall s, resident MB) at the end of each day.
     pub along: Vec<(f64, f64, f64)>,
+    /// At each midnight both robots reached (and at the run's end): (day, both maps' heap MB).
+    pub maps: Vec<(f64, f64)>,
     /// The checkpoint's largest size (MB), and its size at the last poll before the run ended.
     pub checkpoint_max_mb: f64,
     pub checkpoint_last_mb: f64,
@@ -28,6 +30,11 @@ impl LongRun {
     /// The resident memory at the end of day `d` (none if the run was shorter).
     pub fn rss_at(&self, d: f64) -> Option<f64> {
         self.along.iter().find(|a| (a.0 - d).abs() < 0.5).map(|a| a.2)
+    }
+
+    /// Both robots' maps' heap MB at the midnight ending day `d` (none if the run was shorter).
+    pub fn maps_at(&self, d: f64) -> Option<f64> {
+        self.maps.iter().find(|a| (a.0 - d).abs() < 0.5).map(|a| a.1)
     }
 
     /// Seconds per simulated day over the day ending at `d`.
@@ -82,6 +89,12 @@ fn one(exe: &Path, label: &str, days: i64, args: &[String], dir: &Path) -> Resul
                 .collect()
         })
         .unwrap_or_default();
+    let maps = timings["maps_along"]
+        .as_array()
+        .map(|a| {
+            a.iter().map(|d| (d["days"].as_f64().unwrap_or(f64::NAN), d["mb"].as_f64().unwrap_or(f64::NAN))).collect()
+        })
+        .unwrap_or_default();
     Ok(LongRun {
         label: label.to_string(),
         days,
@@ -89,6 +102,7 @@ fn one(exe: &Path, label: &str, days: i64, args: &[String], dir: &Path) -> Resul
         peak_rss_mb: timings["peak_rss_mb"].as_f64().unwrap_or(f64::NAN),
         s_per_day: wall_s / days.max(1) as f64,
         along,
+        maps,
         checkpoint_max_mb: max as f64 / 1e6,
         checkpoint_last_mb: last as f64 / 1e6,
     })
@@ -119,8 +133,8 @@ pub fn run(before: Option<&Path>, days: &[i64], dir: &Path) -> Result<Vec<LongRu
 /// The table of the long runs.
 pub fn table(runs: &[LongRun]) -> String {
     let mut s = String::new();
-    s.push_str("| run | days | wall (s) | s / simulated day | peak resident (MB) | resident at day 30 / 90 / 180 / 365 (MB) | s / day at day 30 / 90 / 180 / 365 | checkpoint, largest (MB) |\n");
-    s.push_str("|---|---:|---:|---:|---:|---|---|---:|\n");
+    s.push_str("| run | days | wall (s) | s / simulated day | peak resident (MB) | resident at day 30 / 90 / 180 / 365 (MB) | both maps' heap at day 30 / 90 / 180 / 365 (MB) | s / day at day 30 / 90 / 180 / 365 | checkpoint, largest (MB) |\n");
+    s.push_str("|---|---:|---:|---:|---:|---|---|---|---:|\n");
     let at = |r: &LongRun, f: fn(&LongRun, f64) -> Option<f64>, digits: usize| {
         [30.0, 90.0, 180.0, 365.0]
             .iter()
@@ -130,13 +144,14 @@ pub fn table(runs: &[LongRun]) -> String {
     };
     for r in runs {
         s.push_str(&format!(
-            "| {} | {} | {:.1} | {:.2} | {:.0} | {} | {} | {:.1} |\n",
+            "| {} | {} | {:.1} | {:.2} | {:.0} | {} | {} | {} | {:.1} |\n",
             r.label,
             r.days,
             r.wall_s,
             r.s_per_day,
             r.peak_rss_mb,
             at(r, LongRun::rss_at, 0),
+            at(r, LongRun::maps_at, 1),
             at(r, LongRun::s_per_day_at, 2),
             r.checkpoint_max_mb
         ));
@@ -160,7 +175,11 @@ fn plot(runs: &[LongRun], path: &Path) -> Result<()> {
         viewers::RGBColor(44, 160, 44),
         viewers::RGBColor(148, 103, 189),
     ];
-    let rss: Vec<viewers::Series> = runs
+    // Each run's resident memory, and under it (a lighter line of its colour) its maps' heap.
+    let lighter =
+        |viewers::RGBColor(r, g, b): viewers::RGBColor| viewers::RGBColor(r / 2 + 128, g / 2 + 128, b / 2 + 128);
+    let names: Vec<String> = runs.iter().map(|r| format!("{}: both maps' heap", r.label)).collect();
+    let mut rss: Vec<viewers::Series> = runs
         .iter()
         .zip(colors.iter().cycle())
         .map(|(r, &color)| viewers::Series {
@@ -169,7 +188,12 @@ fn plot(runs: &[LongRun], path: &Path) -> Result<()> {
             color,
         })
         .collect();
-    viewers::line_plot(path, "Resident memory along the run", "simulated day", "resident memory (MB)", &rss)?;
+    for ((r, &color), name) in runs.iter().zip(colors.iter().cycle()).zip(&names) {
+        if !r.maps.is_empty() {
+            rss.push(viewers::Series { name, points: r.maps.clone(), color: lighter(color) });
+        }
+    }
+    viewers::line_plot(path, "Resident memory along the run (and both maps' heap)", "simulated day", "MB", &rss)?;
     let per_day: Vec<viewers::Series> = runs
         .iter()
         .zip(colors.iter().cycle())

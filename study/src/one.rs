@@ -203,7 +203,10 @@ fn run_one_from_every(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<
             along.lock().expect("the day figures").push(day);
         }
     };
-    let results = simulate(cfg, &world, &activity, out, (opts, every), resumed, &progress)?;
+    // At each midnight both robots have reached: each robot's map's heap bytes (the run's
+    // end's from the results), for timings.json beside the resident memory.
+    let maps = MapsAlong::default();
+    let results = simulate(cfg, &world, &activity, out, (opts, every), resumed, (&progress, &maps))?;
     bar.finish_and_clear();
     let run_s = wall.elapsed().as_secs_f64();
 
@@ -260,6 +263,7 @@ fn run_one_from_every(cfg: &Config, out: &Path, opts: &RunOpts, resumed: Option<
     }
     // The days this process simulated, counted from its start (a resumed run's from its checkpoint).
     figures.insert("along".into(), along.into_inner().expect("the day figures").into());
+    figures.insert("maps_along".into(), maps_along(maps, cfg, opts.strategies, &results).into());
     write_timings_map(out, &figures)?;
     let lines = summary_lines(&title, &analysis, &results);
     Ok(Done { figures: analysis.figures.clone(), wall_s: total_s, title, lines })
@@ -276,7 +280,7 @@ fn simulate(
     out: &Path,
     (opts, every): (&RunOpts, u32),
     resumed: Option<Resumed>,
-    progress: &(dyn Fn(u64, u64) + Sync),
+    (progress, maps): (&(dyn Fn(u64, u64) + Sync), &MapsAlong),
 ) -> Result<Vec<twin::experiment::StrategyResult>> {
     let from = resumed.as_ref().map_or(0, |r| r.checkpoint.slot);
     let stop = opts.stop.map(|r| std::sync::Arc::new(Stop::new(r.clone(), opts.strategies.len(), from)));
@@ -324,7 +328,7 @@ fn simulate(
         let events::sink::Fanout(mut sinks) = logs;
         sinks.insert(0, &mut journal);
         let resume = resumed.map(states_of).transpose()?;
-        let run = Robots { cfg, world, activity, opts, progress, every };
+        let run = Robots { cfg, world, activity, opts, progress, maps, every };
         let results = run.collected(&collector, resume, &mut events::sink::Fanout(sinks));
         // The stream is over (the robots at its end, or stopped): a checkpoint that waited for
         // the last items before it is written now.
@@ -351,7 +355,7 @@ fn simulate(
             collector.stop_with(stop.clone());
         }
         let resume = resumed.map(states_of).transpose()?;
-        let run = Robots { cfg, world, activity, opts, progress, every };
+        let run = Robots { cfg, world, activity, opts, progress, maps, every };
         let results = run.collected(&collector, resume, &mut events::sink::NullSink);
         let results = stopped_whole(cfg, results, stop.as_deref(), &collector, None)?;
         report_checkpoint_error(&collector);
@@ -394,7 +398,39 @@ struct Robots<'a> {
     activity: &'a twin::world::activity::Activity,
     opts: &'a RunOpts<'a>,
     progress: &'a (dyn Fn(u64, u64) + Sync),
+    maps: &'a MapsAlong,
     every: u32,
+}
+
+/// Each robot's map's heap bytes at the midnights (by day), as the robots reach them.
+type MapsAlong = std::sync::Mutex<std::collections::BTreeMap<u32, Vec<Option<usize>>>>;
+
+/// `timings.json`'s `maps_along`: at each midnight every robot reached, and at the run's end,
+/// the simulated day and each robot's map's heap MB (`st_mb`, `so_mb`) and their sum (`mb`).
+fn maps_along(
+    maps: MapsAlong,
+    cfg: &Config,
+    strategies: &[Strategy],
+    results: &[twin::experiment::StrategyResult],
+) -> Vec<serde_json::Value> {
+    let mut days = maps.into_inner().expect("the maps along");
+    let end: Vec<Option<usize>> = results.iter().map(|r| r.map.as_ref().map(twin::map::Map4D::memory_bytes)).collect();
+    if end.len() == strategies.len() {
+        days.insert(u32::try_from(cfg.experiment.days).unwrap_or(u32::MAX), end);
+    }
+    days.into_iter()
+        .filter_map(|(day, robots)| {
+            let bytes: Option<Vec<usize>> = robots.into_iter().collect();
+            let bytes = bytes?;
+            let mut o = serde_json::Map::new();
+            o.insert("days".into(), day.into());
+            for (s, b) in strategies.iter().zip(&bytes) {
+                o.insert(format!("{}_mb", s.name().to_lowercase()), (*b as f64 / 1e6).into());
+            }
+            o.insert("mb".into(), (bytes.iter().sum::<usize>() as f64 / 1e6).into());
+            Some(o.into())
+        })
+        .collect()
 }
 
 impl Robots<'_> {
@@ -406,7 +442,14 @@ impl Robots<'_> {
         resume: Option<twin::experiment::Resume>,
         sink: &mut dyn events::sink::EventSink,
     ) -> Result<Vec<twin::experiment::StrategyResult>> {
-        let hook = |m| collector.offer(m);
+        let n = self.opts.strategies.len();
+        let hook = |m: twin::experiment::Moment| {
+            if let Some(b) = m.map_bytes {
+                let mut maps = self.maps.lock().expect("the maps along");
+                maps.entry(m.day).or_insert_with(|| vec![None; n])[m.robot] = Some(b);
+            }
+            collector.offer(m);
+        };
         let stop = collector.stop.as_deref();
         let control = RunControl {
             checkpoint: Some(&hook),

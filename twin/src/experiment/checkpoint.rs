@@ -1019,6 +1019,7 @@ mod tests {
             records: Some(Default::default()),
             day_scores: None,
             since_midnight: None,
+            map_bytes: None,
         };
         c.offer(at(0, vec![7], 1));
         c.offer(at(1, vec![8], 2));
@@ -1086,6 +1087,7 @@ mod tests {
             records: midnight.then(Default::default),
             day_scores: None,
             since_midnight: since,
+            map_bytes: None,
         };
         c.offer(moment(0, 4, None, true, None));
         c.offer(moment(1, 4, None, true, None));

@@ -99,6 +99,9 @@ pub struct Moment {
     /// At a checkpoint: every robot's scores of the slots since the last midnight, once every
     /// robot has reached the slot (the last robot to reach it has them).
     pub since_midnight: Option<Vec<Vec<metrics::SlotScore>>>,
+    /// At a midnight: the heap bytes of the robot's map ([`crate::map::Map4D::memory_bytes`]),
+    /// for the run's timings (what of the resident memory is the map; no result reads it).
+    pub map_bytes: Option<usize>,
 }
 
 /// What is called at those slot starts (`checkpoint::Collector::offer`).
@@ -180,13 +183,13 @@ pub fn run_experiment_with(
             let scorer = &scorer;
             run.on_slot(
                 control.every_slots,
-                Box::new(move |slot, state, records: Option<DayRecords>| {
+                Box::new(move |slot, state, records: Option<DayRecords>, map_bytes| {
                     let day = slot / per_day;
                     let midnight = day * per_day;
                     let day_scores = records.as_ref().and_then(|_| scorer.scores_between(midnight - per_day, midnight));
                     let since_midnight = state.as_ref().and_then(|_| scorer.scores_between(midnight, slot));
                     let handed = day_scores.is_some();
-                    hook(Moment { slot, day, robot: k, state, records, day_scores, since_midnight });
+                    hook(Moment { slot, day, robot: k, state, records, day_scores, since_midnight, map_bytes });
                     // The day's scores are the records' now (the collector's frame of the day):
                     // the scorer keeps the slots since midnight only.
                     if handed {

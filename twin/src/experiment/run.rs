@@ -41,9 +41,10 @@ enum Step {
 
 /// What a run calls at the slot starts inside it where something is kept: (slot, at a
 /// checkpoint the state and the items emitted, at a midnight the records split off since the
-/// last).
-pub type SlotHook<'a> =
-    Box<dyn FnMut(u32, Option<(super::SavedState, u64)>, Option<super::records::DayRecords>) + Send + 'a>;
+/// last and the heap bytes of the robot's map).
+pub type SlotHook<'a> = Box<
+    dyn FnMut(u32, Option<(super::SavedState, u64)>, Option<super::records::DayRecords>, Option<usize>) + Send + 'a,
+>;
 
 /// An obstacle map, with the boxes and the bits of the robot's grid step and radius it was made for.
 type KeptNav = (Vec<crate::world::Placed>, [u64; 2], NavMap);
@@ -326,8 +327,9 @@ impl<'a> Run<'a> {
                     self.state_len = state.len() as usize;
                     (state, self.tel.emitted)
                 });
+                let map_bytes = midnight.then(|| self.robot.map.memory_bytes());
                 if let Some((_, hook)) = self.on_slot.as_mut() {
-                    hook(slot, state, records);
+                    hook(slot, state, records, map_bytes);
                 }
             }
         }
