@@ -76,9 +76,6 @@ fn a_day_is_deterministic_and_depends_on_the_seed() {
     assert_eq!((n("schedule_made"), n("plan_made")), (1, 6));
 }
 
-/// `--seeds`: each seed's folder is what a single run of that seed writes, byte for byte (but
-/// for its wall-clock timings and the Rerun file's row ids), and the aggregate's figures are the
-/// seeds' own.
 #[test]
 fn timings_give_the_maps_heap_at_each_midnight_and_at_the_end() {
     // Two days: the midnight between them (both robots there), then the run's end, whose figures
@@ -103,6 +100,9 @@ fn timings_give_the_maps_heap_at_each_midnight_and_at_the_end() {
     assert!((maps[1]["mb"].as_f64().unwrap() - sum).abs() < 1e-6);
 }
 
+/// `--seeds`: each seed's folder is what a single run of that seed writes, byte for byte (but
+/// for its wall-clock timings and the Rerun file's row ids), and the aggregate's figures are the
+/// seeds' own.
 #[test]
 fn seeds_run_as_single_runs_and_aggregate_their_figures() {
     let (one, many) = (scratch("seeds-one"), scratch("seeds-many"));

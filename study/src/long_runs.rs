@@ -2,8 +2,9 @@
 //! --logs none`, seed 1): the real week's 5 days, then N days of generated life for each N asked
 //! (a year: 365). For each: the wall time, the peak resident memory, the seconds per simulated
 //! day, the resident memory, both maps' heap and the seconds per day along the run (from its
-//! `timings.json`), and the size of its checkpoint along the run (polled). With `--before OLD_TWIN` the 5-day run is
-//! made by that earlier build too, beside this one, in the same bench run. Draws `along.png`.
+//! `timings.json`), and the size of its checkpoint along the run (polled). With `--before
+//! OLD_TWIN` the 5-day run is made by that earlier build too, beside this one, in the same bench
+//! run. Draws `along.png`.
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};

@@ -414,7 +414,8 @@ fn maps_along(
     results: &[twin::experiment::StrategyResult],
 ) -> Vec<serde_json::Value> {
     let mut days = maps.into_inner().expect("the maps along");
-    let end: Vec<Option<usize>> = results.iter().map(|r| r.map.as_ref().map(twin::map::Map4D::memory_bytes)).collect();
+    // The run's end: the referee's figure of each map (the summary's `map_bytes`).
+    let end: Vec<Option<usize>> = results.iter().map(|r| Some(r.summary.map_bytes)).collect();
     if end.len() == strategies.len() {
         days.insert(u32::try_from(cfg.experiment.days).unwrap_or(u32::MAX), end);
     }
